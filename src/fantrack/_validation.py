@@ -1,0 +1,88 @@
+"""Checks at the public boundary; the core below trusts what passes them."""
+from __future__ import annotations
+
+import numbers
+
+import cv2
+import numpy as np
+
+__all__ = ["as_gray_frame", "check_window", "as_points"]
+
+
+def check_window(u, v):
+    """Validate window half-sizes; returns them as ints."""
+    out = []
+    for name, value in (("u", u), ("v", v)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+            raise TypeError(f"{name}={value!r} must be an integer window half-size >= 1")
+        if value < 1:
+            raise ValueError(f"{name}={value!r} must be an integer window half-size >= 1")
+        out.append(int(value))
+    return tuple(out)
+
+
+def as_gray_frame(frame, name="frame", allow_colour=True):
+    """A greyscale 2-D view of ``frame``, validated.
+
+    Parameters
+    ----------
+    frame : array_like, shape (H, W) or (H, W, 3) or (H, W, 4)
+        Grey or colour (BGR/BGRA, as OpenCV reads it) image.
+    name : str
+        Used in error messages.
+    allow_colour : bool
+        Accept and convert colour frames.
+
+    Returns
+    -------
+    ndarray, shape (H, W)
+        uint8 and uint16 frames keep their dtype; other real dtypes are
+        returned as they are (float) or converted to float64 (other ints).
+    """
+    arr = np.asarray(frame)
+    if arr.dtype == bool or arr.dtype == object or not np.issubdtype(arr.dtype, np.number) \
+            or np.issubdtype(arr.dtype, np.complexfloating):
+        raise TypeError(f"{name} must be a real-valued image, got dtype {arr.dtype}")
+    if arr.ndim == 3 and allow_colour and arr.shape[2] in (3, 4):
+        arr = _to_gray(arr)
+    elif arr.ndim == 3 and allow_colour and arr.shape[2] == 1:
+        arr = arr[:, :, 0]
+    if arr.ndim != 2:
+        allowed = "(H, W) or (H, W, 3)" if allow_colour else "(H, W)"
+        raise ValueError(f"{name} must have shape {allowed}, got shape {arr.shape}")
+    if arr.shape[0] < 3 or arr.shape[1] < 3:
+        raise ValueError(f"{name} is too small: shape {arr.shape}, need at least 3x3 pixels")
+    if np.issubdtype(arr.dtype, np.floating):
+        if arr.dtype not in (np.float32, np.float64):
+            arr = arr.astype(np.float64)
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} contains NaN or infinite values")
+    elif arr.dtype not in (np.uint8, np.uint16):
+        arr = arr.astype(np.float64)
+    return arr
+
+
+def _to_gray(arr):
+    if arr.shape[2] == 4:
+        arr = arr[:, :, :3]
+    if arr.dtype in (np.uint8, np.uint16, np.float32):
+        return cv2.cvtColor(np.ascontiguousarray(arr), cv2.COLOR_BGR2GRAY)
+    # ITU-R BT.601 luma, the weights OpenCV uses, for dtypes cvtColor refuses.
+    a = arr.astype(np.float64)
+    return 0.114 * a[:, :, 0] + 0.587 * a[:, :, 1] + 0.299 * a[:, :, 2]
+
+
+def as_points(value, name, shape=None):
+    """Validate an array of (x, y) points: numeric, finite, last axis 2."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be an array of numeric (x, y) pairs") from None
+    if arr.ndim == 0 or arr.shape[-1] != 2:
+        raise ValueError(f"{name} must have (x, y) pairs along its last axis, got shape {arr.shape}")
+    if shape is not None and arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr).all(axis=-1))
+        raise ValueError(f"{name} contains NaN or infinite coordinates at index {tuple(bad[0])}")
+    return arr

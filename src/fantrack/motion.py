@@ -1,0 +1,117 @@
+"""Prediction and the fan-shaped search region (SPEC section A).
+
+All points are (x, y) float pairs; arrays of points have shape (..., 2).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["predict", "vertex_angle", "search_radius", "fan_region"]
+
+
+def predict(history):
+    """Constant-velocity and constant-acceleration predictions of the next position.
+
+    Parameters
+    ----------
+    history : array_like, shape (m, 2), m >= 1
+        The point's last positions (x, y), oldest first; only the last three
+        are used. With fewer than three, the missing terms are taken as zero:
+        one position predicts no motion, two predict constant velocity.
+
+    Returns
+    -------
+    p_vel : ndarray, shape (2,)
+        P' = 2 P_k - P_{k-1}.
+    p_acc : ndarray, shape (2,)
+        P'' = 3 P_k - 3 P_{k-1} + P_{k-2}.
+    m : ndarray, shape (2,)
+        M = (P' + P'') / 2, the fan's aim point.
+    """
+    h = np.asarray(history, dtype=np.float64)
+    p_k = h[-1]
+    p_km1 = h[-2] if len(h) >= 2 else p_k
+    p_km2 = h[-3] if len(h) >= 3 else 2.0 * p_km1 - p_k  # zero acceleration
+    p_vel = 2.0 * p_k - p_km1
+    p_acc = 3.0 * p_k - 3.0 * p_km1 + p_km2
+    return p_vel, p_acc, 0.5 * (p_vel + p_acc)
+
+
+def vertex_angle(speed, v_max, beta_min, beta_max):
+    """The fan's vertex angle in degrees, inversely proportional to speed.
+
+    beta(V) = clamp(beta_min * v_max / V, beta_min, beta_max); beta(0) = beta_max.
+    """
+    if speed <= 0.0:
+        return float(beta_max)
+    return float(min(max(beta_min * v_max / speed, beta_min), beta_max))
+
+
+def search_radius(p_k, p_vel, p_acc, m, v_max, r_min):
+    """R = min(v_max, |M - P_k| + max(r_min, |P' - P''|)) in pixels."""
+    reach = math.hypot(m[0] - p_k[0], m[1] - p_k[1])
+    slack = max(r_min, math.hypot(p_vel[0] - p_acc[0], p_vel[1] - p_acc[1]))
+    return min(v_max, reach + slack)
+
+
+def fan_region(p_k, m, beta, radius, shape, u, v):
+    """Integer pixels of the fan-shaped search region.
+
+    Parameters
+    ----------
+    p_k : array_like, shape (2,)
+        The fan's vertex (x, y), the point's current position.
+    m : array_like, shape (2,)
+        The aim point; the fan's axis runs from ``p_k`` to ``m``. When
+        ``m == p_k`` the region is the disc of ``radius``.
+    beta : float
+        Vertex angle in degrees; 360 gives the full disc.
+    radius : float
+        Fan radius in pixels.
+    shape : tuple of int
+        (H, W) of the frame.
+    u, v : int
+        Window half-width (x) and half-height (y): pixels whose window would
+        leave the frame are excluded.
+
+    Returns
+    -------
+    ndarray of intp, shape (K, 2)
+        (x, y) of every pixel q with |q - p_k| <= radius and
+        angle(q - p_k, m - p_k) <= beta / 2, plus the pixel nearest ``p_k``;
+        K may be 0 when every such pixel is too close to the border.
+    """
+    height, width = shape
+    px, py = float(p_k[0]), float(p_k[1])
+    r = max(float(radius), 0.0)
+    x_lo = max(math.ceil(px - r), u)
+    x_hi = min(math.floor(px + r), width - 1 - u)
+    y_lo = max(math.ceil(py - r), v)
+    y_hi = min(math.floor(py + r), height - 1 - v)
+    vertex = (round(px), round(py))
+    vertex_ok = u <= vertex[0] <= width - 1 - u and v <= vertex[1] <= height - 1 - v
+    if x_lo > x_hi or y_lo > y_hi:
+        pts = np.empty((0, 2), dtype=np.intp)
+    else:
+        xs = np.arange(x_lo, x_hi + 1, dtype=np.intp)
+        ys = np.arange(y_lo, y_hi + 1, dtype=np.intp)
+        gx, gy = np.meshgrid(xs, ys)
+        dx = gx - px
+        dy = gy - py
+        dist2 = dx * dx + dy * dy
+        inside = dist2 <= r * r + 1e-9
+        ax, ay = float(m[0]) - px, float(m[1]) - py
+        axis_len = math.hypot(ax, ay)
+        if beta < 360.0 and axis_len > 1e-12:
+            # angle <= beta/2  <=>  cos(angle) >= cos(beta/2); the vertex itself
+            # (dist 0) has no direction and is added below.
+            cos_half = math.cos(math.radians(beta) / 2.0)
+            dot = dx * ax + dy * ay
+            dist = np.sqrt(dist2)
+            inside &= dot >= cos_half * dist * axis_len - 1e-9
+        pts = np.stack([gx[inside], gy[inside]], axis=1)
+    if vertex_ok and not np.any((pts[:, 0] == vertex[0]) & (pts[:, 1] == vertex[1])):
+        pts = np.concatenate([np.array([vertex], dtype=np.intp), pts])
+    return np.ascontiguousarray(pts, dtype=np.intp)

@@ -1,0 +1,189 @@
+"""Every tunable number of the method, with its default and allowed range."""
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+from dataclasses import dataclass, field, fields
+
+__all__ = ["Params", "POLICIES", "SUBPIXEL_MODES", "BACKENDS"]
+
+POLICIES = ("predict", "stop", "raise")
+SUBPIXEL_MODES = ("off", "report", "track")
+BACKENDS = ("compiled", "numpy")
+
+
+def _range(lo, hi, *, lo_open=False, hi_open=False, integer=False):
+    return {"lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open, "integer": integer}
+
+
+@dataclass(frozen=True)
+class Params:
+    """Parameters of the tracker (SPEC.md sections A-E and extensions).
+
+    All lengths are in pixels, angles in degrees. Construction validates every
+    field and raises ``ValueError`` (bad value) or ``TypeError`` (bad type)
+    naming the field, the value and the allowed range.
+
+    Attributes
+    ----------
+    u, v : int
+        Half-width in x and half-height in y of the NCC window, which is
+        (2u+1) x (2v+1) pixels.
+    threshold : float
+        T: only pixels with Phi > T are candidates.
+    theta : float
+        Constant of the adaptive count N = 1 + floor(theta / Phi_max**4).
+    n_max : int
+        Cap on N, the size of a frame's candidate set (N-set).
+    v_max : float
+        V_max: speed (px/frame) at which the fan is narrowest; also the
+        largest search radius.
+    beta_min, beta_max : float
+        Narrowest and widest vertex angle of the fan, degrees.
+    r_min : float
+        Least radial slack added to |M - P_k| (px).
+    w1, w2, w3 : float
+        Weights of the direction, speed and grey-level terms of the
+        evaluation function; they must sum to 1.
+    v0 : float or None
+        V0 of the evaluation's zero-motion cases; None means ``v_max``.
+    policy : {'predict', 'stop', 'raise'}
+        What happens when correction fails and no person (``on_lost``)
+        supplies a point.
+    lost_after : int
+        With ``policy='predict'``, a point is marked lost after this many
+        predicted frames in a row.
+    subpixel : {'off', 'report', 'track'}
+        'off': integer pixels, as in the paper. 'report': a quadratic fit to
+        Phi refines the reported position, tracking runs on integers.
+        'track': the refined positions feed the motion model too.
+    smooth_window : int
+        Frames on each side of a manually placed point that the greedy
+        exchange smoothing may revise.
+    smooth_w1, smooth_w2 : float
+        Weights of the direction and speed deviation in the smoothing's path
+        deviation.
+    backend : {'compiled', 'numpy'}
+        NCC implementation: the compiled kernel, or the plain NumPy reference
+        (slow; for checking).
+    """
+
+    u: int = 7
+    v: int = 7
+    threshold: float = 0.7
+    theta: float = 0.99
+    n_max: int = 5
+    v_max: float = 12.0
+    beta_min: float = 40.0
+    beta_max: float = 360.0
+    r_min: float = 3.0
+    w1: float = 0.25
+    w2: float = 0.25
+    w3: float = 0.5
+    v0: float | None = None
+    policy: str = "predict"
+    lost_after: int = 10
+    subpixel: str = "track"
+    smooth_window: int = 10
+    smooth_w1: float = 0.5
+    smooth_w2: float = 0.5
+    backend: str = "compiled"
+
+    _RANGES = {
+        "u": _range(1, 64, integer=True),
+        "v": _range(1, 64, integer=True),
+        "threshold": _range(-1.0, 1.0, hi_open=True),
+        "theta": _range(0.0, 1.0, lo_open=True),
+        "n_max": _range(1, 100, integer=True),
+        "v_max": _range(0.0, 256.0, lo_open=True),
+        "beta_min": _range(0.0, 360.0, lo_open=True),
+        "beta_max": _range(0.0, 360.0, lo_open=True),
+        "r_min": _range(0.0, 256.0),
+        "w1": _range(0.0, 1.0),
+        "w2": _range(0.0, 1.0),
+        "w3": _range(0.0, 1.0),
+        "v0": _range(0.0, 1e6, lo_open=True),
+        "lost_after": _range(1, 10**9, integer=True),
+        "smooth_window": _range(0, 10**6, integer=True),
+        "smooth_w1": _range(0.0, 1.0),
+        "smooth_w2": _range(0.0, 1.0),
+    }
+    _CHOICES = {"policy": POLICIES, "subpixel": SUBPIXEL_MODES, "backend": BACKENDS}
+
+    def __post_init__(self):
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in self._CHOICES:
+                _check_choice(f.name, value, self._CHOICES[f.name])
+            elif f.name == "v0" and value is None:
+                continue
+            else:
+                _check_number(f.name, value, self._RANGES[f.name])
+        if self.beta_min > self.beta_max:
+            raise ValueError(
+                f"beta_min={self.beta_min!r} must not exceed beta_max={self.beta_max!r}"
+            )
+        total = self.w1 + self.w2 + self.w3
+        if not math.isclose(total, 1.0, abs_tol=1e-9):
+            raise ValueError(
+                f"w1 + w2 + w3 must be 1, got {self.w1!r} + {self.w2!r} + {self.w3!r} = {total!r}"
+            )
+        if self.smooth_w1 + self.smooth_w2 <= 0:
+            raise ValueError("smooth_w1 + smooth_w2 must be positive, got "
+                             f"{self.smooth_w1!r} + {self.smooth_w2!r}")
+
+    @property
+    def speed_scale(self) -> float:
+        """V0 of the evaluation function: ``v0``, or ``v_max`` when unset."""
+        return self.v_max if self.v0 is None else float(self.v0)
+
+    def replace(self, **changes) -> "Params":
+        """A copy with some fields changed (validated like a new instance)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        """The fields as a plain dict (for JSON and CSV metadata)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @classmethod
+    def describe(cls) -> dict:
+        """Field name -> human-readable allowed range, for help texts."""
+        out = {}
+        for f in fields(cls):
+            if f.name in cls._CHOICES:
+                out[f.name] = "one of " + ", ".join(cls._CHOICES[f.name])
+            else:
+                out[f.name] = _range_text(cls._RANGES[f.name])
+        return out
+
+
+def _range_text(r) -> str:
+    kind = "an integer" if r["integer"] else "a number"
+    lo = "(" if r["lo_open"] else "["
+    hi = ")" if r["hi_open"] else "]"
+    return f"{kind} in {lo}{r['lo']}, {r['hi']}{hi}"
+
+
+def _check_choice(name, value, allowed):
+    if not isinstance(value, str) or value not in allowed:
+        raise ValueError(f"{name}={value!r} is not allowed; use one of {', '.join(allowed)}")
+
+
+def _check_number(name, value, r):
+    if isinstance(value, bool):
+        raise TypeError(f"{name}={value!r} must be {_range_text(r)}, not a bool")
+    if r["integer"]:
+        if not isinstance(value, numbers.Integral):
+            raise TypeError(f"{name}={value!r} must be {_range_text(r)}")
+        value = int(value)
+    else:
+        if not isinstance(value, numbers.Real):
+            raise TypeError(f"{name}={value!r} must be {_range_text(r)}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ValueError(f"{name}={value!r} must be finite: {_range_text(r)}")
+    lo_bad = value <= r["lo"] if r["lo_open"] else value < r["lo"]
+    hi_bad = value >= r["hi"] if r["hi_open"] else value > r["hi"]
+    if lo_bad or hi_bad:
+        raise ValueError(f"{name}={value!r} is out of range: must be {_range_text(r)}")

@@ -1,0 +1,127 @@
+"""Grey-level similarity (SPEC section B): zero-mean NCC, public wrapper.
+
+The heavy lifting is done by the compiled kernel ``fantrack._ncc``; this
+module checks arguments once and hands the kernel only inputs it can trust.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import _ncc
+from ._reference import ncc_reference
+from ._validation import as_gray_frame, check_window
+
+__all__ = ["ncc", "window_inside"]
+
+_KERNEL_DTYPES = (np.uint8, np.uint16, np.float32, np.float64)
+
+
+def window_inside(points, shape, u, v):
+    """Boolean mask: whose (2u+1) x (2v+1) window lies wholly inside the frame.
+
+    Parameters
+    ----------
+    points : ndarray, shape (K, 2)
+        Integer (x, y) window centres.
+    shape : tuple of int
+        (H, W) of the frame.
+    """
+    height, width = shape
+    pts = np.asarray(points)
+    return ((pts[:, 0] >= u) & (pts[:, 0] <= width - 1 - u)
+            & (pts[:, 1] >= v) & (pts[:, 1] <= height - 1 - v))
+
+
+def kernel_frame(frame):
+    """The frame as a C-contiguous array of a dtype the kernel is compiled for."""
+    if frame.dtype not in _KERNEL_DTYPES:
+        frame = frame.astype(np.float64)
+    return np.ascontiguousarray(frame)
+
+
+def phi_at(frame_a, frame_b, p, candidates, u, v, backend="compiled"):
+    """NCC at trusted inputs: integer p and candidates whose windows fit.
+
+    Internal fast path of the tracker; frames must already be kernel frames
+    of one dtype and ``candidates`` a C-contiguous intp (K, 2) array.
+    """
+    if backend == "numpy":
+        return ncc_reference(frame_a, frame_b, p, candidates, u, v)
+    out = np.empty(len(candidates), dtype=np.float64)
+    _ncc.ncc_at(frame_a, frame_b, int(p[0]), int(p[1]), u, v, candidates, out)
+    return out
+
+
+def ncc(frame_a, frame_b, p, candidates, u=7, v=7):
+    """Zero-mean normalised cross-correlation of one window against many.
+
+    Phi(q) = (sum(a*b) - n*mu_a*mu_b) / (n*sigma_a*sigma_b) between the
+    (2u+1) x (2v+1) window of ``frame_a`` centred on ``p`` and the window of
+    ``frame_b`` centred on each candidate q; computed by the compiled kernel.
+
+    Parameters
+    ----------
+    frame_a, frame_b : ndarray, shape (H, W)
+        Greyscale frames of one size: uint8, uint16 or float (other integer
+        types are accepted and converted to float64).
+    p : array_like of int, shape (2,)
+        (x, y) of the template window's centre in ``frame_a``.
+    candidates : array_like of int, shape (K, 2)
+        (x, y) of each window centre in ``frame_b``.
+    u, v : int
+        Half-width in x and half-height in y of the window.
+
+    Returns
+    -------
+    ndarray of float64, shape (K,)
+        Phi in [-1, 1] per candidate; 0 where either window is flat; NaN
+        where the candidate's window leaves ``frame_b``.
+
+    Raises
+    ------
+    ValueError
+        When p's window leaves ``frame_a``, the frames differ in size,
+        contain non-finite values, or an argument has the wrong shape.
+    TypeError
+        When a frame or coordinate has a non-numeric dtype.
+    """
+    u, v = check_window(u, v)
+    a = as_gray_frame(frame_a, "frame_a", allow_colour=False)
+    b = as_gray_frame(frame_b, "frame_b", allow_colour=False)
+    if a.shape != b.shape:
+        raise ValueError(f"frame_a has shape {a.shape} but frame_b has {b.shape}; they must match")
+    p_arr = _integer_points(p, "p", single=True)
+    cands = _integer_points(candidates, "candidates", single=False)
+    if not window_inside(p_arr[None, :], a.shape, u, v)[0]:
+        raise ValueError(
+            f"p={tuple(int(c) for c in p_arr)}: its {2 * u + 1}x{2 * v + 1} window leaves "
+            f"frame_a of shape {a.shape}; x must be in [{u}, {a.shape[1] - 1 - u}] and "
+            f"y in [{v}, {a.shape[0] - 1 - v}]")
+    if a.dtype != b.dtype:
+        a = a.astype(np.float64)
+        b = b.astype(np.float64)
+    a, b = kernel_frame(a), kernel_frame(b)
+    out = np.full(len(cands), np.nan)
+    ok = window_inside(cands, b.shape, u, v)
+    if np.any(ok):
+        out[ok] = phi_at(a, b, p_arr, np.ascontiguousarray(cands[ok]), u, v)
+    return out
+
+
+def _integer_points(value, name, single):
+    arr = np.asarray(value)
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
+        raise TypeError(f"{name} must hold integer (x, y) coordinates, got dtype {arr.dtype}")
+    if single:
+        if arr.shape != (2,):
+            raise ValueError(f"{name} must be one (x, y) pair of shape (2,), got shape {arr.shape}")
+    elif arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f"{name} must have shape (K, 2) of (x, y) pairs, got shape {arr.shape}")
+    if np.issubdtype(arr.dtype, np.floating):
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must be finite, got {arr!r}")
+        if np.any(arr != np.round(arr)):
+            raise ValueError(f"{name} must be integer pixel coordinates, got {arr!r}")
+    # Far-off coordinates only need to stay far off: clip before the cast so
+    # that no value overflows intp.
+    return np.clip(arr, -2**40, 2**40).astype(np.intp).reshape(arr.shape)

@@ -1,0 +1,123 @@
+"""Greedy-exchange smoothing of a trajectory around a hand-placed point (SPEC E).
+
+In the manner of Sethi and Jain: each frame in a window may swap its point for
+another member of its stored N-set whenever that lowers the trajectory's total
+path deviation; swaps are made best first until none lowers it. Fixed points
+(placed by hand) never move.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .evaluation import ZERO_MOTION
+
+__all__ = ["triple_deviation", "path_deviation", "smooth_trajectory"]
+
+
+def triple_deviation(a, b, c, w1, w2, v0):
+    """Deviation of the step b -> c from the step a -> b.
+
+    w1 (1 - cos) + w2 (1 - 2 sqrt(d1 d2) / (d1 + d2)) with d1 = |b - a|,
+    d2 = |c - b|. The zero-motion cases follow the evaluation function:
+    (w1 + w2) minus its motion part, so a point at rest that stays at rest
+    deviates by 0 and a start or stop deviates in proportion to the speed
+    relative to ``v0``. NaN when any point is NaN.
+    """
+    e1x, e1y = b[0] - a[0], b[1] - a[1]
+    e2x, e2y = c[0] - b[0], c[1] - b[1]
+    d1 = math.hypot(e1x, e1y)
+    d2 = math.hypot(e2x, e2y)
+    if d1 > ZERO_MOTION and d2 > ZERO_MOTION:
+        cos = (e1x * e2x + e1y * e2y) / (d1 * d2)
+        return w1 * (1.0 - cos) + w2 * (1.0 - 2.0 * math.sqrt(d1 * d2) / (d1 + d2))
+    if d1 > ZERO_MOTION:
+        return w1 + w2 * d1 / v0
+    if d2 > ZERO_MOTION:
+        return (w1 + w2) * d2 / v0
+    if math.isnan(d1) or math.isnan(d2):
+        return math.nan
+    return 0.0
+
+
+def path_deviation(points, w1=0.5, w2=0.5, v0=12.0):
+    """Total deviation of a trajectory: the sum over interior frames.
+
+    Parameters
+    ----------
+    points : array_like, shape (T, 2)
+        (x, y) per frame; triples touching a NaN are left out.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    total = 0.0
+    for k in range(1, len(p) - 1):
+        d = triple_deviation(p[k - 1], p[k], p[k + 1], w1, w2, v0)
+        if not math.isnan(d):
+            total += d
+    return total
+
+
+def smooth_trajectory(points, alternatives, fixed, start, stop, w1=0.5, w2=0.5, v0=12.0):
+    """Greedy exchange over frames ``start`` to ``stop - 1``.
+
+    Parameters
+    ----------
+    points : ndarray, shape (T, 2)
+        The trajectory (x, y); not modified.
+    alternatives : sequence of ndarray, length T, each of shape (n_k, 2)
+        Each frame's N-set; a frame may take any of its members.
+    fixed : ndarray of bool, shape (T,)
+        Frames whose point never moves (hand-placed points).
+    start, stop : int
+        The window of frames that may change.
+    w1, w2, v0 : float
+        Weights and speed scale of :func:`triple_deviation`.
+
+    Returns
+    -------
+    smoothed : ndarray, shape (T, 2)
+    swapped : list of int
+        Frames whose point changed.
+    """
+    p = np.array(points, dtype=np.float64)
+    pts = [tuple(row) for row in p]
+    n_frames = len(pts)
+    start, stop = max(start, 0), min(stop, n_frames)
+
+    def local_cost(k, candidate):
+        saved = pts[k]
+        pts[k] = candidate
+        cost = 0.0
+        for c in (k - 1, k, k + 1):
+            if 1 <= c < n_frames - 1:
+                d = triple_deviation(pts[c - 1], pts[c], pts[c + 1], w1, w2, v0)
+                if not math.isnan(d):
+                    cost += d
+        pts[k] = saved
+        return cost
+
+    options = {}
+    for k in range(start, stop):
+        alts = np.asarray(alternatives[k], dtype=np.float64).reshape(-1, 2)
+        if not fixed[k] and len(alts) > 1 and not math.isnan(pts[k][0]):
+            options[k] = [tuple(a) for a in alts]
+    swapped = set()
+    # Each accepted swap lowers the total strictly, so this ends; the bound only
+    # guards against float ties that could otherwise flip back and forth.
+    for _ in range(10 * sum(len(o) for o in options.values()) + 1):
+        best = None
+        for k, alts in options.items():
+            here = local_cost(k, pts[k])
+            for a in alts:
+                if a == pts[k]:
+                    continue
+                gain = here - local_cost(k, a)
+                if gain > 1e-12 and (best is None or gain > best[0]):
+                    best = (gain, k, a)
+        if best is None:
+            break
+        _, k, a = best
+        pts[k] = a
+        swapped.add(k)
+    return np.array(pts, dtype=np.float64).reshape(p.shape), sorted(swapped)

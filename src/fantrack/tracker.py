@@ -1,0 +1,567 @@
+"""The tracker: prediction, matching, correction, intervention, smoothing.
+
+Layered like the rest of the package: :class:`Tracker` is the streaming form
+(one frame at a time), :func:`track` the batch call over a whole sequence.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import numpy as np
+
+from . import motion
+from .candidates import select_candidates
+from .evaluation import evaluate
+from .params import Params
+from .result import Result
+from .similarity import kernel_frame, phi_at, window_inside
+from .smoothing import smooth_trajectory
+from .status import Status
+from .subpixel import parabola_offset
+from ._validation import as_gray_frame, as_points
+
+__all__ = ["Tracker", "track", "LostEvent", "TrackingLost", "JOINT_NAMES"]
+
+#: The paper's seven joints of the visible side, the default point names.
+JOINT_NAMES = ("head", "shoulder", "elbow", "wrist", "hip", "knee", "ankle")
+
+# Columns of a stored N-set row: tracking x, y; reported x, y; Phi; F.
+_TX, _TY, _RX, _RY, _PHI, _SCORE = range(6)
+
+
+@dataclass(frozen=True)
+class LostEvent:
+    """What ``on_lost`` is told when neither matching nor correction found a point.
+
+    Attributes
+    ----------
+    frame_index : int
+        Index of the frame the point is missing in.
+    point_name : str
+    point_index : int
+    p_velocity, p_acceleration : ndarray, shape (2,)
+        P' and P'', the constant-velocity and constant-acceleration
+        predictions (x, y), offered as reference points.
+    prediction : ndarray, shape (2,)
+        M, the midpoint of the two, where the 'predict' policy would put it.
+    region : ndarray of intp, shape (K, 2)
+        (x, y) pixels of the search region.
+    best_phi : float
+        Highest NCC seen in the region and in the correction attempts (NaN if
+        the region was empty).
+    previous_frame, frame : ndarray, shape (H, W)
+        Greyscale frames ``frame_index - 1`` and ``frame_index``.
+    """
+
+    frame_index: int
+    point_name: str
+    point_index: int
+    p_velocity: np.ndarray
+    p_acceleration: np.ndarray
+    prediction: np.ndarray
+    region: np.ndarray
+    best_phi: float
+    previous_frame: np.ndarray
+    frame: np.ndarray
+
+
+class TrackingLost(RuntimeError):
+    """Raised by the 'raise' policy; ``.event`` holds the :class:`LostEvent`."""
+
+    def __init__(self, event: LostEvent):
+        self.event = event
+        super().__init__(
+            f"point {event.point_name!r} lost in frame {event.frame_index}: no pixel of the "
+            f"search region has Phi above the threshold (best {event.best_phi:.3f}) and "
+            f"correction failed")
+
+
+class _Template:
+    """The window a point is matched with: its frame, integer centre and the
+    point's offset from that centre (the kernel works on whole pixels; the
+    offset keeps a fractional position from being rounded away each frame)."""
+
+    __slots__ = ("frame", "pos", "offset")
+
+    def __init__(self, frame, point):
+        self.frame = frame
+        self.pos = _round_xy(point)
+        self.offset = np.asarray(point, dtype=np.float64) - self.pos
+
+
+class _PointState:
+    """Per-point memory between frames."""
+
+    __slots__ = ("active", "template", "nset", "chosen_row", "n_predicted")
+
+    def __init__(self, frame, point):
+        self.active = True
+        self.template = _Template(frame, point)
+        self.nset = None                  # (n, 6) N-set of the latest frame, or None
+        self.chosen_row = None            # which N-set row was chosen
+        self.n_predicted = 0              # predicted frames in a row
+
+
+class Tracker:
+    """Streaming tracker: call :meth:`start` once, then :meth:`update` per frame.
+
+    Parameters
+    ----------
+    params : Params, optional
+        Defaults to ``Params()``.
+    names : sequence of str, optional
+        One unique name per point; defaults to the seven joint names when there
+        are seven points, else ``p0, p1, ...``.
+    on_lost : callable, optional
+        ``on_lost(event: LostEvent) -> (x, y) or None``, asked when a point is
+        lost; a returned point is taken as placed by hand (status MANUAL) and
+        the trajectory around it is smoothed. None falls back to
+        ``params.policy``.
+
+    Notes
+    -----
+    Correction and smoothing revise earlier frames: the arrays returned by
+    :meth:`update` are that frame's positions at the time; :meth:`result`
+    gives the final ones.
+    """
+
+    def __init__(self, params: Optional[Params] = None, names=None,
+                 on_lost: Optional[Callable[[LostEvent], object]] = None):
+        if params is None:
+            params = Params()
+        if not isinstance(params, Params):
+            raise TypeError(f"params must be a fantrack.Params, got {type(params).__name__}")
+        if on_lost is not None and not callable(on_lost):
+            raise TypeError(f"on_lost must be callable or None, got {type(on_lost).__name__}")
+        self.params = params
+        self.on_lost = on_lost
+        self._names_arg = names
+        self._started = False
+
+    # ------------------------------------------------------------------ setup
+    def start(self, frames, init):
+        """Begin with the hand-placed points.
+
+        Parameters
+        ----------
+        frames : ndarray or sequence of ndarray
+            The frame (H, W) or (H, W, 3) where ``init`` has shape (J, 2), or
+            the three frames 0-2 where it has shape (3, J, 2).
+        init : array_like, shape (J, 2) or (3, J, 2)
+            Hand-placed (x, y) positions.
+
+        Returns
+        -------
+        points : ndarray, shape (J, 2)
+            Positions in the last start frame.
+        status : ndarray of int8, shape (J,)
+        """
+        init_arr = as_points(init, "init")
+        if init_arr.ndim == 2:
+            init_arr = init_arr[None]
+            frame_list = _one_or_list(frames, 1)
+        elif init_arr.ndim == 3 and init_arr.shape[0] == 3:
+            frame_list = _one_or_list(frames, 3)
+        else:
+            raise ValueError(f"init must have shape (J, 2) or (3, J, 2), got {init_arr.shape}")
+        n_points = init_arr.shape[1]
+        if n_points == 0:
+            raise ValueError("init holds no points; give at least one (x, y)")
+        self.names = _check_names(self._names_arg, n_points)
+        grey = [as_gray_frame(f, f"frame {i}") for i, f in enumerate(frame_list)]
+        self._shape = grey[0].shape
+        self._dtype = _common_dtype(grey[0])
+        p = self.params
+        if 2 * p.u + 1 > self._shape[1] or 2 * p.v + 1 > self._shape[0]:
+            raise ValueError(
+                f"the {2 * p.u + 1}x{2 * p.v + 1} window (u={p.u}, v={p.v}) is larger than "
+                f"the {self._shape[1]}x{self._shape[0]} frames")
+        for i, g in enumerate(grey):
+            self._check_frame(g, i)
+        height, width = self._shape
+        for t, pts in enumerate(init_arr):
+            for j, (x, y) in enumerate(pts):
+                if not (p.u <= x <= width - 1 - p.u and p.v <= y <= height - 1 - p.v):
+                    raise ValueError(
+                        f"init point {self.names[j]!r} in frame {t} at ({x:g}, {y:g}) is too close "
+                        f"to the border or outside the {width}x{height} frame: its window needs "
+                        f"x in [{p.u}, {width - 1 - p.u}] and y in [{p.v}, {height - 1 - p.v}]")
+        frames_k = [kernel_frame(g.astype(self._dtype, copy=False)) for g in grey]
+        self._frame = frames_k[-1]
+        n_start = len(init_arr)
+        self._points, self._track, self._status, self._phi, self._score = [], [], [], [], []
+        self._nsets = []
+        for t in range(n_start):
+            self._append_frame(init_arr[t], init_arr[t], np.full(n_points, Status.MANUAL),
+                               np.full(n_points, np.nan), np.full(n_points, np.nan),
+                               [None] * n_points)
+        last = init_arr[-1]
+        self._states = [_PointState(self._frame, last[j]) for j in range(n_points)]
+        self._pending_smooth = []  # (point index, frame index of a manual point)
+        self._started = True
+        return self._points[-1].copy(), self._status[-1].copy()
+
+    # ----------------------------------------------------------------- update
+    def update(self, frame):
+        """Track every active point into the next frame.
+
+        Parameters
+        ----------
+        frame : ndarray, shape (H, W) or (H, W, 3)
+
+        Returns
+        -------
+        points : ndarray, shape (J, 2)
+            (x, y) per point in this frame; NaN where it has none.
+        status : ndarray of int8, shape (J,)
+        """
+        if not self._started:
+            raise RuntimeError("call start(frames, init) before update(frame)")
+        index = len(self._points)
+        grey = as_gray_frame(frame, f"frame {index}")
+        self._check_frame(grey, index)
+        cur = kernel_frame(grey.astype(self._dtype, copy=False))
+        n_points = len(self._states)
+        reported = np.full((n_points, 2), np.nan)
+        tracked = np.full((n_points, 2), np.nan)
+        status = np.empty(n_points, dtype=np.int8)
+        phi = np.full(n_points, np.nan)
+        score = np.full(n_points, np.nan)
+        nsets = [None] * n_points
+        for j, state in enumerate(self._states):
+            if not state.active:
+                status[j] = self._status[-1][j]  # LOST or OUT_OF_FRAME persist
+                continue
+            out = self._step_point(j, state, cur, index)
+            status[j], tracked[j], reported[j], phi[j], score[j], nsets[j] = out
+        self._append_frame(tracked, reported, status, phi, score, nsets)
+        self._frame = cur
+        self._run_due_smoothing(final=False)
+        return self._points[-1].copy(), self._status[-1].copy()
+
+    def result(self) -> Result:
+        """All frames so far as a :class:`Result` (pending smoothing is applied)."""
+        if not self._started:
+            raise RuntimeError("call start(frames, init) before result()")
+        self._run_due_smoothing(final=True)
+        return Result(points=np.array(self._points), status=np.array(self._status, dtype=np.int8),
+                      phi=np.array(self._phi), score=np.array(self._score),
+                      names=self.names, params=self.params)
+
+    # -------------------------------------------------------------- internals
+    def _check_frame(self, grey, index):
+        if grey.shape != self._shape:
+            raise ValueError(f"frame {index} has shape {grey.shape}, but the sequence started "
+                             f"with {self._shape}; all frames must have one size")
+        if _common_dtype(grey) != self._dtype:
+            # Converting would truncate (uint16 -> uint8) or silently rescale.
+            raise ValueError(f"frame {index} has dtype {grey.dtype}, but the sequence started "
+                             f"with {self._dtype}; all frames must have one pixel type")
+
+    def _append_frame(self, tracked, reported, status, phi, score, nsets):
+        self._track.append(np.asarray(tracked, dtype=np.float64))
+        self._points.append(np.asarray(reported, dtype=np.float64))
+        self._status.append(np.asarray(status, dtype=np.int8))
+        self._phi.append(np.asarray(phi, dtype=np.float64))
+        self._score.append(np.asarray(score, dtype=np.float64))
+        self._nsets.append(nsets)
+
+    def _history(self, j):
+        """The point's last (up to) three tracking positions, oldest first."""
+        rows = self._track[-3:]
+        hist = np.array([r[j] for r in rows])
+        # Positions before a point's own start are not motion history.
+        return hist[~np.isnan(hist[:, 0])]
+
+    def _search(self, hist, template, cur):
+        """Fan region of a point with history ``hist``, its Phi and N-set.
+
+        Region pixels are window centres; the point itself sits at a pixel
+        plus the template's offset, so the fan is laid out shifted by it.
+        """
+        p = self.params
+        p_vel, p_acc, m = motion.predict(hist)
+        p_k = hist[-1]
+        speed = math.hypot(*(hist[-1] - hist[-2])) if len(hist) >= 2 else 0.0
+        beta = motion.vertex_angle(speed, p.v_max, p.beta_min, p.beta_max)
+        radius = motion.search_radius(p_k, p_vel, p_acc, m, p.v_max, p.r_min)
+        region = motion.fan_region(p_k - template.offset, m - template.offset, beta, radius,
+                                   self._shape, p.u, p.v)
+        if len(region) == 0:
+            phi = np.empty(0)
+        else:
+            phi = phi_at(template.frame, cur, template.pos, region, p.u, p.v, p.backend)
+        cands, cphi = select_candidates(region, phi, p.threshold, p.theta, p.n_max)
+        return (p_vel, p_acc, m), region, phi, cands, cphi
+
+    def _nset_rows(self, hist, region, phi, cands, cphi, template, cur):
+        """Refine and score the candidates: an (n, 6) N-set, see the _TX.. columns."""
+        p = self.params
+        refined = self._refine(region, phi, cands, cphi, template, cur) + template.offset
+        use = refined if p.subpixel == "track" else cands + template.offset
+        p_k = hist[-1]
+        p_km1 = hist[-2] if len(hist) >= 2 else p_k
+        f = evaluate(p_km1, p_k, use, cphi, p.w1, p.w2, p.w3, p.speed_scale)
+        shown = use if p.subpixel == "off" else refined
+        return np.column_stack([use, shown, cphi, f])
+
+    def _refine(self, region, phi, cands, cphi, template, cur):
+        """Sub-pixel positions of the candidates from Phi at their 4 neighbours."""
+        if self.params.subpixel == "off":
+            return cands.astype(np.float64)
+        p = self.params
+        offsets = np.array([(-1, 0), (1, 0), (0, -1), (0, 1)], dtype=np.intp)
+        neigh = (cands[:, None, :] + offsets[None]).reshape(-1, 2)
+        lookup = {(int(x), int(y)): f for (x, y), f in zip(region, phi)}
+        values = np.array([lookup.get((int(x), int(y)), np.nan) for x, y in neigh])
+        missing = np.isnan(values) & window_inside(neigh, self._shape, p.u, p.v)
+        if np.any(missing):
+            values[missing] = phi_at(template.frame, cur, template.pos,
+                                     np.ascontiguousarray(neigh[missing]), p.u, p.v, p.backend)
+        values = values.reshape(-1, 4)
+        dx = parabola_offset(values[:, 0], cphi, values[:, 1])
+        dy = parabola_offset(values[:, 2], cphi, values[:, 3])
+        return cands + np.column_stack([dx, dy])
+
+    def _step_point(self, j, state, cur, index):
+        p = self.params
+        hist = self._history(j)
+        found = self._search(hist, state.template, cur)
+        (p_vel, p_acc, m), region, phi, cands, cphi = found
+        best_phi = float(phi.max()) if len(phi) else -np.inf
+
+        if len(cands) == 0 and state.nset is not None:
+            corrected, alt_phi = self._correct(j, state, hist, cur)
+            best_phi = max(best_phi, alt_phi)
+            if corrected is not None:
+                hist, (region, phi, cands, cphi) = corrected
+
+        if len(cands):
+            rows = self._nset_rows(hist, region, phi, cands, cphi, state.template, cur)
+            best = int(np.argmax(rows[:, _SCORE]))
+            row = rows[best]
+            state.template = _Template(cur, row[[_TX, _TY]])
+            state.nset, state.chosen_row = rows, best
+            state.n_predicted = 0
+            return (Status.TRACKED, row[[_TX, _TY]], row[[_RX, _RY]],
+                    row[_PHI], row[_SCORE], rows)
+        return self._lost(j, state, cur, index, p_vel, p_acc, m, region, best_phi)
+
+    def _correct(self, j, state, hist, cur):
+        """SPEC D: retry from the other members of the previous N-set, nearest first.
+
+        A point with an N-set was tracked into the previous frame, so its
+        template frame is that frame, the one the N-set belongs to. Returns
+        ((history, search results) or None, best Phi seen).
+        """
+        nset = state.nset
+        chosen = nset[state.chosen_row, [_TX, _TY]]
+        others = [r for r in range(len(nset)) if r != state.chosen_row]
+        others.sort(key=lambda r: math.hypot(*(nset[r, [_TX, _TY]] - chosen)))
+        best_phi = -np.inf
+        for r in others:
+            alt = nset[r, [_TX, _TY]]
+            alt_hist = hist.copy()
+            alt_hist[-1] = alt
+            alt_template = _Template(state.template.frame, alt)
+            _, region, phi, cands, cphi = self._search(alt_hist, alt_template, cur)
+            if len(phi):
+                best_phi = max(best_phi, float(phi.max()))
+            if len(cands):
+                k = len(self._points) - 1
+                self._track[k][j] = alt
+                self._points[k][j] = nset[r, [_RX, _RY]]
+                self._status[k][j] = Status.CORRECTED
+                self._phi[k][j] = nset[r, _PHI]
+                self._score[k][j] = nset[r, _SCORE]
+                state.template = alt_template
+                return (alt_hist, (region, phi, cands, cphi)), best_phi
+        return None, best_phi
+
+    def _lost(self, j, state, cur, index, p_vel, p_acc, m, region, best_phi):
+        p = self.params
+        nan2 = np.array([np.nan, np.nan])
+        height, width = self._shape
+        leaving = len(region) == 0 or not (p.u <= m[0] <= width - 1 - p.u
+                                           and p.v <= m[1] <= height - 1 - p.v)
+        if leaving:
+            state.active = False
+            return Status.OUT_OF_FRAME, nan2, nan2, np.nan, np.nan, None
+        event = LostEvent(frame_index=index, point_name=self.names[j], point_index=j,
+                          p_velocity=p_vel, p_acceleration=p_acc, prediction=m,
+                          region=region,
+                          best_phi=float(best_phi) if np.isfinite(best_phi) else np.nan,
+                          previous_frame=self._frame, frame=cur)
+        answer = self.on_lost(event) if self.on_lost is not None else None
+        if answer is not None:
+            point = self._check_answer(answer, event)
+            state.template = _Template(cur, point)
+            state.nset, state.chosen_row, state.n_predicted = None, None, 0
+            self._pending_smooth.append((j, index))
+            return Status.MANUAL, point, point, np.nan, np.nan, None
+        if p.policy == "raise":
+            raise TrackingLost(event)
+        if p.policy == "predict" and state.n_predicted < p.lost_after:
+            state.n_predicted += 1
+            state.nset, state.chosen_row = None, None
+            return Status.PREDICTED, m, m, np.nan, np.nan, None
+        state.active = False
+        return Status.LOST, nan2, nan2, np.nan, np.nan, None
+
+    def _check_answer(self, answer, event):
+        p = self.params
+        try:
+            point = np.asarray(answer, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise TypeError(f"on_lost must return an (x, y) pair or None, got {answer!r}") from None
+        if point.shape != (2,) or not np.all(np.isfinite(point)):
+            raise ValueError(f"on_lost must return a finite (x, y) pair or None, got {answer!r}")
+        height, width = self._shape
+        x, y = point
+        if not (p.u <= x <= width - 1 - p.u and p.v <= y <= height - 1 - p.v):
+            raise ValueError(
+                f"on_lost returned ({x:g}, {y:g}) for point {event.point_name!r} in frame "
+                f"{event.frame_index}: its window leaves the frame; x must be in "
+                f"[{p.u}, {width - 1 - p.u}] and y in [{p.v}, {height - 1 - p.v}]")
+        return point
+
+    def _run_due_smoothing(self, final):
+        """Smooth around manual points whose window of later frames is complete."""
+        w = self.params.smooth_window
+        last = len(self._points) - 1
+        due = [(j, m) for j, m in self._pending_smooth if final or m + w <= last]
+        if not due:
+            return
+        self._pending_smooth = [e for e in self._pending_smooth if e not in due]
+        if w == 0:
+            return
+        for j, m in due:
+            self._smooth_point(j, max(0, m - w), min(last, m + w) + 1)
+
+    def _smooth_point(self, j, start, stop):
+        p = self.params
+        traj = np.array([self._track[t][j] for t in range(start, stop)])
+        fixed = np.array([self._status[t][j] == Status.MANUAL for t in range(start, stop)])
+        alternatives = []
+        for t in range(start, stop):
+            ns = self._nsets[t][j]
+            alternatives.append(np.empty((0, 2)) if ns is None else ns[:, [_TX, _TY]])
+        smoothed, swapped = smooth_trajectory(traj, alternatives, fixed, 0, len(traj),
+                                              p.smooth_w1, p.smooth_w2, p.speed_scale)
+        last = len(self._points) - 1
+        for i in swapped:
+            t = start + i
+            ns = self._nsets[t][j]
+            row = int(np.argmin(np.hypot(*(ns[:, [_TX, _TY]] - smoothed[i]).T)))
+            self._track[t][j] = ns[row, [_TX, _TY]]
+            self._points[t][j] = ns[row, [_RX, _RY]]
+            self._phi[t][j] = ns[row, _PHI]
+            self._score[t][j] = ns[row, _SCORE]
+            if t == last:
+                # The template follows the point it now stands for.
+                state = self._states[j]
+                state.chosen_row = row
+                if state.template.frame is self._frame:
+                    state.template = _Template(self._frame, ns[row, [_TX, _TY]])
+
+
+def track(frames, init, *, params=None, names=None, on_lost=None, progress=None) -> Result:
+    """Track hand-placed points through a whole sequence.
+
+    Parameters
+    ----------
+    frames : ndarray or iterable
+        A (T, H, W) greyscale or (T, H, W, 3) colour (BGR) array, or any
+        iterable of 2-D or colour frames, consumed one at a time.
+    init : array_like, shape (J, 2) or (3, J, 2)
+        (x, y) of each point in frame 0, or in frames 0, 1 and 2.
+    params : Params, optional
+    names : sequence of str, optional
+    on_lost : callable, optional
+        See :class:`Tracker`.
+    progress : callable, optional
+        Called as ``progress(frames_done)`` after each frame.
+
+    Returns
+    -------
+    Result
+    """
+    tracker = Tracker(params=params, names=names, on_lost=on_lost)
+    init_arr = as_points(init, "init")
+    n_start = 3 if init_arr.ndim == 3 else 1
+    if isinstance(frames, np.ndarray):
+        if frames.ndim not in (3, 4):
+            raise ValueError(f"frames must be a (T, H, W) or (T, H, W, 3) array, got shape "
+                             f"{frames.shape}")
+        if not np.issubdtype(frames.dtype, np.number) or frames.dtype == bool:
+            raise TypeError(f"frames must be a real-valued image array, got dtype {frames.dtype}")
+        if len(frames) <= n_start:
+            raise ValueError(f"frames holds {len(frames)} frame(s); tracking from {n_start} "
+                             f"initial frame(s) needs at least {n_start + 1}")
+    try:
+        iterator = iter(frames)
+    except TypeError:
+        raise TypeError(f"frames must be an array or an iterable of frames, got "
+                        f"{type(frames).__name__}") from None
+    first = []
+    for frame in iterator:
+        first.append(frame)
+        if len(first) == n_start:
+            break
+    if len(first) < n_start:
+        raise ValueError(f"frames holds {len(first)} frame(s); tracking from {n_start} "
+                         f"initial frame(s) needs at least {n_start + 1}")
+    tracker.start(first, init_arr)
+    del first
+    done = n_start
+    for frame in iterator:
+        tracker.update(frame)
+        done += 1
+        if progress is not None:
+            progress(done)
+    if done == n_start:
+        raise ValueError(f"frames holds {n_start} frame(s); tracking from {n_start} initial "
+                         f"frame(s) needs at least {n_start + 1}")
+    return tracker.result()
+
+
+def _round_xy(p):
+    return (int(round(float(p[0]))), int(round(float(p[1]))))
+
+
+def _common_dtype(grey):
+    return grey.dtype if grey.dtype in (np.uint8, np.uint16) else np.float64
+
+
+def _one_or_list(frames, count):
+    """The start frames as a list, whether given as one frame or a sequence."""
+    if isinstance(frames, np.ndarray):
+        if count == 1 and (frames.ndim == 2 or (frames.ndim == 3 and frames.shape[-1] in (3, 4)
+                                                  and frames.shape[0] != 1)):
+            return [frames]
+        out = list(frames)
+    elif isinstance(frames, (list, tuple)):
+        out = list(frames)
+    else:
+        raise TypeError(f"frames must be an array or a list of frames, got {type(frames).__name__}")
+    if len(out) != count:
+        raise ValueError(f"init asks for {count} start frame(s) but {len(out)} were given")
+    return out
+
+
+def _check_names(names, n_points):
+    if names is None:
+        return JOINT_NAMES if n_points == len(JOINT_NAMES) else tuple(f"p{j}" for j in range(n_points))
+    if isinstance(names, str):
+        raise TypeError("names must be a sequence of strings, not one string")
+    names = tuple(names)
+    if len(names) != n_points:
+        raise ValueError(f"names has {len(names)} entries but init has {n_points} points")
+    for n in names:
+        if not isinstance(n, str) or not n.strip():
+            raise TypeError(f"every name must be a non-empty string, got {n!r}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"names must be unique, got {names!r}")
+    return names
