@@ -286,7 +286,12 @@ class Tracker:
         p_k = hist[-1]
         speed = math.hypot(*(hist[-1] - hist[-2])) if len(hist) >= 2 else 0.0
         beta = motion.vertex_angle(speed, p.v_max, p.beta_min, p.beta_max)
-        radius = motion.search_radius(p_k, p_vel, p_acc, m, p.v_max, p.r_min)
+        if len(hist) >= 2:
+            radius = motion.search_radius(p_k, p_vel, p_acc, m, p.v_max, p.r_min)
+        else:
+            # One position: the speed is unknown, not zero, so search as far
+            # as any point may move.
+            radius = p.v_max
         region = motion.fan_region(p_k - template.offset, m - template.offset, beta, radius,
                                    self._shape, p.u, p.v)
         if len(region) == 0:

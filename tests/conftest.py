@@ -1,0 +1,29 @@
+import pathlib
+
+import numpy as np
+import pytest
+
+import fantrack
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+
+
+def pytest_report_header(config):
+    return f"fantrack {fantrack.__version__} imported from {pathlib.Path(fantrack.__file__).parent}"
+
+
+@pytest.fixture(scope="session")
+def repo_root():
+    return REPO
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)
+
+
+@pytest.fixture(scope="session")
+def runner_seq():
+    """The default synthetic runner, 120 frames (shared: it takes a second to draw)."""
+    from fantrack import synthetic
+    return synthetic.runner(length=120, seed=0)

@@ -1,0 +1,143 @@
+"""The compiled NCC kernel against the plain NumPy reference, and its guards."""
+import numpy as np
+import pytest
+
+import fantrack
+from fantrack._reference import ncc_reference
+
+DTYPES = [np.uint8, np.uint16, np.float32, np.float64]
+
+
+def _frame(rng, shape, dtype):
+    if dtype == np.uint8:
+        return rng.integers(0, 256, shape).astype(np.uint8)
+    if dtype == np.uint16:
+        return rng.integers(0, 65536, shape).astype(np.uint16)
+    return (rng.random(shape) * 1000 - 300).astype(dtype)
+
+
+def _random_case(rng, dtype):
+    h, w = rng.integers(8, 60, 2)
+    u = int(rng.integers(1, max(2, (w - 1) // 2)))
+    v = int(rng.integers(1, max(2, (h - 1) // 2)))
+    u, v = min(u, (w - 1) // 2), min(v, (h - 1) // 2)
+    a, b = _frame(rng, (h, w), dtype), _frame(rng, (h, w), dtype)
+    # b partly correlated with a so that values span [-1, 1]
+    if rng.random() < 0.5:
+        b = (0.7 * a.astype(np.float64) + 0.3 * b).astype(dtype)
+    # template anywhere, often hugging a border
+    edges_x = [u, w - 1 - u, int(rng.integers(u, w - u))]
+    edges_y = [v, h - 1 - v, int(rng.integers(v, h - v))]
+    p = (edges_x[rng.integers(0, 3)], edges_y[rng.integers(0, 3)])
+    xs, ys = np.meshgrid(np.arange(u, w - u), np.arange(v, h - v))
+    valid = np.stack([xs.ravel(), ys.ravel()], axis=1)
+    k = int(rng.integers(1, len(valid) + 1))
+    cands = valid[rng.choice(len(valid), size=k, replace=False)]
+    return a, b, p, cands, u, v
+
+
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_kernel_matches_reference_on_random_cases(dtype):
+    rng = np.random.default_rng(7 + DTYPES.index(dtype))
+    worst = 0.0
+    for _ in range(100):
+        a, b, p, cands, u, v = _random_case(rng, dtype)
+        got = fantrack.ncc(a, b, p, cands, u=u, v=v)
+        ref = ncc_reference(a, b, p, cands, u, v)
+        worst = max(worst, float(np.max(np.abs(got - ref))))
+    assert worst < 1e-9
+
+
+def test_every_border_pixel_and_corner(rng):
+    h, w, u, v = 23, 31, 4, 3
+    a, b = _frame(rng, (h, w), np.float64), _frame(rng, (h, w), np.float64)
+    border = [(x, y) for x in range(u, w - u) for y in range(v, h - v)
+              if x in (u, w - 1 - u) or y in (v, h - 1 - v)]
+    for p in [(u, v), (w - 1 - u, v), (u, h - 1 - v), (w - 1 - u, h - 1 - v)]:
+        got = fantrack.ncc(a, b, p, border, u=u, v=v)
+        assert np.max(np.abs(got - ncc_reference(a, b, p, np.array(border), u, v))) < 1e-9
+
+
+def test_identical_window_gives_one_and_brightness_contrast_invariance(rng):
+    a = _frame(rng, (40, 40), np.float64)
+    b = 3.0 * a + 50.0
+    assert fantrack.ncc(a, b, (20, 20), [(20, 20)])[0] == pytest.approx(1.0, abs=1e-12)
+    assert fantrack.ncc(a, -a, (20, 20), [(20, 20)])[0] == pytest.approx(-1.0, abs=1e-12)
+
+
+def test_shifted_pattern_is_found(rng):
+    a = _frame(rng, (64, 64), np.uint8)
+    b = np.roll(a, (3, -2), axis=(0, 1))      # content moves by dx=-2, dy=+3
+    cands = [(x, y) for x in range(25, 40) for y in range(25, 40)]
+    phi = fantrack.ncc(a, b, (32, 30), cands)
+    assert tuple(cands[int(np.argmax(phi))]) == (30, 33)
+
+
+def test_flat_windows_give_zero_not_nan():
+    a = np.zeros((30, 30))
+    a[10:20, 10:20] = np.arange(100).reshape(10, 10)
+    b = np.full((30, 30), 7.0)
+    assert fantrack.ncc(a, b, (15, 15), [(15, 15), (10, 10)], u=3, v=3).tolist() == [0.0, 0.0]
+    flat = np.full((30, 30), 200, dtype=np.uint8)
+    assert fantrack.ncc(flat, flat, (15, 15), [(15, 15)], u=3, v=3).tolist() == [0.0]
+
+
+def test_candidates_outside_give_nan(rng):
+    a = _frame(rng, (30, 30), np.uint8)
+    got = fantrack.ncc(a, a, (15, 15), [(15, 15), (2, 15), (15, 29), (-100, 5), (10**12, 3)],
+                       u=3, v=3)
+    assert got[0] == pytest.approx(1.0) and np.all(np.isnan(got[1:]))
+
+
+def test_no_candidates(rng):
+    a = _frame(rng, (30, 30), np.uint8)
+    assert fantrack.ncc(a, a, (15, 15), np.empty((0, 2), dtype=int)).shape == (0,)
+
+
+@pytest.mark.parametrize("p", [(2, 15), (15, 2), (27, 15), (15, 27), (-1, 15)])
+def test_template_window_leaving_frame_raises(rng, p):
+    a = _frame(rng, (30, 30), np.uint8)
+    with pytest.raises(ValueError, match="window leaves frame_a"):
+        fantrack.ncc(a, a, p, [(15, 15)], u=3, v=3)
+
+
+@pytest.mark.parametrize("kwargs, exc, match", [
+    (dict(frame_b=np.zeros((20, 30))), ValueError, "must match"),
+    (dict(frame_a=np.zeros((30, 30, 3))), ValueError, "shape"),
+    (dict(frame_a=np.array([["a"] * 30] * 30)), TypeError, "dtype"),
+    (dict(frame_a=np.full((30, 30), np.nan)), ValueError, "NaN"),
+    (dict(p=(15.5, 15)), ValueError, "integer"),
+    (dict(p=(15, 15, 1)), ValueError, "shape"),
+    (dict(candidates=[1, 2, 3]), ValueError, "shape"),
+    (dict(u=0), ValueError, "u=0"),
+    (dict(v=2.5), TypeError, "v=2.5"),
+])
+def test_bad_arguments(kwargs, exc, match):
+    args = dict(frame_a=np.zeros((30, 30)), frame_b=np.zeros((30, 30)), p=(15, 15),
+                candidates=[(15, 15)], u=3, v=3)
+    args.update(kwargs)
+    with pytest.raises(exc, match=match):
+        fantrack.ncc(**args)
+
+
+def test_mixed_dtypes_and_other_integer_types(rng):
+    a = _frame(rng, (30, 30), np.uint8)
+    b = a.astype(np.int32) * 2
+    assert fantrack.ncc(a, b, (15, 15), [(15, 15)], u=3, v=3)[0] == pytest.approx(1.0)
+
+
+def test_concurrent_calls_from_threads():
+    """The kernel runs without the GIL; calls from several threads must not interfere."""
+    import threading
+    rng = np.random.default_rng(1)
+    a = _frame(rng, (200, 200), np.float64)
+    cands = np.array([(x, y) for x in range(20, 180, 2) for y in range(20, 180, 2)])
+    ref = ncc_reference(a, a, (100, 100), cands, 7, 7)
+    results = []
+    threads = [threading.Thread(target=lambda: results.append(fantrack.ncc(a, a, (100, 100), cands)))
+               for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert all(np.max(np.abs(r - ref)) < 1e-9 for r in results)

@@ -1,0 +1,288 @@
+import csv
+
+import numpy as np
+import pytest
+
+import fantrack
+from fantrack import Params, Status, Tracker, TrackingLost, track
+from scenes import frame_with, moving_patch
+
+# Wide search, so that the hand-made scenes' steps of 16 px stay inside the fan.
+WIDE = dict(r_min=20.0, v_max=40.0)
+
+
+def test_straight_motion_is_tracked_to_subpixel_accuracy():
+    truth = [(30 + 4 * t, 40) for t in range(12)]
+    frames = moving_patch(truth)
+    r = track(frames, [truth[0]])
+    assert r.points.shape == (12, 1, 2) and r.status.shape == (12, 1)
+    assert r.status[0, 0] == Status.MANUAL and np.all(r.status[1:, 0] == Status.TRACKED)
+    assert np.max(np.abs(r.points[:, 0] - np.array(truth))) < 0.5
+    assert np.all(r.phi[1:, 0] > 0.8) and np.isnan(r.phi[0, 0])
+    assert np.all(np.isfinite(r.score[1:, 0]))
+
+
+def test_start_from_three_frames():
+    truth = np.array([(30 + 4 * t, 40 + t) for t in range(10)], dtype=float)
+    frames = moving_patch([tuple(map(int, p)) for p in truth])
+    r = track(frames, truth[:3, None, :])
+    assert np.all(r.status[:3, 0] == Status.MANUAL) and np.all(r.status[3:, 0] == Status.TRACKED)
+    assert np.max(np.abs(r.points[3:, 0] - truth[3:])) < 0.5
+
+
+def test_correction_through_the_previous_n_set():
+    # Frame 1 shows two copies of the patch: the tracker keeps the one at rest
+    # (P0). In frame 2 only the other copy's continuation exists, beyond reach
+    # from P0: correction must switch frame 1 to the other copy and go on.
+    rng = np.random.default_rng(3)
+    p0, q, q2, q3 = (40, 40), (56, 40), (72, 40), (88, 40)
+    frames = np.stack([frame_with(rng, [p0]), frame_with(rng, [p0, q]),
+                       frame_with(rng, [q2]), frame_with(rng, [q3])])
+    r = track(frames, [p0], params=Params(**WIDE))
+    assert r.status[1, 0] == Status.CORRECTED
+    assert np.allclose(r.points[1, 0], q, atol=0.5)
+    assert r.status[2, 0] == Status.TRACKED and np.allclose(r.points[2, 0], q2, atol=0.5)
+    assert r.status[3, 0] == Status.TRACKED and np.allclose(r.points[3, 0], q3, atol=0.5)
+
+
+def test_intervention_asks_with_the_right_event_and_takes_the_answer():
+    # The patch changes its texture in frame 5: no match; a person places it.
+    truth = [(30 + 4 * t, 40 + (t > 4) * 2) for t in range(11)]
+    frames = moving_patch(truth, change_at=5)
+    events = []
+
+    def on_lost(event):
+        events.append(event)
+        return truth[event.frame_index]
+
+    r = track(frames, [truth[0]], names=["wrist"], on_lost=on_lost)
+    assert len(events) == 1
+    e = events[0]
+    assert e.frame_index == 5 and e.point_name == "wrist" and e.point_index == 0
+    p2, p3, p4 = r.points[2, 0], r.points[3, 0], r.points[4, 0]
+    assert np.allclose(e.p_velocity, 2 * p4 - p3)
+    assert np.allclose(e.p_acceleration, 3 * p4 - 3 * p3 + p2)
+    assert np.allclose(e.prediction, (e.p_velocity + e.p_acceleration) / 2)
+    assert e.region.ndim == 2 and e.region.shape[1] == 2 and len(e.region) > 0
+    assert e.best_phi < 0.7
+    assert e.frame.shape == (80, 140) and e.previous_frame.shape == (80, 140)
+    assert r.status[5, 0] == Status.MANUAL and np.array_equal(r.points[5, 0], truth[5])
+    assert np.all(r.status[6:, 0] == Status.TRACKED)
+    assert np.max(np.abs(r.points[6:, 0] - np.array(truth[6:]))) < 0.5
+
+
+def test_manual_point_triggers_smoothing_over_the_window(monkeypatch):
+    calls = []
+    real = fantrack.tracker.smooth_trajectory
+
+    def spy(points, alternatives, fixed, start, stop, *args):
+        calls.append((len(points), fixed.copy()))
+        return real(points, alternatives, fixed, start, stop, *args)
+
+    monkeypatch.setattr(fantrack.tracker, "smooth_trajectory", spy)
+    truth = [(30 + 3 * t, 40) for t in range(20)]
+    frames = moving_patch(truth, change_at=8)
+    r = track(frames, [truth[0]], params=Params(smooth_window=3),
+              on_lost=lambda e: truth[e.frame_index])
+    assert r.status[8, 0] == Status.MANUAL
+    # frames 5..11 (3 either side of frame 8); frame 8 is fixed
+    assert len(calls) == 1 and calls[0][0] == 7
+    assert calls[0][1].tolist() == [False, False, False, True, False, False, False]
+
+
+@pytest.mark.parametrize("lost_after", [1, 3])
+def test_predict_policy_then_lost(lost_after):
+    truth = [(30 + 4 * t, 40) for t in range(5)] + [None] * 6
+    frames = moving_patch(truth)
+    r = track(frames, [truth[0]], params=Params(lost_after=lost_after))
+    assert np.all(r.status[5:5 + lost_after, 0] == Status.PREDICTED)
+    assert np.all(r.status[5 + lost_after:, 0] == Status.LOST)
+    assert np.all(np.isnan(r.points[5 + lost_after:, 0]))
+    # the first prediction is M from the last three tracked positions
+    _, _, m = fantrack.predict(r.points[2:5, 0])
+    assert np.allclose(r.points[5, 0], m)
+
+
+def test_stop_policy_and_callback_returning_none():
+    truth = [(30 + 4 * t, 40) for t in range(5)] + [None] * 3
+    asked = []
+    r = track(moving_patch(truth), [truth[0]], params=Params(policy="stop"),
+              on_lost=lambda e: asked.append(e.frame_index))
+    assert asked == [5]
+    assert np.all(r.status[5:, 0] == Status.LOST) and np.all(np.isnan(r.points[5:, 0]))
+
+
+def test_raise_policy():
+    truth = [(30 + 4 * t, 40) for t in range(5)] + [None] * 3
+    with pytest.raises(TrackingLost) as info:
+        track(moving_patch(truth), [truth[0]], params=Params(policy="raise"))
+    assert info.value.event.frame_index == 5
+
+
+def test_a_point_leaving_the_image_is_out_of_frame_and_others_go_on():
+    rng = np.random.default_rng(5)
+    leaving = [(40 - 6 * t, 40) for t in range(8)]
+    staying = [(100 + 2 * t, 40) for t in range(8)]
+    frames = []
+    for t in range(8):
+        img = frame_with(rng, [staying[t]])
+        x = leaving[t][0]
+        tex = frame_with(np.random.default_rng(9), [(70, 40)])[30:51, 60:81]
+        lo = max(x - 10, 0)
+        if x + 10 >= 0:
+            img[30:51, lo:x + 11] = tex[:, lo - (x - 10):]
+        frames.append(img)
+    r = track(np.stack(frames), [leaving[0], staying[0]])
+    out = np.flatnonzero(r.status[:, 0] == Status.OUT_OF_FRAME)
+    assert len(out) > 0 and np.all(r.status[out[0]:, 0] == Status.OUT_OF_FRAME)
+    assert np.all(np.isnan(r.points[out[0]:, 0]))
+    assert np.all(r.status[1:, 1] == Status.TRACKED)
+    assert np.max(np.abs(r.points[:, 1] - np.array(staying))) < 0.5
+
+
+def test_streaming_equals_batch_and_iterables_equal_arrays():
+    truth = [(30 + 3 * t, 40 + t) for t in range(10)]
+    frames = moving_patch(truth)
+    batch = track(frames, [truth[0]])
+    gen = track((f for f in frames), [truth[0]])
+    tr = Tracker()
+    tr.start(frames[0], [truth[0]])
+    for f in frames[1:]:
+        pts, st = tr.update(f)
+        assert pts.shape == (1, 2) and st.shape == (1,)
+    stream = tr.result()
+    for other in (gen, stream):
+        assert np.array_equal(other.points, batch.points, equal_nan=True)
+        assert np.array_equal(other.status, batch.status)
+
+
+def test_colour_frames_are_converted_to_grey():
+    truth = [(30 + 3 * t, 40) for t in range(6)]
+    grey = moving_patch(truth).astype(np.uint8)
+    colour = np.repeat(grey[..., None], 3, axis=3)
+    a = track(grey, [truth[0]])
+    b = track(colour, [truth[0]])
+    assert np.allclose(a.points, b.points)
+
+
+def test_default_names_and_to_csv(tmp_path):
+    truth = [(30 + 3 * t, 40) for t in range(6)]
+    frames = moving_patch(truth + [None] * 2)
+    r = track(frames, [truth[0]] * 7, params=Params(policy="stop"))
+    assert r.names == fantrack.JOINT_NAMES
+    path = tmp_path / "points.csv"
+    r.to_csv(path)
+    rows = list(csv.DictReader(open(path)))
+    assert list(rows[0]) == ["frame", "point", "x", "y", "status", "phi", "score"]
+    assert len(rows) == 8 * 7
+    assert [int(row["frame"]) for row in rows[::7]] == list(range(8))
+    assert rows[0]["status"] == "manual" and rows[0]["phi"] == ""
+    assert rows[7]["status"] == "tracked" and float(rows[7]["x"]) == pytest.approx(r.points[1, 0, 0])
+    last = rows[-1]
+    assert last["status"] == "lost" and last["x"] == "" and last["y"] == ""
+    assert r.counts()["lost"] == 14
+    assert [p.name for p in tmp_path.iterdir()] == ["points.csv"]   # no temporary left
+
+
+FRAMES = moving_patch([(30 + 3 * t, 40) for t in range(5)])
+
+
+@pytest.mark.parametrize("frames, init, kwargs, exc, match", [
+    (np.zeros((0, 80, 140)), [(40, 40)], {}, ValueError, "0 frame"),
+    (FRAMES[:1], [(40, 40)], {}, ValueError, "1 frame"),
+    (FRAMES[:3], [[(40, 40)]] * 3, {}, ValueError, "3 frame"),
+    (iter([FRAMES[0]]), [(40, 40)], {}, ValueError, "1 frame"),
+    ([FRAMES[0], FRAMES[1][:, :100]], [(40, 40)], {}, ValueError, "frame 1 has shape"),
+    ([FRAMES[0], FRAMES[1].astype(np.uint16)], [(40, 40)], {}, ValueError, "dtype"),
+    (FRAMES.astype(str), [(40, 40)], {}, TypeError, "dtype"),
+    (FRAMES[0], [(40, 40)], {}, ValueError, "shape"),
+    (42, [(40, 40)], {}, TypeError, "iterable"),
+    (FRAMES, [(np.nan, 40)], {}, ValueError, "NaN"),
+    (FRAMES, [(300, 40)], {}, ValueError, "outside"),
+    (FRAMES, [(3, 40)], {}, ValueError, "border"),
+    (FRAMES, [(40, 40, 1)], {}, ValueError, "pairs"),
+    (FRAMES, [[(40, 40)]] * 2, {}, ValueError, r"\(3, J, 2\)"),
+    (FRAMES, np.zeros((0, 2)), {}, ValueError, "no points"),
+    (FRAMES, [("a", "b")], {}, TypeError, "numeric"),
+    (FRAMES, [(40, 40)], dict(params=Params(u=7, v=64)), ValueError, "larger than"),
+    (FRAMES, [(40, 40)], dict(names=["a", "b"]), ValueError, "names has 2"),
+    (FRAMES, [(40, 40), (50, 40)], dict(names=["a", "a"]), ValueError, "unique"),
+    (FRAMES, [(40, 40)], dict(on_lost=3), TypeError, "callable"),
+    (FRAMES, [(40, 40)], dict(params={"u": 3}), TypeError, "Params"),
+])
+def test_bad_input_raises_clear_errors(frames, init, kwargs, exc, match):
+    with pytest.raises(exc, match=match):
+        track(frames, init, **kwargs)
+
+
+@pytest.mark.parametrize("answer, exc, match", [
+    ((500.0, 40.0), ValueError, "window leaves"),
+    ((np.nan, 40.0), ValueError, "finite"),
+    ("here", TypeError, "pair"),
+    ((1, 2, 3), ValueError, "pair"),
+])
+def test_bad_answers_from_on_lost(answer, exc, match):
+    truth = [(30 + 4 * t, 40) for t in range(5)] + [None]
+    with pytest.raises(exc, match=match):
+        track(moving_patch(truth), [truth[0]], on_lost=lambda e: answer)
+
+
+@pytest.mark.parametrize("kwargs, exc, match", [
+    (dict(v_max=float("inf")), ValueError, "v_max=inf"),
+    (dict(threshold=float("nan")), ValueError, "threshold=nan"),
+    (dict(w1=0.5), ValueError, "w1 \\+ w2 \\+ w3"),
+    (dict(u=0), ValueError, "u=0"),
+    (dict(n_max=2.0), TypeError, "n_max"),
+    (dict(theta="0.9"), TypeError, "theta"),
+    (dict(policy="ask"), ValueError, "policy"),
+    (dict(beta_min=90.0, beta_max=60.0), ValueError, "beta_min"),
+    (dict(subpixel=True), ValueError, "subpixel"),
+])
+def test_bad_params(kwargs, exc, match):
+    with pytest.raises(exc, match=match):
+        Params(**kwargs)
+
+
+def test_params_are_frozen_and_replace_validates():
+    p = Params()
+    with pytest.raises(Exception):
+        p.u = 3
+    assert p.replace(u=3).u == 3
+    with pytest.raises(ValueError):
+        p.replace(u=-1)
+
+
+def test_update_before_start():
+    with pytest.raises(RuntimeError, match="start"):
+        Tracker().update(np.zeros((20, 20)))
+
+
+def test_numpy_backend_gives_the_same_result():
+    truth = [(30 + 3 * t, 40 + t) for t in range(8)]
+    frames = moving_patch(truth)
+    a = track(frames, [truth[0]])
+    b = track(frames, [truth[0]], params=Params(backend="numpy"))
+    assert np.allclose(a.points, b.points, atol=1e-9) and np.array_equal(a.status, b.status)
+
+
+@pytest.mark.parametrize("mode", ["off", "report", "track"])
+def test_subpixel_modes(mode):
+    truth = [(30.0 + 3.5 * t, 40.0) for t in range(8)]
+    rng = np.random.default_rng(2)
+    tex = rng.uniform(0, 255, (80, 300))
+    import cv2
+    tex = cv2.GaussianBlur(tex, (0, 0), 1.5)
+    frames = []
+    for x, _ in truth:
+        m = np.float32([[1, 0, x - 30.0], [0, 1, 0]])
+        frames.append(cv2.warpAffine(tex, m, (140, 80), flags=cv2.INTER_CUBIC))
+    r = track(np.stack(frames), [truth[0]], params=Params(subpixel=mode))
+    err = np.abs(r.points[1:, 0, 0] - np.array(truth)[1:, 0])
+    if mode == "off":
+        # integer steps from the hand-placed position: 3 or 4 px
+        steps = np.diff(r.points[:, 0, 0])
+        assert np.allclose(steps, np.round(steps))
+    elif mode == "report":
+        assert np.any(np.diff(r.points[:, 0, 0]) != np.round(np.diff(r.points[:, 0, 0])))
+    else:
+        assert err.max() < 0.35
