@@ -124,3 +124,34 @@ def ncc_at(const pixel_t[:, ::1] frame_a, const pixel_t[:, ::1] frame_b,
 cdef double[:, ::1] _alloc2(Py_ssize_t rows, Py_ssize_t cols):
     """A fresh float64 C-contiguous 2-D buffer, freed with its last reference."""
     return np.empty((rows, cols), dtype=np.float64)
+
+
+def fan_pixels(double px, double py, double ax, double ay, double cos_half, bint full,
+               double radius, Py_ssize_t x_lo, Py_ssize_t x_hi, Py_ssize_t y_lo,
+               Py_ssize_t y_hi, Py_ssize_t[:, ::1] out):
+    """Write the (x, y) pixels of a fan into ``out``; returns how many.
+
+    The fan has its vertex at (px, py), its axis along (ax, ay) (unit length
+    unless ``full``), half-angle cosine ``cos_half`` and ``radius``; only the
+    box [x_lo, x_hi] x [y_lo, y_hi] is scanned (the caller clips it to where
+    windows fit). ``out`` must hold (x_hi-x_lo+1)*(y_hi-y_lo+1) rows.
+    """
+    cdef Py_ssize_t x, y, count = 0
+    cdef double dx, dy, dist2, r2 = radius * radius + 1e-9, dot
+    with nogil:
+        for y in range(y_lo, y_hi + 1):
+            dy = y - py
+            for x in range(x_lo, x_hi + 1):
+                dx = x - px
+                dist2 = dx * dx + dy * dy
+                if dist2 > r2:
+                    continue
+                if not full:
+                    dot = dx * ax + dy * ay
+                    # angle <= beta/2  <=>  cos(angle) >= cos(beta/2)
+                    if dot < cos_half * sqrt(dist2) - 1e-9:
+                        continue
+                out[count, 0] = x
+                out[count, 1] = y
+                count += 1
+    return count

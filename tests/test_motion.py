@@ -85,3 +85,14 @@ def test_fan_region_excludes_pixels_whose_window_leaves_the_image():
     got = fan_region((8.0, 8.0), (8.0, 8.0), 360.0, 6.0, (40, 40), 7, 7)
     assert got[:, 0].min() >= 7 and got[:, 1].min() >= 7
     assert len(fan_region((2.0, 2.0), (2.0, 2.0), 360.0, 3.0, (40, 40), 7, 7)) == 0
+
+
+def test_parabola_offset():
+    from fantrack.subpixel import parabola_offset
+    # samples of f(x) = 1 - (x - 0.3)^2 at -1, 0, 1: vertex at 0.3
+    f = lambda x: 1 - (x - 0.3) ** 2
+    assert parabola_offset([f(-1)], [f(0)], [f(1)])[0] == pytest.approx(0.3)
+    # no peak (a valley or a line), or an unknown neighbour: no offset
+    assert parabola_offset([0.5, 0.2, np.nan], [0.4, 0.3, 0.9], [0.5, 0.4, 0.8]).tolist() == [0, 0, 0]
+    # clipped to the pixel
+    assert parabola_offset([0.0], [0.5], [0.6])[0] == pytest.approx(0.5)

@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 
+from . import _ncc
+
 __all__ = ["predict", "vertex_angle", "search_radius", "fan_region"]
 
 
@@ -95,23 +97,16 @@ def fan_region(p_k, m, beta, radius, shape, u, v):
     if x_lo > x_hi or y_lo > y_hi:
         pts = np.empty((0, 2), dtype=np.intp)
     else:
-        xs = np.arange(x_lo, x_hi + 1, dtype=np.intp)
-        ys = np.arange(y_lo, y_hi + 1, dtype=np.intp)
-        gx, gy = np.meshgrid(xs, ys)
-        dx = gx - px
-        dy = gy - py
-        dist2 = dx * dx + dy * dy
-        inside = dist2 <= r * r + 1e-9
         ax, ay = float(m[0]) - px, float(m[1]) - py
         axis_len = math.hypot(ax, ay)
-        if beta < 360.0 and axis_len > 1e-12:
-            # angle <= beta/2  <=>  cos(angle) >= cos(beta/2); the vertex itself
-            # (dist 0) has no direction and is added below.
-            cos_half = math.cos(math.radians(beta) / 2.0)
-            dot = dx * ax + dy * ay
-            dist = np.sqrt(dist2)
-            inside &= dot >= cos_half * dist * axis_len - 1e-9
-        pts = np.stack([gx[inside], gy[inside]], axis=1)
+        full = beta >= 360.0 or axis_len <= 1e-12
+        if not full:
+            ax, ay = ax / axis_len, ay / axis_len
+        buf = np.empty(((x_hi - x_lo + 1) * (y_hi - y_lo + 1), 2), dtype=np.intp)
+        count = _ncc.fan_pixels(px, py, ax, ay, math.cos(math.radians(beta) / 2.0), full, r,
+                                x_lo, x_hi, y_lo, y_hi, buf)
+        pts = buf[:count]
     if vertex_ok and not np.any((pts[:, 0] == vertex[0]) & (pts[:, 1] == vertex[1])):
+        # The vertex has no direction; it always belongs to the region.
         pts = np.concatenate([np.array([vertex], dtype=np.intp), pts])
-    return np.ascontiguousarray(pts, dtype=np.intp)
+    return pts

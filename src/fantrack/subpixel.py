@@ -26,7 +26,8 @@ def parabola_offset(f_minus, f_0, f_plus):
     f0 = np.asarray(f_0, dtype=np.float64)
     fp = np.asarray(f_plus, dtype=np.float64)
     curvature = fm - 2.0 * f0 + fp
-    with np.errstate(invalid="ignore", divide="ignore"):
-        offset = 0.5 * (fm - fp) / curvature
-    ok = np.isfinite(offset) & (curvature < 0.0)
-    return np.where(ok, np.clip(offset, -0.5, 0.5), 0.0)
+    # NaN neighbours make the curvature NaN, which fails the peak test too.
+    peak = curvature < 0.0
+    offset = np.zeros(np.broadcast(fm, f0, fp).shape)
+    np.divide(0.5 * (fm - fp), curvature, out=offset, where=peak)
+    return np.clip(offset, -0.5, 0.5)

@@ -27,6 +27,9 @@ __all__ = ["Tracker", "track", "LostEvent", "TrackingLost", "JOINT_NAMES"]
 #: The paper's seven joints of the visible side, the default point names.
 JOINT_NAMES = ("head", "shoulder", "elbow", "wrist", "hip", "knee", "ankle")
 
+# Left, right, up, down: the neighbours a parabola is fitted through.
+_NEIGHBOURS = np.array([[(-1, 0), (1, 0), (0, -1), (0, 1)]], dtype=np.intp)
+
 # Columns of a stored N-set row: tracking x, y; reported x, y; Phi; F.
 _TX, _TY, _RX, _RY, _PHI, _SCORE = range(6)
 
@@ -301,10 +304,10 @@ class Tracker:
         cands, cphi = select_candidates(region, phi, p.threshold, p.theta, p.n_max)
         return (p_vel, p_acc, m), region, phi, cands, cphi
 
-    def _nset_rows(self, hist, region, phi, cands, cphi, template, cur):
+    def _nset_rows(self, hist, cands, cphi, template, cur):
         """Refine and score the candidates: an (n, 6) N-set, see the _TX.. columns."""
         p = self.params
-        refined = self._refine(region, phi, cands, cphi, template, cur) + template.offset
+        refined = self._refine(cands, cphi, template, cur) + template.offset
         use = refined if p.subpixel == "track" else cands + template.offset
         p_k = hist[-1]
         p_km1 = hist[-2] if len(hist) >= 2 else p_k
@@ -312,23 +315,19 @@ class Tracker:
         shown = use if p.subpixel == "off" else refined
         return np.column_stack([use, shown, cphi, f])
 
-    def _refine(self, region, phi, cands, cphi, template, cur):
+    def _refine(self, cands, cphi, template, cur):
         """Sub-pixel positions of the candidates from Phi at their 4 neighbours."""
-        if self.params.subpixel == "off":
-            return cands.astype(np.float64)
         p = self.params
-        offsets = np.array([(-1, 0), (1, 0), (0, -1), (0, 1)], dtype=np.intp)
-        neigh = (cands[:, None, :] + offsets[None]).reshape(-1, 2)
-        lookup = {(int(x), int(y)): f for (x, y), f in zip(region, phi)}
-        values = np.array([lookup.get((int(x), int(y)), np.nan) for x, y in neigh])
-        missing = np.isnan(values) & window_inside(neigh, self._shape, p.u, p.v)
-        if np.any(missing):
-            values[missing] = phi_at(template.frame, cur, template.pos,
-                                     np.ascontiguousarray(neigh[missing]), p.u, p.v, p.backend)
-        values = values.reshape(-1, 4)
-        dx = parabola_offset(values[:, 0], cphi, values[:, 1])
-        dy = parabola_offset(values[:, 2], cphi, values[:, 3])
-        return cands + np.column_stack([dx, dy])
+        if p.subpixel == "off":
+            return cands.astype(np.float64)
+        neigh = (cands[:, None, :] + _NEIGHBOURS).reshape(-1, 2)
+        values = np.full(len(neigh), np.nan)
+        ok = window_inside(neigh, self._shape, p.u, p.v)
+        values[ok] = phi_at(template.frame, cur, template.pos, np.ascontiguousarray(neigh[ok]),
+                            p.u, p.v, p.backend)
+        values = values.reshape(-1, 2, 2)          # (candidate, axis, side)
+        offsets = parabola_offset(values[:, :, 0], cphi[:, None], values[:, :, 1])
+        return cands + offsets
 
     def _step_point(self, j, state, cur, index):
         p = self.params
@@ -344,7 +343,7 @@ class Tracker:
                 hist, (region, phi, cands, cphi) = corrected
 
         if len(cands):
-            rows = self._nset_rows(hist, region, phi, cands, cphi, state.template, cur)
+            rows = self._nset_rows(hist, cands, cphi, state.template, cur)
             best = int(np.argmax(rows[:, _SCORE]))
             row = rows[best]
             state.template = _Template(cur, row[[_TX, _TY]])
