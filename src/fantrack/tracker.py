@@ -270,6 +270,12 @@ class Tracker:
         self._phi.append(np.asarray(phi, dtype=np.float64))
         self._score.append(np.asarray(score, dtype=np.float64))
         self._nsets.append(nsets)
+        # Smoothing reaches back at most 2 * smooth_window frames (a manual
+        # point's window is smoothed once its later half exists): older N-sets
+        # are dropped so that memory grows only by the result arrays.
+        old = len(self._nsets) - 2 * self.params.smooth_window - 2
+        if old >= 0:
+            self._nsets[old] = None
 
     def _history(self, j):
         """The point's last (up to) three tracking positions, oldest first."""
@@ -450,7 +456,7 @@ class Tracker:
         fixed = np.array([self._status[t][j] == Status.MANUAL for t in range(start, stop)])
         alternatives = []
         for t in range(start, stop):
-            ns = self._nsets[t][j]
+            ns = self._nsets[t][j] if self._nsets[t] is not None else None
             alternatives.append(np.empty((0, 2)) if ns is None else ns[:, [_TX, _TY]])
         smoothed, swapped = smooth_trajectory(traj, alternatives, fixed, 0, len(traj),
                                               p.smooth_w1, p.smooth_w2, p.speed_scale)
