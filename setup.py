@@ -1,5 +1,9 @@
-"""Declares the compiled kernel; all other metadata lives in pyproject.toml."""
-import numpy
+"""Declares the compiled kernel; all other metadata lives in pyproject.toml.
+
+The kernel reads arrays through typed memoryviews (the buffer protocol) and
+uses no NumPy C API, so it builds without NumPy headers and works with any
+NumPy the package supports.
+"""
 from Cython.Build import cythonize
 from setuptools import Extension, setup
 
@@ -7,9 +11,8 @@ extensions = [
     Extension(
         "fantrack._ncc",
         sources=["csrc/_ncc.pyx"],
-        include_dirs=[numpy.get_include()],
-        define_macros=[("NPY_NO_DEPRECATED_API", "NPY_1_7_API_VERSION")],
-        extra_compile_args=["-O3"],
+        # -g0: no debug info, a wheel a third of the size.
+        extra_compile_args=["-O3", "-g0"],
     )
 ]
 
