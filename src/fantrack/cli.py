@@ -1,7 +1,8 @@
-"""The ``fantrack`` command line."""
+"""The ``fantrack`` command line: demo, track, plot."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -9,9 +10,14 @@ import time
 import numpy as np
 
 from . import __version__, synthetic
+from .export import kinematics_table, write_outputs
+from .figures import save_kinematics_png, save_trajectories_png, write_overlay, figure_frames
 from .metrics import accuracy_table, point_errors
 from .params import Params
-from .tracker import track
+from .pointfiles import read_points
+from .result import Result
+from .sources import open_frames
+from .tracker import TrackingLost, track
 
 __all__ = ["main"]
 
@@ -25,53 +31,227 @@ def main(argv=None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     if args.command is None:
-        parser.print_help()
+        parser.print_help(sys.stderr)
         return 2
     try:
         return args.func(args)
-    except (UserError, ValueError, TypeError, OSError) as exc:
+    except (UserError, ValueError, TypeError, OSError, TrackingLost) as exc:
         print(f"fantrack: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("fantrack: interrupted; files already written are complete, others were not "
+              "written", file=sys.stderr)
+        return 130
 
 
+# ---------------------------------------------------------------------------- parser
 def _parser():
     parser = argparse.ArgumentParser(
         prog="fantrack",
-        description="Track hand-picked points through high-speed image sequences.")
+        description="Track hand-picked points (body joints) through high-speed image sequences.")
     parser.add_argument("--version", action="version", version=f"fantrack {__version__}")
-    sub = parser.add_subparsers(dest="command")
+    sub = parser.add_subparsers(dest="command", metavar="{demo,track,plot}")
+
     demo = sub.add_parser(
-        "demo", help="track the built-in synthetic runner and print its accuracy",
-        description="Generate the built-in synthetic runner (512x512, 100 fps), track its seven "
-                    "joints from the true positions in frames 0-2, and print per-joint accuracy.")
+        "demo", help="track the built-in synthetic runner, print accuracy, write all outputs",
+        description="Generate the built-in synthetic runner (512x512 frames at 100 fps), track "
+                    "its seven joints from the true positions in frames 0-2, print per-joint "
+                    "accuracy, and write every output file.")
     demo.add_argument("--out", default="fantrack-demo", help="output folder (default: %(default)s)")
     demo.add_argument("--frames", type=int, default=120, help="sequence length (default: %(default)s)")
     demo.add_argument("--seed", type=int, default=0, help="random seed (default: %(default)s)")
-    demo.add_argument("--quiet", action="store_true", help="print only the table")
+    _common_outputs(demo)
     demo.set_defaults(func=_demo)
+
+    tr = sub.add_parser(
+        "track", help="track points through a video, an image folder or glob, or a .npy array",
+        description="Track the points of --init through INPUT and write points.csv, result.npz, "
+                    "result.json, points_dlc.csv, kinematics.csv/.png, trajectories.png and "
+                    "overlay.mp4 into --out.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    tr.add_argument("input", metavar="INPUT",
+                    help="video file, folder of images, quoted glob such as 'frames/*.png', or .npy")
+    tr.add_argument("--init", required=True, metavar="POINTS",
+                    help="starting points: CSV frame,point,x,y (frame 0, or frames 0-2; a "
+                         "points.csv of a run works) or JSON {\"name\": [[x, y], ...]}")
+    tr.add_argument("--out", default="fantrack-out", help="output folder")
+    tr.add_argument("--fps", type=float, default=None,
+                    help="frame rate in Hz for kinematics (default: the video's own, if any)")
+    tr.add_argument("--max-frames", type=int, default=None, help="track only the first N frames")
+    params = tr.add_argument_group("tracker parameters (fantrack.Params)")
+    described = Params.describe()
+    for f in dataclasses.fields(Params):
+        flag = "--" + f.name.replace("_", "-")
+        help_text = f"{described[f.name]}"
+        if f.name in Params._CHOICES:
+            params.add_argument(flag, dest=f.name, choices=Params._CHOICES[f.name],
+                                default=f.default, help=help_text)
+        else:
+            kind = int if isinstance(f.default, int) and not isinstance(f.default, bool) else float
+            if f.name == "v0":
+                help_text += " (default None: v_max)"
+            params.add_argument(flag, dest=f.name, type=kind, default=f.default,
+                                metavar=kind.__name__.upper(), help=help_text)
+    _common_outputs(tr)
+    tr.set_defaults(func=_track)
+
+    plot = sub.add_parser(
+        "plot", help="redraw the figures from a saved result",
+        description="Redraw kinematics.csv/.png from RESULT (a result.npz, or the folder "
+                    "holding it); with --video also trajectories.png and overlay.mp4.")
+    plot.add_argument("result", metavar="RESULT", help="result.npz or the output folder of a run")
+    plot.add_argument("--video", metavar="INPUT", default=None,
+                      help="the run's input again, for the pictures of frames")
+    plot.add_argument("--out", default=None, help="output folder (default: RESULT's folder)")
+    _common_outputs(plot, with_quiet=False)
+    plot.set_defaults(func=_plot)
     return parser
 
 
+def _common_outputs(p, with_quiet=True):
+    p.add_argument("--scale", type=float, default=None, metavar="M_PER_PX",
+                   help="metres per pixel: kinematics in m/s and m/s^2 (needs a frame rate)")
+    p.add_argument("--cutoff", type=float, default=None, metavar="HZ",
+                   help="zero-lag Butterworth low-pass cut-off for kinematics (needs a frame rate)")
+    p.add_argument("--no-pictures", action="store_true",
+                   help="skip overlay.mp4, trajectories.png and kinematics.png")
+    if with_quiet:
+        p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+
+
+# ------------------------------------------------------------------------ commands
 def _demo(args) -> int:
     if args.frames < 4:
         raise UserError(f"--frames {args.frames}: need at least 4 frames")
     seq = synthetic.runner(length=args.frames, seed=args.seed)
-    params = Params()
+    progress = Progress(len(seq.frames), enabled=not args.quiet)
     start = time.perf_counter()
-    result = track(seq.frames, seq.points[:3], params=params, names=seq.names)
+    result = track(seq.frames, seq.points[:3], names=seq.names, progress=progress)
     elapsed = time.perf_counter() - start
-    os.makedirs(args.out, exist_ok=True)
-    csv_path = os.path.join(args.out, "points.csv")
-    result.to_csv(csv_path)
+    progress.close()
     errors = point_errors(result.points[3:], seq.points[3:])
     n_pf = (len(seq.frames) - 3) * len(seq.names)
     if not args.quiet:
         print(f"synthetic runner: {len(seq.frames)} frames of {seq.frames.shape[2]}x"
-              f"{seq.frames.shape[1]}, seed {args.seed}; tracked from frames 0-2")
+              f"{seq.frames.shape[1]}, seed {args.seed}; tracked from the true joints in "
+              f"frames 0-2")
     print(f"{'point':<10} {'<=2px':>7} {'<=4px':>7} {'median px':>10}")
     for name, w2, w4, med in accuracy_table(errors, seq.names):
         print(f"{name:<10} {w2:>7.2f} {w4:>7.2f} {med:>10.2f}")
+    written = write_outputs(args.out, result, seq.frames, source=f"synthetic runner seed {args.seed}",
+                            fps=seq.fps, scale=args.scale, cutoff=args.cutoff, elapsed=elapsed,
+                            pictures=not args.no_pictures)
     if not args.quiet:
         print(f"tracking took {elapsed:.2f} s, {elapsed / n_pf * 1e6:.0f} us per point-frame")
-        print(f"wrote {csv_path}")
+        print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {args.out}")
     return 0
+
+
+def _track(args) -> int:
+    source = open_frames(args.input, max_frames=args.max_frames)
+    init, names = read_points(args.init)
+    param_values = {f.name: getattr(args, f.name) for f in dataclasses.fields(Params)}
+    params = Params(**param_values)
+    fps = args.fps if args.fps is not None else source.fps
+    if args.fps is not None and not args.fps > 0:
+        raise UserError(f"--fps {args.fps}: must be a positive number")
+    progress = Progress(source.expected_frames, enabled=not args.quiet)
+    start = time.perf_counter()
+    result = track(iter(source), init, params=params, names=names, progress=progress)
+    elapsed = time.perf_counter() - start
+    progress.close()
+    written = write_outputs(args.out, result, source, source=source.description, fps=fps,
+                            scale=args.scale, cutoff=args.cutoff, elapsed=elapsed,
+                            pictures=not args.no_pictures,
+                            extra={"init_file": os.path.abspath(args.init)})
+    if not args.quiet:
+        counts = ", ".join(f"{k} {v}" for k, v in result.counts().items() if v)
+        print(f"tracked {len(names)} points through {result.n_frames} frames in {elapsed:.1f} s "
+              f"({counts})")
+        print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {args.out}")
+    return 0
+
+
+def _plot(args) -> int:
+    path = args.result
+    if os.path.isdir(path):
+        path = os.path.join(path, "result.npz")
+    if not os.path.isfile(path):
+        raise UserError(f"{args.result}: no result.npz there")
+    result, meta = Result.load(path)
+    out = args.out or os.path.dirname(os.path.abspath(path))
+    os.makedirs(out, exist_ok=True)
+    fps = meta.get("fps")
+    scale = args.scale if args.scale is not None else meta.get("scale_m_per_px")
+    cutoff = args.cutoff if args.cutoff is not None else meta.get("cutoff_hz")
+    from .export import write_kinematics_csv
+    table = kinematics_table(result, fps=fps, scale=scale, cutoff=cutoff)
+    write_kinematics_csv(os.path.join(out, "kinematics.csv"), table)
+    written = ["kinematics.csv"]
+    if not args.no_pictures:
+        save_kinematics_png(os.path.join(out, "kinematics.png"), table)
+        written.append("kinematics.png")
+        if args.video:
+            source = open_frames(args.video, max_frames=result.n_frames)
+            wanted = set(figure_frames(result.n_frames))
+            kept = {}
+
+            def tap():
+                for t, f in enumerate(source):
+                    if t in wanted:
+                        kept[t] = np.array(f)
+                    yield f
+
+            write_overlay(os.path.join(out, "overlay.mp4"), result, tap(), fps=fps or 25.0)
+            if len(kept) < len(wanted):
+                raise UserError(f"--video {args.video} has fewer frames than the result "
+                                f"({result.n_frames})")
+            save_trajectories_png(os.path.join(out, "trajectories.png"), result, kept)
+            written += ["overlay.mp4", "trajectories.png"]
+    print(f"wrote {', '.join(written)} to {out}")
+    return 0
+
+
+# ------------------------------------------------------------------------ progress
+class Progress:
+    """A one-line progress bar with frames per second on stderr.
+
+    Silent unless enabled and stderr is a terminal; redraws at most 10 times a
+    second so that it costs nothing next to tracking.
+    """
+
+    def __init__(self, total=None, enabled=True, stream=None):
+        self.stream = stream or sys.stderr
+        self.enabled = enabled and hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.total = total
+        self.start = time.perf_counter()
+        self.last = 0.0
+        self.done = 0
+
+    def __call__(self, frames_done):
+        self.done = frames_done
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if now - self.last < 0.1:
+            return
+        self.last = now
+        self.stream.write("\r" + self.line(now))
+        self.stream.flush()
+
+    def line(self, now=None):
+        """The text of the bar at time ``now`` (for tests)."""
+        elapsed = max((now or time.perf_counter()) - self.start, 1e-9)
+        rate = self.done / elapsed
+        if self.total:
+            frac = min(self.done / self.total, 1.0)
+            bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
+            eta = (self.total - self.done) / rate if rate > 0 else float("inf")
+            return (f"[{bar}] {self.done}/{self.total} frames  {rate:6.1f} fps  "
+                    f"ETA {eta:5.0f} s")
+        return f"{self.done} frames  {rate:6.1f} fps"
+
+    def close(self):
+        if self.enabled:
+            self.stream.write("\r" + self.line() + "\n")
+            self.stream.flush()

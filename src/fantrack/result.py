@@ -2,12 +2,13 @@
 from __future__ import annotations
 
 import csv
+import json
 import os
-import tempfile
 from dataclasses import dataclass
 
 import numpy as np
 
+from ._atomic import atomic_open
 from .params import Params
 from .status import Status
 
@@ -66,25 +67,43 @@ class Result:
         name and renamed into place, so an interrupted write never leaves a
         partial file behind.
         """
-        path = os.fspath(path)
-        directory = os.path.dirname(os.path.abspath(path))
-        fd, tmp = tempfile.mkstemp(prefix=".fantrack-", suffix=".csv", dir=directory)
+        with atomic_open(path, "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(CSV_COLUMNS)
+            for t in range(self.n_frames):
+                for j, name in enumerate(self.names):
+                    x, y = self.points[t, j]
+                    writer.writerow((t, name, csv_number(x), csv_number(y),
+                                     Status(int(self.status[t, j])).label,
+                                     csv_number(self.phi[t, j]), csv_number(self.score[t, j])))
+
+    def save(self, path, **metadata):
+        """Write every array and the parameters to an ``.npz`` file (atomically).
+
+        Keyword ``metadata`` (JSON-serialisable: fps, scale, input, ...) is
+        stored with them and comes back from :meth:`load` as ``.metadata``.
+        """
+        with atomic_open(path, "wb") as fh:
+            np.savez_compressed(
+                fh, points=self.points, status=self.status, phi=self.phi, score=self.score,
+                names=np.array(self.names, dtype=str),
+                params=np.array(json.dumps(self.params.to_dict())),
+                metadata=np.array(json.dumps(metadata)))
+
+    @classmethod
+    def load(cls, path):
+        """Read a file written by :meth:`save`; returns ``(result, metadata dict)``."""
         try:
-            with os.fdopen(fd, "w", newline="") as fh:
-                writer = csv.writer(fh)
-                writer.writerow(CSV_COLUMNS)
-                for t in range(self.n_frames):
-                    for j, name in enumerate(self.names):
-                        x, y = self.points[t, j]
-                        writer.writerow((t, name, _num(x), _num(y),
-                                         Status(int(self.status[t, j])).label,
-                                         _num(self.phi[t, j]), _num(self.score[t, j])))
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+            with np.load(os.fspath(path), allow_pickle=False) as data:
+                result = cls(points=data["points"], status=data["status"], phi=data["phi"],
+                             score=data["score"], names=tuple(str(n) for n in data["names"]),
+                             params=Params(**json.loads(str(data["params"]))))
+                metadata = json.loads(str(data["metadata"]))
+        except (KeyError, ValueError, OSError) as exc:
+            raise ValueError(f"{os.fspath(path)} is not a fantrack result file: {exc}") from None
+        return result, metadata
 
 
-def _num(value) -> str:
+def csv_number(value) -> str:
+    """A float for CSV: its repr, or an empty field for NaN/inf."""
     return "" if not np.isfinite(value) else repr(float(value))

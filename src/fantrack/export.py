@@ -1,0 +1,203 @@
+"""Files a run writes: points, arrays, metadata, DeepLabCut-style CSV, kinematics, pictures."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._atomic import atomic_open
+from .figures import figure_frames, save_kinematics_png, save_trajectories_png, write_overlay
+from .kinematics import DEFAULT_ANGLES, butterworth_lowpass, derivatives, joint_angle
+from .result import csv_number
+from .status import Status
+
+__all__ = ["KinematicsTable", "kinematics_table", "write_dlc_csv", "write_kinematics_csv",
+           "write_outputs", "dlc_likelihood"]
+
+
+@dataclass
+class KinematicsTable:
+    """Per-frame kinematics of every point (see :func:`kinematics_table`).
+
+    Arrays are (T, J) or (T, J, 2); NaN wherever a point has no measured
+    position (not tracked, lost, out of frame, or only predicted) or a
+    neighbouring frame is missing.
+    """
+
+    names: tuple
+    frame: np.ndarray
+    time: np.ndarray
+    time_unit: str
+    positions: np.ndarray
+    velocity: np.ndarray
+    speed: np.ndarray
+    acceleration_vector: np.ndarray
+    acceleration: np.ndarray
+    speed_unit: str
+    acceleration_unit: str
+    angles: dict = field(default_factory=dict)
+    cutoff: float | None = None
+
+
+def measured_positions(result):
+    """Positions a person or the matcher placed; predictions and losses become NaN."""
+    measured = np.isin(result.status, [Status.MANUAL, Status.TRACKED, Status.CORRECTED])
+    return np.where(measured[..., None], result.points, np.nan)
+
+
+def kinematics_table(result, fps=None, scale=None, cutoff=None):
+    """Velocity, acceleration and joint angles of a result.
+
+    Parameters
+    ----------
+    result : Result
+    fps : float, optional
+        Frames per second; needed for per-second units and for ``cutoff``.
+    scale : float, optional
+        Metres per pixel; with ``fps`` gives m/s and m/s^2.
+    cutoff : float, optional
+        Zero-lag Butterworth low-pass cut-off in Hz applied to the positions
+        first (requires ``fps``).
+    """
+    if cutoff is not None and fps is None:
+        raise ValueError("a low-pass cutoff in Hz needs the frame rate: give fps")
+    if scale is not None and fps is None:
+        raise ValueError("a scale in m/px gives m/s only with the frame rate: give fps too")
+    pos = measured_positions(result)
+    if cutoff is not None:
+        pos = butterworth_lowpass(pos.reshape(len(pos), -1), cutoff, fps).reshape(pos.shape)
+    vel, acc = derivatives(pos, fps=fps, scale=scale)
+    if fps is None:
+        units = ("px/frame", "px/frame^2")
+    elif scale is None:
+        units = ("px/s", "px/s^2")
+    else:
+        units = ("m/s", "m/s^2")
+    frames = np.arange(result.n_frames)
+    index = {n: j for j, n in enumerate(result.names)}
+    angles = {}
+    for name, (a, b, c) in DEFAULT_ANGLES:
+        if a in index and b in index and c in index:
+            angles[name] = joint_angle(pos[:, index[a]], pos[:, index[b]], pos[:, index[c]])
+    return KinematicsTable(
+        names=result.names, frame=frames,
+        time=frames / fps if fps else frames.astype(float),
+        time_unit="time (s)" if fps else "frame",
+        positions=pos, velocity=vel, speed=np.hypot(vel[..., 0], vel[..., 1]),
+        acceleration_vector=acc, acceleration=np.hypot(acc[..., 0], acc[..., 1]),
+        speed_unit=units[0], acceleration_unit=units[1], angles=angles, cutoff=cutoff)
+
+
+def write_kinematics_csv(path, table):
+    """One row per frame: time, then per point x, y, vx, vy, speed, ax, ay, |a|,
+    then the joint angles; units in the column names, empty fields in gaps."""
+    v, a = table.speed_unit, table.acceleration_unit
+    header = ["frame"] + (["time[s]"] if table.time_unit.startswith("time") else [])
+    for n in table.names:
+        header += [f"{n}_x[px]", f"{n}_y[px]", f"{n}_vx[{v}]", f"{n}_vy[{v}]", f"{n}_speed[{v}]",
+                   f"{n}_ax[{a}]", f"{n}_ay[{a}]", f"{n}_acceleration[{a}]"]
+    header += [f"{name}_angle[deg]" for name in table.angles]
+    with atomic_open(path, "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(header)
+        for t in range(len(table.frame)):
+            row = [t] + ([csv_number(table.time[t])] if "time[s]" in header else [])
+            for j in range(len(table.names)):
+                p, vel, acc = table.positions[t, j], table.velocity[t, j], table.acceleration_vector[t, j]
+                row += [csv_number(p[0]), csv_number(p[1]), csv_number(vel[0]), csv_number(vel[1]),
+                        csv_number(table.speed[t, j]), csv_number(acc[0]), csv_number(acc[1]),
+                        csv_number(table.acceleration[t, j])]
+            row += [csv_number(values[t]) for values in table.angles.values()]
+            writer.writerow(row)
+
+
+def dlc_likelihood(result):
+    """(T, J) likelihood for DeepLabCut-style files: Phi clipped to [0, 1] where
+    matched, 1 where placed by hand, 0 where predicted or without position."""
+    like = np.clip(np.nan_to_num(result.phi, nan=0.0), 0.0, 1.0)
+    like = np.where(result.status == Status.MANUAL, 1.0, like)
+    matched = np.isin(result.status, [Status.TRACKED, Status.CORRECTED, Status.MANUAL])
+    return np.where(matched, like, 0.0)
+
+
+def write_dlc_csv(path, result, scorer="fantrack"):
+    """DeepLabCut's CSV layout: header rows scorer / bodyparts / coords, then one
+    row per frame with x, y, likelihood per point (empty x, y without position)."""
+    like = dlc_likelihood(result)
+    with atomic_open(path, "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["scorer"] + [scorer] * (3 * len(result.names)))
+        writer.writerow(["bodyparts"] + [n for n in result.names for _ in range(3)])
+        writer.writerow(["coords"] + ["x", "y", "likelihood"] * len(result.names))
+        for t in range(result.n_frames):
+            row = [t]
+            for j in range(len(result.names)):
+                x, y = result.points[t, j]
+                row += [csv_number(x), csv_number(y), csv_number(like[t, j])]
+            writer.writerow(row)
+
+
+def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cutoff=None,
+                  video_fps=None, elapsed=None, extra=None, pictures=True):
+    """Write every output file of a run into ``out_dir``; returns their paths.
+
+    Parameters
+    ----------
+    frames : iterable of ndarray or None
+        The input frames again (for the overlay video and trajectories.png);
+        None writes no pictures of frames.
+    source : str
+        Description of the input, for result.json.
+    fps, scale, cutoff : float, optional
+        Frame rate (Hz), metres per pixel and low-pass cut-off (Hz) for kinematics.
+    video_fps : float, optional
+        Frame rate of the overlay video; defaults to ``fps``, else 25.
+    """
+    os.makedirs(out_dir, exist_ok=True)
+    path = lambda name: os.path.join(out_dir, name)
+    written = []
+    result.to_csv(path("points.csv"))
+    written.append(path("points.csv"))
+    meta = {"input": source, "fps": fps, "scale_m_per_px": scale, "cutoff_hz": cutoff}
+    result.save(path("result.npz"), **meta)
+    written.append(path("result.npz"))
+    write_dlc_csv(path("points_dlc.csv"), result)
+    written.append(path("points_dlc.csv"))
+    table = kinematics_table(result, fps=fps, scale=scale, cutoff=cutoff)
+    write_kinematics_csv(path("kinematics.csv"), table)
+    written.append(path("kinematics.csv"))
+    if pictures:
+        save_kinematics_png(path("kinematics.png"), table)
+        written.append(path("kinematics.png"))
+        if frames is not None:
+            wanted = set(figure_frames(result.n_frames))
+            kept = {}
+
+            def tap():
+                for t, f in enumerate(frames):
+                    if t in wanted:
+                        kept[t] = np.array(f)
+                    yield f
+
+            write_overlay(path("overlay.mp4"), result, tap(), fps=video_fps or fps or 25.0)
+            written.append(path("overlay.mp4"))
+            save_trajectories_png(path("trajectories.png"), result, kept)
+            written.append(path("trajectories.png"))
+    from . import __version__
+    info = dict(meta, fantrack_version=__version__, frames=int(result.n_frames),
+                points=list(result.names), params=result.params.to_dict(),
+                status_counts=result.counts(),
+                status_counts_per_point={
+                    n: {s.label: int(np.count_nonzero(result.status[:, j] == s)) for s in Status}
+                    for j, n in enumerate(result.names)},
+                elapsed_s=elapsed, files=[os.path.basename(p) for p in written] + ["result.json"])
+    if extra:
+        info.update(extra)
+    with atomic_open(path("result.json"), "w") as fh:
+        json.dump(info, fh, indent=2)
+    written.append(path("result.json"))
+    return written
+

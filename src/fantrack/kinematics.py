@@ -1,0 +1,166 @@
+"""Kinematics from trajectories: low-pass filtering, velocity, acceleration, joint angles.
+
+Gaps (NaN: a point not tracked in a frame) stay gaps: every contiguous run of
+positions is filtered and differentiated on its own, and nothing is
+interpolated across a gap.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["butterworth_lowpass", "derivatives", "joint_angle", "DEFAULT_ANGLES",
+           "runs_of_finite"]
+
+#: Joint angles of the default skeleton: (name, (proximal, vertex, distal)).
+DEFAULT_ANGLES = (
+    ("elbow", ("shoulder", "elbow", "wrist")),
+    ("knee", ("hip", "knee", "ankle")),
+    ("hip", ("shoulder", "hip", "knee")),
+)
+
+# Two passes of a 2nd-order filter cut deeper than one: Winter's correction moves
+# the design cutoff so that the zero-lag pair is down by 3 dB at the asked cutoff.
+_TWO_PASS_CORRECTION = 1.0 / (math.sqrt(2.0) - 1.0) ** 0.25   # 1 / 0.802
+
+
+def runs_of_finite(values):
+    """(start, stop) of each run of consecutive finite entries of a 1-D array."""
+    ok = np.isfinite(values)
+    edges = np.diff(np.concatenate([[0], ok.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
+
+
+def _biquad_coefficients(cutoff, fs):
+    """2nd-order Butterworth low-pass by the bilinear transform.
+
+    The prewarped analogue cutoff is raised by the two-pass correction, so that
+    forward and backward passes together give |H| = 1 / (1 + (tan(pi f/fs) /
+    tan(pi fc/fs))^4), which is 1/sqrt(2) at fc.
+    """
+    wc = math.tan(math.pi * cutoff / fs) * _TWO_PASS_CORRECTION
+    k1 = math.sqrt(2.0) * wc
+    k2 = wc * wc
+    a0 = 1.0 + k1 + k2
+    b = np.array([k2, 2.0 * k2, k2]) / a0
+    a = np.array([1.0, 2.0 * (k2 - 1.0) / a0, (1.0 - k1 + k2) / a0])
+    return b, a
+
+
+def _biquad(x, b, a):
+    y = np.empty_like(x)
+    # Start in the steady state of the first sample, so the filter does not ring in.
+    x1 = x2 = x[0]
+    y1 = y2 = x[0]
+    for i, xi in enumerate(x):
+        yi = b[0] * xi + b[1] * x1 + b[2] * x2 - a[1] * y1 - a[2] * y2
+        x2, x1, y2, y1 = x1, xi, y1, yi
+        y[i] = yi
+    return y
+
+
+def butterworth_lowpass(values, cutoff, fs, pad=10):
+    """Zero-lag (forward and backward) Butterworth low-pass, 4th order in effect.
+
+    Parameters
+    ----------
+    values : array_like, shape (T,) or (T, D)
+        Samples over time; NaN marks gaps.
+    cutoff : float
+        Cut-off frequency in Hz (-3 dB of the two passes together).
+    fs : float
+        Sampling rate in Hz (frames per second).
+    pad : int
+        Samples reflected at each end of a run, against edge transients.
+
+    Returns
+    -------
+    ndarray, same shape
+        Each run of finite samples filtered on its own; runs shorter than
+        2 * pad + 1 samples are too short to filter and are kept as they are;
+        gaps stay NaN.
+
+    Raises
+    ------
+    ValueError
+        When cutoff is not below the Nyquist frequency fs / 2.
+    """
+    if not (cutoff > 0 and fs > 0 and math.isfinite(cutoff) and math.isfinite(fs)):
+        raise ValueError(f"cutoff={cutoff!r} Hz and fs={fs!r} Hz must be positive numbers")
+    if cutoff >= fs / 2:
+        raise ValueError(f"cutoff={cutoff:g} Hz is too high for {fs:g} frames/s: it must be "
+                         f"below the Nyquist frequency, {fs / 2:g} Hz")
+    arr = np.asarray(values, dtype=np.float64)
+    flat = arr.reshape(len(arr), -1)
+    out = flat.copy()
+    b, a = _biquad_coefficients(cutoff, fs)
+    for d in range(flat.shape[1]):
+        for start, stop in runs_of_finite(flat[:, d]):
+            seg = flat[start:stop, d]
+            if len(seg) < 2 * pad + 1:
+                continue
+            # Odd reflection about the end samples keeps level and slope continuous.
+            padded = np.concatenate([2 * seg[0] - seg[pad:0:-1], seg,
+                                     2 * seg[-1] - seg[-2:-pad - 2:-1]])
+            smooth = _biquad(_biquad(padded, b, a)[::-1], b, a)[::-1]
+            out[start:stop, d] = smooth[pad:pad + len(seg)]
+    return out.reshape(arr.shape)
+
+
+def derivatives(positions, fps=None, scale=None):
+    """Velocity and acceleration by central differences, gaps kept.
+
+    Parameters
+    ----------
+    positions : array_like, shape (T, 2) or (T, J, 2)
+        (x, y) in pixels per frame; NaN in gaps.
+    fps : float, optional
+        Frames per second: with it, per-second units.
+    scale : float, optional
+        Metres per pixel: with it (and fps), m/s and m/s^2.
+
+    Returns
+    -------
+    velocity, acceleration : ndarray, same shape as positions
+        v_t = (p_{t+1} - p_{t-1}) / 2 and a_t = p_{t+1} - 2 p_t + p_{t-1}, per
+        frame (px/frame, px/frame^2), times fps (fps^2) and scale when given;
+        NaN where a neighbour is missing, at both ends included.
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    vel = np.full_like(p, np.nan)
+    acc = np.full_like(p, np.nan)
+    if len(p) >= 3:
+        # p_t itself enters only the acceleration; a frame without a position
+        # gets no velocity either, though its neighbours would give one.
+        vel[1:-1] = (p[2:] - p[:-2]) / 2.0 + 0.0 * p[1:-1]
+        acc[1:-1] = p[2:] - 2.0 * p[1:-1] + p[:-2]
+    factor = 1.0 if scale is None else float(scale)
+    if fps is not None:
+        return vel * factor * fps, acc * factor * fps * fps
+    if scale is not None:
+        return vel * factor, acc * factor
+    return vel, acc
+
+
+def joint_angle(proximal, vertex, distal):
+    """Angle at ``vertex`` between the segments to ``proximal`` and ``distal``, degrees.
+
+    Parameters
+    ----------
+    proximal, vertex, distal : array_like, shape (..., 2)
+
+    Returns
+    -------
+    ndarray, shape (...)
+        In [0, 180]; 180 for a straight limb; NaN where a point is missing or
+        two coincide.
+    """
+    a = np.asarray(proximal, dtype=np.float64) - vertex
+    b = np.asarray(distal, dtype=np.float64) - vertex
+    na = np.hypot(a[..., 0], a[..., 1])
+    nb = np.hypot(b[..., 0], b[..., 1])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = (a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]) / (na * nb)
+    cos = np.where((na > 0) & (nb > 0), cos, np.nan)
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))

@@ -1,0 +1,122 @@
+"""Hand-placed starting points from files: the long CSV format or JSON.
+
+CSV: columns ``frame,point,x,y`` (more columns, such as a result's
+``status,phi,score``, are ignored), so a run's ``points.csv`` starts another
+run. JSON: ``{"point name": [[x, y], ...]}`` with one pair (frame 0) or three
+(frames 0-2) per point, or ``{"point name": [x, y]}``.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+
+import numpy as np
+
+from ._atomic import atomic_open
+
+__all__ = ["read_points", "write_points_json"]
+
+
+def read_points(path):
+    """Read starting points.
+
+    Returns
+    -------
+    init : ndarray, shape (J, 2) or (3, J, 2)
+        (x, y) per point in frame 0, or in frames 0-2 when every point has a
+        position in each of them.
+    names : tuple of str
+        Point names in file order.
+
+    Raises
+    ------
+    ValueError
+        Naming the file, the line or point, and what is wrong.
+    """
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise ValueError(f"points file {path!r} does not exist")
+    if path.lower().endswith(".json"):
+        per_point = _read_json(path)
+    else:
+        per_point = _read_csv(path)
+    if not per_point:
+        raise ValueError(f"{path}: no points found")
+    names = tuple(per_point)
+    if all(all(f in frames for f in (0, 1, 2)) for frames in per_point.values()):
+        init = np.array([[per_point[n][f] for n in names] for f in (0, 1, 2)], dtype=np.float64)
+    else:
+        missing = [n for n, frames in per_point.items() if 0 not in frames]
+        if missing:
+            raise ValueError(f"{path}: point(s) {', '.join(missing)} have no position in frame 0")
+        init = np.array([per_point[n][0] for n in names], dtype=np.float64)
+    return init, names
+
+
+def _read_csv(path):
+    per_point = {}
+    with open(path, newline="") as fh:
+        reader = csv.DictReader(fh)
+        needed = {"frame", "point", "x", "y"}
+        if reader.fieldnames is None or not needed <= set(reader.fieldnames):
+            raise ValueError(f"{path}: a points CSV needs the columns frame,point,x,y; "
+                             f"found {reader.fieldnames}")
+        for line, row in enumerate(reader, start=2):
+            try:
+                frame = int(row["frame"])
+            except (TypeError, ValueError):
+                raise ValueError(f"{path}, line {line}: frame {row['frame']!r} is not an "
+                                 f"integer") from None
+            name = (row["point"] or "").strip()
+            if not name:
+                raise ValueError(f"{path}, line {line}: empty point name")
+            per_point.setdefault(name, {})
+            if frame > 2 or (row["x"] or "").strip() == "" or (row["y"] or "").strip() == "":
+                continue  # later frames, and frames without a position, do not start a run
+            per_point[name][frame] = _pair(row["x"], row["y"], f"{path}, line {line}")
+    return per_point
+
+
+def _read_json(path):
+    try:
+        with open(path) as fh:
+            data = json.load(fh)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f'{path}: expected an object {{"point name": [[x, y], ...]}}')
+    per_point = {}
+    for name, value in data.items():
+        where = f"{path}, point {name!r}"
+        if isinstance(value, (list, tuple)) and len(value) == 2 and \
+                all(isinstance(v, (int, float)) for v in value):
+            value = [value]
+        if not isinstance(value, (list, tuple)) or len(value) not in (1, 3):
+            raise ValueError(f"{where}: give [x, y] or a list of 1 or 3 [x, y] pairs")
+        per_point[name] = {}
+        for f, pair in enumerate(value):
+            if not isinstance(pair, (list, tuple)) or len(pair) != 2:
+                raise ValueError(f"{where}: entry {f} is not an [x, y] pair")
+            per_point[name][f] = _pair(pair[0], pair[1], where)
+    return per_point
+
+
+def _pair(x, y, where):
+    try:
+        xy = (float(x), float(y))
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: ({x!r}, {y!r}) is not a pair of numbers") from None
+    if not all(math.isfinite(v) for v in xy):
+        raise ValueError(f"{where}: ({x!r}, {y!r}) is not finite")
+    return xy
+
+
+def write_points_json(path, init, names):
+    """Write starting points as JSON (the inverse of :func:`read_points`)."""
+    init = np.asarray(init, dtype=np.float64)
+    frames = init if init.ndim == 3 else init[None]
+    data = {name: [[float(x), float(y)] for x, y in frames[:, j]] for j, name in enumerate(names)}
+    with atomic_open(path, "w") as fh:
+        json.dump(data, fh, indent=1)

@@ -1,0 +1,142 @@
+"""Frame sources for the command line: video files, image folders or globs, .npy arrays.
+
+Every source is read lazily, one frame at a time, so that long sequences
+stream through the tracker without being held in memory.
+"""
+from __future__ import annotations
+
+import glob
+import os
+import re
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+__all__ = ["FrameSource", "open_frames", "IMAGE_EXTENSIONS"]
+
+IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".pgm", ".ppm")
+
+
+@dataclass
+class FrameSource:
+    """A sequence of frames that can be iterated, possibly more than once.
+
+    Attributes
+    ----------
+    description : str
+        What was opened, for messages and metadata.
+    n_frames : int or None
+        Number of frames when known beforehand (a video's count is OpenCV's
+        estimate and may be off by a few).
+    fps : float or None
+        Frame rate stored in a video file, else None.
+    max_frames : int or None
+        Stop after this many frames.
+    """
+
+    description: str
+    n_frames: int | None
+    fps: float | None
+    _open: object
+    max_frames: int | None = None
+
+    def __iter__(self):
+        for i, frame in enumerate(self._open()):
+            if self.max_frames is not None and i >= self.max_frames:
+                return
+            yield frame
+
+    @property
+    def expected_frames(self):
+        """Frames this source will yield, as far as known (for progress display)."""
+        if self.n_frames is None:
+            return self.max_frames
+        return self.n_frames if self.max_frames is None else min(self.n_frames, self.max_frames)
+
+
+def natural_key(text):
+    """Sort key that orders 'img2' before 'img10'."""
+    return [int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", text)]
+
+
+def open_frames(path, max_frames=None) -> FrameSource:
+    """Open a video file, an image folder, a glob of images or a ``.npy`` array.
+
+    Parameters
+    ----------
+    path : str or path-like
+    max_frames : int, optional
+        Read at most this many frames.
+
+    Raises
+    ------
+    ValueError
+        When nothing readable is there, with what was tried.
+    """
+    path = os.fspath(path)
+    if max_frames is not None and max_frames < 1:
+        raise ValueError(f"max_frames={max_frames!r} must be at least 1")
+    if any(c in path for c in "*?[") and not os.path.exists(path):
+        files = sorted((f for f in glob.glob(path) if f.lower().endswith(IMAGE_EXTENSIONS)),
+                       key=natural_key)
+        if not files:
+            raise ValueError(f"no images ({', '.join(IMAGE_EXTENSIONS)}) match {path!r}")
+        return _image_files(files, f"{len(files)} images matching {path}", max_frames)
+    if os.path.isdir(path):
+        files = sorted((os.path.join(path, f) for f in os.listdir(path)
+                        if f.lower().endswith(IMAGE_EXTENSIONS)), key=natural_key)
+        if not files:
+            raise ValueError(f"folder {path!r} holds no images ({', '.join(IMAGE_EXTENSIONS)})")
+        return _image_files(files, f"{len(files)} images in {path}", max_frames)
+    if not os.path.exists(path):
+        raise ValueError(f"input {path!r} does not exist")
+    if path.lower().endswith(".npy"):
+        return _npy(path, max_frames)
+    return _video(path, max_frames)
+
+
+def _image_files(files, description, max_frames):
+    def read():
+        for f in files:
+            img = cv2.imread(f, cv2.IMREAD_UNCHANGED)
+            if img is None:
+                raise ValueError(f"cannot read image {f!r}")
+            yield img
+    return FrameSource(description, len(files), None, read, max_frames)
+
+
+def _npy(path, max_frames):
+    try:
+        arr = np.load(path, mmap_mode="r", allow_pickle=False)
+    except (ValueError, OSError) as exc:
+        raise ValueError(f"cannot read {path!r} as a NumPy array: {exc}") from None
+    if arr.ndim not in (3, 4):
+        raise ValueError(f"{path}: array of shape {arr.shape}; need (T, H, W) or (T, H, W, 3)")
+    return FrameSource(f"array {path} {arr.shape}", arr.shape[0], None,
+                       lambda: (np.asarray(f) for f in arr), max_frames)
+
+
+def _video(path, max_frames):
+    cap = cv2.VideoCapture(path)
+    if not cap.isOpened():
+        raise ValueError(f"cannot open {path!r}: not a video OpenCV can read, an image "
+                         f"folder, a glob of images or a .npy array")
+    count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) or None
+    fps = cap.get(cv2.CAP_PROP_FPS) or None
+    ok, _ = cap.read()
+    cap.release()
+    if not ok:
+        raise ValueError(f"{path!r} opens as a video but no frame can be decoded")
+
+    def read():
+        capture = cv2.VideoCapture(path)
+        try:
+            while True:
+                ok, frame = capture.read()
+                if not ok:
+                    return
+                yield frame
+        finally:
+            capture.release()
+    return FrameSource(f"video {path}", count, fps, read, max_frames)

@@ -1,0 +1,306 @@
+"""The command line: each input kind, each output file's content, round trips, bad input."""
+import csv
+import json
+import os
+import pathlib
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+import fantrack
+from fantrack import synthetic
+from fantrack.cli import Progress, main
+from fantrack.result import Result
+
+# The project's shared footage lies beside the repository (never copied into it).
+FLIES = pathlib.Path(__file__).resolve().parents[2] / "shared" / "data" / "sleap_flies"
+
+
+@pytest.fixture(scope="module")
+def small_run():
+    """A short synthetic runner and the API's result for it."""
+    seq = synthetic.runner(length=14, seed=4, size=(256, 256), figure_height=110.0)
+    result = fantrack.track(seq.frames, seq.points[:3], names=seq.names)
+    return seq, result
+
+
+def _init_json(tmp_path, seq):
+    path = tmp_path / "init.json"
+    path.write_text(json.dumps({n: seq.points[:3, j].tolist() for j, n in enumerate(seq.names)}))
+    return path
+
+
+def _run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _read_points_csv(path):
+    return list(csv.DictReader(open(path)))
+
+
+# ----------------------------------------------------------------------- demo
+def test_demo_writes_every_output_with_real_content(tmp_path, capsys):
+    out = tmp_path / "demo"
+    code, text, err = _run(capsys, "demo", "--frames", 20, "--out", out, "--quiet")
+    assert code == 0, err
+    lines = text.strip().splitlines()
+    assert lines[0].split() == ["point", "<=2px", "<=4px", "median", "px"]
+    assert [l.split()[0] for l in lines[1:]] == list(synthetic.JOINTS) + ["all"]
+    seq = synthetic.runner(length=20, seed=0)
+
+    rows = _read_points_csv(out / "points.csv")
+    assert len(rows) == 20 * 7 and rows[0]["point"] == "head" and rows[0]["status"] == "manual"
+    result, meta = Result.load(out / "result.npz")
+    assert result.points.shape == (20, 7, 2) and meta["fps"] == 100.0
+    assert float(rows[7 * 5 + 2]["x"]) == pytest.approx(result.points[5, 2, 0])
+    assert np.allclose(result.points[:3], seq.points[:3])
+
+    info = json.loads((out / "result.json").read_text())
+    assert info["frames"] == 20 and info["points"] == list(synthetic.JOINTS)
+    assert sum(info["status_counts"].values()) == 140 and info["status_counts"]["manual"] == 21
+    assert info["params"] == fantrack.Params().to_dict() and info["fantrack_version"]
+    assert set(info["files"]) == {p.name for p in out.iterdir()}
+
+    dlc = list(csv.reader(open(out / "points_dlc.csv")))
+    assert dlc[0][0] == "scorer" and dlc[1][1:4] == ["head"] * 3
+    assert dlc[2][1:4] == ["x", "y", "likelihood"] and len(dlc) == 3 + 20
+    assert float(dlc[3][3]) == 1.0                                    # manual frame
+    assert float(dlc[3 + 5][1]) == pytest.approx(result.points[5, 0, 0])
+    assert float(dlc[3 + 5][3]) == pytest.approx(np.clip(result.phi[5, 0], 0, 1))
+
+    kin = list(csv.DictReader(open(out / "kinematics.csv")))
+    assert len(kin) == 20
+    assert {"elbow_angle[deg]", "knee_angle[deg]", "hip_angle[deg]"} <= set(kin[0])
+    p = result.points[:, 0]
+    expected_speed = np.hypot(*(p[6] - p[4])) / 2 * 100.0                    # px/s at 100 fps
+    assert float(kin[5]["head_speed[px/s]"]) == pytest.approx(expected_speed)
+    assert kin[0]["head_speed[px/s]"] == ""                                  # no neighbour: a gap
+
+    png = cv2.imread(str(out / "trajectories.png"))
+    assert png is not None and png.shape[1] == 1200
+    assert cv2.imread(str(out / "kinematics.png")) is not None
+    cap = cv2.VideoCapture(str(out / "overlay.mp4"))
+    n = 0
+    while cap.read()[0]:
+        n += 1
+    assert n == 20
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]          # no temporaries
+
+
+# ------------------------------------------------------------------ input kinds
+def _same_result(a, b):
+    assert a.names == b.names
+    assert np.array_equal(a.points, b.points, equal_nan=True)
+    assert np.array_equal(a.status, b.status)
+
+
+def test_npy_folder_and_glob_inputs_give_the_api_result(tmp_path, capsys, small_run):
+    seq, expected = small_run
+    init = _init_json(tmp_path, seq)
+    np.save(tmp_path / "frames.npy", seq.frames)
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for t, f in enumerate(seq.frames):      # img1 .. img14: natural order, not img1, img10, ...
+        cv2.imwrite(str(folder / f"img{t + 1}.png"), f)
+    for name, source in (("npy", tmp_path / "frames.npy"), ("folder", folder),
+                         ("glob", str(folder / "img*.png"))):
+        out = tmp_path / name
+        code, _, err = _run(capsys, "track", source, "--init", init, "--out", out, "--quiet",
+                            "--no-pictures")
+        assert code == 0, err
+        got, _ = Result.load(out / "result.npz")
+        _same_result(got, expected)
+
+
+def test_video_input_with_fps_and_pictures(tmp_path, capsys, small_run):
+    seq, _ = small_run
+    video = tmp_path / "run.mp4"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 100.0, (256, 256))
+    for f in seq.frames:
+        writer.write(cv2.cvtColor(f, cv2.COLOR_GRAY2BGR))
+    writer.release()
+    out = tmp_path / "out"
+    code, text, err = _run(capsys, "track", video, "--init", _init_json(tmp_path, seq),
+                           "--out", out, "--scale", 0.01, "--cutoff", 20)
+    assert code == 0, err
+    assert "tracked 7 points through 14 frames" in text
+    info = json.loads((out / "result.json").read_text())
+    assert info["fps"] == pytest.approx(100.0) and info["scale_m_per_px"] == 0.01
+    assert info["cutoff_hz"] == 20
+    kin = list(csv.DictReader(open(out / "kinematics.csv")))
+    assert "head_speed[m/s]" in kin[0] and "head_acceleration[m/s^2]" in kin[0]
+    result, _ = Result.load(out / "result.npz")
+    # lossy compression, but the trunk is still followed
+    err_head = np.hypot(*(result.points[3:, 0] - seq.points[3:, 0]).T)
+    assert np.median(err_head) < 2.0
+
+
+def test_output_csv_is_a_points_file_for_another_run(tmp_path, capsys, small_run):
+    seq, expected = small_run
+    np.save(tmp_path / "frames.npy", seq.frames)
+    first, second = tmp_path / "a", tmp_path / "b"
+    init = _init_json(tmp_path, seq)
+    assert _run(capsys, "track", tmp_path / "frames.npy", "--init", init, "--out", first,
+                "--quiet", "--no-pictures")[0] == 0
+    assert _run(capsys, "track", tmp_path / "frames.npy", "--init", first / "points.csv",
+                "--out", second, "--quiet", "--no-pictures")[0] == 0
+    a, _ = Result.load(first / "result.npz")
+    b, _ = Result.load(second / "result.npz")
+    _same_result(a, b)
+
+
+def test_parameters_are_flags(tmp_path, capsys, small_run):
+    seq, _ = small_run
+    np.save(tmp_path / "frames.npy", seq.frames)
+    out = tmp_path / "o"
+    code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init",
+                        _init_json(tmp_path, seq), "--out", out, "--quiet", "--no-pictures",
+                        "--u", 5, "--v", 6, "--lost-after", 3, "--policy", "stop",
+                        "--subpixel", "off", "--w1", 0.2, "--w2", 0.2, "--w3", 0.6)
+    assert code == 0, err
+    params = json.loads((out / "result.json").read_text())["params"]
+    assert (params["u"], params["v"], params["lost_after"], params["policy"]) == (5, 6, 3, "stop")
+    assert (params["subpixel"], params["w3"]) == ("off", 0.6)
+
+
+def test_help_lists_every_parameter_with_its_default(capsys):
+    with pytest.raises(SystemExit):
+        main(["track", "--help"])
+    text = capsys.readouterr().out
+    for f in fantrack.Params.__dataclass_fields__:
+        flag = "--" + f.replace("_", "-")
+        assert flag in text, flag
+    assert "(default: 0.7)" in text and "(default: predict)" in text
+
+
+# ------------------------------------------------------------------------ plot
+def test_plot_redraws_from_a_saved_result(tmp_path, capsys, small_run):
+    seq, _ = small_run
+    np.save(tmp_path / "frames.npy", seq.frames)
+    out = tmp_path / "o"
+    assert _run(capsys, "track", tmp_path / "frames.npy", "--init", _init_json(tmp_path, seq),
+                "--out", out, "--quiet", "--no-pictures", "--fps", 100)[0] == 0
+    before = (out / "kinematics.csv").read_text()
+    (out / "kinematics.csv").unlink()
+    code, text, err = _run(capsys, "plot", out, "--video", tmp_path / "frames.npy")
+    assert code == 0, err
+    assert (out / "kinematics.csv").read_text() == before
+    for name in ("kinematics.png", "trajectories.png", "overlay.mp4"):
+        assert (out / name).stat().st_size > 1000
+
+
+# -------------------------------------------------------------------- bad input
+@pytest.mark.parametrize("argv, message", [
+    (["track", "{tmp}/missing.mp4", "--init", "{init}"], "does not exist"),
+    (["track", "{tmp}/empty", "--init", "{init}"], "holds no images"),
+    (["track", "{tmp}/*.nothing", "--init", "{init}"], "no images"),
+    (["track", "{tmp}/junk.mp4", "--init", "{init}"], "cannot open"),
+    (["track", "{npy}", "--init", "{tmp}/missing.csv"], "does not exist"),
+    (["track", "{npy}", "--init", "{tmp}/junk.mp4"], "columns frame,point,x,y"),
+    (["track", "{npy}", "--init", "{init}", "--u", "0"], "u=0"),
+    (["track", "{npy}", "--init", "{init}", "--w1", "0.9"], "w1 + w2 + w3"),
+    (["track", "{npy}", "--init", "{init}", "--cutoff", "5"], "frame rate"),
+    (["track", "{npy}", "--init", "{init}", "--fps", "100", "--cutoff", "80"], "Nyquist"),
+    (["track", "{npy}", "--init", "{init}", "--max-frames", "1"], "1 frame"),
+    (["track", "{npy}", "--init", "{init}", "--policy", "raise", "--threshold", "0.999"], "lost in frame"),
+    (["plot", "{tmp}"], "no result.npz"),
+])
+def test_bad_input_exits_2_with_one_line(tmp_path, capsys, small_run, argv, message):
+    seq, _ = small_run
+    np.save(tmp_path / "frames.npy", seq.frames)
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "junk.mp4").write_text("not a video")
+    subs = dict(tmp=tmp_path, init=_init_json(tmp_path, seq), npy=tmp_path / "frames.npy")
+    argv = [a.format(**subs) for a in argv] + ["--out", str(tmp_path / "o")] * (argv[0] == "track")
+    code, out, err = _run(capsys, *argv)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("fantrack: error:"), err
+    assert message in lines[0]
+
+
+def test_console_script_and_module_run_without_traceback(tmp_path):
+    exe = pathlib.Path(sys.executable).parent / "fantrack"
+    assert exe.exists(), "console script not installed next to the interpreter"
+    bad = subprocess.run([str(exe), "track", str(tmp_path / "nothing.mp4"), "--init", "x.csv"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr
+    version = subprocess.run([sys.executable, "-m", "fantrack", "--version"],
+                             capture_output=True, text=True)
+    assert version.returncode == 0 and version.stdout.strip() == f"fantrack {fantrack.__version__}"
+
+
+def test_progress_bar_text_and_quiet_off_a_terminal():
+    import io
+    stream = io.StringIO()
+    bar = Progress(total=200, stream=stream)
+    assert not bar.enabled                     # not a terminal: silent
+    bar(50)
+    bar.close()
+    assert stream.getvalue() == ""
+    bar.start -= 2.0                           # 50 frames in 2 s
+    line = bar.line()
+    assert "50/200 frames" in line and "25.0 fps" in line and "ETA     6 s" in line
+
+
+def test_interrupted_write_leaves_no_partial_file(tmp_path, small_run, monkeypatch):
+    _, result = small_run
+    import fantrack.result as result_module
+
+    class Boom(Exception):
+        pass
+
+    real_writer = csv.writer
+
+    def failing_writer(fh):
+        w = real_writer(fh)
+
+        class W:
+            n = 0
+
+            def writerow(self, row):
+                W.n += 1
+                if W.n > 20:
+                    raise Boom()
+                w.writerow(row)
+        return W()
+
+    monkeypatch.setattr(result_module.csv, "writer", failing_writer)
+    with pytest.raises(Boom):
+        result.to_csv(tmp_path / "points.csv")
+    assert list(tmp_path.iterdir()) == []
+
+
+# ----------------------------------------------------------------- real footage
+@pytest.mark.skipif(not (FLIES / "clip.mp4").exists(), reason="shared/data/sleap_flies not present")
+def test_track_the_fly_clip_from_its_ground_truth(tmp_path, capsys):
+    rows = [r for r in csv.DictReader(open(FLIES / "gt_13node.csv")) if int(r["frame"]) <= 30]
+    labelled = {}
+    for r in rows:
+        if r["x"]:
+            labelled.setdefault(f"{r['track_name']}_{r['node']}", {})[int(r["frame"])] = (
+                float(r["x"]), float(r["y"]))
+    names = [n for n, f in labelled.items() if all(k in f for k in range(31))]
+    init = tmp_path / "init.csv"
+    with open(init, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["frame", "point", "x", "y"])
+        for n in names:
+            for f in range(3):
+                w.writerow([f, n, *labelled[n][f]])
+    out = tmp_path / "flies"
+    code, text, err = _run(capsys, "track", FLIES / "clip.mp4", "--init", init, "--out", out,
+                           "--max-frames", 31, "--quiet")
+    assert code == 0, err
+    result, meta = Result.load(out / "result.npz")
+    assert result.n_frames == 31 and meta["fps"] == pytest.approx(25.0)
+    truth = np.array([[labelled[n][f] for n in names] for f in range(31)])
+    err_px = np.hypot(*(result.points[3:] - truth[3:]).transpose(2, 0, 1))
+    # the flies barely move in the first second: nearly every point stays within 4 px
+    assert np.mean(err_px <= 4) > 0.9
+    assert (out / "overlay.mp4").stat().st_size > 10000

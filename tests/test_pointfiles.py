@@ -1,0 +1,66 @@
+import json
+
+import numpy as np
+import pytest
+
+from fantrack.pointfiles import read_points, write_points_json
+
+
+def _write(path, text):
+    path.write_text(text)
+    return path
+
+
+def test_csv_frame_zero(tmp_path):
+    p = _write(tmp_path / "p.csv", "frame,point,x,y\n0,knee,10.5,20\n0,ankle,30,40.25\n")
+    init, names = read_points(p)
+    assert names == ("knee", "ankle") and init.shape == (2, 2)
+    assert init.tolist() == [[10.5, 20.0], [30.0, 40.25]]
+
+
+def test_csv_three_frames_and_extra_columns(tmp_path):
+    rows = ["frame,point,x,y,status,phi,score"]
+    for f in range(5):
+        for n, x in (("a", 10), ("b", 50)):
+            rows.append(f"{f},{n},{x + f},{20 + f},tracked,0.9,0.8")
+    init, names = read_points(_write(tmp_path / "p.csv", "\n".join(rows) + "\n"))
+    assert names == ("a", "b") and init.shape == (3, 2, 2)
+    assert init[2].tolist() == [[12.0, 22.0], [52.0, 22.0]]
+
+
+def test_csv_with_a_point_missing_in_frame_one_starts_from_frame_zero(tmp_path):
+    text = "frame,point,x,y\n0,a,1,2\n1,a,2,3\n2,a,3,4\n0,b,5,6\n1,b,,\n2,b,7,8\n"
+    init, names = read_points(_write(tmp_path / "p.csv", text))
+    assert init.shape == (2, 2) and init.tolist() == [[1, 2], [5, 6]]
+
+
+def test_json_both_forms_and_round_trip(tmp_path):
+    p = _write(tmp_path / "p.json", json.dumps({"head": [100, 50], "hip": [[90, 120]]}))
+    init, names = read_points(p)
+    assert names == ("head", "hip") and init.tolist() == [[100, 50], [90, 120]]
+    three = np.arange(12, dtype=float).reshape(3, 2, 2) + 10
+    write_points_json(tmp_path / "q.json", three, ("a", "b"))
+    back, names = read_points(tmp_path / "q.json")
+    assert names == ("a", "b") and np.array_equal(back, three)
+
+
+@pytest.mark.parametrize("name, text, match", [
+    ("p.csv", "frame,name,x,y\n0,a,1,2\n", "columns frame,point,x,y"),
+    ("p.csv", "frame,point,x,y\nzero,a,1,2\n", "line 2: frame 'zero'"),
+    ("p.csv", "frame,point,x,y\n0,a,one,2\n", "line 2"),
+    ("p.csv", "frame,point,x,y\n0,a,inf,2\n", "not finite"),
+    ("p.csv", "frame,point,x,y\n0,a,1,2\n1,b,3,4\n", "b have no position in frame 0"),
+    ("p.csv", "frame,point,x,y\n", "no points"),
+    ("p.json", "{not json", "not valid JSON"),
+    ("p.json", "[1, 2]", "expected an object"),
+    ("p.json", '{"a": [[1, 2], [3, 4]]}', "1 or 3"),
+    ("p.json", '{"a": [[1, 2, 3]]}', "not an \\[x, y\\] pair"),
+])
+def test_bad_points_files(tmp_path, name, text, match):
+    with pytest.raises(ValueError, match=match):
+        read_points(_write(tmp_path / name, text))
+
+
+def test_missing_points_file(tmp_path):
+    with pytest.raises(ValueError, match="does not exist"):
+        read_points(tmp_path / "nope.csv")
