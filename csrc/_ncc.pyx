@@ -2,8 +2,8 @@
 """Compiled NCC kernel of fantrack (private).
 
 The Python layer (``fantrack.similarity``) validates every argument once; the
-functions here trust their inputs: integer pixel coordinates whose windows lie
-inside the frames, C-contiguous arrays, an output array of the right length.
+functions here trust their inputs: odd-sized templates, pixel coordinates whose
+windows lie inside the frames, C-contiguous arrays, outputs of the right size.
 """
 from libc.math cimport sqrt
 
@@ -20,19 +20,20 @@ ctypedef fused pixel_t:
 cdef double FLAT_RELATIVE = 1e-10
 
 
-def ncc_at(const pixel_t[:, ::1] frame_a, const pixel_t[:, ::1] frame_b,
-           Py_ssize_t px, Py_ssize_t py, Py_ssize_t u, Py_ssize_t v,
-           const Py_ssize_t[:, ::1] candidates, double[::1] out):
-    """Zero-mean NCC of frame_a's window at (px, py) against frame_b's window
-    at each (x, y) row of ``candidates``; results written to ``out``.
+def ncc_patch(const double[:, ::1] template, const pixel_t[:, ::1] frame,
+              const Py_ssize_t[:, ::1] candidates, double[::1] out):
+    """Zero-mean NCC of a (2v+1) x (2u+1) template against the same-sized
+    window of ``frame`` centred at each (x, y) row of ``candidates``; results
+    written to ``out``.
 
-    Window means and variances of frame_b come from integral images of the
+    Window means and variances of the frame come from integral images of the
     pixel values and their squares over the candidates' bounding box grown by
     the window. Values are shifted by the template's mean before they are
     summed, which keeps the float64 sums far from cancellation.
     """
     cdef Py_ssize_t k_count = candidates.shape[0]
-    cdef Py_ssize_t wu = 2 * u + 1, wv = 2 * v + 1
+    cdef Py_ssize_t wv = template.shape[0], wu = template.shape[1]
+    cdef Py_ssize_t v = wv // 2, u = wu // 2
     cdef double n = <double>(wu * wv)
     cdef Py_ssize_t i, j, k, x, y, cx, cy
     cdef Py_ssize_t x0, x1, y0, y1, bw, bh
@@ -47,11 +48,11 @@ def ncc_at(const pixel_t[:, ::1] frame_a, const pixel_t[:, ::1] frame_b,
     with nogil:
         for j in range(wv):
             for i in range(wu):
-                mean_a += <double>frame_a[py - v + j, px - u + i]
+                mean_a += template[j, i]
         mean_a /= n
         for j in range(wv):
             for i in range(wu):
-                t = <double>frame_a[py - v + j, px - u + i] - mean_a
+                t = template[j, i] - mean_a
                 tmpl[j, i] = t
                 ssq_a += t * t
 
@@ -62,7 +63,7 @@ def ncc_at(const pixel_t[:, ::1] frame_a, const pixel_t[:, ::1] frame_b,
                 out[k] = 0.0
         return
 
-    # Bounding box of the candidates, grown by the window, in frame_b.
+    # Bounding box of the candidates, grown by the window.
     x0 = candidates[0, 0]; x1 = x0; y0 = candidates[0, 1]; y1 = y0
     for k in range(1, k_count):
         x = candidates[k, 0]; y = candidates[k, 1]
@@ -87,7 +88,7 @@ def ncc_at(const pixel_t[:, ::1] frame_a, const pixel_t[:, ::1] frame_b,
             s = 0.0
             s2 = 0.0
             for i in range(bw):
-                t = <double>frame_b[y0 + j, x0 + i] - mean_a
+                t = <double>frame[y0 + j, x0 + i] - mean_a
                 s += t
                 s2 += t * t
                 isum[j + 1, i + 1] = isum[j, i + 1] + s
@@ -111,7 +112,7 @@ def ncc_at(const pixel_t[:, ::1] frame_a, const pixel_t[:, ::1] frame_b,
             for j in range(wv):
                 acc = 0.0
                 for i in range(wu):
-                    acc = acc + tmpl[j, i] * <double>frame_b[cy + j, cx + i]
+                    acc = acc + tmpl[j, i] * <double>frame[cy + j, cx + i]
                 cross += acc
             t = cross / sqrt(ssq_a * var_b)
             if t > 1.0:
@@ -119,6 +120,32 @@ def ncc_at(const pixel_t[:, ::1] frame_a, const pixel_t[:, ::1] frame_b,
             elif t < -1.0:
                 t = -1.0
             out[k] = t
+
+
+def cut_patch(const pixel_t[:, ::1] frame, double x, double y, double[:, ::1] out):
+    """Bilinear sample of the (2v+1) x (2u+1) window centred at (x, y), the
+    shape of ``out``, into ``out``. The window must lie inside the frame:
+    u <= x <= W-1-u and v <= y <= H-1-v. Neighbours with zero weight are not
+    read, so a window flush with the border reads no pixel outside it.
+    """
+    cdef Py_ssize_t wv = out.shape[0], wu = out.shape[1]
+    cdef Py_ssize_t v = wv // 2, u = wu // 2, i, j, r, c
+    cdef Py_ssize_t ix = <Py_ssize_t>(x), iy = <Py_ssize_t>(y)
+    cdef double fx = x - ix, fy = y - iy, top, bottom
+    with nogil:
+        for j in range(wv):
+            r = iy - v + j
+            for i in range(wu):
+                c = ix - u + i
+                top = <double>frame[r, c]
+                if fx > 0.0:
+                    top = top * (1.0 - fx) + <double>frame[r, c + 1] * fx
+                if fy > 0.0:
+                    bottom = <double>frame[r + 1, c]
+                    if fx > 0.0:
+                        bottom = bottom * (1.0 - fx) + <double>frame[r + 1, c + 1] * fx
+                    top = top * (1.0 - fy) + bottom * fy
+                out[j, i] = top
 
 
 cdef double[:, ::1] _alloc2(Py_ssize_t rows, Py_ssize_t cols):

@@ -13,10 +13,10 @@ from fantrack.metrics import point_errors, within
 
 # Measured fraction of frames 3-119 within 2 px and 4 px, per joint:
 #              head  shoulder elbow wrist  hip  knee  ankle
-DEFAULT_2PX = [0.72, 0.45, 0.09, 0.03, 0.29, 0.50, 0.34]
-DEFAULT_4PX = [1.00, 1.00, 0.20, 0.08, 0.77, 0.97, 0.63]
-PURE_NCC_2PX = [0.84, 0.22, 0.22, 0.01, 0.28, 0.70, 0.39]
-PURE_NCC_4PX = [1.00, 0.82, 0.33, 0.05, 0.77, 0.97, 0.79]
+DEFAULT_2PX = [1.00, 1.00, 0.96, 0.57, 0.55, 0.54, 0.76]
+DEFAULT_4PX = [1.00, 1.00, 1.00, 0.65, 1.00, 0.86, 1.00]
+PURE_NCC_2PX = [1.00, 1.00, 0.96, 0.56, 0.55, 0.54, 0.77]
+PURE_NCC_4PX = [1.00, 1.00, 1.00, 0.64, 1.00, 0.86, 1.00]
 
 
 def _errors(seq, params):
@@ -35,4 +35,15 @@ def test_runner_accuracy(runner_seq, label, params, floor2, floor4):
     assert np.all(got2 >= np.array(floor2) - 0.05), (label, np.round(got2, 2))
     assert np.all(got4 >= np.array(floor4) - 0.05), (label, np.round(got4, 2))
     # and the tracker is not a stub: trunk joints are followed closely
-    assert np.median(err[:, list(runner_seq.names).index("head")]) < 2.5
+    assert np.median(err[:, list(runner_seq.names).index("head")]) < 1.0
+
+
+def test_the_papers_literal_method_drifts_where_the_defaults_do_not(runner_seq):
+    """No anchor, 15x15 windows, T = 0.7, the paper's weights: the literal reading
+    of SPEC, which the defaults were measured against (README, "Accuracy")."""
+    literal = fantrack.Params(u=7, v=7, threshold=0.7, w1=0.25, w2=0.25, w3=0.5,
+                              anchor_threshold=1.0, subpixel="track")
+    within4_literal = float(np.mean(_errors(runner_seq, literal) <= 4))
+    within4_default = float(np.mean(_errors(runner_seq, fantrack.Params()) <= 4))
+    assert within4_literal == pytest.approx(0.66, abs=0.05)
+    assert within4_default > within4_literal + 0.2

@@ -141,3 +141,30 @@ def test_concurrent_calls_from_threads():
     for t in threads:
         t.join()
     assert all(np.max(np.abs(r - ref)) < 1e-9 for r in results)
+
+
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_sub_pixel_window_cut_matches_reference(dtype):
+    from fantrack._reference import cut_patch_reference
+    from fantrack.similarity import cut_template
+    rng = np.random.default_rng(3 + DTYPES.index(dtype))
+    worst = 0.0
+    for _ in range(100):
+        h, w = rng.integers(12, 40, 2)
+        u, v = int(rng.integers(1, (w - 1) // 2)), int(rng.integers(1, (h - 1) // 2))
+        f = _frame(rng, (h, w), dtype)
+        # anywhere the window fits, the exact border positions included
+        x = float(rng.choice([u, w - 1 - u, rng.uniform(u, w - 1 - u)]))
+        y = float(rng.choice([v, h - 1 - v, rng.uniform(v, h - 1 - v)]))
+        got = cut_template(f, (x, y), u, v)
+        worst = max(worst, float(np.max(np.abs(got - cut_patch_reference(f, x, y, u, v)))))
+        assert got.shape == (2 * v + 1, 2 * u + 1)
+    assert worst < 1e-9
+
+
+def test_sub_pixel_cut_at_integer_positions_is_the_window():
+    from fantrack.similarity import cut_template
+    f = np.arange(100, dtype=np.uint8).reshape(10, 10)
+    assert np.array_equal(cut_template(f, (4, 5), 2, 1), f[4:7, 2:7])
+    # half-way between two columns: their mean
+    assert np.allclose(cut_template(f, (4.5, 5), 2, 1), (f[4:7, 2:7] + f[4:7, 3:8]) / 2)

@@ -55,7 +55,9 @@ def test_intervention_asks_with_the_right_event_and_takes_the_answer():
         events.append(event)
         return truth[event.frame_index]
 
-    r = track(frames, [truth[0]], names=["wrist"], on_lost=on_lost)
+    # subpixel="track": the positions reported are the ones the motion model uses
+    r = track(frames, [truth[0]], names=["wrist"], on_lost=on_lost,
+              params=Params(subpixel="track"))
     assert len(events) == 1
     e = events[0]
     assert e.frame_index == 5 and e.point_name == "wrist" and e.point_index == 0
@@ -94,7 +96,7 @@ def test_manual_point_triggers_smoothing_over_the_window(monkeypatch):
 def test_predict_policy_then_lost(lost_after):
     truth = [(30 + 4 * t, 40) for t in range(5)] + [None] * 6
     frames = moving_patch(truth)
-    r = track(frames, [truth[0]], params=Params(lost_after=lost_after))
+    r = track(frames, [truth[0]], params=Params(lost_after=lost_after, subpixel="track"))
     assert np.all(r.status[5:5 + lost_after, 0] == Status.PREDICTED)
     assert np.all(r.status[5 + lost_after:, 0] == Status.LOST)
     assert np.all(np.isnan(r.points[5 + lost_after:, 0]))

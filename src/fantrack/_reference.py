@@ -11,7 +11,7 @@ import numpy as np
 # fraction of its sum of squares (values shifted by the template's mean) is flat.
 FLAT_RELATIVE = 1e-10
 
-__all__ = ["ncc_reference"]
+__all__ = ["ncc_reference", "ncc_patch_reference", "cut_patch_reference"]
 
 
 def ncc_reference(frame_a, frame_b, p, candidates, u, v):
@@ -31,10 +31,16 @@ def ncc_reference(frame_a, frame_b, p, candidates, u, v):
     -------
     ndarray of float64, shape (K,)
     """
-    a = np.asarray(frame_a, dtype=np.float64)
-    b = np.asarray(frame_b, dtype=np.float64)
     x, y = int(p[0]), int(p[1])
-    tmpl = a[y - v:y + v + 1, x - u:x + u + 1]
+    tmpl = np.asarray(frame_a, dtype=np.float64)[y - v:y + v + 1, x - u:x + u + 1]
+    return ncc_patch_reference(tmpl, frame_b, candidates)
+
+
+def ncc_patch_reference(template, frame, candidates):
+    """NCC of a (2v+1, 2u+1) template against frame's window at each candidate."""
+    tmpl = np.asarray(template, dtype=np.float64)
+    b = np.asarray(frame, dtype=np.float64)
+    v, u = tmpl.shape[0] // 2, tmpl.shape[1] // 2
     mean_a = tmpl.mean()
     t0 = tmpl - mean_a
     ssq_a = float(np.sum(t0 * t0))
@@ -50,3 +56,14 @@ def ncc_reference(frame_a, frame_b, p, candidates, u, v):
             continue
         out[k] = np.clip(np.sum(t0 * w0) / np.sqrt(ssq_a * var_b), -1.0, 1.0)
     return out
+
+
+def cut_patch_reference(frame, x, y, u, v):
+    """Bilinear sample of the (2v+1, 2u+1) window centred at (x, y)."""
+    f = np.asarray(frame, dtype=np.float64)
+    ix, iy = int(np.floor(x)), int(np.floor(y))
+    fx, fy = x - ix, y - iy
+    pad = np.pad(f, ((0, 1), (0, 1)), mode="edge")   # zero-weight neighbours only
+    win = lambda dy, dx: pad[iy - v + dy:iy + v + 1 + dy, ix - u + dx:ix + u + 1 + dx]
+    return ((1 - fx) * (1 - fy) * win(0, 0) + fx * (1 - fy) * win(0, 1)
+            + (1 - fx) * fy * win(1, 0) + fx * fy * win(1, 1))

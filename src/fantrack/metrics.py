@@ -1,12 +1,15 @@
-"""Accuracy of a tracked result against ground truth, in the style of point-tracking benchmarks."""
+"""Accuracy of tracked points against ground truth, in the style of point-tracking benchmarks."""
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["point_errors", "within", "accuracy_table", "THRESHOLDS"]
+__all__ = ["point_errors", "within", "accuracy_table", "summary", "THRESHOLDS",
+           "SURVIVAL_PX"]
 
-#: Pixel thresholds of the TAP-Vid style "fraction within" metrics.
+#: Pixel thresholds of the TAP-Vid style "fraction within" metrics (in image pixels).
 THRESHOLDS = (1, 2, 4, 8, 16)
+#: A point has not survived once its error first exceeds this many pixels.
+SURVIVAL_PX = 10.0
 
 
 def point_errors(points, truth):
@@ -16,7 +19,7 @@ def point_errors(points, truth):
     ----------
     points, truth : ndarray, shape (T, J, 2)
         Tracked and true (x, y). Frames where the truth is NaN (unlabelled)
-        give NaN, to be left out of every metric.
+        give NaN, which every metric leaves out.
 
     Returns
     -------
@@ -37,6 +40,37 @@ def within(errors, threshold):
     hits = np.where(labelled, errors <= threshold, False)
     with np.errstate(invalid="ignore", divide="ignore"):
         return hits.sum(axis=0) / labelled.sum(axis=0)
+
+
+def survival(errors, limit=SURVIVAL_PX):
+    """Per point, the fraction of its labelled frames before its error first exceeds ``limit``."""
+    out = np.full(errors.shape[1], np.nan)
+    for j in range(errors.shape[1]):
+        e = errors[:, j][~np.isnan(errors[:, j])]
+        if len(e):
+            bad = np.flatnonzero(e > limit)
+            out[j] = (bad[0] if len(bad) else len(e)) / len(e)
+    return out
+
+
+def summary(errors):
+    """Benchmark figures over all labelled point-frames of ``errors`` (T, J).
+
+    Returns
+    -------
+    dict
+        ``within_1`` .. ``within_16`` (fractions), ``delta_avg`` (their mean),
+        ``median_px`` (median error; inf when most points have no position),
+        ``survival`` (mean over points of the fraction of frames before the
+        first error above 10 px), ``n`` (labelled point-frames).
+    """
+    e = errors[~np.isnan(errors)]
+    out = {f"within_{t}": float(np.mean(e <= t)) if len(e) else np.nan for t in THRESHOLDS}
+    out["delta_avg"] = float(np.mean([out[f"within_{t}"] for t in THRESHOLDS]))
+    out["median_px"] = float(np.median(e)) if len(e) else np.nan
+    out["survival"] = float(np.nanmean(survival(errors)))
+    out["n"] = int(len(e))
+    return out
 
 
 def accuracy_table(errors, names):

@@ -58,6 +58,22 @@ class Params:
         'off': integer pixels, as in the paper. 'report': a quadratic fit to
         Phi refines the reported position, tracking runs on integers.
         'track': the refined positions feed the motion model too.
+    anchor_threshold : float
+        Drift correction: after each match, the window cut where a person last
+        placed the point (the anchor) is matched within ``anchor_radius`` px of
+        the chosen position; where its NCC reaches this value the point moves
+        there. 1 turns it off (the paper's behaviour).
+    anchor_radius : int
+        How far (px) the anchor may pull a point.
+    template_blend : float
+        Weight of the new frame's window in the template matched next:
+        1 replaces the template every frame (the paper); smaller values
+        average over recent frames.
+    fb_tolerance : float
+        Forward-backward check (px): the window at the chosen point, searched
+        for back in the previous frame, must land within this distance of the
+        previous position, or the match counts as failed (correction, then
+        ``on_lost`` or the policy). 0 turns it off.
     smooth_window : int
         Frames on each side of a manually placed point that the greedy
         exchange smoothing may revise.
@@ -69,22 +85,26 @@ class Params:
         (slow; for checking).
     """
 
-    u: int = 7
-    v: int = 7
-    threshold: float = 0.7
+    u: int = 4
+    v: int = 4
+    threshold: float = 0.5
     theta: float = 0.99
     n_max: int = 5
     v_max: float = 12.0
     beta_min: float = 40.0
     beta_max: float = 360.0
     r_min: float = 3.0
-    w1: float = 0.25
-    w2: float = 0.25
-    w3: float = 0.5
+    w1: float = 0.15
+    w2: float = 0.15
+    w3: float = 0.7
     v0: float | None = None
     policy: str = "predict"
     lost_after: int = 10
-    subpixel: str = "track"
+    subpixel: str = "report"
+    anchor_threshold: float = 0.6
+    anchor_radius: int = 4
+    template_blend: float = 1.0
+    fb_tolerance: float = 0.0
     smooth_window: int = 10
     smooth_w1: float = 0.5
     smooth_w2: float = 0.5
@@ -105,6 +125,10 @@ class Params:
         "w3": _range(0.0, 1.0),
         "v0": _range(0.0, 1e6, lo_open=True),
         "lost_after": _range(1, 10**9, integer=True),
+        "anchor_threshold": _range(0.0, 1.0),
+        "anchor_radius": _range(1, 16, integer=True),
+        "template_blend": _range(0.0, 1.0, lo_open=True),
+        "fb_tolerance": _range(0.0, 64.0),
         "smooth_window": _range(0, 10**6, integer=True),
         "smooth_w1": _range(0.0, 1.0),
         "smooth_w2": _range(0.0, 1.0),

@@ -8,10 +8,10 @@ from __future__ import annotations
 import numpy as np
 
 from . import _ncc
-from ._reference import ncc_reference
+from ._reference import cut_patch_reference, ncc_patch_reference
 from ._validation import as_gray_frame, check_window
 
-__all__ = ["ncc", "window_inside"]
+__all__ = ["ncc", "window_inside", "cut_template", "phi_patch", "kernel_frame"]
 
 _KERNEL_DTYPES = (np.uint8, np.uint16, np.float32, np.float64)
 
@@ -39,16 +39,27 @@ def kernel_frame(frame):
     return np.ascontiguousarray(frame)
 
 
-def phi_at(frame_a, frame_b, p, candidates, u, v, backend="compiled"):
-    """NCC at trusted inputs: integer p and candidates whose windows fit.
+def phi_patch(template, frame, candidates, backend="compiled"):
+    """NCC of a template patch at trusted inputs: candidates whose windows fit.
 
-    Internal fast path of the tracker; frames must already be kernel frames
-    of one dtype and ``candidates`` a C-contiguous intp (K, 2) array.
+    Internal fast path of the tracker: ``template`` a C-contiguous float64
+    (2v+1, 2u+1) array, ``frame`` a kernel frame, ``candidates`` a C-contiguous
+    intp (K, 2) array.
     """
     if backend == "numpy":
-        return ncc_reference(frame_a, frame_b, p, candidates, u, v)
+        return ncc_patch_reference(template, frame, candidates)
     out = np.empty(len(candidates), dtype=np.float64)
-    _ncc.ncc_at(frame_a, frame_b, int(p[0]), int(p[1]), u, v, candidates, out)
+    _ncc.ncc_patch(template, frame, candidates, out)
+    return out
+
+
+def cut_template(frame, point, u, v, backend="compiled"):
+    """The (2v+1, 2u+1) float64 window centred at the (x, y) ``point``, bilinearly
+    sampled; its window must lie inside the frame (the caller checks)."""
+    if backend == "numpy":
+        return cut_patch_reference(frame, float(point[0]), float(point[1]), u, v)
+    out = np.empty((2 * v + 1, 2 * u + 1), dtype=np.float64)
+    _ncc.cut_patch(frame, float(point[0]), float(point[1]), out)
     return out
 
 
@@ -97,14 +108,13 @@ def ncc(frame_a, frame_b, p, candidates, u=7, v=7):
             f"p={tuple(int(c) for c in p_arr)}: its {2 * u + 1}x{2 * v + 1} window leaves "
             f"frame_a of shape {a.shape}; x must be in [{u}, {a.shape[1] - 1 - u}] and "
             f"y in [{v}, {a.shape[0] - 1 - v}]")
-    if a.dtype != b.dtype:
-        a = a.astype(np.float64)
-        b = b.astype(np.float64)
-    a, b = kernel_frame(a), kernel_frame(b)
+    x, y = int(p_arr[0]), int(p_arr[1])
+    template = np.ascontiguousarray(a[y - v:y + v + 1, x - u:x + u + 1], dtype=np.float64)
+    b = kernel_frame(b)
     out = np.full(len(cands), np.nan)
     ok = window_inside(cands, b.shape, u, v)
     if np.any(ok):
-        out[ok] = phi_at(a, b, p_arr, np.ascontiguousarray(cands[ok]), u, v)
+        out[ok] = phi_patch(template, b, np.ascontiguousarray(cands[ok]))
     return out
 
 

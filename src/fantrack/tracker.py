@@ -16,7 +16,7 @@ from .candidates import select_candidates
 from .evaluation import evaluate
 from .params import Params
 from .result import Result
-from .similarity import kernel_frame, phi_at, window_inside
+from .similarity import cut_template, kernel_frame, phi_patch, window_inside
 from .smoothing import smooth_trajectory
 from .status import Status
 from .subpixel import parabola_offset
@@ -26,6 +26,13 @@ __all__ = ["Tracker", "track", "LostEvent", "TrackingLost", "JOINT_NAMES"]
 
 #: The paper's seven joints of the visible side, the default point names.
 JOINT_NAMES = ("head", "shoulder", "elbow", "wrist", "hip", "knee", "ankle")
+
+def _offsets(r):
+    """(2r+1, 2r+1, 2) integer (dx, dy) offsets, row-major over dy then dx."""
+    d = np.arange(-r, r + 1, dtype=np.intp)
+    gx, gy = np.meshgrid(d, d)
+    return np.stack([gx, gy], axis=-1)
+
 
 # Left, right, up, down: the neighbours a parabola is fitted through.
 _NEIGHBOURS = np.array([[(-1, 0), (1, 0), (0, -1), (0, 1)]], dtype=np.intp)
@@ -46,7 +53,9 @@ class LostEvent:
     point_index : int
     p_velocity, p_acceleration : ndarray, shape (2,)
         P' and P'', the constant-velocity and constant-acceleration
-        predictions (x, y), offered as reference points.
+        predictions (x, y), offered as reference points; computed from the
+        positions the tracker runs on (whole pixels unless
+        ``subpixel='track'``).
     prediction : ndarray, shape (2,)
         M, the midpoint of the two, where the 'predict' policy would put it.
     region : ndarray of intp, shape (K, 2)
@@ -81,27 +90,20 @@ class TrackingLost(RuntimeError):
             f"correction failed")
 
 
-class _Template:
-    """The window a point is matched with: its frame, integer centre and the
-    point's offset from that centre (the kernel works on whole pixels; the
-    offset keeps a fractional position from being rounded away each frame)."""
-
-    __slots__ = ("frame", "pos", "offset")
-
-    def __init__(self, frame, point):
-        self.frame = frame
-        self.pos = _round_xy(point)
-        self.offset = np.asarray(point, dtype=np.float64) - self.pos
-
-
 class _PointState:
-    """Per-point memory between frames."""
+    """Per-point memory between frames.
 
-    __slots__ = ("active", "template", "nset", "chosen_row", "n_predicted")
+    ``template`` is the (2v+1, 2u+1) window the point is matched with in the
+    next frame; ``anchor`` the window cut where a person last placed it, which
+    pulls the point back when frame-to-frame matching drifts off it.
+    """
 
-    def __init__(self, frame, point):
+    __slots__ = ("active", "template", "anchor", "nset", "chosen_row", "n_predicted")
+
+    def __init__(self, template):
         self.active = True
-        self.template = _Template(frame, point)
+        self.template = template
+        self.anchor = template
         self.nset = None                  # (n, 6) N-set of the latest frame, or None
         self.chosen_row = None            # which N-set row was chosen
         self.n_predicted = 0              # predicted frames in a row
@@ -201,7 +203,7 @@ class Tracker:
                                np.full(n_points, np.nan), np.full(n_points, np.nan),
                                [None] * n_points)
         last = init_arr[-1]
-        self._states = [_PointState(self._frame, last[j]) for j in range(n_points)]
+        self._states = [_PointState(self._cut(self._frame, last[j])) for j in range(n_points)]
         self._pending_smooth = []  # (point index, frame index of a manual point)
         self._started = True
         return self._points[-1].copy(), self._status[-1].copy()
@@ -284,12 +286,15 @@ class Tracker:
         # Positions before a point's own start are not motion history.
         return hist[~np.isnan(hist[:, 0])]
 
-    def _search(self, hist, template, cur):
-        """Fan region of a point with history ``hist``, its Phi and N-set.
+    def _cut(self, frame, point):
+        """The window the point is matched with: centred exactly on it when
+        tracking sub-pixel positions, else on its nearest pixel."""
+        p = self.params
+        where = point if p.subpixel == "track" else _round_xy(point)
+        return cut_template(frame, where, p.u, p.v, p.backend)
 
-        Region pixels are window centres; the point itself sits at a pixel
-        plus the template's offset, so the fan is laid out shifted by it.
-        """
+    def _search(self, hist, template, cur):
+        """Fan region of a point with history ``hist``, its Phi and N-set."""
         p = self.params
         p_vel, p_acc, m = motion.predict(hist)
         p_k = hist[-1]
@@ -301,20 +306,19 @@ class Tracker:
             # One position: the speed is unknown, not zero, so search as far
             # as any point may move.
             radius = p.v_max
-        region = motion.fan_region(p_k - template.offset, m - template.offset, beta, radius,
-                                   self._shape, p.u, p.v)
+        region = motion.fan_region(p_k, m, beta, radius, self._shape, p.u, p.v)
         if len(region) == 0:
             phi = np.empty(0)
         else:
-            phi = phi_at(template.frame, cur, template.pos, region, p.u, p.v, p.backend)
+            phi = phi_patch(template, cur, region, p.backend)
         cands, cphi = select_candidates(region, phi, p.threshold, p.theta, p.n_max)
         return (p_vel, p_acc, m), region, phi, cands, cphi
 
     def _nset_rows(self, hist, cands, cphi, template, cur):
         """Refine and score the candidates: an (n, 6) N-set, see the _TX.. columns."""
         p = self.params
-        refined = self._refine(cands, cphi, template, cur) + template.offset
-        use = refined if p.subpixel == "track" else cands + template.offset
+        refined = self._refine(cands, cphi, template, cur)
+        use = refined if p.subpixel == "track" else cands.astype(np.float64)
         p_k = hist[-1]
         p_km1 = hist[-2] if len(hist) >= 2 else p_k
         f = evaluate(p_km1, p_k, use, cphi, p.w1, p.w2, p.w3, p.speed_scale)
@@ -329,8 +333,7 @@ class Tracker:
         neigh = (cands[:, None, :] + _NEIGHBOURS).reshape(-1, 2)
         values = np.full(len(neigh), np.nan)
         ok = window_inside(neigh, self._shape, p.u, p.v)
-        values[ok] = phi_at(template.frame, cur, template.pos, np.ascontiguousarray(neigh[ok]),
-                            p.u, p.v, p.backend)
+        values[ok] = phi_patch(template, cur, np.ascontiguousarray(neigh[ok]), p.backend)
         values = values.reshape(-1, 2, 2)          # (candidate, axis, side)
         offsets = parabola_offset(values[:, :, 0], cphi[:, None], values[:, :, 1])
         return cands + offsets
@@ -351,13 +354,70 @@ class Tracker:
         if len(cands):
             rows = self._nset_rows(hist, cands, cphi, state.template, cur)
             best = int(np.argmax(rows[:, _SCORE]))
+            self._anchor(state, rows, best, cur)
             row = rows[best]
-            state.template = _Template(cur, row[[_TX, _TY]])
-            state.nset, state.chosen_row = rows, best
-            state.n_predicted = 0
-            return (Status.TRACKED, row[[_TX, _TY]], row[[_RX, _RY]],
-                    row[_PHI], row[_SCORE], rows)
+            fresh = self._cut(cur, row[[_TX, _TY]])
+            if self._consistent(fresh, hist[-1]):
+                state.template = self._updated_template(state.template, fresh)
+                state.nset, state.chosen_row = rows, best
+                state.n_predicted = 0
+                return (Status.TRACKED, row[[_TX, _TY]], row[[_RX, _RY]],
+                        row[_PHI], row[_SCORE], rows)
+            # Matched forward but not back: treat as no match at all.
+            best_phi = min(best_phi, float(row[_PHI]))
         return self._lost(j, state, cur, index, p_vel, p_acc, m, region, best_phi)
+
+    def _consistent(self, fresh, previous):
+        """Forward-backward check: the new window, searched for in the previous
+        frame within ``fb_tolerance`` + 1 px of the previous position, must be
+        found within ``fb_tolerance`` px of it. 0 turns the check off."""
+        p = self.params
+        if p.fb_tolerance <= 0:
+            return True
+        r = int(math.ceil(p.fb_tolerance)) + 1
+        region = motion.fan_region(previous, previous, 360.0, r, self._shape, p.u, p.v)
+        if len(region) == 0:
+            return True
+        phi = phi_patch(fresh, self._frame, region, p.backend)
+        back = region[int(np.argmax(phi))]
+        return math.hypot(back[0] - previous[0], back[1] - previous[1]) <= p.fb_tolerance
+
+    def _anchor(self, state, rows, best, cur):
+        """Drift correction: pull the chosen point onto where the anchor window
+        (cut where a person last placed the point) matches, if it matches well
+        and nearby. Frame-to-frame matching alone lets small errors add up."""
+        p = self.params
+        if p.anchor_threshold >= 1.0:
+            return
+        point = rows[best, [_TX, _TY]]
+        r = p.anchor_radius
+        centre = np.array(_round_xy(point), dtype=np.intp)
+        grid = (centre + _offsets(r)).reshape(-1, 2)
+        ok = window_inside(grid, self._shape, p.u, p.v)
+        if not np.all(ok):
+            return
+        phi = phi_patch(state.anchor, cur, grid, p.backend).reshape(2 * r + 1, 2 * r + 1)
+        iy, ix = np.unravel_index(int(np.argmax(phi)), phi.shape)
+        if phi[iy, ix] < p.anchor_threshold:
+            return
+        found = centre + (ix - r, iy - r)
+        if p.subpixel != "off" and 0 < ix < 2 * r and 0 < iy < 2 * r:
+            dx = parabola_offset(phi[iy, ix - 1], phi[iy, ix], phi[iy, ix + 1])
+            dy = parabola_offset(phi[iy - 1, ix], phi[iy, ix], phi[iy + 1, ix])
+            fine = found + np.array([float(dx), float(dy)])
+        else:
+            fine = found.astype(np.float64)
+        if math.hypot(*(fine - point)) > r:
+            return
+        tracked = fine if p.subpixel == "track" else found.astype(np.float64)
+        rows[best, [_TX, _TY]] = tracked
+        rows[best, [_RX, _RY]] = fine if p.subpixel != "off" else tracked
+
+    def _updated_template(self, template, fresh):
+        """The window matched next: ``fresh``, the new frame's window at the
+        point, blended with the old one by ``template_blend`` (1 replaces it)."""
+        a = self.params.template_blend
+        return fresh if a >= 1.0 else (1.0 - a) * template + a * fresh
 
     def _correct(self, j, state, hist, cur):
         """SPEC D: retry from the other members of the previous N-set, nearest first.
@@ -375,7 +435,7 @@ class Tracker:
             alt = nset[r, [_TX, _TY]]
             alt_hist = hist.copy()
             alt_hist[-1] = alt
-            alt_template = _Template(state.template.frame, alt)
+            alt_template = self._cut(self._frame, alt)
             _, region, phi, cands, cphi = self._search(alt_hist, alt_template, cur)
             if len(phi):
                 best_phi = max(best_phi, float(phi.max()))
@@ -407,7 +467,7 @@ class Tracker:
         answer = self.on_lost(event) if self.on_lost is not None else None
         if answer is not None:
             point = self._check_answer(answer, event)
-            state.template = _Template(cur, point)
+            state.template = state.anchor = self._cut(cur, point)
             state.nset, state.chosen_row, state.n_predicted = None, None, 0
             self._pending_smooth.append((j, index))
             return Status.MANUAL, point, point, np.nan, np.nan, None
@@ -473,8 +533,8 @@ class Tracker:
                 # The template follows the point it now stands for.
                 state = self._states[j]
                 state.chosen_row = row
-                if state.template.frame is self._frame:
-                    state.template = _Template(self._frame, ns[row, [_TX, _TY]])
+                if self._status[t][j] in (Status.TRACKED, Status.CORRECTED):
+                    state.template = self._cut(self._frame, ns[row, [_TX, _TY]])
 
 
 def track(frames, init, *, params=None, names=None, on_lost=None, progress=None) -> Result:
