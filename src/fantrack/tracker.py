@@ -5,6 +5,7 @@ Layered like the rest of the package: :class:`Tracker` is the streaming form
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Callable, Optional
@@ -27,11 +28,22 @@ __all__ = ["Tracker", "track", "LostEvent", "TrackingLost", "JOINT_NAMES"]
 #: The paper's seven joints of the visible side, the default point names.
 JOINT_NAMES = ("head", "shoulder", "elbow", "wrist", "hip", "knee", "ankle")
 
+@functools.lru_cache(maxsize=16)
 def _offsets(r):
-    """(2r+1, 2r+1, 2) integer (dx, dy) offsets, row-major over dy then dx."""
+    """(2r+1)^2 integer (dx, dy) offsets, row-major over dy then dx (read-only)."""
     d = np.arange(-r, r + 1, dtype=np.intp)
     gx, gy = np.meshgrid(d, d)
-    return np.stack([gx, gy], axis=-1)
+    out = np.ascontiguousarray(np.stack([gx.ravel(), gy.ravel()], axis=1))
+    out.flags.writeable = False
+    return out
+
+
+def _vertex(fm, f0, fp):
+    """Scalar :func:`parabola_offset`, for the one peak of the anchor's grid."""
+    curvature = fm - 2.0 * f0 + fp
+    if not curvature < 0.0:
+        return 0.0
+    return min(max(0.5 * (fm - fp) / curvature, -0.5), 0.5)
 
 
 # Left, right, up, down: the neighbours a parabola is fitted through.
@@ -391,25 +403,25 @@ class Tracker:
             return
         point = rows[best, [_TX, _TY]]
         r = p.anchor_radius
-        centre = np.array(_round_xy(point), dtype=np.intp)
-        grid = (centre + _offsets(r)).reshape(-1, 2)
-        ok = window_inside(grid, self._shape, p.u, p.v)
-        if not np.all(ok):
+        cx, cy = _round_xy(point)
+        height, width = self._shape
+        if not (p.u + r <= cx <= width - 1 - p.u - r and p.v + r <= cy <= height - 1 - p.v - r):
             return
+        grid = _offsets(r) + np.array([cx, cy], dtype=np.intp)
         phi = phi_patch(state.anchor, cur, grid, p.backend).reshape(2 * r + 1, 2 * r + 1)
-        iy, ix = np.unravel_index(int(np.argmax(phi)), phi.shape)
-        if phi[iy, ix] < p.anchor_threshold:
+        k = int(np.argmax(phi))
+        iy, ix = divmod(k, 2 * r + 1)
+        peak = float(phi[iy, ix])
+        if peak < p.anchor_threshold:
             return
-        found = centre + (ix - r, iy - r)
+        found = (float(cx + ix - r), float(cy + iy - r))
+        fine = found
         if p.subpixel != "off" and 0 < ix < 2 * r and 0 < iy < 2 * r:
-            dx = parabola_offset(phi[iy, ix - 1], phi[iy, ix], phi[iy, ix + 1])
-            dy = parabola_offset(phi[iy - 1, ix], phi[iy, ix], phi[iy + 1, ix])
-            fine = found + np.array([float(dx), float(dy)])
-        else:
-            fine = found.astype(np.float64)
-        if math.hypot(*(fine - point)) > r:
+            fine = (found[0] + _vertex(float(phi[iy, ix - 1]), peak, float(phi[iy, ix + 1])),
+                    found[1] + _vertex(float(phi[iy - 1, ix]), peak, float(phi[iy + 1, ix])))
+        if math.hypot(fine[0] - point[0], fine[1] - point[1]) > r:
             return
-        tracked = fine if p.subpixel == "track" else found.astype(np.float64)
+        tracked = fine if p.subpixel == "track" else found
         rows[best, [_TX, _TY]] = tracked
         rows[best, [_RX, _RY]] = fine if p.subpixel != "off" else tracked
 

@@ -1,0 +1,213 @@
+"""Speed of fantrack against OpenCV, measured side by side in one session.
+
+    python -m pytest benchmarks/test_speed.py
+
+Ratios, not absolute times, are what to read: the machines are shared and noisy.
+"""
+import os
+import tracemalloc
+
+import cv2
+import numpy as np
+import pytest
+
+import fantrack
+from fantrack import motion
+from fantrack.similarity import cut_template, phi_patch
+
+import peers
+
+
+# ------------------------------------------------------------------- kernel
+def _fan_case(half):
+    rng = np.random.default_rng(0)
+    frame = cv2.GaussianBlur(rng.uniform(0, 255, (512, 512)), (0, 0), 1.5).astype(np.uint8)
+    # a point moving 4 px/frame to the right: beta = 120 deg, R = 4 + 3 = 7
+    hist = np.array([(248.0, 256.0), (252.0, 256.0), (256.0, 256.0)])
+    p_vel, p_acc, m = motion.predict(hist)
+    beta = motion.vertex_angle(4.0, 12.0, 40.0, 360.0)
+    radius = motion.search_radius(hist[-1], p_vel, p_acc, m, 12.0, 3.0)
+    region = motion.fan_region(hist[-1], m, beta, radius, frame.shape, half, half)
+    template = cut_template(frame, (256.0, 256.0), half, half)
+    return frame, region, template
+
+
+@pytest.mark.parametrize("half", [4, 7, 10], ids=["9x9", "15x15", "21x21"])
+def test_kernel_fan_ncc(benchmark, half):
+    frame, region, template = _fan_case(half)
+    benchmark.group = f"kernel {2 * half + 1}x{2 * half + 1}"
+    benchmark.extra_info.update(role="ours", fan_pixels=len(region))
+    benchmark(phi_patch, template, frame, region)
+
+
+@pytest.mark.parametrize("half", [4, 7, 10], ids=["9x9", "15x15", "21x21"])
+def test_kernel_fan_ncc_with_fan_pixels(benchmark, half):
+    frame, region, template = _fan_case(half)
+    hist = np.array([(248.0, 256.0), (252.0, 256.0), (256.0, 256.0)])
+    benchmark.group = f"kernel {2 * half + 1}x{2 * half + 1}"
+    benchmark.extra_info.update(role="ours")
+
+    def fan_and_ncc():
+        reg = motion.fan_region(hist[-1], (260.0, 256.0), 120.0, 7.0, frame.shape, half, half)
+        return phi_patch(template, frame, reg)
+    benchmark(fan_and_ncc)
+
+
+@pytest.mark.parametrize("half", [4, 7, 10], ids=["9x9", "15x15", "21x21"])
+def test_kernel_matchtemplate_bbox(benchmark, half):
+    frame, region, template = _fan_case(half)
+    x0, y0 = region.min(axis=0) - half
+    x1, y1 = region.max(axis=0) + half + 1
+    box = frame[y0:y1, x0:x1]
+    tmpl = template.astype(np.float32)
+    box32 = box.astype(np.float32)
+    benchmark.group = f"kernel {2 * half + 1}x{2 * half + 1}"
+    benchmark.extra_info.update(role="peer")
+    benchmark(cv2.matchTemplate, box32, tmpl, cv2.TM_CCOEFF_NORMED)
+
+
+# ------------------------------------------------------------------ tracker
+def _pf(frames, truth):
+    return (len(frames) - 3) * truth.shape[1]
+
+
+def test_tracker_fantrack(benchmark, runner300):
+    frames, truth = runner300
+    benchmark.group = "tracker 7 joints x 300"
+    benchmark.extra_info.update(role="ours", point_frames=_pf(frames, truth))
+    benchmark.pedantic(fantrack.track, args=(frames, truth[:3]), rounds=3, iterations=1)
+
+
+def test_tracker_klt(benchmark, runner300):
+    frames, truth = runner300
+    benchmark.group = "tracker 7 joints x 300"
+    benchmark.extra_info.update(role="peer", point_frames=_pf(frames, truth))
+    benchmark.pedantic(peers.klt, args=(frames, truth[:3]), rounds=3, iterations=1)
+
+
+def test_tracker_box_predict(benchmark, runner300):
+    frames, truth = runner300
+    benchmark.group = "tracker 7 joints x 300"
+    benchmark.extra_info.update(role="peer", point_frames=_pf(frames, truth))
+    half = fantrack.Params().u
+    benchmark.pedantic(peers.box_tracker, args=(frames, truth[:3], 12, half, True),
+                       rounds=3, iterations=1)
+
+
+# -------------------------------------------------------------- end to end
+@pytest.fixture(scope="module")
+def runner_video(tmp_path_factory, runner300):
+    frames, truth = runner300
+    path = str(tmp_path_factory.mktemp("video") / "runner.mp4")
+    w = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"mp4v"), 100.0, (512, 512))
+    for f in frames:
+        w.write(cv2.cvtColor(f, cv2.COLOR_GRAY2BGR))
+    w.release()
+    return path, truth
+
+
+def _decode(path):
+    cap = cv2.VideoCapture(path)
+    n = 0
+    while True:
+        ok, _ = cap.read()
+        if not ok:
+            break
+        n += 1
+    return n
+
+
+def test_video_decode_only(benchmark, runner_video):
+    path, truth = runner_video
+    benchmark.group = "video 512x512 x 300"
+    benchmark.extra_info.update(role="peer")
+    assert benchmark.pedantic(_decode, args=(path,), rounds=3, iterations=1) == 300
+
+
+def test_video_decode_and_track(benchmark, runner_video):
+    from fantrack.sources import open_frames
+    path, truth = runner_video
+    benchmark.group = "video 512x512 x 300"
+    benchmark.extra_info.update(role="ours", point_frames=297 * 7)
+    benchmark.pedantic(lambda: fantrack.track(iter(open_frames(path)), truth[:3]),
+                       rounds=3, iterations=1)
+
+
+# ------------------------------------------------------------------ scaling
+def _texture_sequence(n_frames, shift=3):
+    rng = np.random.default_rng(1)
+    tex = cv2.GaussianBlur(rng.uniform(0, 255, (512, 512 + shift * n_frames)), (0, 0), 1.5)
+    tex = tex.astype(np.uint8)
+    return [np.ascontiguousarray(tex[:, shift * t:shift * t + 512][:, ::-1]) for t in range(n_frames)]
+
+
+@pytest.mark.parametrize("n_points", [1, 7, 50, 200])
+def test_scaling_points(benchmark, n_points):
+    frames = _texture_sequence(40)
+    side = int(np.ceil(np.sqrt(n_points)))
+    g = np.linspace(60, 440, side)
+    pts = np.array([(x, y) for y in g for x in g][:n_points])
+    init = np.stack([pts + (3.0 * t, 0.0) for t in range(3)])
+    benchmark.group = f"scaling: {n_points} points"
+    benchmark.extra_info.update(role="ours", point_frames=37 * n_points)
+    benchmark.pedantic(fantrack.track, args=(frames, init), rounds=2, iterations=1)
+
+
+@pytest.mark.parametrize("n_points", [1, 7, 50, 200])
+def test_scaling_points_klt(benchmark, n_points):
+    frames = _texture_sequence(40)
+    side = int(np.ceil(np.sqrt(n_points)))
+    g = np.linspace(60, 440, side)
+    pts = np.array([(x, y) for y in g for x in g][:n_points])
+    init = np.stack([pts + (3.0 * t, 0.0) for t in range(3)])
+    benchmark.group = f"scaling: {n_points} points"
+    benchmark.extra_info.update(role="peer", point_frames=37 * n_points)
+    benchmark.pedantic(peers.klt, args=(frames, init), rounds=2, iterations=1)
+
+
+@pytest.mark.parametrize("half", [4, 7, 10], ids=["9x9", "15x15", "21x21"])
+def test_scaling_window_box(benchmark, runner300, half):
+    frames, truth = runner300
+    frames = frames[:100]
+    benchmark.group = f"scaling: window {2 * half + 1}x{2 * half + 1}"
+    benchmark.extra_info.update(role="peer", point_frames=97 * 7)
+    benchmark.pedantic(peers.box_tracker, args=(frames, truth[:3], 12, half, True),
+                       rounds=2, iterations=1)
+
+
+@pytest.mark.parametrize("half", [4, 7, 10], ids=["9x9", "15x15", "21x21"])
+def test_scaling_window(benchmark, runner300, half):
+    frames, truth = runner300
+    frames = frames[:100]
+    benchmark.group = f"scaling: window {2 * half + 1}x{2 * half + 1}"
+    benchmark.extra_info.update(role="ours", point_frames=97 * 7)
+    params = fantrack.Params(u=half, v=half)
+    benchmark.pedantic(fantrack.track, args=(frames, truth[:3]), kwargs=dict(params=params),
+                       rounds=2, iterations=1)
+
+
+# ------------------------------------------------------------------- memory
+def test_memory_stays_flat_when_streaming_5000_frames():
+    """Not timed: traced memory after 1,000 and after 5,000 streamed frames."""
+    base = _texture_sequence(1, shift=0)[0]
+    init = np.array([(100.0 + 40 * j, 200.0) for j in range(7)])
+
+    def frames(n):
+        for t in range(n):
+            yield np.roll(base, t % 50, axis=1)   # content moves 1 px/frame, wraps each 50
+
+    tracker = fantrack.Tracker()
+    tracemalloc.start()
+    tracker.start(base, init)
+    marks = {}
+    for t, f in enumerate(frames(5000), start=1):
+        tracker.update(f)
+        if t in (1000, 5000):
+            marks[t] = tracemalloc.get_traced_memory()[0]
+    tracemalloc.stop()
+    per_frame = (marks[5000] - marks[1000]) / 4000
+    print(f"\ntraced memory: {marks[1000] / 1e6:.2f} MB after 1,000 frames, "
+          f"{marks[5000] / 1e6:.2f} MB after 5,000: {per_frame:.0f} bytes per frame for 7 points")
+    # What grows is the result itself: five small arrays per frame (~0.9 KB for
+    # 7 points); frames and N-sets are not kept.
+    assert per_frame < 2000
