@@ -168,3 +168,39 @@ def test_sub_pixel_cut_at_integer_positions_is_the_window():
     assert np.array_equal(cut_template(f, (4, 5), 2, 1), f[4:7, 2:7])
     # half-way between two columns: their mean
     assert np.allclose(cut_template(f, (4.5, 5), 2, 1), (f[4:7, 2:7] + f[4:7, 3:8]) / 2)
+
+
+def test_whole_fan_search_matches_the_step_by_step_reference():
+    """search_fan (one call: fan, NCC, best above T, neighbours) against fan_region,
+    the NumPy NCC and a sort, on random frames, fans and windows."""
+    from fantrack import _ncc, motion
+    from fantrack._reference import ncc_patch_reference
+    rng = np.random.default_rng(11)
+    for case in range(150):
+        h, w = rng.integers(30, 70, 2)
+        half = int(rng.integers(1, 6))
+        f = _frame(rng, (h, w), DTYPES[case % 4])
+        p_k = rng.uniform(0, [w - 1, h - 1])             # anywhere, borders included
+        m = p_k + rng.normal(0, 5, 2) * (case % 3 != 0)  # a third with M = P_k: a disc
+        beta, radius = float(rng.uniform(20, 360)), float(rng.uniform(0, 12))
+        tmpl = rng.uniform(0, 255, (2 * half + 1, 2 * half + 1))
+        threshold, n_top = float(rng.uniform(-0.2, 0.3)), int(rng.integers(1, 6))
+        region = motion.fan_region(p_k, m, beta, radius, f.shape, half, half)
+        phi = ncc_patch_reference(tmpl, f, region)
+        above = np.flatnonzero(phi > threshold)
+        order = above[np.argsort(-phi[above], kind="stable")[:n_top]]
+        xy, top, neigh = np.empty((n_top, 2), np.intp), np.empty(n_top), np.empty((n_top, 4))
+        bounds = motion.fan_bounds(p_k, m, beta, radius, f.shape, half, half)
+        n_region, n_above, phi_max = _ncc.search_fan(tmpl, f, *bounds, threshold, xy, top, neigh)
+        assert n_region == len(region) and n_above == len(above)
+        assert phi_max == pytest.approx(phi.max() if len(phi) else -np.inf, abs=1e-9)
+        k = len(order)
+        assert np.array_equal(xy[:k], region[order]) and np.allclose(top[:k], phi[order], atol=1e-9)
+        for (x, y), row in zip(region[order], neigh[:k]):
+            for (dx, dy), got in zip([(-1, 0), (1, 0), (0, -1), (0, 1)], row):
+                nx, ny = x + dx, y + dy
+                if half <= nx <= w - 1 - half and half <= ny <= h - 1 - half:
+                    ref = ncc_patch_reference(tmpl, f, np.array([[nx, ny]]))[0]
+                    assert got == pytest.approx(ref, abs=1e-9)
+                else:
+                    assert np.isnan(got)

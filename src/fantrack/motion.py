@@ -10,7 +10,7 @@ import numpy as np
 
 from . import _ncc
 
-__all__ = ["predict", "vertex_angle", "search_radius", "fan_region"]
+__all__ = ["predict", "vertex_angle", "search_radius", "fan_region", "fan_bounds"]
 
 
 def predict(history):
@@ -85,6 +85,31 @@ def fan_region(p_k, m, beta, radius, shape, u, v):
         angle(q - p_k, m - p_k) <= beta / 2, plus the pixel nearest ``p_k``;
         K may be 0 when every such pixel is too close to the border.
     """
+    bounds = fan_bounds(p_k, m, beta, radius, shape, u, v)
+    px, py, ax, ay, cos_half, full, r, x_lo, x_hi, y_lo, y_hi, vx, vy, vertex_ok = bounds
+    if x_lo > x_hi or y_lo > y_hi:
+        pts = np.empty((0, 2), dtype=np.intp)
+    else:
+        buf = np.empty(((x_hi - x_lo + 1) * (y_hi - y_lo + 1), 2), dtype=np.intp)
+        count = _ncc.fan_pixels(px, py, ax, ay, cos_half, full, r, x_lo, x_hi, y_lo, y_hi, buf)
+        pts = buf[:count]
+    if vertex_ok and not np.any((pts[:, 0] == vx) & (pts[:, 1] == vy)):
+        # The vertex has no direction; it always belongs to the region.
+        pts = np.concatenate([np.array([(vx, vy)], dtype=np.intp), pts])
+    return pts
+
+
+def fan_bounds(p_k, m, beta, radius, shape, u, v):
+    """The fan as the compiled kernel takes it (see :func:`fan_region`).
+
+    Returns
+    -------
+    tuple
+        (px, py, ax, ay, cos_half, full, radius, x_lo, x_hi, y_lo, y_hi, vx, vy,
+        vertex_ok): the vertex, the unit axis, cos(beta/2), whether the fan is
+        a full disc, the radius, the scan box clipped to where windows fit,
+        the vertex pixel and whether its window fits.
+    """
     height, width = shape
     px, py = float(p_k[0]), float(p_k[1])
     r = max(float(radius), 0.0)
@@ -92,21 +117,12 @@ def fan_region(p_k, m, beta, radius, shape, u, v):
     x_hi = min(math.floor(px + r), width - 1 - u)
     y_lo = max(math.ceil(py - r), v)
     y_hi = min(math.floor(py + r), height - 1 - v)
-    vertex = (round(px), round(py))
-    vertex_ok = u <= vertex[0] <= width - 1 - u and v <= vertex[1] <= height - 1 - v
-    if x_lo > x_hi or y_lo > y_hi:
-        pts = np.empty((0, 2), dtype=np.intp)
-    else:
-        ax, ay = float(m[0]) - px, float(m[1]) - py
-        axis_len = math.hypot(ax, ay)
-        full = beta >= 360.0 or axis_len <= 1e-12
-        if not full:
-            ax, ay = ax / axis_len, ay / axis_len
-        buf = np.empty(((x_hi - x_lo + 1) * (y_hi - y_lo + 1), 2), dtype=np.intp)
-        count = _ncc.fan_pixels(px, py, ax, ay, math.cos(math.radians(beta) / 2.0), full, r,
-                                x_lo, x_hi, y_lo, y_hi, buf)
-        pts = buf[:count]
-    if vertex_ok and not np.any((pts[:, 0] == vertex[0]) & (pts[:, 1] == vertex[1])):
-        # The vertex has no direction; it always belongs to the region.
-        pts = np.concatenate([np.array([vertex], dtype=np.intp), pts])
-    return pts
+    vx, vy = round(px), round(py)
+    vertex_ok = u <= vx <= width - 1 - u and v <= vy <= height - 1 - v
+    ax, ay = float(m[0]) - px, float(m[1]) - py
+    axis_len = math.hypot(ax, ay)
+    full = beta >= 360.0 or axis_len <= 1e-12
+    if not full:
+        ax, ay = ax / axis_len, ay / axis_len
+    return (px, py, ax, ay, math.cos(math.radians(beta) / 2.0), full, r,
+            x_lo, x_hi, y_lo, y_hi, vx, vy, vertex_ok)

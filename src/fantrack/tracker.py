@@ -8,12 +8,12 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import Callable, Optional
+from typing import Callable, NamedTuple, Optional
 
 import numpy as np
 
-from . import motion
-from .candidates import select_candidates
+from . import _ncc, motion
+from .candidates import adaptive_count, select_candidates
 from .evaluation import evaluate
 from .params import Params
 from .result import Result
@@ -100,6 +100,22 @@ class TrackingLost(RuntimeError):
             f"point {event.point_name!r} lost in frame {event.frame_index}: no pixel of the "
             f"search region has Phi above the threshold (best {event.best_phi:.3f}) and "
             f"correction failed")
+
+
+class _Found(NamedTuple):
+    """One search's outcome: predictions, fan geometry (vertex, aim, angle,
+    radius), region size, best Phi, and the N-set with Phi at each member's
+    four neighbours (left, right, up, down; NaN off the frame)."""
+
+    p_vel: np.ndarray
+    p_acc: np.ndarray
+    m: np.ndarray
+    geometry: tuple
+    n_region: int
+    phi_max: float
+    cands: np.ndarray
+    cphi: np.ndarray
+    neigh: np.ndarray
 
 
 class _PointState:
@@ -306,7 +322,7 @@ class Tracker:
         return cut_template(frame, where, p.u, p.v, p.backend)
 
     def _search(self, hist, template, cur):
-        """Fan region of a point with history ``hist``, its Phi and N-set."""
+        """Predict, lay out the fan, score it, keep the N-set: a :class:`_Found`."""
         p = self.params
         p_vel, p_acc, m = motion.predict(hist)
         p_k = hist[-1]
@@ -318,53 +334,70 @@ class Tracker:
             # One position: the speed is unknown, not zero, so search as far
             # as any point may move.
             radius = p.v_max
-        region = motion.fan_region(p_k, m, beta, radius, self._shape, p.u, p.v)
-        if len(region) == 0:
-            phi = np.empty(0)
+        geometry = (p_k, m, beta, radius)
+        if p.backend == "compiled":
+            n_region, phi_max, cands, cphi, neigh = self._search_compiled(template, cur, geometry)
         else:
-            phi = phi_patch(template, cur, region, p.backend)
-        cands, cphi = select_candidates(region, phi, p.threshold, p.theta, p.n_max)
-        return (p_vel, p_acc, m), region, phi, cands, cphi
+            n_region, phi_max, cands, cphi, neigh = self._search_reference(template, cur, geometry)
+        n = adaptive_count(phi_max, p.theta, p.n_max) if len(cands) else 0
+        return _Found(p_vel, p_acc, m, geometry, n_region, phi_max, cands[:n], cphi[:n], neigh[:n])
 
-    def _nset_rows(self, hist, cands, cphi, template, cur):
+    def _search_compiled(self, template, cur, geometry):
+        """The whole search of one point in one kernel call (fantrack._ncc.search_fan)."""
+        p = self.params
+        bounds = motion.fan_bounds(*geometry, self._shape, p.u, p.v)
+        top_xy = np.empty((p.n_max, 2), dtype=np.intp)
+        top_phi = np.empty(p.n_max)
+        neigh = np.empty((p.n_max, 4))
+        n_region, n_above, phi_max = _ncc.search_fan(template, cur, *bounds, p.threshold,
+                                                     top_xy, top_phi, neigh)
+        kept = min(n_above, p.n_max)
+        return n_region, phi_max, top_xy[:kept], top_phi[:kept], neigh[:kept]
+
+    def _search_reference(self, template, cur, geometry):
+        """The same search in plain NumPy, step by step (``backend='numpy'``)."""
+        p = self.params
+        region = motion.fan_region(*geometry, self._shape, p.u, p.v)
+        phi = phi_patch(template, cur, region, p.backend) if len(region) else np.empty(0)
+        cands, cphi = select_candidates(region, phi, p.threshold, p.theta, p.n_max)
+        neighbours = (cands[:, None, :] + _NEIGHBOURS).reshape(-1, 2)
+        values = np.full(len(neighbours), np.nan)
+        ok = window_inside(neighbours, self._shape, p.u, p.v)
+        if np.any(ok):
+            values[ok] = phi_patch(template, cur, np.ascontiguousarray(neighbours[ok]), p.backend)
+        phi_max = float(phi.max()) if len(phi) else -np.inf
+        return len(region), phi_max, cands, cphi, values.reshape(-1, 4)
+
+    def _nset_rows(self, hist, found):
         """Refine and score the candidates: an (n, 6) N-set, see the _TX.. columns."""
         p = self.params
-        refined = self._refine(cands, cphi, template, cur)
-        use = refined if p.subpixel == "track" else cands.astype(np.float64)
+        cands = found.cands.astype(np.float64)
+        if p.subpixel == "off":
+            refined = cands
+        else:
+            values = found.neigh.reshape(-1, 2, 2)          # (candidate, axis, side)
+            refined = cands + parabola_offset(values[:, :, 0], found.cphi[:, None],
+                                              values[:, :, 1])
+        use = refined if p.subpixel == "track" else cands
         p_k = hist[-1]
         p_km1 = hist[-2] if len(hist) >= 2 else p_k
-        f = evaluate(p_km1, p_k, use, cphi, p.w1, p.w2, p.w3, p.speed_scale)
+        f = evaluate(p_km1, p_k, use, found.cphi, p.w1, p.w2, p.w3, p.speed_scale)
         shown = use if p.subpixel == "off" else refined
-        return np.column_stack([use, shown, cphi, f])
-
-    def _refine(self, cands, cphi, template, cur):
-        """Sub-pixel positions of the candidates from Phi at their 4 neighbours."""
-        p = self.params
-        if p.subpixel == "off":
-            return cands.astype(np.float64)
-        neigh = (cands[:, None, :] + _NEIGHBOURS).reshape(-1, 2)
-        values = np.full(len(neigh), np.nan)
-        ok = window_inside(neigh, self._shape, p.u, p.v)
-        values[ok] = phi_patch(template, cur, np.ascontiguousarray(neigh[ok]), p.backend)
-        values = values.reshape(-1, 2, 2)          # (candidate, axis, side)
-        offsets = parabola_offset(values[:, :, 0], cphi[:, None], values[:, :, 1])
-        return cands + offsets
+        return np.column_stack([use, shown, found.cphi, f])
 
     def _step_point(self, j, state, cur, index):
-        p = self.params
         hist = self._history(j)
         found = self._search(hist, state.template, cur)
-        (p_vel, p_acc, m), region, phi, cands, cphi = found
-        best_phi = float(phi.max()) if len(phi) else -np.inf
+        best_phi = found.phi_max
 
-        if len(cands) == 0 and state.nset is not None:
+        if len(found.cands) == 0 and state.nset is not None:
             corrected, alt_phi = self._correct(j, state, hist, cur)
             best_phi = max(best_phi, alt_phi)
             if corrected is not None:
-                hist, (region, phi, cands, cphi) = corrected
+                hist, found = corrected
 
-        if len(cands):
-            rows = self._nset_rows(hist, cands, cphi, state.template, cur)
+        if len(found.cands):
+            rows = self._nset_rows(hist, found)
             best = int(np.argmax(rows[:, _SCORE]))
             self._anchor(state, rows, best, cur)
             row = rows[best]
@@ -377,7 +410,7 @@ class Tracker:
                         row[_PHI], row[_SCORE], rows)
             # Matched forward but not back: treat as no match at all.
             best_phi = min(best_phi, float(row[_PHI]))
-        return self._lost(j, state, cur, index, p_vel, p_acc, m, region, best_phi)
+        return self._lost(j, state, cur, index, found, best_phi)
 
     def _consistent(self, fresh, previous):
         """Forward-backward check: the new window, searched for in the previous
@@ -448,10 +481,9 @@ class Tracker:
             alt_hist = hist.copy()
             alt_hist[-1] = alt
             alt_template = self._cut(self._frame, alt)
-            _, region, phi, cands, cphi = self._search(alt_hist, alt_template, cur)
-            if len(phi):
-                best_phi = max(best_phi, float(phi.max()))
-            if len(cands):
+            found = self._search(alt_hist, alt_template, cur)
+            best_phi = max(best_phi, found.phi_max)
+            if len(found.cands):
                 k = len(self._points) - 1
                 self._track[k][j] = alt
                 self._points[k][j] = nset[r, [_RX, _RY]]
@@ -459,21 +491,22 @@ class Tracker:
                 self._phi[k][j] = nset[r, _PHI]
                 self._score[k][j] = nset[r, _SCORE]
                 state.template = alt_template
-                return (alt_hist, (region, phi, cands, cphi)), best_phi
+                return (alt_hist, found), best_phi
         return None, best_phi
 
-    def _lost(self, j, state, cur, index, p_vel, p_acc, m, region, best_phi):
+    def _lost(self, j, state, cur, index, found, best_phi):
         p = self.params
         nan2 = np.array([np.nan, np.nan])
         height, width = self._shape
-        leaving = len(region) == 0 or not (p.u <= m[0] <= width - 1 - p.u
-                                           and p.v <= m[1] <= height - 1 - p.v)
+        m = found.m
+        leaving = found.n_region == 0 or not (p.u <= m[0] <= width - 1 - p.u
+                                              and p.v <= m[1] <= height - 1 - p.v)
         if leaving:
             state.active = False
             return Status.OUT_OF_FRAME, nan2, nan2, np.nan, np.nan, None
         event = LostEvent(frame_index=index, point_name=self.names[j], point_index=j,
-                          p_velocity=p_vel, p_acceleration=p_acc, prediction=m,
-                          region=region,
+                          p_velocity=found.p_vel, p_acceleration=found.p_acc, prediction=m,
+                          region=motion.fan_region(*found.geometry, self._shape, p.u, p.v),
                           best_phi=float(best_phi) if np.isfinite(best_phi) else np.nan,
                           previous_frame=self._frame, frame=cur)
         answer = self.on_lost(event) if self.on_lost is not None else None
