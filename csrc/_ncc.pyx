@@ -94,6 +94,44 @@ cdef double _ncc_one(const double[:, ::1] tmpl, double ssq_a, const pixel_t[:, :
     return t
 
 
+cdef void _box(const Py_ssize_t[:, ::1] candidates, Py_ssize_t u, Py_ssize_t v,
+               Py_ssize_t* x0, Py_ssize_t* y0, Py_ssize_t* bw, Py_ssize_t* bh) noexcept nogil:
+    """Bounding box of the candidates grown by the window: corner and size."""
+    cdef Py_ssize_t k, x, y, xa = candidates[0, 0], xb = candidates[0, 0]
+    cdef Py_ssize_t ya = candidates[0, 1], yb = candidates[0, 1]
+    for k in range(1, candidates.shape[0]):
+        x = candidates[k, 0]; y = candidates[k, 1]
+        if x < xa: xa = x
+        if x > xb: xb = x
+        if y < ya: ya = y
+        if y > yb: yb = y
+    x0[0] = xa - u; y0[0] = ya - v
+    bw[0] = xb - xa + 2 * u + 1; bh[0] = yb - ya + 2 * v + 1
+
+
+cdef void _ncc_many(const double[:, ::1] template, const pixel_t[:, ::1] frame,
+                    const Py_ssize_t[:, ::1] candidates, double[::1] out, double[:, ::1] tmpl,
+                    double[:, ::1] isum, double[:, ::1] isq) noexcept nogil:
+    """ncc_patch's work with caller-provided buffers (isum/isq at least the
+    candidates' grown box + 1 in each direction)."""
+    cdef Py_ssize_t k, x0, y0, bw, bh
+    cdef Py_ssize_t wv = template.shape[0], wu = template.shape[1]
+    cdef double mean_a, ssq_a
+    if candidates.shape[0] == 0:
+        return
+    ssq_a = _zero_mean(template, tmpl, &mean_a)
+    if _flat_template(ssq_a, mean_a, <double>(wu * wv)):
+        # A flat template correlates with nothing.
+        for k in range(candidates.shape[0]):
+            out[k] = 0.0
+        return
+    _box(candidates, wu // 2, wv // 2, &x0, &y0, &bw, &bh)
+    _integrals(frame, mean_a, x0, y0, bw, bh, isum, isq)
+    for k in range(candidates.shape[0]):
+        out[k] = _ncc_one(tmpl, ssq_a, frame, isum, isq, x0, y0,
+                          candidates[k, 0], candidates[k, 1])
+
+
 def ncc_patch(const double[:, ::1] template, const pixel_t[:, ::1] frame,
               const Py_ssize_t[:, ::1] candidates, double[::1] out):
     """Zero-mean NCC of a (2v+1) x (2u+1) template against the same-sized
@@ -105,41 +143,121 @@ def ncc_patch(const double[:, ::1] template, const pixel_t[:, ::1] frame,
     the window. Values are shifted by the template's mean before they are
     summed, which keeps the float64 sums far from cancellation.
     """
-    cdef Py_ssize_t k_count = candidates.shape[0]
+    cdef Py_ssize_t x0, y0, bw, bh
+    if candidates.shape[0] == 0:
+        return
+    _box(candidates, template.shape[1] // 2, template.shape[0] // 2, &x0, &y0, &bw, &bh)
+    tmpl = _alloc2(template.shape[0], template.shape[1])
+    isum = _alloc2(bh + 1, bw + 1)
+    isq = _alloc2(bh + 1, bw + 1)
+    with nogil:
+        _ncc_many(template, frame, candidates, out, tmpl, isum, isq)
+
+
+def ncc_patches(const double[:, :, ::1] templates, const pixel_t[:, ::1] frame,
+                const Py_ssize_t[:, :, ::1] candidates, double[:, ::1] out):
+    """ncc_patch for A points at once: templates (A, 2v+1, 2u+1), candidates
+    (A, K, 2), out (A, K)."""
+    cdef Py_ssize_t a, x0, y0, bw, bh, bw_max = 0, bh_max = 0
+    cdef Py_ssize_t n_points = templates.shape[0]
+    if n_points == 0 or candidates.shape[1] == 0:
+        return
+    for a in range(n_points):
+        _box(candidates[a], templates.shape[2] // 2, templates.shape[1] // 2, &x0, &y0, &bw, &bh)
+        bw_max = max(bw_max, bw)
+        bh_max = max(bh_max, bh)
+    tmpl = _alloc2(templates.shape[1], templates.shape[2])
+    isum = _alloc2(bh_max + 1, bw_max + 1)
+    isq = _alloc2(bh_max + 1, bw_max + 1)
+    with nogil:
+        for a in range(n_points):
+            _ncc_many(templates[a], frame, candidates[a], out[a], tmpl, isum, isq)
+
+
+cdef void _search_one(const double[:, ::1] template, const pixel_t[:, ::1] frame,
+                      double px, double py, double ax, double ay, double cos_half, bint full,
+                      double radius, Py_ssize_t x_lo, Py_ssize_t x_hi, Py_ssize_t y_lo,
+                      Py_ssize_t y_hi, Py_ssize_t vx, Py_ssize_t vy, bint vertex_ok,
+                      double threshold, Py_ssize_t[:, ::1] top_xy, double[::1] top_phi,
+                      double[:, ::1] top_neighbours, double[:, ::1] tmpl, double[:, ::1] isum,
+                      double[:, ::1] isq, double[::1] result) noexcept nogil:
+    """search_fan's work with caller-provided buffers (isum/isq at least
+    :func:`_search_box` + 1 in each direction); writes (region size, number
+    above threshold, highest Phi) to ``result``."""
     cdef Py_ssize_t wv = template.shape[0], wu = template.shape[1]
     cdef Py_ssize_t v = wv // 2, u = wu // 2
-    cdef Py_ssize_t k, x, y, x0, x1, y0, y1
-    cdef double mean_a, ssq_a
-    cdef double[:, ::1] tmpl
-    cdef double[:, ::1] isum
-    cdef double[:, ::1] isq
-    if k_count == 0:
+    cdef Py_ssize_t height = frame.shape[0], width = frame.shape[1]
+    cdef Py_ssize_t x, y, k, x0, y0, bw, bh, n_region = 0, n_above = 0, n_kept = 0
+    cdef Py_ssize_t nx, ny, side
+    cdef double mean_a, ssq_a, phi, phi_max = -INFINITY, dx, dy
+    cdef double r2 = radius * radius + 1e-9
+    cdef bint flat, vertex_in_fan
+    cdef Py_ssize_t[4] ox
+    cdef Py_ssize_t[4] oy
+    ox[0] = -1; oy[0] = 0; ox[1] = 1; oy[1] = 0; ox[2] = 0; oy[2] = -1; ox[3] = 0; oy[3] = 1
+    result[0] = 0.0
+    result[1] = 0.0
+    result[2] = -INFINITY
+    if not _search_box(x_lo, x_hi, y_lo, y_hi, vx, vy, vertex_ok, u, v, width, height,
+                       &x0, &y0, &bw, &bh):
         return
-    tmpl = _alloc2(wv, wu)
-    with nogil:
-        ssq_a = _zero_mean(template, tmpl, &mean_a)
-    if _flat_template(ssq_a, mean_a, <double>(wu * wv)):
-        # A flat template correlates with nothing.
-        with nogil:
-            for k in range(k_count):
-                out[k] = 0.0
-        return
-    # Bounding box of the candidates, grown by the window.
-    x0 = candidates[0, 0]; x1 = x0; y0 = candidates[0, 1]; y1 = y0
-    for k in range(1, k_count):
-        x = candidates[k, 0]; y = candidates[k, 1]
-        if x < x0: x0 = x
-        if x > x1: x1 = x
-        if y < y0: y0 = y
-        if y > y1: y1 = y
-    x0 -= u; x1 += u; y0 -= v; y1 += v
-    isum = _alloc2(y1 - y0 + 2, x1 - x0 + 2)
-    isq = _alloc2(y1 - y0 + 2, x1 - x0 + 2)
-    with nogil:
-        _integrals(frame, mean_a, x0, y0, x1 - x0 + 1, y1 - y0 + 1, isum, isq)
-        for k in range(k_count):
-            out[k] = _ncc_one(tmpl, ssq_a, frame, isum, isq, x0, y0,
-                              candidates[k, 0], candidates[k, 1])
+    ssq_a = _zero_mean(template, tmpl, &mean_a)
+    flat = _flat_template(ssq_a, mean_a, <double>(wu * wv))
+    if not flat:
+        _integrals(frame, mean_a, x0, y0, bw, bh, isum, isq)
+    vertex_in_fan = False
+    if vertex_ok and x_lo <= vx <= x_hi and y_lo <= vy <= y_hi:
+        vertex_in_fan = _in_fan(vx - px, vy - py, ax, ay, cos_half, full, r2)
+    # The vertex first when the fan itself does not hold it.
+    if vertex_ok and not vertex_in_fan:
+        n_region += 1
+        phi = 0.0 if flat else _ncc_one(tmpl, ssq_a, frame, isum, isq, x0, y0, vx, vy)
+        _keep(phi, vx, vy, threshold, top_xy, top_phi, &n_kept, &n_above, &phi_max)
+    for y in range(y_lo, y_hi + 1):
+        dy = y - py
+        for x in range(x_lo, x_hi + 1):
+            dx = x - px
+            if not _in_fan(dx, dy, ax, ay, cos_half, full, r2):
+                continue
+            n_region += 1
+            phi = 0.0 if flat else _ncc_one(tmpl, ssq_a, frame, isum, isq, x0, y0, x, y)
+            _keep(phi, x, y, threshold, top_xy, top_phi, &n_kept, &n_above, &phi_max)
+    for k in range(n_kept):
+        for side in range(4):
+            nx = top_xy[k, 0] + ox[side]
+            ny = top_xy[k, 1] + oy[side]
+            if nx < u or nx > width - 1 - u or ny < v or ny > height - 1 - v:
+                top_neighbours[k, side] = NAN
+            elif flat:
+                top_neighbours[k, side] = 0.0
+            else:
+                top_neighbours[k, side] = _ncc_one(tmpl, ssq_a, frame, isum, isq, x0, y0, nx, ny)
+    result[0] = n_region
+    result[1] = n_above
+    result[2] = phi_max
+
+
+cdef bint _search_box(Py_ssize_t x_lo, Py_ssize_t x_hi, Py_ssize_t y_lo, Py_ssize_t y_hi,
+                      Py_ssize_t vx, Py_ssize_t vy, bint vertex_ok, Py_ssize_t u, Py_ssize_t v,
+                      Py_ssize_t width, Py_ssize_t height, Py_ssize_t* x0, Py_ssize_t* y0,
+                      Py_ssize_t* bw, Py_ssize_t* bh) noexcept nogil:
+    """Box of every pixel a fan search reads: the scan box and the vertex,
+    grown by the window and one more pixel for the neighbours, clipped to the
+    frame. False when the search has no pixel at all."""
+    cdef Py_ssize_t xa = x_lo, xb = x_hi, ya = y_lo, yb = y_hi
+    if x_lo > x_hi or y_lo > y_hi:
+        if not vertex_ok:
+            return False
+        xa = vx; xb = vx; ya = vy; yb = vy
+    if vertex_ok:
+        if vx < xa: xa = vx
+        if vx > xb: xb = vx
+        if vy < ya: ya = vy
+        if vy > yb: yb = vy
+    xa = max(xa - u - 1, 0); xb = min(xb + u + 1, width - 1)
+    ya = max(ya - v - 1, 0); yb = min(yb + v + 1, height - 1)
+    x0[0] = xa; y0[0] = ya; bw[0] = xb - xa + 1; bh[0] = yb - ya + 1
+    return True
 
 
 def search_fan(const double[:, ::1] template, const pixel_t[:, ::1] frame,
@@ -160,74 +278,50 @@ def search_fan(const double[:, ::1] template, const pixel_t[:, ::1] frame,
 
     Returns (region size, number above threshold, highest Phi or -inf).
     """
-    cdef Py_ssize_t n_top = top_phi.shape[0]
-    cdef Py_ssize_t wv = template.shape[0], wu = template.shape[1]
-    cdef Py_ssize_t v = wv // 2, u = wu // 2
-    cdef Py_ssize_t height = frame.shape[0], width = frame.shape[1]
-    cdef Py_ssize_t x, y, k, m, x0, y0, x1, y1, n_region = 0, n_above = 0, n_kept = 0
-    cdef Py_ssize_t nx, ny, side
-    cdef double mean_a, ssq_a, phi, phi_max = -INFINITY, dx, dy, dist2
-    cdef double r2 = radius * radius + 1e-9
-    cdef bint flat, vertex_in_fan
-    cdef double[:, ::1] tmpl
-    cdef double[:, ::1] isum
-    cdef double[:, ::1] isq
-    cdef Py_ssize_t[4] ox
-    cdef Py_ssize_t[4] oy
-    ox[0] = -1; oy[0] = 0; ox[1] = 1; oy[1] = 0; ox[2] = 0; oy[2] = -1; ox[3] = 0; oy[3] = 1
-
-    # Box of every pixel read: the fan's box and the vertex, grown by the
-    # window and one more pixel for the neighbours, clipped to the frame.
-    x0 = x_lo; x1 = x_hi; y0 = y_lo; y1 = y_hi
-    if x_lo > x_hi or y_lo > y_hi:
-        if not vertex_ok:
-            return 0, 0, -INFINITY
-        x0 = vx; x1 = vx; y0 = vy; y1 = vy
-    if vertex_ok:
-        if vx < x0: x0 = vx
-        if vx > x1: x1 = vx
-        if vy < y0: y0 = vy
-        if vy > y1: y1 = vy
-    x0 = max(x0 - u - 1, 0); x1 = min(x1 + u + 1, width - 1)
-    y0 = max(y0 - v - 1, 0); y1 = min(y1 + v + 1, height - 1)
-
-    tmpl = _alloc2(wv, wu)
-    isum = _alloc2(y1 - y0 + 2, x1 - x0 + 2)
-    isq = _alloc2(y1 - y0 + 2, x1 - x0 + 2)
+    cdef Py_ssize_t x0, y0, bw = 0, bh = 0
+    _search_box(x_lo, x_hi, y_lo, y_hi, vx, vy, vertex_ok, template.shape[1] // 2,
+                template.shape[0] // 2, frame.shape[1], frame.shape[0], &x0, &y0, &bw, &bh)
+    tmpl = _alloc2(template.shape[0], template.shape[1])
+    isum = _alloc2(bh + 1, bw + 1)
+    isq = _alloc2(bh + 1, bw + 1)
+    result = np.empty(3)
+    cdef double[::1] res = result
     with nogil:
-        ssq_a = _zero_mean(template, tmpl, &mean_a)
-        flat = _flat_template(ssq_a, mean_a, <double>(wu * wv))
-        if not flat:
-            _integrals(frame, mean_a, x0, y0, x1 - x0 + 1, y1 - y0 + 1, isum, isq)
-        vertex_in_fan = False
-        if vertex_ok and x_lo <= vx <= x_hi and y_lo <= vy <= y_hi:
-            vertex_in_fan = _in_fan(vx - px, vy - py, ax, ay, cos_half, full, r2)
-        # The vertex first when the fan itself does not hold it.
-        if vertex_ok and not vertex_in_fan:
-            n_region += 1
-            phi = 0.0 if flat else _ncc_one(tmpl, ssq_a, frame, isum, isq, x0, y0, vx, vy)
-            _keep(phi, vx, vy, threshold, top_xy, top_phi, &n_kept, &n_above, &phi_max)
-        for y in range(y_lo, y_hi + 1):
-            dy = y - py
-            for x in range(x_lo, x_hi + 1):
-                dx = x - px
-                if not _in_fan(dx, dy, ax, ay, cos_half, full, r2):
-                    continue
-                n_region += 1
-                phi = 0.0 if flat else _ncc_one(tmpl, ssq_a, frame, isum, isq, x0, y0, x, y)
-                _keep(phi, x, y, threshold, top_xy, top_phi, &n_kept, &n_above, &phi_max)
-        for k in range(n_kept):
-            for side in range(4):
-                nx = top_xy[k, 0] + ox[side]
-                ny = top_xy[k, 1] + oy[side]
-                if nx < u or nx > width - 1 - u or ny < v or ny > height - 1 - v:
-                    top_neighbours[k, side] = NAN
-                elif flat:
-                    top_neighbours[k, side] = 0.0
-                else:
-                    top_neighbours[k, side] = _ncc_one(tmpl, ssq_a, frame, isum, isq, x0, y0,
-                                                       nx, ny)
-    return n_region, n_above, phi_max
+        _search_one(template, frame, px, py, ax, ay, cos_half, full, radius, x_lo, x_hi,
+                    y_lo, y_hi, vx, vy, vertex_ok, threshold, top_xy, top_phi,
+                    top_neighbours, tmpl, isum, isq, res)
+    return int(result[0]), int(result[1]), float(result[2])
+
+
+def search_fans(const double[:, :, ::1] templates, const pixel_t[:, ::1] frame,
+                const double[:, ::1] geometry, const Py_ssize_t[:, ::1] box, double threshold,
+                Py_ssize_t[:, :, ::1] top_xy, double[:, ::1] top_phi,
+                double[:, :, ::1] top_neighbours, double[:, ::1] result):
+    """search_fan for A points at once.
+
+    ``geometry`` (A, 7): px, py, ax, ay, cos_half, full, radius; ``box``
+    (A, 7): x_lo, x_hi, y_lo, y_hi, vx, vy, vertex_ok; outputs (A, n, 2),
+    (A, n), (A, n, 4) and ``result`` (A, 3): region size, number above
+    threshold, highest Phi.
+    """
+    cdef Py_ssize_t a, x0, y0, bw, bh, bw_max = 1, bh_max = 1
+    cdef Py_ssize_t n_points = templates.shape[0]
+    cdef Py_ssize_t u = templates.shape[2] // 2, v = templates.shape[1] // 2
+    for a in range(n_points):
+        if _search_box(box[a, 0], box[a, 1], box[a, 2], box[a, 3], box[a, 4], box[a, 5],
+                       box[a, 6] != 0, u, v, frame.shape[1], frame.shape[0], &x0, &y0, &bw, &bh):
+            bw_max = max(bw_max, bw)
+            bh_max = max(bh_max, bh)
+    tmpl = _alloc2(templates.shape[1], templates.shape[2])
+    isum = _alloc2(bh_max + 1, bw_max + 1)
+    isq = _alloc2(bh_max + 1, bw_max + 1)
+    with nogil:
+        for a in range(n_points):
+            _search_one(templates[a], frame, geometry[a, 0], geometry[a, 1], geometry[a, 2],
+                        geometry[a, 3], geometry[a, 4], geometry[a, 5] != 0.0, geometry[a, 6],
+                        box[a, 0], box[a, 1], box[a, 2], box[a, 3], box[a, 4], box[a, 5],
+                        box[a, 6] != 0, threshold, top_xy[a], top_phi[a], top_neighbours[a],
+                        tmpl, isum, isq, result[a])
 
 
 cdef inline bint _in_fan(double dx, double dy, double ax, double ay, double cos_half,
@@ -269,30 +363,44 @@ cdef inline void _keep(double phi, Py_ssize_t x, Py_ssize_t y, double threshold,
     top_xy[k, 1] = y
 
 
+cdef void _cut_one(const pixel_t[:, ::1] frame, double x, double y,
+                   double[:, ::1] out) noexcept nogil:
+    cdef Py_ssize_t wv = out.shape[0], wu = out.shape[1]
+    cdef Py_ssize_t v = wv // 2, u = wu // 2, i, j, r, c
+    cdef Py_ssize_t ix = <Py_ssize_t>(x), iy = <Py_ssize_t>(y)
+    cdef double fx = x - ix, fy = y - iy, top, bottom
+    for j in range(wv):
+        r = iy - v + j
+        for i in range(wu):
+            c = ix - u + i
+            top = <double>frame[r, c]
+            if fx > 0.0:
+                top = top * (1.0 - fx) + <double>frame[r, c + 1] * fx
+            if fy > 0.0:
+                bottom = <double>frame[r + 1, c]
+                if fx > 0.0:
+                    bottom = bottom * (1.0 - fx) + <double>frame[r + 1, c + 1] * fx
+                top = top * (1.0 - fy) + bottom * fy
+            out[j, i] = top
+
+
 def cut_patch(const pixel_t[:, ::1] frame, double x, double y, double[:, ::1] out):
     """Bilinear sample of the (2v+1) x (2u+1) window centred at (x, y), the
     shape of ``out``, into ``out``. The window must lie inside the frame:
     u <= x <= W-1-u and v <= y <= H-1-v. Neighbours with zero weight are not
     read, so a window flush with the border reads no pixel outside it.
     """
-    cdef Py_ssize_t wv = out.shape[0], wu = out.shape[1]
-    cdef Py_ssize_t v = wv // 2, u = wu // 2, i, j, r, c
-    cdef Py_ssize_t ix = <Py_ssize_t>(x), iy = <Py_ssize_t>(y)
-    cdef double fx = x - ix, fy = y - iy, top, bottom
     with nogil:
-        for j in range(wv):
-            r = iy - v + j
-            for i in range(wu):
-                c = ix - u + i
-                top = <double>frame[r, c]
-                if fx > 0.0:
-                    top = top * (1.0 - fx) + <double>frame[r, c + 1] * fx
-                if fy > 0.0:
-                    bottom = <double>frame[r + 1, c]
-                    if fx > 0.0:
-                        bottom = bottom * (1.0 - fx) + <double>frame[r + 1, c + 1] * fx
-                    top = top * (1.0 - fy) + bottom * fy
-                out[j, i] = top
+        _cut_one(frame, x, y, out)
+
+
+def cut_patches(const pixel_t[:, ::1] frame, const double[:, ::1] points,
+                double[:, :, ::1] out):
+    """cut_patch at each (x, y) row of ``points`` into out[a]."""
+    cdef Py_ssize_t a
+    with nogil:
+        for a in range(points.shape[0]):
+            _cut_one(frame, points[a, 0], points[a, 1], out[a])
 
 
 cdef double[:, ::1] _alloc2(Py_ssize_t rows, Py_ssize_t cols):

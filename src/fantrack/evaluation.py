@@ -18,9 +18,9 @@ def motion_similarity(p_km1, p_k, q, w1, w2, v0):
 
     Parameters
     ----------
-    p_km1, p_k : array_like, shape (2,)
-        Previous and current positions (x, y).
-    q : ndarray, shape (K, 2)
+    p_km1, p_k : array_like, shape (2,) or (A, 2)
+        Previous and current positions (x, y), of one point or of A points.
+    q : ndarray, shape (K, 2) or (A, K, 2)
         Candidate positions (x, y).
     w1, w2 : float
         Direction and speed weights.
@@ -29,30 +29,30 @@ def motion_similarity(p_km1, p_k, q, w1, w2, v0):
 
     Returns
     -------
-    motion : ndarray, shape (K,)
-    extra_phi_weight : ndarray, shape (K,)
+    motion : ndarray, shape (K,) or (A, K)
+    extra_phi_weight : ndarray, shape (K,) or (A, K)
         Weight added to W3 on Phi: W1 when d2 = 0 < d1; W1 + W2 when both are 0.
     """
     p_km1 = np.asarray(p_km1, dtype=np.float64)
     p_k = np.asarray(p_k, dtype=np.float64)
-    q = np.asarray(q, dtype=np.float64).reshape(-1, 2)
-    step_prev = p_k - p_km1
-    step = q - p_k
-    d1 = float(np.hypot(step_prev[0], step_prev[1]))
-    d2 = np.hypot(step[:, 0], step[:, 1])
-    motion = np.zeros(len(q))
-    extra = np.zeros(len(q))
+    q = np.asarray(q, dtype=np.float64)
+    if p_k.ndim == 1:
+        q = q.reshape(-1, 2)
+    step_prev = (p_k - p_km1)[..., None, :]        # (..., 1, 2)
+    step = q - p_k[..., None, :]                  # (..., K, 2)
+    d1 = np.hypot(step_prev[..., 0], step_prev[..., 1])
+    d2 = np.hypot(step[..., 0], step[..., 1])
+    was_moving = d1 > ZERO_MOTION
     moving = d2 > ZERO_MOTION
-    if d1 > ZERO_MOTION:
-        m = moving
-        cos = (step[m] @ step_prev) / (d1 * d2[m])
-        speed = 2.0 * np.sqrt(d1 * d2[m]) / (d1 + d2[m])
-        motion[m] = w1 * cos + w2 * speed
-        motion[~m] = w2 * (1.0 - d1 / v0)
-        extra[~m] = w1
-    else:
-        motion[moving] = (w1 + w2) * (1.0 - d2[moving] / v0)
-        extra[~moving] = w1 + w2
+    both = was_moving & moving
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = np.sum(step * step_prev, axis=-1) / (d1 * d2)
+        speed = 2.0 * np.sqrt(d1 * d2) / (d1 + d2)
+    motion = np.select(
+        [both, was_moving & ~moving, ~was_moving & moving],
+        [w1 * cos + w2 * speed, w2 * (1.0 - d1 / v0), (w1 + w2) * (1.0 - d2 / v0)],
+        default=0.0)
+    extra = np.select([was_moving & ~moving, ~was_moving & ~moving], [w1, w1 + w2], default=0.0)
     return motion, extra
 
 
@@ -68,16 +68,16 @@ def evaluate(p_km1, p_k, q, phi, w1, w2, w3, v0):
 
     Parameters
     ----------
-    p_km1, p_k : array_like, shape (2,)
-        P_{k-1} and P_k as (x, y).
-    q : array_like, shape (K, 2)
+    p_km1, p_k : array_like, shape (2,) or (A, 2)
+        P_{k-1} and P_k as (x, y), of one point or of A points.
+    q : array_like, shape (K, 2) or (A, K, 2)
         Candidates (x, y).
-    phi : array_like, shape (K,)
+    phi : array_like, shape (K,) or (A, K)
         Their NCC.
 
     Returns
     -------
-    ndarray, shape (K,)
+    ndarray, shape (K,) or (A, K)
     """
     motion, extra = motion_similarity(p_km1, p_k, q, w1, w2, v0)
     return motion + (w3 + extra) * np.asarray(phi, dtype=np.float64)

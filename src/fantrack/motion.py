@@ -10,7 +10,8 @@ import numpy as np
 
 from . import _ncc
 
-__all__ = ["predict", "vertex_angle", "search_radius", "fan_region", "fan_bounds"]
+__all__ = ["predict", "vertex_angle", "search_radius", "fan_region", "fan_bounds",
+           "fan_bounds_many"]
 
 
 def predict(history):
@@ -18,24 +19,26 @@ def predict(history):
 
     Parameters
     ----------
-    history : array_like, shape (m, 2), m >= 1
-        The point's last positions (x, y), oldest first; only the last three
-        are used. With fewer than three, the missing terms are taken as zero:
-        one position predicts no motion, two predict constant velocity.
+    history : array_like, shape (m, 2) or (A, m, 2), m >= 1
+        The last positions (x, y), oldest first, of one point or of A points;
+        only the last three are used. With fewer than three, the missing
+        terms are taken as zero: one position predicts no motion, two predict
+        constant velocity.
 
     Returns
     -------
-    p_vel : ndarray, shape (2,)
+    p_vel : ndarray, shape (2,) or (A, 2)
         P' = 2 P_k - P_{k-1}.
-    p_acc : ndarray, shape (2,)
+    p_acc : ndarray, shape (2,) or (A, 2)
         P'' = 3 P_k - 3 P_{k-1} + P_{k-2}.
-    m : ndarray, shape (2,)
+    m : ndarray, shape (2,) or (A, 2)
         M = (P' + P'') / 2, the fan's aim point.
     """
     h = np.asarray(history, dtype=np.float64)
-    p_k = h[-1]
-    p_km1 = h[-2] if len(h) >= 2 else p_k
-    p_km2 = h[-3] if len(h) >= 3 else 2.0 * p_km1 - p_k  # zero acceleration
+    depth = h.shape[-2]
+    p_k = h[..., -1, :]
+    p_km1 = h[..., -2, :] if depth >= 2 else p_k
+    p_km2 = h[..., -3, :] if depth >= 3 else 2.0 * p_km1 - p_k  # zero acceleration
     p_vel = 2.0 * p_k - p_km1
     p_acc = 3.0 * p_k - 3.0 * p_km1 + p_km2
     return p_vel, p_acc, 0.5 * (p_vel + p_acc)
@@ -45,17 +48,24 @@ def vertex_angle(speed, v_max, beta_min, beta_max):
     """The fan's vertex angle in degrees, inversely proportional to speed.
 
     beta(V) = clamp(beta_min * v_max / V, beta_min, beta_max); beta(0) = beta_max.
+    ``speed`` may be an array; the result then has its shape.
     """
-    if speed <= 0.0:
-        return float(beta_max)
-    return float(min(max(beta_min * v_max / speed, beta_min), beta_max))
+    v = np.asarray(speed, dtype=np.float64)
+    with np.errstate(divide="ignore"):
+        beta = np.where(v > 0.0, np.clip(beta_min * v_max / v, beta_min, beta_max), beta_max)
+    return float(beta) if beta.ndim == 0 else beta
 
 
 def search_radius(p_k, p_vel, p_acc, m, v_max, r_min):
-    """R = min(v_max, |M - P_k| + max(r_min, |P' - P''|)) in pixels."""
-    reach = math.hypot(m[0] - p_k[0], m[1] - p_k[1])
-    slack = max(r_min, math.hypot(p_vel[0] - p_acc[0], p_vel[1] - p_acc[1]))
-    return min(v_max, reach + slack)
+    """R = min(v_max, |M - P_k| + max(r_min, |P' - P''|)) in pixels.
+
+    Points may be (2,) or (A, 2); the result is a float or an (A,) array.
+    """
+    p_k, p_vel, p_acc, m = (np.asarray(a, dtype=np.float64) for a in (p_k, p_vel, p_acc, m))
+    reach = np.hypot(m[..., 0] - p_k[..., 0], m[..., 1] - p_k[..., 1])
+    slack = np.maximum(r_min, np.hypot(p_vel[..., 0] - p_acc[..., 0], p_vel[..., 1] - p_acc[..., 1]))
+    radius = np.minimum(v_max, reach + slack)
+    return float(radius) if radius.ndim == 0 else radius
 
 
 def fan_region(p_k, m, beta, radius, shape, u, v):
@@ -126,3 +136,36 @@ def fan_bounds(p_k, m, beta, radius, shape, u, v):
         ax, ay = ax / axis_len, ay / axis_len
     return (px, py, ax, ay, math.cos(math.radians(beta) / 2.0), full, r,
             x_lo, x_hi, y_lo, y_hi, vx, vy, vertex_ok)
+
+
+def fan_bounds_many(p_k, m, beta, radius, shape, u, v):
+    """:func:`fan_bounds` for A points at once, as the batched kernel takes them.
+
+    Parameters
+    ----------
+    p_k, m : ndarray, shape (A, 2)
+    beta, radius : ndarray, shape (A,)
+
+    Returns
+    -------
+    geometry : ndarray of float64, shape (A, 7)
+        px, py, ax, ay, cos(beta/2), full (1.0 or 0.0), radius.
+    box : ndarray of intp, shape (A, 7)
+        x_lo, x_hi, y_lo, y_hi, vx, vy, vertex_ok (1 or 0).
+    """
+    height, width = shape
+    p_k = np.asarray(p_k, dtype=np.float64)
+    r = np.maximum(np.asarray(radius, dtype=np.float64), 0.0)
+    axis = np.asarray(m, dtype=np.float64) - p_k
+    axis_len = np.hypot(axis[:, 0], axis[:, 1])
+    full = (np.asarray(beta) >= 360.0) | (axis_len <= 1e-12)
+    unit = np.where(full[:, None], axis, axis / np.where(full, 1.0, axis_len)[:, None])
+    geometry = np.column_stack([p_k, unit, np.cos(np.radians(beta) / 2.0), full, r])
+    vertex = np.rint(p_k).astype(np.intp)
+    vertex_ok = ((vertex[:, 0] >= u) & (vertex[:, 0] <= width - 1 - u)
+                 & (vertex[:, 1] >= v) & (vertex[:, 1] <= height - 1 - v))
+    box = np.column_stack([
+        np.maximum(np.ceil(p_k[:, 0] - r), u), np.minimum(np.floor(p_k[:, 0] + r), width - 1 - u),
+        np.maximum(np.ceil(p_k[:, 1] - r), v), np.minimum(np.floor(p_k[:, 1] + r), height - 1 - v),
+        vertex, vertex_ok]).astype(np.intp)
+    return np.ascontiguousarray(geometry), np.ascontiguousarray(box)

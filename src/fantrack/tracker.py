@@ -263,11 +263,15 @@ class Tracker:
         phi = np.full(n_points, np.nan)
         score = np.full(n_points, np.nan)
         nsets = [None] * n_points
+        active = [j for j, state in enumerate(self._states) if state.active]
+        # The common case, a match for every point, runs for all points at
+        # once; points without one go through the step-by-step path below.
+        batch = self._step_batch(active, cur) if self.params.backend == "compiled" else {}
         for j, state in enumerate(self._states):
             if not state.active:
                 status[j] = self._status[-1][j]  # LOST or OUT_OF_FRAME persist
                 continue
-            out = self._step_point(j, state, cur, index)
+            out = batch.get(j) or self._step_point(j, state, cur, index)
             status[j], tracked[j], reported[j], phi[j], score[j], nsets[j] = out
         self._append_frame(tracked, reported, status, phi, score, nsets)
         self._frame = cur
@@ -384,6 +388,116 @@ class Tracker:
         f = evaluate(p_km1, p_k, use, found.cphi, p.w1, p.w2, p.w3, p.speed_scale)
         shown = use if p.subpixel == "off" else refined
         return np.column_stack([use, shown, found.cphi, f])
+
+    def _step_batch(self, active, cur):
+        """Search, choose, anchor and re-cut the template of the points in
+        ``active`` together, with one kernel call per stage. Returns, for each
+        point that found candidates and kept its match, the same outcome as
+        :meth:`_step_point`; the others are left to it (correction, asking).
+        """
+        p = self.params
+        if not active:
+            return {}
+        idx = np.array(active)
+        hist = np.stack([row[idx] for row in self._track[-3:]], axis=1)   # (A, m, 2)
+        if np.isnan(hist).any():
+            return {}
+        states = [self._states[j] for j in active]
+        p_vel, p_acc, m = motion.predict(hist)
+        p_k = hist[:, -1]
+        if hist.shape[1] >= 2:
+            speed = np.hypot(*(p_k - hist[:, -2]).T)
+            radius = motion.search_radius(p_k, p_vel, p_acc, m, p.v_max, p.r_min)
+        else:
+            speed, radius = np.zeros(len(idx)), np.full(len(idx), float(p.v_max))
+        beta = motion.vertex_angle(speed, p.v_max, p.beta_min, p.beta_max)
+        geometry, box = motion.fan_bounds_many(p_k, m, beta, radius, self._shape, p.u, p.v)
+        templates = np.stack([st.template for st in states])
+        n_top = p.n_max
+        # Zeros, not garbage, in the rows the kernel leaves unwritten.
+        top_xy = np.zeros((len(idx), n_top, 2), dtype=np.intp)
+        top_phi = np.zeros((len(idx), n_top))
+        neigh = np.zeros((len(idx), n_top, 4))
+        result = np.empty((len(idx), 3))
+        _ncc.search_fans(templates, cur, geometry, box, p.threshold, top_xy, top_phi, neigh,
+                         result)
+        n_above, phi_max = result[:, 1].astype(np.intp), result[:, 2]
+        with np.errstate(divide="ignore"):
+            n_adaptive = np.minimum(p.n_max, 1 + np.floor(p.theta / np.maximum(phi_max, 0.0) ** 4))
+        n_keep = np.where(n_above > 0, np.minimum(n_adaptive, n_above), 0).astype(np.intp)
+        keep = np.arange(n_top) < n_keep[:, None]
+        top_phi = np.where(keep, top_phi, 0.0)   # rows past n_keep hold no candidate
+        cands = top_xy.astype(np.float64)
+        if p.subpixel == "off":
+            refined = cands
+        else:
+            sides = neigh.reshape(len(idx), n_top, 2, 2)
+            refined = cands + parabola_offset(sides[..., 0], top_phi[..., None], sides[..., 1])
+        use = refined if p.subpixel == "track" else cands
+        p_km1 = hist[:, -2] if hist.shape[1] >= 2 else p_k
+        f = evaluate(p_km1, p_k, use, top_phi, p.w1, p.w2, p.w3, p.speed_scale)
+        f = np.where(keep, f, -np.inf)
+        shown = use if p.subpixel == "off" else refined
+        rows = np.concatenate([use, shown, top_phi[..., None], f[..., None]], axis=-1)
+        best = np.argmax(f, axis=1)
+        found = np.flatnonzero(n_keep > 0)
+        self._anchor_many(states, rows, best, found, cur)
+        chosen = rows[found, best[found]][:, [_TX, _TY]]
+        where = chosen if p.subpixel == "track" else np.rint(chosen)
+        fresh = np.empty((len(found), 2 * p.v + 1, 2 * p.u + 1))
+        _ncc.cut_patches(cur, np.ascontiguousarray(where), fresh)
+        out = {}
+        for i, a in enumerate(found):
+            j, st = active[a], states[a]
+            point_rows = rows[a, :n_keep[a]].copy()
+            if not self._consistent(fresh[i], p_k[a]):
+                continue
+            st.template = self._updated_template(st.template, fresh[i])
+            st.nset, st.chosen_row, st.n_predicted = point_rows, int(best[a]), 0
+            row = point_rows[best[a]]
+            out[j] = (Status.TRACKED, row[[_TX, _TY]], row[[_RX, _RY]], row[_PHI], row[_SCORE],
+                      point_rows)
+        return out
+
+    def _anchor_many(self, states, rows, best, found, cur):
+        """:meth:`_anchor` for the points ``found`` (indices into ``states``) at once."""
+        p = self.params
+        if p.anchor_threshold >= 1.0 or len(found) == 0:
+            return
+        r = p.anchor_radius
+        height, width = self._shape
+        point = rows[found, best[found]][:, [_TX, _TY]]
+        centre = np.rint(point).astype(np.intp)
+        fits = ((centre[:, 0] >= p.u + r) & (centre[:, 0] <= width - 1 - p.u - r)
+                & (centre[:, 1] >= p.v + r) & (centre[:, 1] <= height - 1 - p.v - r))
+        sel = found[fits]
+        if len(sel) == 0:
+            return
+        grid = np.ascontiguousarray(centre[fits][:, None, :] + _offsets(r)[None])
+        anchors = np.stack([states[a].anchor for a in sel])
+        phi = np.empty((len(sel), grid.shape[1]))
+        _ncc.ncc_patches(anchors, cur, grid, phi)
+        side = 2 * r + 1
+        k = np.argmax(phi, axis=1)
+        iy, ix = np.divmod(k, side)
+        peak = phi[np.arange(len(sel)), k]
+        spot = grid[np.arange(len(sel)), k].astype(np.float64)
+        fine = spot.copy()
+        if p.subpixel != "off":
+            grid_phi = phi.reshape(len(sel), side, side)
+            inner = (ix > 0) & (ix < 2 * r) & (iy > 0) & (iy < 2 * r)
+            n = np.arange(len(sel))
+            cx, cy = np.clip(ix, 1, 2 * r - 1), np.clip(iy, 1, 2 * r - 1)
+            dx = parabola_offset(grid_phi[n, cy, cx - 1], peak, grid_phi[n, cy, cx + 1])
+            dy = parabola_offset(grid_phi[n, cy - 1, cx], peak, grid_phi[n, cy + 1, cx])
+            fine = spot + np.where(inner[:, None], np.column_stack([dx, dy]), 0.0)
+        near = np.hypot(*(fine - point[fits]).T) <= r
+        take = (peak >= p.anchor_threshold) & near
+        a, b = sel[take], best[sel[take]]
+        tracked = (fine if p.subpixel == "track" else spot)[take]
+        shown = fine[take] if p.subpixel != "off" else tracked
+        rows[a, b, _TX], rows[a, b, _TY] = tracked[:, 0], tracked[:, 1]
+        rows[a, b, _RX], rows[a, b, _RY] = shown[:, 0], shown[:, 1]
 
     def _step_point(self, j, state, cur, index):
         hist = self._history(j)
