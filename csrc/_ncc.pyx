@@ -5,7 +5,7 @@ The Python layer (``fantrack.similarity``) validates every argument once; the
 functions here trust their inputs: odd-sized templates, pixel coordinates whose
 windows lie inside the frames, C-contiguous arrays, outputs of the right size.
 """
-from libc.math cimport INFINITY, NAN, sqrt
+from libc.math cimport INFINITY, NAN, nearbyint, sqrt
 
 import numpy as np
 
@@ -392,6 +392,82 @@ def cut_patch(const pixel_t[:, ::1] frame, double x, double y, double[:, ::1] ou
     """
     with nogil:
         _cut_one(frame, x, y, out)
+
+
+def anchor_pull(const double[:, :, ::1] anchors, const pixel_t[:, ::1] frame,
+                const double[:, ::1] points, Py_ssize_t radius, double threshold,
+                bint refine, double[:, ::1] found, double[:, ::1] fine, char[::1] taken):
+    """Drift correction for A points: each anchor's best match on the
+    (2r+1)^2 pixels around its point's nearest pixel.
+
+    Where that window fits the frame, the best NCC reaches ``threshold`` and
+    the match (refined by a parabola per axis when ``refine`` and the peak is
+    not on the grid's edge) lies within ``radius`` px of the point,
+    ``taken[a]`` is 1 and ``found[a]`` / ``fine[a]`` hold the pixel and the
+    refined position; else ``taken[a]`` is 0.
+    """
+    cdef Py_ssize_t n_points = anchors.shape[0], side = 2 * radius + 1
+    cdef Py_ssize_t u = anchors.shape[2] // 2, v = anchors.shape[1] // 2
+    cdef Py_ssize_t height = frame.shape[0], width = frame.shape[1]
+    cdef Py_ssize_t a, i, j, cx, cy, bi, bj
+    cdef double mean_a, ssq_a, best, fx, fy
+    tmpl = _alloc2(anchors.shape[1], anchors.shape[2])
+    isum = _alloc2(side + 2 * v + 1, side + 2 * u + 1)
+    isq = _alloc2(side + 2 * v + 1, side + 2 * u + 1)
+    grid = _alloc2(side, side)
+    cdef double[:, ::1] g = grid
+    with nogil:
+        for a in range(n_points):
+            taken[a] = 0
+            cx = <Py_ssize_t>_round_half_even(points[a, 0])
+            cy = <Py_ssize_t>_round_half_even(points[a, 1])
+            if not (u + radius <= cx <= width - 1 - u - radius
+                    and v + radius <= cy <= height - 1 - v - radius):
+                continue
+            ssq_a = _zero_mean(anchors[a], tmpl, &mean_a)
+            if _flat_template(ssq_a, mean_a, <double>((2 * u + 1) * (2 * v + 1))):
+                continue
+            _integrals(frame, mean_a, cx - radius - u, cy - radius - v, side + 2 * u,
+                       side + 2 * v, isum, isq)
+            best = -INFINITY
+            bi = 0
+            bj = 0
+            for j in range(side):
+                for i in range(side):
+                    g[j, i] = _ncc_one(tmpl, ssq_a, frame, isum, isq, cx - radius - u,
+                                       cy - radius - v, cx - radius + i, cy - radius + j)
+                    if g[j, i] > best:
+                        best = g[j, i]
+                        bi = i
+                        bj = j
+            if best < threshold:
+                continue
+            found[a, 0] = cx - radius + bi
+            found[a, 1] = cy - radius + bj
+            fx = 0.0
+            fy = 0.0
+            if refine and 0 < bi < side - 1 and 0 < bj < side - 1:
+                fx = _parabola(g[bj, bi - 1], best, g[bj, bi + 1])
+                fy = _parabola(g[bj - 1, bi], best, g[bj + 1, bi])
+            fine[a, 0] = found[a, 0] + fx
+            fine[a, 1] = found[a, 1] + fy
+            if sqrt((fine[a, 0] - points[a, 0]) ** 2 + (fine[a, 1] - points[a, 1]) ** 2) <= radius:
+                taken[a] = 1
+
+
+cdef inline double _parabola(double fm, double f0, double fp) noexcept nogil:
+    """Vertex offset of the parabola through (-1, fm), (0, f0), (1, fp), in
+    [-0.5, 0.5]; 0 where the three values do not form a peak."""
+    cdef double curvature = fm - 2.0 * f0 + fp, t
+    if not curvature < 0.0:
+        return 0.0
+    t = 0.5 * (fm - fp) / curvature
+    return -0.5 if t < -0.5 else (0.5 if t > 0.5 else t)
+
+
+cdef inline double _round_half_even(double x) noexcept nogil:
+    """Round to the nearest integer, ties to even, as Python's round and np.rint."""
+    return nearbyint(x)
 
 
 def cut_patches(const pixel_t[:, ::1] frame, const double[:, ::1] points,

@@ -204,3 +204,47 @@ def test_whole_fan_search_matches_the_step_by_step_reference():
                     assert got == pytest.approx(ref, abs=1e-9)
                 else:
                     assert np.isnan(got)
+
+
+def test_anchor_pull_matches_a_numpy_reading():
+    """The drift correction's kernel: best of the (2r+1)^2 grid, threshold, parabola, reach."""
+    from fantrack import _ncc
+    from fantrack._reference import ncc_patch_reference
+    from fantrack.subpixel import parabola_offset
+    rng = np.random.default_rng(5)
+    for case in range(60):
+        f = cv2_blur(rng.uniform(0, 255, (60, 60)))
+        r, half = int(rng.integers(1, 5)), int(rng.integers(1, 5))
+        points = rng.uniform(0, 59, (4, 2))
+        anchors = np.stack([f[int(y) - half:int(y) + half + 1, int(x) - half:int(x) + half + 1]
+                            if half <= int(x) <= 59 - half and half <= int(y) <= 59 - half
+                            else rng.uniform(0, 255, (2 * half + 1, 2 * half + 1))
+                            for x, y in points + rng.normal(0, 1.5, (4, 2))])
+        threshold = float(rng.uniform(0.3, 0.9))
+        found, fine = np.empty((4, 2)), np.empty((4, 2))
+        taken = np.empty(4, dtype=np.int8)
+        _ncc.anchor_pull(np.ascontiguousarray(anchors), f, points, r, threshold, True,
+                         found, fine, taken)
+        for a, (x, y) in enumerate(points):
+            cx, cy = int(np.rint(x)), int(np.rint(y))
+            if not (half + r <= cx <= 59 - half - r and half + r <= cy <= 59 - half - r):
+                assert taken[a] == 0
+                continue
+            d = np.arange(-r, r + 1)
+            grid = np.array([(cx + i, cy + j) for j in d for i in d])
+            phi = ncc_patch_reference(anchors[a], f, grid).reshape(2 * r + 1, 2 * r + 1)
+            iy, ix = np.unravel_index(np.argmax(phi), phi.shape)
+            spot = np.array([cx + ix - r, cy + iy - r], dtype=float)
+            ref = spot.copy()
+            if 0 < ix < 2 * r and 0 < iy < 2 * r:
+                ref += [parabola_offset(phi[iy, ix - 1], phi[iy, ix], phi[iy, ix + 1]),
+                        parabola_offset(phi[iy - 1, ix], phi[iy, ix], phi[iy + 1, ix])]
+            expect = phi[iy, ix] >= threshold and np.hypot(*(ref - (x, y))) <= r
+            assert bool(taken[a]) == expect
+            if expect:
+                assert np.array_equal(found[a], spot) and np.allclose(fine[a], ref, atol=1e-9)
+
+
+def cv2_blur(img):
+    import cv2
+    return cv2.GaussianBlur(img, (0, 0), 1.2)

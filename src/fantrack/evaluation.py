@@ -44,15 +44,14 @@ def motion_similarity(p_km1, p_k, q, w1, w2, v0):
     d2 = np.hypot(step[..., 0], step[..., 1])
     was_moving = d1 > ZERO_MOTION
     moving = d2 > ZERO_MOTION
-    both = was_moving & moving
     with np.errstate(invalid="ignore", divide="ignore"):
         cos = np.sum(step * step_prev, axis=-1) / (d1 * d2)
         speed = 2.0 * np.sqrt(d1 * d2) / (d1 + d2)
-    motion = np.select(
-        [both, was_moving & ~moving, ~was_moving & moving],
-        [w1 * cos + w2 * speed, w2 * (1.0 - d1 / v0), (w1 + w2) * (1.0 - d2 / v0)],
-        default=0.0)
-    extra = np.select([was_moving & ~moving, ~was_moving & ~moving], [w1, w1 + w2], default=0.0)
+    # The four cases of SPEC C: moving on, stopping, starting, staying at rest.
+    motion = np.where(was_moving,
+                      np.where(moving, w1 * cos + w2 * speed, w2 * (1.0 - d1 / v0)),
+                      np.where(moving, (w1 + w2) * (1.0 - d2 / v0), 0.0))
+    extra = np.where(moving, 0.0, np.where(was_moving, w1, w1 + w2))
     return motion, extra
 
 

@@ -446,17 +446,17 @@ class Tracker:
         where = chosen if p.subpixel == "track" else np.rint(chosen)
         fresh = np.empty((len(found), 2 * p.v + 1, 2 * p.u + 1))
         _ncc.cut_patches(cur, np.ascontiguousarray(where), fresh)
+        picked = rows[found, best[found]]
         out = {}
+        check = p.fb_tolerance > 0
         for i, a in enumerate(found):
-            j, st = active[a], states[a]
-            point_rows = rows[a, :n_keep[a]].copy()
-            if not self._consistent(fresh[i], p_k[a]):
+            st = states[a]
+            if check and not self._consistent(fresh[i], p_k[a]):
                 continue
             st.template = self._updated_template(st.template, fresh[i])
-            st.nset, st.chosen_row, st.n_predicted = point_rows, int(best[a]), 0
-            row = point_rows[best[a]]
-            out[j] = (Status.TRACKED, row[[_TX, _TY]], row[[_RX, _RY]], row[_PHI], row[_SCORE],
-                      point_rows)
+            st.nset, st.chosen_row, st.n_predicted = rows[a, :n_keep[a]], int(best[a]), 0
+            row = picked[i]
+            out[active[a]] = (Status.TRACKED, row[0:2], row[2:4], row[_PHI], row[_SCORE], st.nset)
         return out
 
     def _anchor_many(self, states, rows, best, found, cur):
@@ -464,36 +464,15 @@ class Tracker:
         p = self.params
         if p.anchor_threshold >= 1.0 or len(found) == 0:
             return
-        r = p.anchor_radius
-        height, width = self._shape
-        point = rows[found, best[found]][:, [_TX, _TY]]
-        centre = np.rint(point).astype(np.intp)
-        fits = ((centre[:, 0] >= p.u + r) & (centre[:, 0] <= width - 1 - p.u - r)
-                & (centre[:, 1] >= p.v + r) & (centre[:, 1] <= height - 1 - p.v - r))
-        sel = found[fits]
-        if len(sel) == 0:
-            return
-        grid = np.ascontiguousarray(centre[fits][:, None, :] + _offsets(r)[None])
-        anchors = np.stack([states[a].anchor for a in sel])
-        phi = np.empty((len(sel), grid.shape[1]))
-        _ncc.ncc_patches(anchors, cur, grid, phi)
-        side = 2 * r + 1
-        k = np.argmax(phi, axis=1)
-        iy, ix = np.divmod(k, side)
-        peak = phi[np.arange(len(sel)), k]
-        spot = grid[np.arange(len(sel)), k].astype(np.float64)
-        fine = spot.copy()
-        if p.subpixel != "off":
-            grid_phi = phi.reshape(len(sel), side, side)
-            inner = (ix > 0) & (ix < 2 * r) & (iy > 0) & (iy < 2 * r)
-            n = np.arange(len(sel))
-            cx, cy = np.clip(ix, 1, 2 * r - 1), np.clip(iy, 1, 2 * r - 1)
-            dx = parabola_offset(grid_phi[n, cy, cx - 1], peak, grid_phi[n, cy, cx + 1])
-            dy = parabola_offset(grid_phi[n, cy - 1, cx], peak, grid_phi[n, cy + 1, cx])
-            fine = spot + np.where(inner[:, None], np.column_stack([dx, dy]), 0.0)
-        near = np.hypot(*(fine - point[fits]).T) <= r
-        take = (peak >= p.anchor_threshold) & near
-        a, b = sel[take], best[sel[take]]
+        b = best[found]
+        point = np.ascontiguousarray(rows[found, b][:, [_TX, _TY]])
+        anchors = np.stack([states[a].anchor for a in found])
+        spot, fine = np.empty_like(point), np.empty_like(point)
+        taken = np.empty(len(found), dtype=np.int8)
+        _ncc.anchor_pull(anchors, cur, point, p.anchor_radius, p.anchor_threshold,
+                         p.subpixel != "off", spot, fine, taken)
+        take = taken.astype(bool)
+        a, b = found[take], b[take]
         tracked = (fine if p.subpixel == "track" else spot)[take]
         shown = fine[take] if p.subpixel != "off" else tracked
         rows[a, b, _TX], rows[a, b, _TY] = tracked[:, 0], tracked[:, 1]
