@@ -5,7 +5,7 @@ The Python layer (``fantrack.similarity``) validates every argument once; the
 functions here trust their inputs: odd-sized templates, pixel coordinates whose
 windows lie inside the frames, C-contiguous arrays, outputs of the right size.
 """
-from libc.math cimport INFINITY, NAN, nearbyint, sqrt
+from libc.math cimport INFINITY, M_PI, NAN, ceil, cos, floor, nearbyint, sqrt
 
 import numpy as np
 
@@ -294,31 +294,52 @@ def search_fan(const double[:, ::1] template, const pixel_t[:, ::1] frame,
 
 
 def search_fans(const double[:, :, ::1] templates, const pixel_t[:, ::1] frame,
-                const double[:, ::1] geometry, const Py_ssize_t[:, ::1] box, double threshold,
-                Py_ssize_t[:, :, ::1] top_xy, double[:, ::1] top_phi,
-                double[:, :, ::1] top_neighbours, double[:, ::1] result):
-    """search_fan for A points at once.
-
-    ``geometry`` (A, 7): px, py, ax, ay, cos_half, full, radius; ``box``
-    (A, 7): x_lo, x_hi, y_lo, y_hi, vx, vy, vertex_ok; outputs (A, n, 2),
-    (A, n), (A, n, 4) and ``result`` (A, 3): region size, number above
-    threshold, highest Phi.
+                const double[:, ::1] p_k, const double[:, ::1] aim, const double[::1] beta,
+                const double[::1] radius, double threshold, Py_ssize_t[:, :, ::1] top_xy,
+                double[:, ::1] top_phi, double[:, :, ::1] top_neighbours,
+                double[:, ::1] result):
+    """search_fan for A points at once, each fan given by its vertex ``p_k``
+    (A, 2), aim point ``aim`` (A, 2), vertex angle ``beta`` (A,) in degrees and
+    ``radius`` (A,), laid out as ``fantrack.motion.fan_bounds`` does. Outputs
+    (A, n, 2), (A, n), (A, n, 4) and ``result`` (A, 3): region size, number
+    above threshold, highest Phi.
     """
     cdef Py_ssize_t a, x0, y0, bw, bh, bw_max = 1, bh_max = 1
     cdef Py_ssize_t n_points = templates.shape[0]
     cdef Py_ssize_t u = templates.shape[2] // 2, v = templates.shape[1] // 2
-    for a in range(n_points):
-        if _search_box(box[a, 0], box[a, 1], box[a, 2], box[a, 3], box[a, 4], box[a, 5],
-                       box[a, 6] != 0, u, v, frame.shape[1], frame.shape[0], &x0, &y0, &bw, &bh):
-            bw_max = max(bw_max, bw)
-            bh_max = max(bh_max, bh)
+    cdef Py_ssize_t width = frame.shape[1], height = frame.shape[0]
+    cdef double[:, ::1] geo = _alloc2(n_points, 5)       # px, py, ax, ay, cos_half
+    cdef Py_ssize_t[:, ::1] box = np.empty((n_points, 8), dtype=np.intp)
+    cdef double px, py, r, ax, ay, length
+    with nogil:
+        for a in range(n_points):
+            px = p_k[a, 0]; py = p_k[a, 1]
+            r = radius[a] if radius[a] > 0.0 else 0.0
+            ax = aim[a, 0] - px; ay = aim[a, 1] - py
+            length = sqrt(ax * ax + ay * ay)
+            box[a, 7] = beta[a] >= 360.0 or length <= 1e-12          # full disc
+            if not box[a, 7]:
+                ax = ax / length; ay = ay / length
+            geo[a, 0] = px; geo[a, 1] = py; geo[a, 2] = ax; geo[a, 3] = ay
+            geo[a, 4] = cos(beta[a] * (M_PI / 180.0) / 2.0)
+            box[a, 0] = max(<Py_ssize_t>ceil(px - r), u)
+            box[a, 1] = min(<Py_ssize_t>floor(px + r), width - 1 - u)
+            box[a, 2] = max(<Py_ssize_t>ceil(py - r), v)
+            box[a, 3] = min(<Py_ssize_t>floor(py + r), height - 1 - v)
+            box[a, 4] = <Py_ssize_t>nearbyint(px)
+            box[a, 5] = <Py_ssize_t>nearbyint(py)
+            box[a, 6] = (u <= box[a, 4] <= width - 1 - u and v <= box[a, 5] <= height - 1 - v)
+            if _search_box(box[a, 0], box[a, 1], box[a, 2], box[a, 3], box[a, 4], box[a, 5],
+                           box[a, 6] != 0, u, v, width, height, &x0, &y0, &bw, &bh):
+                bw_max = max(bw_max, bw)
+                bh_max = max(bh_max, bh)
     tmpl = _alloc2(templates.shape[1], templates.shape[2])
     isum = _alloc2(bh_max + 1, bw_max + 1)
     isq = _alloc2(bh_max + 1, bw_max + 1)
     with nogil:
         for a in range(n_points):
-            _search_one(templates[a], frame, geometry[a, 0], geometry[a, 1], geometry[a, 2],
-                        geometry[a, 3], geometry[a, 4], geometry[a, 5] != 0.0, geometry[a, 6],
+            _search_one(templates[a], frame, geo[a, 0], geo[a, 1], geo[a, 2], geo[a, 3],
+                        geo[a, 4], box[a, 7] != 0, radius[a] if radius[a] > 0.0 else 0.0,
                         box[a, 0], box[a, 1], box[a, 2], box[a, 3], box[a, 4], box[a, 5],
                         box[a, 6] != 0, threshold, top_xy[a], top_phi[a], top_neighbours[a],
                         tmpl, isum, isq, result[a])

@@ -10,8 +10,7 @@ import numpy as np
 
 from . import _ncc
 
-__all__ = ["predict", "vertex_angle", "search_radius", "fan_region", "fan_bounds",
-           "fan_bounds_many"]
+__all__ = ["predict", "vertex_angle", "search_radius", "fan_region", "fan_bounds"]
 
 
 def predict(history):
@@ -137,35 +136,3 @@ def fan_bounds(p_k, m, beta, radius, shape, u, v):
     return (px, py, ax, ay, math.cos(math.radians(beta) / 2.0), full, r,
             x_lo, x_hi, y_lo, y_hi, vx, vy, vertex_ok)
 
-
-def fan_bounds_many(p_k, m, beta, radius, shape, u, v):
-    """:func:`fan_bounds` for A points at once, as the batched kernel takes them.
-
-    Parameters
-    ----------
-    p_k, m : ndarray, shape (A, 2)
-    beta, radius : ndarray, shape (A,)
-
-    Returns
-    -------
-    geometry : ndarray of float64, shape (A, 7)
-        px, py, ax, ay, cos(beta/2), full (1.0 or 0.0), radius.
-    box : ndarray of intp, shape (A, 7)
-        x_lo, x_hi, y_lo, y_hi, vx, vy, vertex_ok (1 or 0).
-    """
-    height, width = shape
-    p_k = np.asarray(p_k, dtype=np.float64)
-    r = np.maximum(np.asarray(radius, dtype=np.float64), 0.0)
-    axis = np.asarray(m, dtype=np.float64) - p_k
-    axis_len = np.hypot(axis[:, 0], axis[:, 1])
-    full = (np.asarray(beta) >= 360.0) | (axis_len <= 1e-12)
-    unit = np.where(full[:, None], axis, axis / np.where(full, 1.0, axis_len)[:, None])
-    geometry = np.column_stack([p_k, unit, np.cos(np.radians(beta) / 2.0), full, r])
-    vertex = np.rint(p_k).astype(np.intp)
-    vertex_ok = ((vertex[:, 0] >= u) & (vertex[:, 0] <= width - 1 - u)
-                 & (vertex[:, 1] >= v) & (vertex[:, 1] <= height - 1 - v))
-    box = np.column_stack([
-        np.maximum(np.ceil(p_k[:, 0] - r), u), np.minimum(np.floor(p_k[:, 0] + r), width - 1 - u),
-        np.maximum(np.ceil(p_k[:, 1] - r), v), np.minimum(np.floor(p_k[:, 1] + r), height - 1 - v),
-        vertex, vertex_ok]).astype(np.intp)
-    return np.ascontiguousarray(geometry), np.ascontiguousarray(box)

@@ -411,7 +411,6 @@ class Tracker:
         else:
             speed, radius = np.zeros(len(idx)), np.full(len(idx), float(p.v_max))
         beta = motion.vertex_angle(speed, p.v_max, p.beta_min, p.beta_max)
-        geometry, box = motion.fan_bounds_many(p_k, m, beta, radius, self._shape, p.u, p.v)
         templates = np.stack([st.template for st in states])
         n_top = p.n_max
         # Zeros, not garbage, in the rows the kernel leaves unwritten.
@@ -419,8 +418,10 @@ class Tracker:
         top_phi = np.zeros((len(idx), n_top))
         neigh = np.zeros((len(idx), n_top, 4))
         result = np.empty((len(idx), 3))
-        _ncc.search_fans(templates, cur, geometry, box, p.threshold, top_xy, top_phi, neigh,
-                         result)
+        _ncc.search_fans(templates, cur, np.ascontiguousarray(p_k), np.ascontiguousarray(m),
+                         np.ascontiguousarray(beta, dtype=np.float64),
+                         np.ascontiguousarray(radius, dtype=np.float64), p.threshold,
+                         top_xy, top_phi, neigh, result)
         n_above, phi_max = result[:, 1].astype(np.intp), result[:, 2]
         with np.errstate(divide="ignore"):
             n_adaptive = np.minimum(p.n_max, 1 + np.floor(p.theta / np.maximum(phi_max, 0.0) ** 4))
