@@ -54,6 +54,39 @@ def test_kernel_fan_ncc_with_fan_pixels(benchmark, half):
 
 
 @pytest.mark.parametrize("half", [4, 7, 10], ids=["9x9", "15x15", "21x21"])
+def test_kernel_fans_of_7_points_in_one_call(benchmark, half):
+    """What tracking runs: search_fans over 7 points' fans (the same fan here),
+    fan layout, NCC, best candidates and their neighbours; timed per point."""
+    from fantrack import _ncc
+    frame, region, template = _fan_case(half)
+    n = 7
+    templates = np.ascontiguousarray(np.repeat(template[None], n, axis=0))
+    p_k = np.tile([256.0, 256.0], (n, 1))
+    aim = np.tile([260.0, 256.0], (n, 1))
+    beta, radius = np.full(n, 120.0), np.full(n, 7.0)
+    outs = (np.zeros((n, 5, 2), np.intp), np.zeros((n, 5)), np.zeros((n, 5, 4)), np.zeros((n, 3)))
+    benchmark.group = f"kernel {2 * half + 1}x{2 * half + 1}, 7 points"
+    benchmark.extra_info.update(role="ours", point_frames=n)
+    benchmark(_ncc.search_fans, templates, frame, p_k, aim, beta, radius, 0.5, *outs)
+
+
+@pytest.mark.parametrize("half", [4, 7, 10], ids=["9x9", "15x15", "21x21"])
+def test_kernel_matchtemplate_bbox_7_points(benchmark, half):
+    frame, region, template = _fan_case(half)
+    x0, y0 = region.min(axis=0) - half
+    x1, y1 = region.max(axis=0) + half + 1
+    box32 = frame[y0:y1, x0:x1].astype(np.float32)
+    tmpl = template.astype(np.float32)
+    benchmark.group = f"kernel {2 * half + 1}x{2 * half + 1}, 7 points"
+    benchmark.extra_info.update(role="peer", point_frames=7)
+
+    def seven():
+        for _ in range(7):
+            cv2.matchTemplate(box32, tmpl, cv2.TM_CCOEFF_NORMED)
+    benchmark(seven)
+
+
+@pytest.mark.parametrize("half", [4, 7, 10], ids=["9x9", "15x15", "21x21"])
 def test_kernel_matchtemplate_bbox(benchmark, half):
     frame, region, template = _fan_case(half)
     x0, y0 = region.min(axis=0) - half
