@@ -12,19 +12,24 @@ import numpy as np
 __all__ = ["klt", "box_tracker"]
 
 
-def klt(frames, init, n_start=3, win=21, levels=3):
+def _start(frames, init):
+    """Hand-placed frames: (starts (S, J, 2), output list, frame iterator, last start frame)."""
+    init = np.asarray(init, dtype=np.float64)
+    starts = init if init.ndim == 3 else init[None]
+    it = iter(frames)
+    prev = None
+    for _ in range(len(starts)):
+        prev = next(it)
+    return starts, [s for s in starts], it, prev
+
+
+def klt(frames, init, win=21, levels=3):
     """OpenCV pyramidal Lucas-Kanade, frame to frame (21x21 window, 3 levels).
 
     A point whose status comes back 0 keeps its last position from then on,
     as a user of a GUI tool would see it stop.
     """
-    init = np.asarray(init, dtype=np.float64)
-    starts = init if init.ndim == 3 else init[None]
-    out = [s for s in starts]
-    it = iter(frames)
-    prev = None
-    for _ in range(len(starts)):
-        prev = next(it)
+    starts, out, it, prev = _start(frames, init)
     pts = starts[-1].astype(np.float32).reshape(-1, 1, 2)
     alive = np.ones(len(pts), dtype=bool)
     criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
@@ -54,13 +59,7 @@ def box_tracker(frames, init, reach=12, half=7, predict=False):
     template is re-cut at the refined position every frame. A point whose box
     leaves the frame keeps its last position.
     """
-    init = np.asarray(init, dtype=np.float64)
-    starts = init if init.ndim == 3 else init[None]
-    out = [s for s in starts]
-    it = iter(frames)
-    prev = None
-    for _ in range(len(starts)):
-        prev = next(it)
+    starts, out, it, prev = _start(frames, init)
     pos = starts[-1].copy()
     vel = (starts[-1] - starts[-2]) if len(starts) >= 2 else np.zeros_like(pos)
     size = 2 * half + 1

@@ -174,28 +174,19 @@ def _texture_sequence(n_frames, shift=3):
     return [np.ascontiguousarray(tex[:, shift * t:shift * t + 512][:, ::-1]) for t in range(n_frames)]
 
 
+@pytest.mark.parametrize("tracker", ["fantrack", "klt"])
 @pytest.mark.parametrize("n_points", [1, 7, 50, 200])
-def test_scaling_points(benchmark, n_points):
+def test_scaling_points(benchmark, n_points, tracker):
     frames = _texture_sequence(40)
     side = int(np.ceil(np.sqrt(n_points)))
     g = np.linspace(60, 440, side)
     pts = np.array([(x, y) for y in g for x in g][:n_points])
     init = np.stack([pts + (3.0 * t, 0.0) for t in range(3)])
     benchmark.group = f"scaling: {n_points} points"
-    benchmark.extra_info.update(role="ours", point_frames=37 * n_points)
-    benchmark.pedantic(fantrack.track, args=(frames, init), rounds=2, iterations=1)
-
-
-@pytest.mark.parametrize("n_points", [1, 7, 50, 200])
-def test_scaling_points_klt(benchmark, n_points):
-    frames = _texture_sequence(40)
-    side = int(np.ceil(np.sqrt(n_points)))
-    g = np.linspace(60, 440, side)
-    pts = np.array([(x, y) for y in g for x in g][:n_points])
-    init = np.stack([pts + (3.0 * t, 0.0) for t in range(3)])
-    benchmark.group = f"scaling: {n_points} points"
-    benchmark.extra_info.update(role="peer", point_frames=37 * n_points)
-    benchmark.pedantic(peers.klt, args=(frames, init), rounds=2, iterations=1)
+    benchmark.extra_info.update(role="ours" if tracker == "fantrack" else "peer",
+                                point_frames=37 * n_points)
+    run = fantrack.track if tracker == "fantrack" else peers.klt
+    benchmark.pedantic(run, args=(frames, init), rounds=2, iterations=1)
 
 
 @pytest.mark.parametrize("half", [4, 7, 10], ids=["9x9", "15x15", "21x21"])

@@ -147,9 +147,8 @@ def ncc_patch(const double[:, ::1] template, const pixel_t[:, ::1] frame,
     if candidates.shape[0] == 0:
         return
     _box(candidates, template.shape[1] // 2, template.shape[0] // 2, &x0, &y0, &bw, &bh)
-    tmpl = _alloc2(template.shape[0], template.shape[1])
-    isum = _alloc2(bh + 1, bw + 1)
-    isq = _alloc2(bh + 1, bw + 1)
+    cdef double[:, ::1] tmpl, isum, isq
+    tmpl, isum, isq = _buffers(template.shape[0], template.shape[1], bh + 1, bw + 1)
     with nogil:
         _ncc_many(template, frame, candidates, out, tmpl, isum, isq)
 
@@ -166,9 +165,8 @@ def ncc_patches(const double[:, :, ::1] templates, const pixel_t[:, ::1] frame,
         _box(candidates[a], templates.shape[2] // 2, templates.shape[1] // 2, &x0, &y0, &bw, &bh)
         bw_max = max(bw_max, bw)
         bh_max = max(bh_max, bh)
-    tmpl = _alloc2(templates.shape[1], templates.shape[2])
-    isum = _alloc2(bh_max + 1, bw_max + 1)
-    isq = _alloc2(bh_max + 1, bw_max + 1)
+    cdef double[:, ::1] tmpl, isum, isq
+    tmpl, isum, isq = _buffers(templates.shape[1], templates.shape[2], bh_max + 1, bw_max + 1)
     with nogil:
         for a in range(n_points):
             _ncc_many(templates[a], frame, candidates[a], out[a], tmpl, isum, isq)
@@ -281,9 +279,8 @@ def search_fan(const double[:, ::1] template, const pixel_t[:, ::1] frame,
     cdef Py_ssize_t x0, y0, bw = 0, bh = 0
     _search_box(x_lo, x_hi, y_lo, y_hi, vx, vy, vertex_ok, template.shape[1] // 2,
                 template.shape[0] // 2, frame.shape[1], frame.shape[0], &x0, &y0, &bw, &bh)
-    tmpl = _alloc2(template.shape[0], template.shape[1])
-    isum = _alloc2(bh + 1, bw + 1)
-    isq = _alloc2(bh + 1, bw + 1)
+    cdef double[:, ::1] tmpl, isum, isq
+    tmpl, isum, isq = _buffers(template.shape[0], template.shape[1], bh + 1, bw + 1)
     result = np.empty(3)
     cdef double[::1] res = result
     with nogil:
@@ -333,9 +330,8 @@ def search_fans(const double[:, :, ::1] templates, const pixel_t[:, ::1] frame,
                            box[a, 6] != 0, u, v, width, height, &x0, &y0, &bw, &bh):
                 bw_max = max(bw_max, bw)
                 bh_max = max(bh_max, bh)
-    tmpl = _alloc2(templates.shape[1], templates.shape[2])
-    isum = _alloc2(bh_max + 1, bw_max + 1)
-    isq = _alloc2(bh_max + 1, bw_max + 1)
+    cdef double[:, ::1] tmpl, isum, isq
+    tmpl, isum, isq = _buffers(templates.shape[1], templates.shape[2], bh_max + 1, bw_max + 1)
     with nogil:
         for a in range(n_points):
             _search_one(templates[a], frame, geo[a, 0], geo[a, 1], geo[a, 2], geo[a, 3],
@@ -432,9 +428,9 @@ def anchor_pull(const double[:, :, ::1] anchors, const pixel_t[:, ::1] frame,
     cdef Py_ssize_t height = frame.shape[0], width = frame.shape[1]
     cdef Py_ssize_t a, i, j, cx, cy, bi, bj
     cdef double mean_a, ssq_a, best, fx, fy
-    tmpl = _alloc2(anchors.shape[1], anchors.shape[2])
-    isum = _alloc2(side + 2 * v + 1, side + 2 * u + 1)
-    isq = _alloc2(side + 2 * v + 1, side + 2 * u + 1)
+    cdef double[:, ::1] tmpl, isum, isq
+    tmpl, isum, isq = _buffers(anchors.shape[1], anchors.shape[2], side + 2 * v + 1,
+                               side + 2 * u + 1)
     grid = _alloc2(side, side)
     cdef double[:, ::1] g = grid
     with nogil:
@@ -498,6 +494,12 @@ def cut_patches(const pixel_t[:, ::1] frame, const double[:, ::1] points,
     with nogil:
         for a in range(points.shape[0]):
             _cut_one(frame, points[a, 0], points[a, 1], out[a])
+
+
+cdef tuple _buffers(Py_ssize_t wv, Py_ssize_t wu, Py_ssize_t rows, Py_ssize_t cols):
+    """Scratch space of one call: the zero-mean template (wv, wu) and the two
+    integral images (rows, cols)."""
+    return _alloc2(wv, wu), _alloc2(rows, cols), _alloc2(rows, cols)
 
 
 cdef double[:, ::1] _alloc2(Py_ssize_t rows, Py_ssize_t cols):

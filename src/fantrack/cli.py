@@ -10,8 +10,9 @@ import time
 import numpy as np
 
 from . import __version__, synthetic
-from .export import kinematics_table, write_outputs
-from .figures import save_kinematics_png, save_trajectories_png, write_overlay, figure_frames
+from .export import (kinematics_table, write_frame_pictures, write_kinematics_csv,
+                     write_outputs)
+from .figures import save_kinematics_png
 from .metrics import accuracy_table, point_errors
 from .params import Params
 from .pointfiles import read_points
@@ -184,7 +185,6 @@ def _plot(args) -> int:
     fps = meta.get("fps")
     scale = args.scale if args.scale is not None else meta.get("scale_m_per_px")
     cutoff = args.cutoff if args.cutoff is not None else meta.get("cutoff_hz")
-    from .export import write_kinematics_csv
     table = kinematics_table(result, fps=fps, scale=scale, cutoff=cutoff)
     write_kinematics_csv(os.path.join(out, "kinematics.csv"), table)
     written = ["kinematics.csv"]
@@ -193,20 +193,7 @@ def _plot(args) -> int:
         written.append("kinematics.png")
         if args.video:
             source = open_frames(args.video, max_frames=result.n_frames)
-            wanted = set(figure_frames(result.n_frames))
-            kept = {}
-
-            def tap():
-                for t, f in enumerate(source):
-                    if t in wanted:
-                        kept[t] = np.array(f)
-                    yield f
-
-            write_overlay(os.path.join(out, "overlay.mp4"), result, tap(), fps=fps or 25.0)
-            if len(kept) < len(wanted):
-                raise UserError(f"--video {args.video} has fewer frames than the result "
-                                f"({result.n_frames})")
-            save_trajectories_png(os.path.join(out, "trajectories.png"), result, kept)
+            write_frame_pictures(out, result, source, fps or 25.0)
             written += ["overlay.mp4", "trajectories.png"]
     print(f"wrote {', '.join(written)} to {out}")
     return 0

@@ -15,7 +15,7 @@ from .result import csv_number
 from .status import Status
 
 __all__ = ["KinematicsTable", "kinematics_table", "write_dlc_csv", "write_kinematics_csv",
-           "write_outputs", "dlc_likelihood"]
+           "write_frame_pictures", "write_outputs", "dlc_likelihood"]
 
 
 @dataclass
@@ -140,6 +140,31 @@ def write_dlc_csv(path, result, scorer="fantrack"):
             writer.writerow(row)
 
 
+def write_frame_pictures(out_dir, result, frames, fps):
+    """overlay.mp4 and trajectories.png from one pass over the input frames.
+
+    Returns their paths; raises ValueError when ``frames`` ends before the
+    frames that trajectories.png shows.
+    """
+    wanted = set(figure_frames(result.n_frames))
+    kept = {}
+
+    def tap():
+        for t, f in enumerate(frames):
+            if t in wanted:
+                kept[t] = np.array(f)   # the reader may reuse its buffer
+            yield f
+
+    overlay = os.path.join(out_dir, "overlay.mp4")
+    write_overlay(overlay, result, tap(), fps=fps)
+    if len(kept) < len(wanted):
+        raise ValueError(f"the frames end before frame {max(wanted)}, which the result has; "
+                         f"is this the input of that run?")
+    trajectories = os.path.join(out_dir, "trajectories.png")
+    save_trajectories_png(trajectories, result, kept)
+    return [overlay, trajectories]
+
+
 def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cutoff=None,
                   video_fps=None, elapsed=None, extra=None, pictures=True):
     """Write every output file of a run into ``out_dir``; returns their paths.
@@ -173,19 +198,7 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
         save_kinematics_png(path("kinematics.png"), table)
         written.append(path("kinematics.png"))
         if frames is not None:
-            wanted = set(figure_frames(result.n_frames))
-            kept = {}
-
-            def tap():
-                for t, f in enumerate(frames):
-                    if t in wanted:
-                        kept[t] = np.array(f)
-                    yield f
-
-            write_overlay(path("overlay.mp4"), result, tap(), fps=video_fps or fps or 25.0)
-            written.append(path("overlay.mp4"))
-            save_trajectories_png(path("trajectories.png"), result, kept)
-            written.append(path("trajectories.png"))
+            written += write_frame_pictures(out_dir, result, frames, video_fps or fps or 25.0)
     from . import __version__
     info = dict(meta, fantrack_version=__version__, frames=int(result.n_frames),
                 points=list(result.names), params=result.params.to_dict(),
