@@ -528,6 +528,11 @@ class Tracker:
         p = self.params
         if p.anchor_threshold >= 1.0:
             return
+        if p.backend == "compiled":
+            # rows[None] is a view: the kernel path writes through to rows.
+            self._anchor_many([state], rows[None], np.array([best]), np.array([0]), cur)
+            return
+        # The NumPy backend: the same steps spelled out (the kernel's reference).
         point = rows[best, [_TX, _TY]]
         r = p.anchor_radius
         cx, cy = _round_xy(point)
@@ -535,7 +540,7 @@ class Tracker:
         if not (p.u + r <= cx <= width - 1 - p.u - r and p.v + r <= cy <= height - 1 - p.v - r):
             return
         grid = _offsets(r) + np.array([cx, cy], dtype=np.intp)
-        phi = phi_patch(state.anchor, cur, grid, p.backend).reshape(2 * r + 1, 2 * r + 1)
+        phi = phi_patch(state.anchor, cur, grid, "numpy").reshape(2 * r + 1, 2 * r + 1)
         k = int(np.argmax(phi))
         iy, ix = divmod(k, 2 * r + 1)
         peak = float(phi[iy, ix])
