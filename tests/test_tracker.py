@@ -288,3 +288,40 @@ def test_subpixel_modes(mode):
         assert np.any(np.diff(r.points[:, 0, 0]) != np.round(np.diff(r.points[:, 0, 0])))
     else:
         assert err.max() < 0.35
+
+
+def test_compiled_and_numpy_paths_agree_on_random_configurations():
+    """Random frames, dtypes, windows, thresholds, fans, anchors, modes and policies: the
+    batched compiled path and the step-by-step NumPy path give the same result, and a
+    result never holds a position for a lost point or NaN for a placed one."""
+    rng = np.random.default_rng(2024)
+    for case in range(40):
+        h, w = rng.integers(14, 60, 2)
+        n_frames = int(rng.integers(2, 9))
+        dtype = [np.uint8, np.uint16, np.float32, np.float64][case % 4]
+        base = rng.uniform(0, 200, (h, w + 3 * n_frames))
+        step = int(rng.integers(-3, 4))
+        frames = np.stack([np.roll(base, step * t, axis=1)[:, :w] for t in range(n_frames)])
+        frames = frames.astype(dtype)
+        u, v = int(rng.integers(1, 5)), int(rng.integers(1, 5))
+        params = Params(u=u, v=v, threshold=float(rng.uniform(-0.3, 0.9)),
+                        v_max=float(rng.uniform(1, 30)), r_min=float(rng.uniform(0, 8)),
+                        beta_min=float(rng.uniform(5, 90)),
+                        anchor_threshold=float(rng.uniform(0.3, 1.0)),
+                        anchor_radius=int(rng.integers(1, 6)),
+                        subpixel=["off", "report", "track"][case % 3],
+                        policy=["predict", "stop"][case % 2], lost_after=int(rng.integers(1, 3)),
+                        fb_tolerance=float(rng.choice([0.0, 2.0])),
+                        template_blend=float(rng.uniform(0.2, 1.0)))
+        n_points = int(rng.integers(1, 5))
+        shape = (3, n_points, 2) if case % 2 else (n_points, 2)
+        init = rng.uniform([u, v], [w - 1 - u, h - 1 - v], shape)
+        if n_frames <= (3 if case % 2 else 1):
+            continue
+        a = track(frames, init, params=params)
+        b = track(frames, init, params=params.replace(backend="numpy"))
+        assert np.array_equal(a.status, b.status), case
+        assert np.allclose(a.points, b.points, atol=1e-6, equal_nan=True), case
+        placed = np.isin(a.status, [Status.MANUAL, Status.TRACKED, Status.CORRECTED,
+                                    Status.PREDICTED])
+        assert np.all(np.isfinite(a.points[placed])) and np.all(np.isnan(a.points[~placed]))
