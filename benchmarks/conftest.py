@@ -8,7 +8,6 @@ time per point-frame where the benchmark says how many it did.
 import os
 import sys
 
-import numpy as np
 import pytest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))

@@ -3,7 +3,6 @@ benchmarks and a small slice in the tests)."""
 from __future__ import annotations
 
 import csv
-import os
 import pathlib
 
 import cv2

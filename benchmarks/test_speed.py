@@ -4,7 +4,6 @@
 
 Ratios, not absolute times, are what to read: the machines are shared and noisy.
 """
-import os
 import tracemalloc
 
 import cv2
@@ -189,25 +188,19 @@ def test_scaling_points(benchmark, n_points, tracker):
     benchmark.pedantic(run, args=(frames, init), rounds=2, iterations=1)
 
 
+@pytest.mark.parametrize("tracker", ["fantrack", "box"])
 @pytest.mark.parametrize("half", [4, 7, 10], ids=["9x9", "15x15", "21x21"])
-def test_scaling_window_box(benchmark, runner300, half):
+def test_scaling_window(benchmark, runner300, half, tracker):
     frames, truth = runner300
     frames = frames[:100]
     benchmark.group = f"scaling: window {2 * half + 1}x{2 * half + 1}"
-    benchmark.extra_info.update(role="peer", point_frames=97 * 7)
-    benchmark.pedantic(peers.box_tracker, args=(frames, truth[:3], 12, half, True),
-                       rounds=2, iterations=1)
-
-
-@pytest.mark.parametrize("half", [4, 7, 10], ids=["9x9", "15x15", "21x21"])
-def test_scaling_window(benchmark, runner300, half):
-    frames, truth = runner300
-    frames = frames[:100]
-    benchmark.group = f"scaling: window {2 * half + 1}x{2 * half + 1}"
-    benchmark.extra_info.update(role="ours", point_frames=97 * 7)
-    params = fantrack.Params(u=half, v=half)
-    benchmark.pedantic(fantrack.track, args=(frames, truth[:3]), kwargs=dict(params=params),
-                       rounds=2, iterations=1)
+    benchmark.extra_info.update(role="ours" if tracker == "fantrack" else "peer",
+                                point_frames=97 * 7)
+    if tracker == "fantrack":
+        run, kwargs = fantrack.track, dict(params=fantrack.Params(u=half, v=half))
+    else:
+        run, kwargs = peers.box_tracker, dict(reach=12, half=half, predict=True)
+    benchmark.pedantic(run, args=(frames, truth[:3]), kwargs=kwargs, rounds=2, iterations=1)
 
 
 # ------------------------------------------------------------------- memory

@@ -1,7 +1,6 @@
 """The command line: each input kind, each output file's content, round trips, bad input."""
 import csv
 import json
-import os
 import pathlib
 import subprocess
 import sys

@@ -7,8 +7,6 @@ import os
 import sys
 import time
 
-import numpy as np
-
 from . import __version__, synthetic
 from .export import (kinematics_table, write_frame_pictures, write_kinematics_csv,
                      write_outputs)

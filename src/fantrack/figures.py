@@ -5,7 +5,6 @@ import cv2
 import numpy as np
 
 from ._atomic import atomic_path
-from .kinematics import DEFAULT_ANGLES
 from .status import Status
 
 __all__ = ["figure_frames", "save_trajectories_png", "save_kinematics_png", "write_overlay",

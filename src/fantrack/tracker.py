@@ -38,14 +38,6 @@ def _offsets(r):
     return out
 
 
-def _vertex(fm, f0, fp):
-    """Scalar :func:`parabola_offset`, for the one peak of the anchor's grid."""
-    curvature = fm - 2.0 * f0 + fp
-    if not curvature < 0.0:
-        return 0.0
-    return min(max(0.5 * (fm - fp) / curvature, -0.5), 0.5)
-
-
 # Left, right, up, down: the neighbours a parabola is fitted through.
 _NEIGHBOURS = np.array([[(-1, 0), (1, 0), (0, -1), (0, 1)]], dtype=np.intp)
 
@@ -549,8 +541,8 @@ class Tracker:
         found = (float(cx + ix - r), float(cy + iy - r))
         fine = found
         if p.subpixel != "off" and 0 < ix < 2 * r and 0 < iy < 2 * r:
-            fine = (found[0] + _vertex(float(phi[iy, ix - 1]), peak, float(phi[iy, ix + 1])),
-                    found[1] + _vertex(float(phi[iy - 1, ix]), peak, float(phi[iy + 1, ix])))
+            fine = (found[0] + float(parabola_offset(phi[iy, ix - 1], peak, phi[iy, ix + 1])),
+                    found[1] + float(parabola_offset(phi[iy - 1, ix], peak, phi[iy + 1, ix])))
         if math.hypot(fine[0] - point[0], fine[1] - point[1]) > r:
             return
         tracked = fine if p.subpixel == "track" else found
