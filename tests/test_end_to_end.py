@@ -13,10 +13,10 @@ from fantrack.metrics import point_errors, within
 
 # Measured fraction of frames 3-119 within 2 px and 4 px, per joint:
 #              head  shoulder elbow wrist  hip  knee  ankle
-DEFAULT_2PX = [1.00, 1.00, 0.96, 0.57, 0.55, 0.54, 0.76]
-DEFAULT_4PX = [1.00, 1.00, 1.00, 0.65, 1.00, 0.86, 1.00]
-PURE_NCC_2PX = [1.00, 1.00, 0.96, 0.56, 0.55, 0.54, 0.77]
-PURE_NCC_4PX = [1.00, 1.00, 1.00, 0.64, 1.00, 0.86, 1.00]
+DEFAULT_2PX = [1.00, 1.00, 0.96, 0.56, 0.67, 0.46, 0.76]
+DEFAULT_4PX = [1.00, 1.00, 1.00, 0.65, 1.00, 0.82, 1.00]
+PURE_NCC_2PX = [1.00, 1.00, 0.96, 0.56, 0.67, 0.46, 0.77]
+PURE_NCC_4PX = [1.00, 1.00, 1.00, 0.64, 1.00, 0.82, 1.00]
 
 
 def _errors(seq, params):

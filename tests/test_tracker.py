@@ -325,3 +325,20 @@ def test_compiled_and_numpy_paths_agree_on_random_configurations():
         placed = np.isin(a.status, [Status.MANUAL, Status.TRACKED, Status.CORRECTED,
                                     Status.PREDICTED])
         assert np.all(np.isfinite(a.points[placed])) and np.all(np.isnan(a.points[~placed]))
+
+
+def test_reported_positions_keep_the_placed_points_fraction_of_a_pixel():
+    # A person places the point between pixels; whole-pixel windows are cut on
+    # its nearest pixel, so unless that fraction is carried the reported
+    # track sits up to half a pixel off for the whole run.
+    import cv2
+    tex = cv2.GaussianBlur(np.random.default_rng(5).uniform(0, 255, (80, 300)), (0, 0), 1.5)
+    start = np.array([30.4, 40.3])
+    steps = [(2.5 * t, 0.25 * t) for t in range(10)]
+    frames = np.stack([cv2.warpAffine(tex, np.float32([[1, 0, dx], [0, 1, dy]]), (140, 80),
+                                      flags=cv2.INTER_CUBIC) for dx, dy in steps])
+    truth = start + np.array(steps)
+    r = track(frames, [start], params=Params(subpixel="report"))
+    assert np.all(r.status[1:, 0] == Status.TRACKED)
+    bias = np.mean(r.points[1:, 0] - truth[1:], axis=0)
+    assert np.all(np.abs(bias) < 0.15), bias

@@ -116,14 +116,18 @@ class _PointState:
     ``template`` is the (2v+1, 2u+1) window the point is matched with in the
     next frame; ``anchor`` the window cut where a person last placed it, which
     pulls the point back when frame-to-frame matching drifts off it.
+    ``anchor_offset`` is that placed point less the anchor's centre (x, y):
+    non-zero when the anchor was cut on the nearest whole pixel.
     """
 
-    __slots__ = ("active", "template", "anchor", "nset", "chosen_row", "n_predicted")
+    __slots__ = ("active", "template", "anchor", "anchor_offset", "nset", "chosen_row",
+                 "n_predicted")
 
-    def __init__(self, template):
+    def __init__(self, template, anchor_offset):
         self.active = True
         self.template = template
         self.anchor = template
+        self.anchor_offset = anchor_offset
         self.nset = None                  # (n, 6) N-set of the latest frame, or None
         self.chosen_row = None            # which N-set row was chosen
         self.n_predicted = 0              # predicted frames in a row
@@ -223,7 +227,8 @@ class Tracker:
                                np.full(n_points, np.nan), np.full(n_points, np.nan),
                                [None] * n_points)
         last = init_arr[-1]
-        self._states = [_PointState(self._cut(self._frame, last[j])) for j in range(n_points)]
+        self._states = [_PointState(self._cut(self._frame, last[j]), self._cut_offset(last[j]))
+                        for j in range(n_points)]
         self._pending_smooth = []  # (point index, frame index of a manual point)
         self._started = True
         return self._points[-1].copy(), self._status[-1].copy()
@@ -316,6 +321,12 @@ class Tracker:
         p = self.params
         where = point if p.subpixel == "track" else _round_xy(point)
         return cut_template(frame, where, p.u, p.v, p.backend)
+
+    def _cut_offset(self, point):
+        """``point`` less the centre of the window :meth:`_cut` cuts for it (x, y)."""
+        if self.params.subpixel == "track":
+            return np.zeros(2)
+        return np.asarray(point, dtype=np.float64) - _round_xy(point)
 
     def _search(self, hist, template, cur):
         """Predict, lay out the fan, score it, keep the N-set: a :class:`_Found`."""
@@ -468,6 +479,10 @@ class Tracker:
         a, b = found[take], b[take]
         tracked = (fine if p.subpixel == "track" else spot)[take]
         shown = fine[take] if p.subpixel != "off" else tracked
+        if p.subpixel == "report":
+            # The anchor's match locates its centre pixel; the placed point
+            # lay a fraction of a pixel off it.
+            shown = shown + np.array([states[i].anchor_offset for i in a]).reshape(-1, 2)
         rows[a, b, _TX], rows[a, b, _TY] = tracked[:, 0], tracked[:, 1]
         rows[a, b, _RX], rows[a, b, _RY] = shown[:, 0], shown[:, 1]
 
@@ -547,6 +562,8 @@ class Tracker:
             return
         tracked = fine if p.subpixel == "track" else found
         rows[best, [_TX, _TY]] = tracked
+        if p.subpixel == "report":
+            fine = np.add(fine, state.anchor_offset)
         rows[best, [_RX, _RY]] = fine if p.subpixel != "off" else tracked
 
     def _updated_template(self, template, fresh):
@@ -604,6 +621,7 @@ class Tracker:
         if answer is not None:
             point = self._check_answer(answer, event)
             state.template = state.anchor = self._cut(cur, point)
+            state.anchor_offset = self._cut_offset(point)
             state.nset, state.chosen_row, state.n_predicted = None, None, 0
             self._pending_smooth.append((j, index))
             return Status.MANUAL, point, point, np.nan, np.nan, None
