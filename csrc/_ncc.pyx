@@ -5,7 +5,7 @@ The Python layer (``fantrack.similarity``) validates every argument once; the
 functions here trust their inputs: odd-sized templates, pixel coordinates whose
 windows lie inside the frames, C-contiguous arrays, outputs of the right size.
 """
-from libc.math cimport INFINITY, M_PI, NAN, ceil, cos, floor, nearbyint, sqrt
+from libc.math cimport INFINITY, M_PI, NAN, ceil, cos, floor, hypot, nearbyint, pow, sqrt
 
 import numpy as np
 
@@ -301,44 +301,63 @@ def search_fans(const double[:, :, ::1] templates, const pixel_t[:, ::1] frame,
     (A, n, 2), (A, n), (A, n, 4) and ``result`` (A, 3): region size, number
     above threshold, highest Phi.
     """
-    cdef Py_ssize_t a, x0, y0, bw, bh, bw_max = 1, bh_max = 1
+    cdef Py_ssize_t a, bw_max = 1, bh_max = 1
     cdef Py_ssize_t n_points = templates.shape[0]
     cdef Py_ssize_t u = templates.shape[2] // 2, v = templates.shape[1] // 2
-    cdef Py_ssize_t width = frame.shape[1], height = frame.shape[0]
-    cdef double[:, ::1] geo = _alloc2(n_points, 5)       # px, py, ax, ay, cos_half
+    cdef double[:, ::1] geo = _alloc2(n_points, 6)
     cdef Py_ssize_t[:, ::1] box = np.empty((n_points, 8), dtype=np.intp)
-    cdef double px, py, r, ax, ay, length
     with nogil:
         for a in range(n_points):
-            px = p_k[a, 0]; py = p_k[a, 1]
-            r = radius[a] if radius[a] > 0.0 else 0.0
-            ax = aim[a, 0] - px; ay = aim[a, 1] - py
-            length = sqrt(ax * ax + ay * ay)
-            box[a, 7] = beta[a] >= 360.0 or length <= 1e-12          # full disc
-            if not box[a, 7]:
-                ax = ax / length; ay = ay / length
-            geo[a, 0] = px; geo[a, 1] = py; geo[a, 2] = ax; geo[a, 3] = ay
-            geo[a, 4] = cos(beta[a] * (M_PI / 180.0) / 2.0)
-            box[a, 0] = max(<Py_ssize_t>ceil(px - r), u)
-            box[a, 1] = min(<Py_ssize_t>floor(px + r), width - 1 - u)
-            box[a, 2] = max(<Py_ssize_t>ceil(py - r), v)
-            box[a, 3] = min(<Py_ssize_t>floor(py + r), height - 1 - v)
-            box[a, 4] = <Py_ssize_t>nearbyint(px)
-            box[a, 5] = <Py_ssize_t>nearbyint(py)
-            box[a, 6] = (u <= box[a, 4] <= width - 1 - u and v <= box[a, 5] <= height - 1 - v)
-            if _search_box(box[a, 0], box[a, 1], box[a, 2], box[a, 3], box[a, 4], box[a, 5],
-                           box[a, 6] != 0, u, v, width, height, &x0, &y0, &bw, &bh):
-                bw_max = max(bw_max, bw)
-                bh_max = max(bh_max, bh)
+            _fan_layout(p_k[a, 0], p_k[a, 1], aim[a, 0], aim[a, 1], beta[a], radius[a], u, v,
+                        frame.shape[1], frame.shape[0], geo[a], box[a], &bw_max, &bh_max)
     cdef double[:, ::1] tmpl, isum, isq
     tmpl, isum, isq = _buffers(templates.shape[1], templates.shape[2], bh_max + 1, bw_max + 1)
     with nogil:
         for a in range(n_points):
-            _search_one(templates[a], frame, geo[a, 0], geo[a, 1], geo[a, 2], geo[a, 3],
-                        geo[a, 4], box[a, 7] != 0, radius[a] if radius[a] > 0.0 else 0.0,
-                        box[a, 0], box[a, 1], box[a, 2], box[a, 3], box[a, 4], box[a, 5],
-                        box[a, 6] != 0, threshold, top_xy[a], top_phi[a], top_neighbours[a],
-                        tmpl, isum, isq, result[a])
+            _search_laid_out(templates[a], frame, geo[a], box[a], threshold, top_xy[a],
+                             top_phi[a], top_neighbours[a], tmpl, isum, isq, result[a])
+
+
+cdef void _fan_layout(double px, double py, double mx, double my, double beta, double radius,
+                      Py_ssize_t u, Py_ssize_t v, Py_ssize_t width, Py_ssize_t height,
+                      double[::1] geo, Py_ssize_t[::1] box, Py_ssize_t* bw_max,
+                      Py_ssize_t* bh_max) noexcept nogil:
+    """A fan as ``fantrack.motion.fan_bounds`` lays it out, vertex (px, py),
+    aim (mx, my): ``geo`` gets px, py, the unit axis, cos(beta/2) and the
+    radius; ``box`` the scan box x_lo, x_hi, y_lo, y_hi, the vertex pixel,
+    whether its window fits and whether the fan is a full disc. Grows
+    bw_max/bh_max to the box the search will read."""
+    cdef double r = radius if radius > 0.0 else 0.0
+    cdef double ax = mx - px, ay = my - py, length = sqrt(ax * ax + ay * ay)
+    cdef Py_ssize_t x0, y0, bw, bh
+    box[7] = beta >= 360.0 or length <= 1e-12          # full disc
+    if not box[7]:
+        ax = ax / length; ay = ay / length
+    geo[0] = px; geo[1] = py; geo[2] = ax; geo[3] = ay
+    geo[4] = cos(beta * (M_PI / 180.0) / 2.0)
+    geo[5] = r
+    box[0] = max(<Py_ssize_t>ceil(px - r), u)
+    box[1] = min(<Py_ssize_t>floor(px + r), width - 1 - u)
+    box[2] = max(<Py_ssize_t>ceil(py - r), v)
+    box[3] = min(<Py_ssize_t>floor(py + r), height - 1 - v)
+    box[4] = <Py_ssize_t>nearbyint(px)
+    box[5] = <Py_ssize_t>nearbyint(py)
+    box[6] = (u <= box[4] <= width - 1 - u and v <= box[5] <= height - 1 - v)
+    if _search_box(box[0], box[1], box[2], box[3], box[4], box[5], box[6] != 0, u, v, width,
+                   height, &x0, &y0, &bw, &bh):
+        bw_max[0] = max(bw_max[0], bw)
+        bh_max[0] = max(bh_max[0], bh)
+
+
+cdef inline void _search_laid_out(const double[:, ::1] template, const pixel_t[:, ::1] frame,
+                                  const double[::1] geo, const Py_ssize_t[::1] box,
+                                  double threshold, Py_ssize_t[:, ::1] top_xy,
+                                  double[::1] top_phi, double[:, ::1] top_neighbours,
+                                  double[:, ::1] tmpl, double[:, ::1] isum, double[:, ::1] isq,
+                                  double[::1] result) noexcept nogil:
+    _search_one(template, frame, geo[0], geo[1], geo[2], geo[3], geo[4], box[7] != 0, geo[5],
+                box[0], box[1], box[2], box[3], box[4], box[5], box[6] != 0, threshold,
+                top_xy, top_phi, top_neighbours, tmpl, isum, isq, result)
 
 
 cdef inline bint _in_fan(double dx, double dy, double ax, double ay, double cos_half,
@@ -423,53 +442,55 @@ def anchor_pull(const double[:, :, ::1] anchors, const pixel_t[:, ::1] frame,
     ``taken[a]`` is 1 and ``found[a]`` / ``fine[a]`` hold the pixel and the
     refined position; else ``taken[a]`` is 0.
     """
-    cdef Py_ssize_t n_points = anchors.shape[0], side = 2 * radius + 1
+    cdef Py_ssize_t a, side = 2 * radius + 1
     cdef Py_ssize_t u = anchors.shape[2] // 2, v = anchors.shape[1] // 2
-    cdef Py_ssize_t height = frame.shape[0], width = frame.shape[1]
-    cdef Py_ssize_t a, i, j, cx, cy, bi, bj
-    cdef double mean_a, ssq_a, best, fx, fy
     cdef double[:, ::1] tmpl, isum, isq
     tmpl, isum, isq = _buffers(anchors.shape[1], anchors.shape[2], side + 2 * v + 1,
                                side + 2 * u + 1)
-    grid = _alloc2(side, side)
-    cdef double[:, ::1] g = grid
+    cdef double[:, ::1] grid = _alloc2(side, side)
     with nogil:
-        for a in range(n_points):
-            taken[a] = 0
-            cx = <Py_ssize_t>_round_half_even(points[a, 0])
-            cy = <Py_ssize_t>_round_half_even(points[a, 1])
-            if not (u + radius <= cx <= width - 1 - u - radius
-                    and v + radius <= cy <= height - 1 - v - radius):
-                continue
-            ssq_a = _zero_mean(anchors[a], tmpl, &mean_a)
-            if _flat_template(ssq_a, mean_a, <double>((2 * u + 1) * (2 * v + 1))):
-                continue
-            _integrals(frame, mean_a, cx - radius - u, cy - radius - v, side + 2 * u,
-                       side + 2 * v, isum, isq)
-            best = -INFINITY
-            bi = 0
-            bj = 0
-            for j in range(side):
-                for i in range(side):
-                    g[j, i] = _ncc_one(tmpl, ssq_a, frame, isum, isq, cx - radius - u,
-                                       cy - radius - v, cx - radius + i, cy - radius + j)
-                    if g[j, i] > best:
-                        best = g[j, i]
-                        bi = i
-                        bj = j
-            if best < threshold:
-                continue
-            found[a, 0] = cx - radius + bi
-            found[a, 1] = cy - radius + bj
-            fx = 0.0
-            fy = 0.0
-            if refine and 0 < bi < side - 1 and 0 < bj < side - 1:
-                fx = _parabola(g[bj, bi - 1], best, g[bj, bi + 1])
-                fy = _parabola(g[bj - 1, bi], best, g[bj + 1, bi])
-            fine[a, 0] = found[a, 0] + fx
-            fine[a, 1] = found[a, 1] + fy
-            if sqrt((fine[a, 0] - points[a, 0]) ** 2 + (fine[a, 1] - points[a, 1]) ** 2) <= radius:
-                taken[a] = 1
+        for a in range(anchors.shape[0]):
+            taken[a] = _anchor_one(anchors[a], frame, points[a, 0], points[a, 1], radius,
+                                   threshold, refine, found[a], fine[a], tmpl, isum, isq, grid)
+
+
+cdef bint _anchor_one(const double[:, ::1] anchor, const pixel_t[:, ::1] frame, double px,
+                      double py, Py_ssize_t radius, double threshold, bint refine,
+                      double[::1] found, double[::1] fine, double[:, ::1] tmpl,
+                      double[:, ::1] isum, double[:, ::1] isq, double[:, ::1] g) noexcept nogil:
+    """anchor_pull for one point (buffers: isum/isq (2r+2v+2, 2r+2u+2), g (2r+1, 2r+1));
+    True when taken, found/fine then written."""
+    cdef Py_ssize_t side = 2 * radius + 1
+    cdef Py_ssize_t u = anchor.shape[1] // 2, v = anchor.shape[0] // 2
+    cdef Py_ssize_t i, j, bi = 0, bj = 0
+    cdef Py_ssize_t cx = <Py_ssize_t>_round_half_even(px), cy = <Py_ssize_t>_round_half_even(py)
+    cdef double mean_a, ssq_a, best = -INFINITY, fx = 0.0, fy = 0.0
+    if not (u + radius <= cx <= frame.shape[1] - 1 - u - radius
+            and v + radius <= cy <= frame.shape[0] - 1 - v - radius):
+        return False
+    ssq_a = _zero_mean(anchor, tmpl, &mean_a)
+    if _flat_template(ssq_a, mean_a, <double>((2 * u + 1) * (2 * v + 1))):
+        return False
+    _integrals(frame, mean_a, cx - radius - u, cy - radius - v, side + 2 * u, side + 2 * v,
+               isum, isq)
+    for j in range(side):
+        for i in range(side):
+            g[j, i] = _ncc_one(tmpl, ssq_a, frame, isum, isq, cx - radius - u,
+                               cy - radius - v, cx - radius + i, cy - radius + j)
+            if g[j, i] > best:
+                best = g[j, i]
+                bi = i
+                bj = j
+    if best < threshold:
+        return False
+    found[0] = cx - radius + bi
+    found[1] = cy - radius + bj
+    if refine and 0 < bi < side - 1 and 0 < bj < side - 1:
+        fx = _parabola(g[bj, bi - 1], best, g[bj, bi + 1])
+        fy = _parabola(g[bj - 1, bi], best, g[bj + 1, bi])
+    fine[0] = found[0] + fx
+    fine[1] = found[1] + fy
+    return sqrt((fine[0] - px) ** 2 + (fine[1] - py) ** 2) <= radius
 
 
 cdef inline double _parabola(double fm, double f0, double fp) noexcept nogil:
@@ -485,15 +506,6 @@ cdef inline double _parabola(double fm, double f0, double fp) noexcept nogil:
 cdef inline double _round_half_even(double x) noexcept nogil:
     """Round to the nearest integer, ties to even, as Python's round and np.rint."""
     return nearbyint(x)
-
-
-def cut_patches(const pixel_t[:, ::1] frame, const double[:, ::1] points,
-                double[:, :, ::1] out):
-    """cut_patch at each (x, y) row of ``points`` into out[a]."""
-    cdef Py_ssize_t a
-    with nogil:
-        for a in range(points.shape[0]):
-            _cut_one(frame, points[a, 0], points[a, 1], out[a])
 
 
 cdef tuple _buffers(Py_ssize_t wv, Py_ssize_t wu, Py_ssize_t rows, Py_ssize_t cols):
@@ -527,3 +539,137 @@ def fan_pixels(double px, double py, double ax, double ay, double cos_half, bint
                     out[count, 1] = y
                     count += 1
     return count
+
+
+# Columns of step_points' N-set rows (as fantrack.tracker's): tracking x, y;
+# reported x, y; Phi; F.
+cdef enum:
+    _TX, _TY, _RX, _RY, _PHI, _SCORE
+# Displacements shorter than this count as "no motion" (fantrack.evaluation).
+cdef double ZERO_MOTION = 1e-9
+
+
+def step_points(const double[:, :, ::1] templates, const double[:, :, ::1] anchors,
+                const double[:, ::1] anchor_offsets, const pixel_t[:, ::1] frame,
+                const double[:, :, ::1] history, const double[::1] settings,
+                Py_ssize_t anchor_radius, int subpixel, double[:, :, ::1] rows,
+                Py_ssize_t[::1] n_keep, Py_ssize_t[::1] best, double[:, :, ::1] fresh):
+    """One frame's step for A points in one call, as the tracker's Python
+    layer spells it out: prediction, fan, search, adaptive N, sub-pixel
+    refinement, evaluation F, choice, anchor pull, the next window.
+
+    templates, anchors, fresh : (A, 2v+1, 2u+1); anchor_offsets (A, 2);
+    history (A, m, 2), m = 1..3 positions per point, oldest first, all finite;
+    settings: threshold, theta, v_max, beta_min, beta_max, r_min, w1, w2, w3,
+    v0, anchor_threshold; subpixel 0 'off', 1 'report', 2 'track'.
+    rows (A, n_max, 6) gets the kept candidates (N-set rows); n_keep (A,) how
+    many; best (A,) the chosen row (-1 when none); fresh[a] the window at the
+    chosen point's tracking position (when n_keep[a] > 0).
+    """
+    cdef Py_ssize_t n_points = templates.shape[0], n_max = rows.shape[1]
+    cdef Py_ssize_t u = templates.shape[2] // 2, v = templates.shape[1] // 2
+    cdef Py_ssize_t depth = history.shape[1], side = 2 * anchor_radius + 1
+    cdef Py_ssize_t a, bw_max = side + 2 * u, bh_max = side + 2 * v
+    cdef double threshold = settings[0], theta = settings[1], v_max = settings[2]
+    cdef double beta_min = settings[3], beta_max = settings[4], r_min = settings[5]
+    cdef double w1 = settings[6], w2 = settings[7], w3 = settings[8], v0 = settings[9]
+    cdef double anchor_threshold = settings[10]
+    cdef double[:, ::1] geo = _alloc2(n_points, 6)
+    cdef double[:, ::1] motion = _alloc2(n_points, 4)    # P_{k-1}, P_k
+    cdef Py_ssize_t[:, ::1] box = np.empty((n_points, 8), dtype=np.intp)
+    cdef double pkx, pky, p1x, p1y, p2x, p2y, vx, vy, qx, qy, mx, my, speed, beta, radius
+    with nogil:
+        for a in range(n_points):
+            pkx = history[a, depth - 1, 0]; pky = history[a, depth - 1, 1]
+            p1x = history[a, depth - 2, 0] if depth >= 2 else pkx
+            p1y = history[a, depth - 2, 1] if depth >= 2 else pky
+            # Fewer than three positions: the missing terms are zero.
+            p2x = history[a, depth - 3, 0] if depth >= 3 else 2.0 * p1x - pkx
+            p2y = history[a, depth - 3, 1] if depth >= 3 else 2.0 * p1y - pky
+            vx = 2.0 * pkx - p1x; vy = 2.0 * pky - p1y                   # P'
+            qx = 3.0 * pkx - 3.0 * p1x + p2x; qy = 3.0 * pky - 3.0 * p1y + p2y   # P''
+            mx = 0.5 * (vx + qx); my = 0.5 * (vy + qy)                   # M
+            if depth >= 2:
+                speed = hypot(pkx - p1x, pky - p1y)
+                radius = min(v_max, hypot(mx - pkx, my - pky) + max(r_min, hypot(vx - qx, vy - qy)))
+            else:
+                # One position: the speed is unknown, not zero.
+                speed = 0.0
+                radius = v_max
+            beta = min(max(beta_min * v_max / speed, beta_min), beta_max) if speed > 0.0 else beta_max
+            motion[a, 0] = p1x; motion[a, 1] = p1y; motion[a, 2] = pkx; motion[a, 3] = pky
+            _fan_layout(pkx, pky, mx, my, beta, radius, u, v, frame.shape[1], frame.shape[0],
+                        geo[a], box[a], &bw_max, &bh_max)
+    cdef double[:, ::1] tmpl, isum, isq
+    tmpl, isum, isq = _buffers(templates.shape[1], templates.shape[2], bh_max + 1, bw_max + 1)
+    cdef double[:, ::1] grid = _alloc2(side, side)
+    cdef Py_ssize_t[:, ::1] top_xy = np.empty((n_max, 2), dtype=np.intp)
+    cdef double[::1] top_phi = np.empty(n_max)
+    cdef double[:, ::1] neigh = _alloc2(n_max, 4)
+    cdef double[::1] result = np.empty(3)
+    cdef double[::1] spot = np.empty(2)
+    cdef double[::1] fine = np.empty(2)
+    cdef Py_ssize_t k, n_above, chosen
+    cdef double phi_max, q4, n_adaptive, top_f, ox, oy
+    with nogil:
+        for a in range(n_points):
+            _search_laid_out(templates[a], frame, geo[a], box[a], threshold, top_xy, top_phi,
+                             neigh, tmpl, isum, isq, result)
+            n_above = <Py_ssize_t>result[1]
+            phi_max = result[2]
+            # N = 1 + floor(theta / Phi_max^4), at most n_max (SPEC B).
+            q4 = pow(phi_max if phi_max > 0.0 else 0.0, 4.0)
+            n_adaptive = min(<double>n_max, 1.0 + floor(theta / q4)) if q4 > 0.0 else <double>n_max
+            n_keep[a] = min(<Py_ssize_t>n_adaptive, n_above) if n_above > 0 else 0
+            best[a] = -1
+            top_f = -INFINITY
+            for k in range(n_keep[a]):
+                ox = 0.0
+                oy = 0.0
+                if subpixel != 0:
+                    ox = _parabola(neigh[k, 0], top_phi[k], neigh[k, 1])
+                    oy = _parabola(neigh[k, 2], top_phi[k], neigh[k, 3])
+                qx = top_xy[k, 0] + ox if subpixel == 2 else <double>top_xy[k, 0]
+                qy = top_xy[k, 1] + oy if subpixel == 2 else <double>top_xy[k, 1]
+                rows[a, k, _TX] = qx
+                rows[a, k, _TY] = qy
+                rows[a, k, _RX] = top_xy[k, 0] + ox
+                rows[a, k, _RY] = top_xy[k, 1] + oy
+                rows[a, k, _PHI] = top_phi[k]
+                rows[a, k, _SCORE] = _score(motion[a, 0], motion[a, 1], motion[a, 2],
+                                            motion[a, 3], qx, qy, top_phi[k], w1, w2, w3, v0)
+                if rows[a, k, _SCORE] > top_f:       # first of equal scores wins
+                    top_f = rows[a, k, _SCORE]
+                    best[a] = k
+            chosen = best[a]
+            if chosen < 0:
+                continue
+            if anchor_threshold < 1.0 and _anchor_one(
+                    anchors[a], frame, rows[a, chosen, _TX], rows[a, chosen, _TY],
+                    anchor_radius, anchor_threshold, subpixel != 0, spot, fine, tmpl, isum,
+                    isq, grid):
+                rows[a, chosen, _TX] = fine[0] if subpixel == 2 else spot[0]
+                rows[a, chosen, _TY] = fine[1] if subpixel == 2 else spot[1]
+                # The anchor locates its centre pixel; the placed point lay
+                # anchor_offsets[a] off it.
+                rows[a, chosen, _RX] = fine[0] + (anchor_offsets[a, 0] if subpixel == 1 else 0.0)
+                rows[a, chosen, _RY] = fine[1] + (anchor_offsets[a, 1] if subpixel == 1 else 0.0)
+            qx = rows[a, chosen, _TX]
+            qy = rows[a, chosen, _TY]
+            _cut_one(frame, qx if subpixel == 2 else nearbyint(qx),
+                     qy if subpixel == 2 else nearbyint(qy), fresh[a])
+
+
+cdef inline double _score(double p1x, double p1y, double pkx, double pky, double qx, double qy,
+                          double phi, double w1, double w2, double w3, double v0) noexcept nogil:
+    """F of candidate q (SPEC C, all four cases; fantrack.evaluation.evaluate)."""
+    cdef double sx = pkx - p1x, sy = pky - p1y, tx = qx - pkx, ty = qy - pky
+    cdef double d1 = hypot(sx, sy), d2 = hypot(tx, ty)
+    if d1 > ZERO_MOTION:
+        if d2 > ZERO_MOTION:
+            return (w1 * ((tx * sx + ty * sy) / (d1 * d2)) + w2 * (2.0 * sqrt(d1 * d2) / (d1 + d2))
+                    + w3 * phi)
+        return w2 * (1.0 - d1 / v0) + (w3 + w1) * phi
+    if d2 > ZERO_MOTION:
+        return (w1 + w2) * (1.0 - d2 / v0) + w3 * phi
+    return (w3 + (w1 + w2)) * phi

@@ -206,11 +206,31 @@ def test_whole_fan_search_matches_the_step_by_step_reference():
                     assert np.isnan(got)
 
 
+def _anchor_reading(anchor, f, x, y, r, threshold, refine=True):
+    """The drift correction spelled out in NumPy: (taken, pixel, refined position)."""
+    from fantrack._reference import ncc_patch_reference
+    from fantrack.subpixel import parabola_offset
+    v, u = anchor.shape[0] // 2, anchor.shape[1] // 2
+    h, w = f.shape
+    cx, cy = int(np.rint(x)), int(np.rint(y))
+    if not (u + r <= cx <= w - 1 - u - r and v + r <= cy <= h - 1 - v - r):
+        return False, None, None
+    d = np.arange(-r, r + 1)
+    grid = np.array([(cx + i, cy + j) for j in d for i in d])
+    phi = ncc_patch_reference(anchor, f, grid).reshape(2 * r + 1, 2 * r + 1)
+    iy, ix = np.unravel_index(np.argmax(phi), phi.shape)
+    spot = np.array([cx + ix - r, cy + iy - r], dtype=float)
+    fine = spot.copy()
+    if refine and 0 < ix < 2 * r and 0 < iy < 2 * r:
+        fine += [parabola_offset(phi[iy, ix - 1], phi[iy, ix], phi[iy, ix + 1]),
+                 parabola_offset(phi[iy - 1, ix], phi[iy, ix], phi[iy + 1, ix])]
+    taken = phi[iy, ix] >= threshold and np.hypot(*(fine - (x, y))) <= r
+    return bool(taken), spot, fine
+
+
 def test_anchor_pull_matches_a_numpy_reading():
     """The drift correction's kernel: best of the (2r+1)^2 grid, threshold, parabola, reach."""
     from fantrack import _ncc
-    from fantrack._reference import ncc_patch_reference
-    from fantrack.subpixel import parabola_offset
     rng = np.random.default_rng(5)
     for case in range(60):
         f = cv2_blur(rng.uniform(0, 255, (60, 60)))
@@ -226,23 +246,97 @@ def test_anchor_pull_matches_a_numpy_reading():
         _ncc.anchor_pull(np.ascontiguousarray(anchors), f, points, r, threshold, True,
                          found, fine, taken)
         for a, (x, y) in enumerate(points):
-            cx, cy = int(np.rint(x)), int(np.rint(y))
-            if not (half + r <= cx <= 59 - half - r and half + r <= cy <= 59 - half - r):
-                assert taken[a] == 0
-                continue
-            d = np.arange(-r, r + 1)
-            grid = np.array([(cx + i, cy + j) for j in d for i in d])
-            phi = ncc_patch_reference(anchors[a], f, grid).reshape(2 * r + 1, 2 * r + 1)
-            iy, ix = np.unravel_index(np.argmax(phi), phi.shape)
-            spot = np.array([cx + ix - r, cy + iy - r], dtype=float)
-            ref = spot.copy()
-            if 0 < ix < 2 * r and 0 < iy < 2 * r:
-                ref += [parabola_offset(phi[iy, ix - 1], phi[iy, ix], phi[iy, ix + 1]),
-                        parabola_offset(phi[iy - 1, ix], phi[iy, ix], phi[iy + 1, ix])]
-            expect = phi[iy, ix] >= threshold and np.hypot(*(ref - (x, y))) <= r
+            expect, spot, ref = _anchor_reading(anchors[a], f, x, y, r, threshold)
             assert bool(taken[a]) == expect
             if expect:
                 assert np.array_equal(found[a], spot) and np.allclose(fine[a], ref, atol=1e-9)
+
+
+def test_frame_step_matches_the_python_layer_step_by_step():
+    """step_points (the whole frame step of A points in one call) against the
+    Python layer's functions one by one: prediction, fan, NCC, adaptive N,
+    parabola, F, choice, anchor, the next window."""
+    from fantrack import _ncc, motion
+    from fantrack._reference import cut_patch_reference, ncc_patch_reference
+    from fantrack.candidates import select_candidates
+    from fantrack.evaluation import evaluate
+    from fantrack.subpixel import parabola_offset
+    rng = np.random.default_rng(17)
+    sides = [(-1, 0), (1, 0), (0, -1), (0, 1)]
+    for case in range(120):
+        h, w = rng.integers(30, 70, 2)
+        half, r_anchor = int(rng.integers(1, 5)), int(rng.integers(1, 5))
+        f = _frame(rng, (h, w), DTYPES[case % 4])
+        if case % 2:
+            f = cv2_blur(f.astype(np.float64)).astype(f.dtype)   # smooth: parabolas, anchors
+        n_points, depth, n_max = int(rng.integers(1, 5)), int(rng.integers(1, 4)), int(rng.integers(1, 6))
+        mode = ["off", "report", "track"][case % 3]
+        last = rng.uniform(half, [w - 1 - half, h - 1 - half], (n_points, 2))
+        history = last[:, None, :] + np.cumsum(rng.normal(0, 2, (n_points, depth, 2)), axis=1)
+        history = np.ascontiguousarray(history - history[:, -1:] + last[:, None, :])
+        if mode != "track":
+            history[:, -1] = np.rint(history[:, -1])
+        templates = rng.uniform(0, 255, (n_points, 2 * half + 1, 2 * half + 1))
+        anchors = np.stack([cut_patch_reference(f, *np.clip(np.rint(p + rng.normal(0, 1, 2)),
+                                                            half, [w - 1 - half, h - 1 - half]),
+                                                half, half) for p in last])
+        offsets = rng.uniform(-0.5, 0.5, (n_points, 2))
+        threshold, theta = float(rng.uniform(-0.3, 0.5)), float(rng.uniform(0.5, 1.0))
+        v_max, beta_min, r_min = float(rng.uniform(2, 15)), float(rng.uniform(10, 90)), float(rng.uniform(0, 5))
+        w1, w2 = rng.uniform(0, 0.4, 2)
+        w3, v0 = 1.0 - w1 - w2, float(rng.uniform(2, 20))
+        anchor_threshold = float(rng.choice([0.3, 0.7, 1.0]))
+        settings = np.array([threshold, theta, v_max, beta_min, 360.0, r_min, w1, w2, w3, v0,
+                             anchor_threshold])
+        rows = np.full((n_points, n_max, 6), np.nan)
+        n_keep, best = np.empty(n_points, np.intp), np.empty(n_points, np.intp)
+        fresh = np.empty_like(templates)
+        _ncc.step_points(templates, anchors, offsets, f, history, settings, r_anchor,
+                         ["off", "report", "track"].index(mode), rows, n_keep, best, fresh)
+        for a in range(n_points):
+            hist = history[a]
+            p_vel, p_acc, m = motion.predict(hist)
+            p_k, p_km1 = hist[-1], hist[-2] if depth >= 2 else hist[-1]
+            speed = np.hypot(*(p_k - p_km1))
+            beta = motion.vertex_angle(speed, v_max, beta_min, 360.0)
+            radius = motion.search_radius(p_k, p_vel, p_acc, m, v_max, r_min) if depth >= 2 else v_max
+            region = motion.fan_region(p_k, m, beta, radius, f.shape, half, half)
+            phi = ncc_patch_reference(templates[a], f, region)
+            cands, cphi = select_candidates(region, phi, threshold, theta, n_max)
+            assert n_keep[a] == len(cands), case
+            if len(cands) == 0:
+                assert best[a] == -1
+                continue
+            neigh = np.array([[ncc_patch_reference(templates[a], f, np.array([c + d]))[0]
+                               if half <= c[0] + d[0] <= w - 1 - half
+                               and half <= c[1] + d[1] <= h - 1 - half else np.nan
+                               for d in sides] for c in cands])
+            refined = cands + (0.0 if mode == "off" else np.stack(
+                [parabola_offset(neigh[:, 0], cphi, neigh[:, 1]),
+                 parabola_offset(neigh[:, 2], cphi, neigh[:, 3])], axis=1))
+            use = refined if mode == "track" else cands.astype(float)
+            score = evaluate(p_km1, p_k, use, cphi, w1, w2, w3, v0)
+            k = int(np.argmax(score))
+            assert best[a] == k, case
+            got = rows[a, :len(cands)]
+            expect_rows = np.column_stack([use, refined, cphi, score])
+            expect_rows[k] = got[k]          # the chosen row, checked against the anchor below
+            assert np.allclose(got, expect_rows, atol=1e-9), case
+            point = use[k]
+            taken = False
+            if anchor_threshold < 1.0:
+                taken, spot, fine = _anchor_reading(anchors[a], f, *point, r_anchor,
+                                                    anchor_threshold, mode != "off")
+            if taken:
+                point = fine if mode == "track" else spot
+                shown = fine + (offsets[a] if mode == "report" else 0.0)
+            else:
+                shown = refined[k]
+            assert np.allclose(got[k, 0:2], point, atol=1e-9), case
+            assert np.allclose(got[k, 2:4], shown, atol=1e-9), case
+            assert np.allclose(got[k, 4:6], [cphi[k], score[k]], atol=1e-9)
+            where = point if mode == "track" else np.rint(point)
+            assert np.allclose(fresh[a], cut_patch_reference(f, *where, half, half), atol=1e-9)
 
 
 def cv2_blur(img):

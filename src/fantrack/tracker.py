@@ -43,6 +43,8 @@ _NEIGHBOURS = np.array([[(-1, 0), (1, 0), (0, -1), (0, 1)]], dtype=np.intp)
 
 # Columns of a stored N-set row: tracking x, y; reported x, y; Phi; F.
 _TX, _TY, _RX, _RY, _PHI, _SCORE = range(6)
+# How the kernel's step_points is told the sub-pixel mode.
+_SUBPIXEL_CODES = {"off": 0, "report": 1, "track": 2}
 
 
 @dataclass(frozen=True)
@@ -230,6 +232,9 @@ class Tracker:
         self._states = [_PointState(self._cut(self._frame, last[j]), self._cut_offset(last[j]))
                         for j in range(n_points)]
         self._pending_smooth = []  # (point index, frame index of a manual point)
+        self._kernel_settings = np.array([p.threshold, p.theta, p.v_max, p.beta_min, p.beta_max,
+                                          p.r_min, p.w1, p.w2, p.w3, p.speed_scale,
+                                          p.anchor_threshold], dtype=np.float64)
         self._started = True
         return self._points[-1].copy(), self._status[-1].copy()
 
@@ -393,10 +398,11 @@ class Tracker:
         return np.column_stack([use, shown, found.cphi, f])
 
     def _step_batch(self, active, cur):
-        """Search, choose, anchor and re-cut the template of the points in
-        ``active`` together, with one kernel call per stage. Returns, for each
-        point that found candidates and kept its match, the same outcome as
-        :meth:`_step_point`; the others are left to it (correction, asking).
+        """Search, choose, anchor and re-cut the window of the points in
+        ``active`` together, in one kernel call (fantrack._ncc.step_points).
+        Returns, for each point that found candidates and kept its match, the
+        same outcome as :meth:`_step_point`; the others are left to it
+        (correction, asking).
         """
         p = self.params
         if not active:
@@ -406,85 +412,26 @@ class Tracker:
         if np.isnan(hist).any():
             return {}
         states = [self._states[j] for j in active]
-        p_vel, p_acc, m = motion.predict(hist)
-        p_k = hist[:, -1]
-        if hist.shape[1] >= 2:
-            speed = np.hypot(*(p_k - hist[:, -2]).T)
-            radius = motion.search_radius(p_k, p_vel, p_acc, m, p.v_max, p.r_min)
-        else:
-            speed, radius = np.zeros(len(idx)), np.full(len(idx), float(p.v_max))
-        beta = motion.vertex_angle(speed, p.v_max, p.beta_min, p.beta_max)
         templates = np.stack([st.template for st in states])
-        n_top = p.n_max
-        # Zeros, not garbage, in the rows the kernel leaves unwritten.
-        top_xy = np.zeros((len(idx), n_top, 2), dtype=np.intp)
-        top_phi = np.zeros((len(idx), n_top))
-        neigh = np.zeros((len(idx), n_top, 4))
-        result = np.empty((len(idx), 3))
-        _ncc.search_fans(templates, cur, np.ascontiguousarray(p_k), np.ascontiguousarray(m),
-                         np.ascontiguousarray(beta, dtype=np.float64),
-                         np.ascontiguousarray(radius, dtype=np.float64), p.threshold,
-                         top_xy, top_phi, neigh, result)
-        n_above, phi_max = result[:, 1].astype(np.intp), result[:, 2]
-        with np.errstate(divide="ignore"):
-            n_adaptive = np.minimum(p.n_max, 1 + np.floor(p.theta / np.maximum(phi_max, 0.0) ** 4))
-        n_keep = np.where(n_above > 0, np.minimum(n_adaptive, n_above), 0).astype(np.intp)
-        keep = np.arange(n_top) < n_keep[:, None]
-        top_phi = np.where(keep, top_phi, 0.0)   # rows past n_keep hold no candidate
-        cands = top_xy.astype(np.float64)
-        if p.subpixel == "off":
-            refined = cands
-        else:
-            sides = neigh.reshape(len(idx), n_top, 2, 2)
-            refined = cands + parabola_offset(sides[..., 0], top_phi[..., None], sides[..., 1])
-        use = refined if p.subpixel == "track" else cands
-        p_km1 = hist[:, -2] if hist.shape[1] >= 2 else p_k
-        f = evaluate(p_km1, p_k, use, top_phi, p.w1, p.w2, p.w3, p.speed_scale)
-        f = np.where(keep, f, -np.inf)
-        shown = use if p.subpixel == "off" else refined
-        rows = np.concatenate([use, shown, top_phi[..., None], f[..., None]], axis=-1)
-        best = np.argmax(f, axis=1)
-        found = np.flatnonzero(n_keep > 0)
-        self._anchor_many(states, rows, best, found, cur)
-        chosen = rows[found, best[found]][:, [_TX, _TY]]
-        where = chosen if p.subpixel == "track" else np.rint(chosen)
-        fresh = np.empty((len(found), 2 * p.v + 1, 2 * p.u + 1))
-        _ncc.cut_patches(cur, np.ascontiguousarray(where), fresh)
-        picked = rows[found, best[found]]
+        anchors = np.stack([st.anchor for st in states])
+        offsets = np.array([st.anchor_offset for st in states])
+        rows = np.empty((len(idx), p.n_max, 6))
+        n_keep = np.empty(len(idx), dtype=np.intp)
+        best = np.empty(len(idx), dtype=np.intp)
+        fresh = np.empty_like(templates)
+        _ncc.step_points(templates, anchors, offsets, cur, hist, self._kernel_settings,
+                         p.anchor_radius, _SUBPIXEL_CODES[p.subpixel], rows, n_keep, best,
+                         fresh)
         out = {}
-        check = p.fb_tolerance > 0
-        for i, a in enumerate(found):
+        for a in np.flatnonzero(n_keep > 0):
             st = states[a]
-            if check and not self._consistent(fresh[i], p_k[a]):
+            if p.fb_tolerance > 0 and not self._consistent(fresh[a], hist[a, -1]):
                 continue
-            st.template = self._updated_template(st.template, fresh[i])
+            st.template = self._updated_template(st.template, fresh[a])
             st.nset, st.chosen_row, st.n_predicted = rows[a, :n_keep[a]], int(best[a]), 0
-            row = picked[i]
+            row = st.nset[st.chosen_row]
             out[active[a]] = (Status.TRACKED, row[0:2], row[2:4], row[_PHI], row[_SCORE], st.nset)
         return out
-
-    def _anchor_many(self, states, rows, best, found, cur):
-        """:meth:`_anchor` for the points ``found`` (indices into ``states``) at once."""
-        p = self.params
-        if p.anchor_threshold >= 1.0 or len(found) == 0:
-            return
-        b = best[found]
-        point = np.ascontiguousarray(rows[found, b][:, [_TX, _TY]])
-        anchors = np.stack([states[a].anchor for a in found])
-        spot, fine = np.empty_like(point), np.empty_like(point)
-        taken = np.empty(len(found), dtype=np.int8)
-        _ncc.anchor_pull(anchors, cur, point, p.anchor_radius, p.anchor_threshold,
-                         p.subpixel != "off", spot, fine, taken)
-        take = taken.astype(bool)
-        a, b = found[take], b[take]
-        tracked = (fine if p.subpixel == "track" else spot)[take]
-        shown = fine[take] if p.subpixel != "off" else tracked
-        if p.subpixel == "report":
-            # The anchor's match locates its centre pixel; the placed point
-            # lay a fraction of a pixel off it.
-            shown = shown + np.array([states[i].anchor_offset for i in a]).reshape(-1, 2)
-        rows[a, b, _TX], rows[a, b, _TY] = tracked[:, 0], tracked[:, 1]
-        rows[a, b, _RX], rows[a, b, _RY] = shown[:, 0], shown[:, 1]
 
     def _step_point(self, j, state, cur, index):
         hist = self._history(j)
@@ -535,13 +482,17 @@ class Tracker:
         p = self.params
         if p.anchor_threshold >= 1.0:
             return
-        if p.backend == "compiled":
-            # rows[None] is a view: the kernel path writes through to rows.
-            self._anchor_many([state], rows[None], np.array([best]), np.array([0]), cur)
-            return
-        # The NumPy backend: the same steps spelled out (the kernel's reference).
         point = rows[best, [_TX, _TY]]
         r = p.anchor_radius
+        if p.backend == "compiled":
+            spot, fine = np.empty((1, 2)), np.empty((1, 2))
+            taken = np.empty(1, dtype=np.int8)
+            _ncc.anchor_pull(state.anchor[None], cur, point[None], r, p.anchor_threshold,
+                             p.subpixel != "off", spot, fine, taken)
+            if taken[0]:
+                self._take_anchor(state, rows, best, spot[0], fine[0])
+            return
+        # The NumPy backend: the same steps spelled out (the kernel's reference).
         cx, cy = _round_xy(point)
         height, width = self._shape
         if not (p.u + r <= cx <= width - 1 - p.u - r and p.v + r <= cy <= height - 1 - p.v - r):
@@ -560,9 +511,16 @@ class Tracker:
                     found[1] + float(parabola_offset(phi[iy - 1, ix], peak, phi[iy + 1, ix])))
         if math.hypot(fine[0] - point[0], fine[1] - point[1]) > r:
             return
-        tracked = fine if p.subpixel == "track" else found
+        self._take_anchor(state, rows, best, found, fine)
+
+    def _take_anchor(self, state, rows, best, spot, fine):
+        """Move N-set row ``best`` to the anchor's match: pixel ``spot``, refined ``fine``."""
+        p = self.params
+        tracked = fine if p.subpixel == "track" else spot
         rows[best, [_TX, _TY]] = tracked
         if p.subpixel == "report":
+            # The anchor's match locates its centre pixel; the placed point
+            # lay a fraction of a pixel off it.
             fine = np.add(fine, state.anchor_offset)
         rows[best, [_RX, _RY]] = fine if p.subpixel != "off" else tracked
 
