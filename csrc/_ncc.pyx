@@ -43,10 +43,11 @@ cdef bint _flat_template(double ssq_a, double mean_a, double n) noexcept nogil:
 
 
 cdef void _integrals(const pixel_t[:, ::1] frame, double shift, Py_ssize_t x0, Py_ssize_t y0,
-                     Py_ssize_t bw, Py_ssize_t bh, double[:, ::1] isum,
-                     double[:, ::1] isq) noexcept nogil:
-    """Integral images (zero first row and column) of frame - shift and its
-    square over the box of bw x bh pixels from (x0, y0)."""
+                     Py_ssize_t bw, Py_ssize_t bh, double[:, ::1] isum, double[:, ::1] isq,
+                     double[:, ::1] vals) noexcept nogil:
+    """Over the box of bw x bh pixels from (x0, y0): ``vals`` = frame - shift
+    as float64, and the integral images (zero first row and column) of it and
+    of its square."""
     cdef Py_ssize_t i, j
     cdef double s, s2, t
     for i in range(bw + 1):
@@ -59,33 +60,50 @@ cdef void _integrals(const pixel_t[:, ::1] frame, double shift, Py_ssize_t x0, P
         s2 = 0.0
         for i in range(bw):
             t = <double>frame[y0 + j, x0 + i] - shift
+            vals[j, i] = t
             s += t
             s2 += t * t
             isum[j + 1, i + 1] = isum[j, i + 1] + s
             isq[j + 1, i + 1] = isq[j, i + 1] + s2
 
 
-cdef double _ncc_one(const double[:, ::1] tmpl, double ssq_a, const pixel_t[:, ::1] frame,
+cdef double _ncc_one(const double[:, ::1] tmpl, double ssq_a, const double[:, ::1] vals,
                      const double[:, ::1] isum, const double[:, ::1] isq,
                      Py_ssize_t x0, Py_ssize_t y0, Py_ssize_t cx, Py_ssize_t cy) noexcept nogil:
-    """NCC of the zero-mean template against the window centred at (cx, cy),
-    whose means come from integral images anchored at (x0, y0)."""
+    """NCC of the zero-mean template against the window centred at (cx, cy)
+    of the box from (x0, y0) that :func:`_integrals` filled."""
     cdef Py_ssize_t wv = tmpl.shape[0], wu = tmpl.shape[1]
     cdef Py_ssize_t v = wv // 2, u = wu // 2, i, j
     cdef Py_ssize_t x = cx - u - x0, y = cy - v - y0   # window's corner in the box
-    cdef double n = <double>(wu * wv), s, s2, var_b, cross, acc, t
+    cdef double n = <double>(wu * wv), s, s2, var_b, cross, acc0, acc1, acc2, acc3, t
+    cdef const double* trow
+    cdef const double* brow
     s = isum[y + wv, x + wu] - isum[y, x + wu] - isum[y + wv, x] + isum[y, x]
     s2 = isq[y + wv, x + wu] - isq[y, x + wu] - isq[y + wv, x] + isq[y, x]
     var_b = s2 - s * s / n
     if var_b <= FLAT_RELATIVE * s2 or var_b <= 0.0:
         return 0.0
-    # The template is zero-mean, so sum(a0 * b) needs no mean term.
-    cross = 0.0
+    # The template is zero-mean, so sum(a0 * b) needs no mean term (and the
+    # box's shift drops out). Two running sums, even and odd columns: the
+    # compiler pairs them into one vector operation.
+    acc0 = 0.0
+    acc1 = 0.0
+    acc2 = 0.0
+    acc3 = 0.0
     for j in range(wv):
-        acc = 0.0
-        for i in range(wu):
-            acc = acc + tmpl[j, i] * <double>frame[cy - v + j, cx - u + i]
-        cross += acc
+        trow = &tmpl[j, 0]
+        brow = &vals[y + j, x]
+        i = 0
+        while i + 3 < wu:
+            acc0 = acc0 + trow[i] * brow[i]
+            acc1 = acc1 + trow[i + 1] * brow[i + 1]
+            acc2 = acc2 + trow[i + 2] * brow[i + 2]
+            acc3 = acc3 + trow[i + 3] * brow[i + 3]
+            i += 4
+        while i < wu:
+            acc0 = acc0 + trow[i] * brow[i]
+            i += 1
+    cross = (acc0 + acc1) + (acc2 + acc3)
     t = cross / sqrt(ssq_a * var_b)
     if t > 1.0:
         return 1.0
@@ -111,7 +129,7 @@ cdef void _box(const Py_ssize_t[:, ::1] candidates, Py_ssize_t u, Py_ssize_t v,
 
 cdef void _ncc_many(const double[:, ::1] template, const pixel_t[:, ::1] frame,
                     const Py_ssize_t[:, ::1] candidates, double[::1] out, double[:, ::1] tmpl,
-                    double[:, ::1] isum, double[:, ::1] isq) noexcept nogil:
+                    double[:, ::1] isum, double[:, ::1] isq, double[:, ::1] vals) noexcept nogil:
     """ncc_patch's work with caller-provided buffers (isum/isq at least the
     candidates' grown box + 1 in each direction)."""
     cdef Py_ssize_t k, x0, y0, bw, bh
@@ -126,9 +144,9 @@ cdef void _ncc_many(const double[:, ::1] template, const pixel_t[:, ::1] frame,
             out[k] = 0.0
         return
     _box(candidates, wu // 2, wv // 2, &x0, &y0, &bw, &bh)
-    _integrals(frame, mean_a, x0, y0, bw, bh, isum, isq)
+    _integrals(frame, mean_a, x0, y0, bw, bh, isum, isq, vals)
     for k in range(candidates.shape[0]):
-        out[k] = _ncc_one(tmpl, ssq_a, frame, isum, isq, x0, y0,
+        out[k] = _ncc_one(tmpl, ssq_a, vals, isum, isq, x0, y0,
                           candidates[k, 0], candidates[k, 1])
 
 
@@ -147,10 +165,10 @@ def ncc_patch(const double[:, ::1] template, const pixel_t[:, ::1] frame,
     if candidates.shape[0] == 0:
         return
     _box(candidates, template.shape[1] // 2, template.shape[0] // 2, &x0, &y0, &bw, &bh)
-    cdef double[:, ::1] tmpl, isum, isq
-    tmpl, isum, isq = _buffers(template.shape[0], template.shape[1], bh + 1, bw + 1)
+    cdef double[:, ::1] tmpl, isum, isq, vals
+    tmpl, isum, isq, vals = _buffers(template.shape[0], template.shape[1], bh + 1, bw + 1)
     with nogil:
-        _ncc_many(template, frame, candidates, out, tmpl, isum, isq)
+        _ncc_many(template, frame, candidates, out, tmpl, isum, isq, vals)
 
 
 def ncc_patches(const double[:, :, ::1] templates, const pixel_t[:, ::1] frame,
@@ -165,11 +183,11 @@ def ncc_patches(const double[:, :, ::1] templates, const pixel_t[:, ::1] frame,
         _box(candidates[a], templates.shape[2] // 2, templates.shape[1] // 2, &x0, &y0, &bw, &bh)
         bw_max = max(bw_max, bw)
         bh_max = max(bh_max, bh)
-    cdef double[:, ::1] tmpl, isum, isq
-    tmpl, isum, isq = _buffers(templates.shape[1], templates.shape[2], bh_max + 1, bw_max + 1)
+    cdef double[:, ::1] tmpl, isum, isq, vals
+    tmpl, isum, isq, vals = _buffers(templates.shape[1], templates.shape[2], bh_max + 1, bw_max + 1)
     with nogil:
         for a in range(n_points):
-            _ncc_many(templates[a], frame, candidates[a], out[a], tmpl, isum, isq)
+            _ncc_many(templates[a], frame, candidates[a], out[a], tmpl, isum, isq, vals)
 
 
 cdef void _search_one(const double[:, ::1] template, const pixel_t[:, ::1] frame,
@@ -178,7 +196,7 @@ cdef void _search_one(const double[:, ::1] template, const pixel_t[:, ::1] frame
                       Py_ssize_t y_hi, Py_ssize_t vx, Py_ssize_t vy, bint vertex_ok,
                       double threshold, Py_ssize_t[:, ::1] top_xy, double[::1] top_phi,
                       double[:, ::1] top_neighbours, double[:, ::1] tmpl, double[:, ::1] isum,
-                      double[:, ::1] isq, double[::1] result) noexcept nogil:
+                      double[:, ::1] isq, double[:, ::1] vals, double[::1] result) noexcept nogil:
     """search_fan's work with caller-provided buffers (isum/isq at least
     :func:`_search_box` + 1 in each direction); writes (region size, number
     above threshold, highest Phi) to ``result``."""
@@ -202,14 +220,14 @@ cdef void _search_one(const double[:, ::1] template, const pixel_t[:, ::1] frame
     ssq_a = _zero_mean(template, tmpl, &mean_a)
     flat = _flat_template(ssq_a, mean_a, <double>(wu * wv))
     if not flat:
-        _integrals(frame, mean_a, x0, y0, bw, bh, isum, isq)
+        _integrals(frame, mean_a, x0, y0, bw, bh, isum, isq, vals)
     vertex_in_fan = False
     if vertex_ok and x_lo <= vx <= x_hi and y_lo <= vy <= y_hi:
         vertex_in_fan = _in_fan(vx - px, vy - py, ax, ay, cos_half, full, r2)
     # The vertex first when the fan itself does not hold it.
     if vertex_ok and not vertex_in_fan:
         n_region += 1
-        phi = 0.0 if flat else _ncc_one(tmpl, ssq_a, frame, isum, isq, x0, y0, vx, vy)
+        phi = 0.0 if flat else _ncc_one(tmpl, ssq_a, vals, isum, isq, x0, y0, vx, vy)
         _keep(phi, vx, vy, threshold, top_xy, top_phi, &n_kept, &n_above, &phi_max)
     for y in range(y_lo, y_hi + 1):
         dy = y - py
@@ -218,7 +236,7 @@ cdef void _search_one(const double[:, ::1] template, const pixel_t[:, ::1] frame
             if not _in_fan(dx, dy, ax, ay, cos_half, full, r2):
                 continue
             n_region += 1
-            phi = 0.0 if flat else _ncc_one(tmpl, ssq_a, frame, isum, isq, x0, y0, x, y)
+            phi = 0.0 if flat else _ncc_one(tmpl, ssq_a, vals, isum, isq, x0, y0, x, y)
             _keep(phi, x, y, threshold, top_xy, top_phi, &n_kept, &n_above, &phi_max)
     for k in range(n_kept):
         for side in range(4):
@@ -229,7 +247,7 @@ cdef void _search_one(const double[:, ::1] template, const pixel_t[:, ::1] frame
             elif flat:
                 top_neighbours[k, side] = 0.0
             else:
-                top_neighbours[k, side] = _ncc_one(tmpl, ssq_a, frame, isum, isq, x0, y0, nx, ny)
+                top_neighbours[k, side] = _ncc_one(tmpl, ssq_a, vals, isum, isq, x0, y0, nx, ny)
     result[0] = n_region
     result[1] = n_above
     result[2] = phi_max
@@ -279,14 +297,14 @@ def search_fan(const double[:, ::1] template, const pixel_t[:, ::1] frame,
     cdef Py_ssize_t x0, y0, bw = 0, bh = 0
     _search_box(x_lo, x_hi, y_lo, y_hi, vx, vy, vertex_ok, template.shape[1] // 2,
                 template.shape[0] // 2, frame.shape[1], frame.shape[0], &x0, &y0, &bw, &bh)
-    cdef double[:, ::1] tmpl, isum, isq
-    tmpl, isum, isq = _buffers(template.shape[0], template.shape[1], bh + 1, bw + 1)
+    cdef double[:, ::1] tmpl, isum, isq, vals
+    tmpl, isum, isq, vals = _buffers(template.shape[0], template.shape[1], bh + 1, bw + 1)
     result = np.empty(3)
     cdef double[::1] res = result
     with nogil:
         _search_one(template, frame, px, py, ax, ay, cos_half, full, radius, x_lo, x_hi,
                     y_lo, y_hi, vx, vy, vertex_ok, threshold, top_xy, top_phi,
-                    top_neighbours, tmpl, isum, isq, res)
+                    top_neighbours, tmpl, isum, isq, vals, res)
     return int(result[0]), int(result[1]), float(result[2])
 
 
@@ -310,12 +328,12 @@ def search_fans(const double[:, :, ::1] templates, const pixel_t[:, ::1] frame,
         for a in range(n_points):
             _fan_layout(p_k[a, 0], p_k[a, 1], aim[a, 0], aim[a, 1], beta[a], radius[a], u, v,
                         frame.shape[1], frame.shape[0], geo[a], box[a], &bw_max, &bh_max)
-    cdef double[:, ::1] tmpl, isum, isq
-    tmpl, isum, isq = _buffers(templates.shape[1], templates.shape[2], bh_max + 1, bw_max + 1)
+    cdef double[:, ::1] tmpl, isum, isq, vals
+    tmpl, isum, isq, vals = _buffers(templates.shape[1], templates.shape[2], bh_max + 1, bw_max + 1)
     with nogil:
         for a in range(n_points):
             _search_laid_out(templates[a], frame, geo[a], box[a], threshold, top_xy[a],
-                             top_phi[a], top_neighbours[a], tmpl, isum, isq, result[a])
+                             top_phi[a], top_neighbours[a], tmpl, isum, isq, vals, result[a])
 
 
 cdef void _fan_layout(double px, double py, double mx, double my, double beta, double radius,
@@ -354,10 +372,10 @@ cdef inline void _search_laid_out(const double[:, ::1] template, const pixel_t[:
                                   double threshold, Py_ssize_t[:, ::1] top_xy,
                                   double[::1] top_phi, double[:, ::1] top_neighbours,
                                   double[:, ::1] tmpl, double[:, ::1] isum, double[:, ::1] isq,
-                                  double[::1] result) noexcept nogil:
+                                  double[:, ::1] vals, double[::1] result) noexcept nogil:
     _search_one(template, frame, geo[0], geo[1], geo[2], geo[3], geo[4], box[7] != 0, geo[5],
                 box[0], box[1], box[2], box[3], box[4], box[5], box[6] != 0, threshold,
-                top_xy, top_phi, top_neighbours, tmpl, isum, isq, result)
+                top_xy, top_phi, top_neighbours, tmpl, isum, isq, vals, result)
 
 
 cdef inline bint _in_fan(double dx, double dy, double ax, double ay, double cos_half,
@@ -444,20 +462,21 @@ def anchor_pull(const double[:, :, ::1] anchors, const pixel_t[:, ::1] frame,
     """
     cdef Py_ssize_t a, side = 2 * radius + 1
     cdef Py_ssize_t u = anchors.shape[2] // 2, v = anchors.shape[1] // 2
-    cdef double[:, ::1] tmpl, isum, isq
-    tmpl, isum, isq = _buffers(anchors.shape[1], anchors.shape[2], side + 2 * v + 1,
+    cdef double[:, ::1] tmpl, isum, isq, vals
+    tmpl, isum, isq, vals = _buffers(anchors.shape[1], anchors.shape[2], side + 2 * v + 1,
                                side + 2 * u + 1)
     cdef double[:, ::1] grid = _alloc2(side, side)
     with nogil:
         for a in range(anchors.shape[0]):
             taken[a] = _anchor_one(anchors[a], frame, points[a, 0], points[a, 1], radius,
-                                   threshold, refine, found[a], fine[a], tmpl, isum, isq, grid)
+                                   threshold, refine, found[a], fine[a], tmpl, isum, isq, vals, grid)
 
 
 cdef bint _anchor_one(const double[:, ::1] anchor, const pixel_t[:, ::1] frame, double px,
                       double py, Py_ssize_t radius, double threshold, bint refine,
                       double[::1] found, double[::1] fine, double[:, ::1] tmpl,
-                      double[:, ::1] isum, double[:, ::1] isq, double[:, ::1] g) noexcept nogil:
+                      double[:, ::1] isum, double[:, ::1] isq, double[:, ::1] vals,
+                      double[:, ::1] g) noexcept nogil:
     """anchor_pull for one point (buffers: isum/isq (2r+2v+2, 2r+2u+2), g (2r+1, 2r+1));
     True when taken, found/fine then written."""
     cdef Py_ssize_t side = 2 * radius + 1
@@ -472,10 +491,10 @@ cdef bint _anchor_one(const double[:, ::1] anchor, const pixel_t[:, ::1] frame, 
     if _flat_template(ssq_a, mean_a, <double>((2 * u + 1) * (2 * v + 1))):
         return False
     _integrals(frame, mean_a, cx - radius - u, cy - radius - v, side + 2 * u, side + 2 * v,
-               isum, isq)
+               isum, isq, vals)
     for j in range(side):
         for i in range(side):
-            g[j, i] = _ncc_one(tmpl, ssq_a, frame, isum, isq, cx - radius - u,
+            g[j, i] = _ncc_one(tmpl, ssq_a, vals, isum, isq, cx - radius - u,
                                cy - radius - v, cx - radius + i, cy - radius + j)
             if g[j, i] > best:
                 best = g[j, i]
@@ -509,9 +528,9 @@ cdef inline double _round_half_even(double x) noexcept nogil:
 
 
 cdef tuple _buffers(Py_ssize_t wv, Py_ssize_t wu, Py_ssize_t rows, Py_ssize_t cols):
-    """Scratch space of one call: the zero-mean template (wv, wu) and the two
-    integral images (rows, cols)."""
-    return _alloc2(wv, wu), _alloc2(rows, cols), _alloc2(rows, cols)
+    """Scratch space of one call: the zero-mean template (wv, wu), the two
+    integral images and the box's float64 values (rows, cols)."""
+    return _alloc2(wv, wu), _alloc2(rows, cols), _alloc2(rows, cols), _alloc2(rows, cols)
 
 
 cdef double[:, ::1] _alloc2(Py_ssize_t rows, Py_ssize_t cols):
@@ -600,8 +619,8 @@ def step_points(const double[:, :, ::1] templates, const double[:, :, ::1] ancho
             motion[a, 0] = p1x; motion[a, 1] = p1y; motion[a, 2] = pkx; motion[a, 3] = pky
             _fan_layout(pkx, pky, mx, my, beta, radius, u, v, frame.shape[1], frame.shape[0],
                         geo[a], box[a], &bw_max, &bh_max)
-    cdef double[:, ::1] tmpl, isum, isq
-    tmpl, isum, isq = _buffers(templates.shape[1], templates.shape[2], bh_max + 1, bw_max + 1)
+    cdef double[:, ::1] tmpl, isum, isq, vals
+    tmpl, isum, isq, vals = _buffers(templates.shape[1], templates.shape[2], bh_max + 1, bw_max + 1)
     cdef double[:, ::1] grid = _alloc2(side, side)
     cdef Py_ssize_t[:, ::1] top_xy = np.empty((n_max, 2), dtype=np.intp)
     cdef double[::1] top_phi = np.empty(n_max)
@@ -614,7 +633,7 @@ def step_points(const double[:, :, ::1] templates, const double[:, :, ::1] ancho
     with nogil:
         for a in range(n_points):
             _search_laid_out(templates[a], frame, geo[a], box[a], threshold, top_xy, top_phi,
-                             neigh, tmpl, isum, isq, result)
+                             neigh, tmpl, isum, isq, vals, result)
             n_above = <Py_ssize_t>result[1]
             phi_max = result[2]
             # N = 1 + floor(theta / Phi_max^4), at most n_max (SPEC B).
@@ -647,7 +666,7 @@ def step_points(const double[:, :, ::1] templates, const double[:, :, ::1] ancho
             if anchor_threshold < 1.0 and _anchor_one(
                     anchors[a], frame, rows[a, chosen, _TX], rows[a, chosen, _TY],
                     anchor_radius, anchor_threshold, subpixel != 0, spot, fine, tmpl, isum,
-                    isq, grid):
+                    isq, vals, grid):
                 rows[a, chosen, _TX] = fine[0] if subpixel == 2 else spot[0]
                 rows[a, chosen, _TY] = fine[1] if subpixel == 2 else spot[1]
                 # The anchor locates its centre pixel; the placed point lay
