@@ -119,20 +119,52 @@ class _PointState:
     next frame; ``anchor`` the window cut where a person last placed it, which
     pulls the point back when frame-to-frame matching drifts off it.
     ``anchor_offset`` is that placed point less the anchor's centre (x, y):
-    non-zero when the anchor was cut on the nearest whole pixel.
+    non-zero when the anchor was cut on the nearest whole pixel. The three
+    live in the tracker's (J, ...) arrays, so that a frame's kernel call reads
+    them without gathering; assigning copies into them.
     """
 
-    __slots__ = ("active", "template", "anchor", "anchor_offset", "nset", "chosen_row",
-                 "n_predicted")
+    __slots__ = ("index", "_windows", "active", "nset", "chosen_row", "n_predicted")
 
-    def __init__(self, template, anchor_offset):
+    def __init__(self, index, windows):
+        self.index = index
+        self._windows = windows           # the tracker's _Windows
         self.active = True
-        self.template = template
-        self.anchor = template
-        self.anchor_offset = anchor_offset
         self.nset = None                  # (n, 6) N-set of the latest frame, or None
         self.chosen_row = None            # which N-set row was chosen
         self.n_predicted = 0              # predicted frames in a row
+
+    @property
+    def template(self):
+        return self._windows.templates[self.index]
+
+    @template.setter
+    def template(self, window):
+        self._windows.templates[self.index] = window
+
+    @property
+    def anchor(self):
+        return self._windows.anchors[self.index]
+
+    @anchor.setter
+    def anchor(self, window):
+        self._windows.anchors[self.index] = window
+
+    @property
+    def anchor_offset(self):
+        return self._windows.anchor_offsets[self.index]
+
+    @anchor_offset.setter
+    def anchor_offset(self, offset):
+        self._windows.anchor_offsets[self.index] = offset
+
+
+class _Windows(NamedTuple):
+    """Every point's template (J, 2v+1, 2u+1), anchor (same) and anchor offset (J, 2)."""
+
+    templates: np.ndarray
+    anchors: np.ndarray
+    anchor_offsets: np.ndarray
 
 
 class Tracker:
@@ -229,8 +261,10 @@ class Tracker:
                                np.full(n_points, np.nan), np.full(n_points, np.nan),
                                [None] * n_points)
         last = init_arr[-1]
-        self._states = [_PointState(self._cut(self._frame, last[j]), self._cut_offset(last[j]))
-                        for j in range(n_points)]
+        templates = np.stack([self._cut(self._frame, point) for point in last])
+        self._windows = _Windows(templates, templates.copy(),
+                                 np.array([self._cut_offset(point) for point in last]))
+        self._states = [_PointState(j, self._windows) for j in range(n_points)]
         self._pending_smooth = []  # (point index, frame index of a manual point)
         self._kernel_settings = np.array([p.threshold, p.theta, p.v_max, p.beta_min, p.beta_max,
                                           p.r_min, p.w1, p.w2, p.w3, p.speed_scale,
@@ -268,12 +302,16 @@ class Tracker:
         active = [j for j, state in enumerate(self._states) if state.active]
         # The common case, a match for every point, runs for all points at
         # once; points without one go through the step-by-step path below.
-        batch = self._step_batch(active, cur) if self.params.backend == "compiled" else {}
+        done = set()
+        if self.params.backend == "compiled" and active:
+            done = self._step_batch(active, cur, (status, tracked, reported, phi, score, nsets))
         for j, state in enumerate(self._states):
+            if j in done:
+                continue
             if not state.active:
                 status[j] = self._status[-1][j]  # LOST or OUT_OF_FRAME persist
                 continue
-            out = batch.get(j) or self._step_point(j, state, cur, index)
+            out = self._step_point(j, state, cur, index)
             status[j], tracked[j], reported[j], phi[j], score[j], nsets[j] = out
         self._append_frame(tracked, reported, status, phi, score, nsets)
         self._frame = cur
@@ -397,41 +435,53 @@ class Tracker:
         shown = use if p.subpixel == "off" else refined
         return np.column_stack([use, shown, found.cphi, f])
 
-    def _step_batch(self, active, cur):
+    def _step_batch(self, active, cur, frame_out):
         """Search, choose, anchor and re-cut the window of the points in
         ``active`` together, in one kernel call (fantrack._ncc.step_points).
-        Returns, for each point that found candidates and kept its match, the
-        same outcome as :meth:`_step_point`; the others are left to it
+
+        Writes the outcome of each point that found candidates and kept its
+        match into ``frame_out`` (the frame's status, tracked, reported, phi,
+        score and N-set arrays, indexed by point), as :meth:`_step_point`
+        would, and returns their indices; the others are left to it
         (correction, asking).
         """
         p = self.params
-        if not active:
-            return {}
-        idx = np.array(active)
+        every = len(active) == len(self._states)
+        idx = slice(None) if every else np.array(active)
         hist = np.stack([row[idx] for row in self._track[-3:]], axis=1)   # (A, m, 2)
         if np.isnan(hist).any():
-            return {}
-        states = [self._states[j] for j in active]
-        templates = np.stack([st.template for st in states])
-        anchors = np.stack([st.anchor for st in states])
-        offsets = np.array([st.anchor_offset for st in states])
-        rows = np.empty((len(idx), p.n_max, 6))
-        n_keep = np.empty(len(idx), dtype=np.intp)
-        best = np.empty(len(idx), dtype=np.intp)
+            return set()
+        win = self._windows
+        templates = win.templates if every else win.templates[idx]
+        anchors = win.anchors if every else win.anchors[idx]
+        offsets = win.anchor_offsets if every else win.anchor_offsets[idx]
+        n = len(active)
+        rows = np.empty((n, p.n_max, 6))
+        n_keep = np.empty(n, dtype=np.intp)
+        best = np.empty(n, dtype=np.intp)
         fresh = np.empty_like(templates)
         _ncc.step_points(templates, anchors, offsets, cur, hist, self._kernel_settings,
                          p.anchor_radius, _SUBPIXEL_CODES[p.subpixel], rows, n_keep, best,
                          fresh)
-        out = {}
-        for a in np.flatnonzero(n_keep > 0):
-            st = states[a]
-            if p.fb_tolerance > 0 and not self._consistent(fresh[a], hist[a, -1]):
-                continue
-            st.template = self._updated_template(st.template, fresh[a])
+        ok = n_keep > 0
+        if p.fb_tolerance > 0:
+            for a in np.flatnonzero(ok):
+                ok[a] = self._consistent(fresh[a], hist[a, -1])
+        kept = np.flatnonzero(ok)
+        points = np.asarray(active)[kept]
+        win.templates[points] = self._updated_template(win.templates[points], fresh[kept])
+        chosen = rows[kept, best[kept]]
+        status, tracked, reported, phi, score, nsets = frame_out
+        status[points] = Status.TRACKED
+        tracked[points] = chosen[:, 0:2]
+        reported[points] = chosen[:, 2:4]
+        phi[points] = chosen[:, _PHI]
+        score[points] = chosen[:, _SCORE]
+        for a, j in zip(kept.tolist(), points.tolist()):
+            st = self._states[j]
             st.nset, st.chosen_row, st.n_predicted = rows[a, :n_keep[a]], int(best[a]), 0
-            row = st.nset[st.chosen_row]
-            out[active[a]] = (Status.TRACKED, row[0:2], row[2:4], row[_PHI], row[_SCORE], st.nset)
-        return out
+            nsets[j] = st.nset
+        return set(points.tolist())
 
     def _step_point(self, j, state, cur, index):
         hist = self._history(j)
