@@ -161,7 +161,8 @@ def test_video_decode_and_track(benchmark, runner_video):
     path, truth = runner_video
     benchmark.group = "video 512x512 x 300"
     benchmark.extra_info.update(role="ours", point_frames=297 * 7)
-    benchmark.pedantic(lambda: fantrack.track(iter(open_frames(path)), truth[:3]),
+    # As `fantrack track` reads a video: decoded and made grey ahead, in a second thread.
+    benchmark.pedantic(lambda: fantrack.track(open_frames(path).grey_frames(), truth[:3]),
                        rounds=3, iterations=1)
 
 

@@ -156,7 +156,7 @@ def _track(args) -> int:
         raise UserError(f"--fps {args.fps}: must be a positive number")
     progress = Progress(source.expected_frames, enabled=not args.quiet)
     start = time.perf_counter()
-    result = track(iter(source), init, params=params, names=names, progress=progress)
+    result = track(source.grey_frames(), init, params=params, names=names, progress=progress)
     elapsed = time.perf_counter() - start
     progress.close()
     written = write_outputs(args.out, result, source, source=source.description, fps=fps,

@@ -6,12 +6,17 @@ stream through the tracker without being held in memory.
 from __future__ import annotations
 
 import glob
+import itertools
 import os
+import queue
 import re
+import threading
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from ._validation import as_gray_frame
 
 __all__ = ["FrameSource", "open_frames", "IMAGE_EXTENSIONS"]
 
@@ -42,10 +47,15 @@ class FrameSource:
     max_frames: int | None = None
 
     def __iter__(self):
-        for i, frame in enumerate(self._open()):
-            if self.max_frames is not None and i >= self.max_frames:
-                return
-            yield frame
+        """The frames as stored (grey or BGR colour), read ahead in a second thread."""
+        return read_ahead(self._limited())
+
+    def grey_frames(self):
+        """The frames converted to grey, the conversion done by the reading thread too."""
+        return read_ahead(as_gray_frame(f, f"frame {i}") for i, f in enumerate(self._limited()))
+
+    def _limited(self):
+        return itertools.islice(self._open(), self.max_frames)
 
     @property
     def expected_frames(self):
@@ -140,3 +150,57 @@ def _video(path, max_frames):
         finally:
             capture.release()
     return FrameSource(f"video {path}", count, fps, read, max_frames)
+
+
+#: Frames decoded ahead of the tracker (a few MB at most for 1080p colour).
+READ_AHEAD = 8
+_DONE = object()
+
+
+def read_ahead(frames, depth=READ_AHEAD):
+    """Iterate ``frames`` with its reading done in a second thread.
+
+    Decoding (OpenCV releases the GIL while it reads) then overlaps with
+    tracking instead of adding to it. At most ``depth`` frames wait in
+    between; an error while reading is raised here, at the frame it stopped
+    at; leaving the loop early stops the reader.
+    """
+    ready = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+
+    def offer(item):
+        while not stop.is_set():
+            try:
+                ready.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def work():
+        try:
+            for frame in frames:
+                if not offer(frame):
+                    return
+        except BaseException as exc:        # handed over, raised by the consumer
+            offer(exc)
+            return
+        finally:
+            close = getattr(frames, "close", None)
+            if close is not None:
+                close()         # a generator's finally: a video's capture released
+        offer(_DONE)
+
+    reader = threading.Thread(target=work, name="fantrack-read-ahead", daemon=True)
+    reader.start()
+    try:
+        while True:
+            item = ready.get()
+            if item is _DONE:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()
+        reader.join()
