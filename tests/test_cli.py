@@ -62,7 +62,8 @@ def test_demo_writes_every_output_with_real_content(tmp_path, capsys):
     info = json.loads((out / "result.json").read_text())
     assert info["frames"] == 20 and info["points"] == list(synthetic.JOINTS)
     assert sum(info["status_counts"].values()) == 140 and info["status_counts"]["manual"] == 21
-    assert info["params"] == fantrack.Params().to_dict() and info["fantrack_version"]
+    # presmooth=None (auto) is recorded as what it chose: 0 on this clean sequence
+    assert info["params"] == fantrack.Params(presmooth=0.0).to_dict() and info["fantrack_version"]
     assert set(info["files"]) == {p.name for p in out.iterdir()}
 
     dlc = list(csv.reader(open(out / "points_dlc.csv")))

@@ -38,7 +38,8 @@ def test_correction_through_the_previous_n_set():
     p0, q, q2, q3 = (40, 40), (56, 40), (72, 40), (88, 40)
     frames = np.stack([frame_with(rng, [p0]), frame_with(rng, [p0, q]),
                        frame_with(rng, [q2]), frame_with(rng, [q3])])
-    r = track(frames, [p0], params=Params(**WIDE))
+    # presmooth=0: a frame of pixel-fine random texture reads as pure noise.
+    r = track(frames, [p0], params=Params(presmooth=0.0, **WIDE))
     assert r.status[1, 0] == Status.CORRECTED
     assert np.allclose(r.points[1, 0], q, atol=0.5)
     assert r.status[2, 0] == Status.TRACKED and np.allclose(r.points[2, 0], q2, atol=0.5)
@@ -57,7 +58,7 @@ def test_intervention_asks_with_the_right_event_and_takes_the_answer():
 
     # subpixel="track": the positions reported are the ones the motion model uses
     r = track(frames, [truth[0]], names=["wrist"], on_lost=on_lost,
-              params=Params(subpixel="track"))
+              params=Params(subpixel="track", presmooth=0.0))
     assert len(events) == 1
     e = events[0]
     assert e.frame_index == 5 and e.point_name == "wrist" and e.point_index == 0
@@ -239,6 +240,8 @@ def test_bad_answers_from_on_lost(answer, exc, match):
     (dict(policy="ask"), ValueError, "policy"),
     (dict(beta_min=90.0, beta_max=60.0), ValueError, "beta_min"),
     (dict(subpixel=True), ValueError, "subpixel"),
+    (dict(presmooth=-0.5), ValueError, "presmooth=-0.5"),
+    (dict(presmooth="auto"), TypeError, "presmooth"),
 ])
 def test_bad_params(kwargs, exc, match):
     with pytest.raises(exc, match=match):
@@ -342,3 +345,25 @@ def test_reported_positions_keep_the_placed_points_fraction_of_a_pixel():
     assert np.all(r.status[1:, 0] == Status.TRACKED)
     bias = np.mean(r.points[1:, 0] - truth[1:], axis=0)
     assert np.all(np.abs(bias) < 0.15), bias
+
+
+def test_presmoothing_is_chosen_from_the_noise_and_recorded():
+    from fantrack import prefilter, synthetic
+    rng = np.random.default_rng(4)
+    # The estimator: white noise on a smooth image with a hard edge.
+    ramp = np.tile(np.linspace(0, 200, 200), (150, 1))
+    ramp[:, 100:] += 40.0
+    for sigma in (0.0, 3.0, 12.0):
+        noisy = ramp + rng.normal(0, sigma, ramp.shape) if sigma else ramp
+        assert prefilter.estimate_noise(noisy) == pytest.approx(sigma, abs=0.05 * sigma + 0.05)
+    clean = synthetic.runner(length=6, seed=3)
+    noisy = synthetic.runner(length=6, seed=3, noise=12.0)
+    a = track(clean.frames, clean.points[:3])
+    b = track(noisy.frames, noisy.points[:3])
+    assert a.params.presmooth == 0.0 and b.params.presmooth == prefilter.AUTO_SIGMA
+    # An explicit value is used as given; what ran is what the result says.
+    c = track(noisy.frames, noisy.points[:3], params=Params(presmooth=1.5))
+    assert c.params.presmooth == 1.5
+    blurred = np.stack([prefilter.smooth_frame(f, 1.5) for f in noisy.frames])
+    d = track(blurred, noisy.points[:3], params=Params(presmooth=0.0))
+    assert np.allclose(c.points, d.points, equal_nan=True)

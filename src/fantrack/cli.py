@@ -89,6 +89,8 @@ def _parser():
             kind = int if isinstance(f.default, int) and not isinstance(f.default, bool) else float
             if f.name == "v0":
                 help_text += " (default None: v_max)"
+            if f.name == "presmooth":
+                help_text += " (default None: 0.7 on noisy footage, else 0)"
             params.add_argument(flag, dest=f.name, type=kind, default=f.default,
                                 metavar=kind.__name__.upper(), help=help_text)
     _common_outputs(tr)

@@ -80,6 +80,12 @@ class Params:
     smooth_w1, smooth_w2 : float
         Weights of the direction and speed deviation in the smoothing's path
         deviation.
+    presmooth : float or None
+        Gaussian sigma (px) every frame is blurred with before matching; 0
+        turns it off. None decides from the first tracked frame: 0.7 where the
+        median window contrast at the points is under 5 times the noise
+        (``fantrack.prefilter``), else 0. A :class:`Result` records the
+        value used.
     backend : {'compiled', 'numpy'}
         NCC implementation: the compiled kernel, or the plain NumPy reference
         (slow; for checking).
@@ -108,6 +114,7 @@ class Params:
     smooth_window: int = 10
     smooth_w1: float = 0.5
     smooth_w2: float = 0.5
+    presmooth: float | None = None
     backend: str = "compiled"
 
     _RANGES = {
@@ -132,6 +139,7 @@ class Params:
         "smooth_window": _range(0, 10**6, integer=True),
         "smooth_w1": _range(0.0, 1.0),
         "smooth_w2": _range(0.0, 1.0),
+        "presmooth": _range(0.0, 10.0),
     }
     _CHOICES = {"policy": POLICIES, "subpixel": SUBPIXEL_MODES, "backend": BACKENDS}
 
@@ -140,7 +148,7 @@ class Params:
             value = getattr(self, f.name)
             if f.name in self._CHOICES:
                 _check_choice(f.name, value, self._CHOICES[f.name])
-            elif f.name == "v0" and value is None:
+            elif f.name in ("v0", "presmooth") and value is None:
                 continue
             else:
                 _check_number(f.name, value, self._RANGES[f.name])

@@ -12,7 +12,7 @@ from typing import Callable, NamedTuple, Optional
 
 import numpy as np
 
-from . import _ncc, motion
+from . import _ncc, motion, prefilter
 from .candidates import adaptive_count, select_candidates
 from .evaluation import evaluate
 from .params import Params
@@ -70,7 +70,8 @@ class LostEvent:
         Highest NCC seen in the region and in the correction attempts (NaN if
         the region was empty).
     previous_frame, frame : ndarray, shape (H, W)
-        Greyscale frames ``frame_index - 1`` and ``frame_index``.
+        Greyscale frames ``frame_index - 1`` and ``frame_index`` as given
+        (before any ``presmooth``).
     """
 
     frame_index: int
@@ -251,8 +252,11 @@ class Tracker:
                         f"init point {self.names[j]!r} in frame {t} at ({x:g}, {y:g}) is too close "
                         f"to the border or outside the {width}x{height} frame: its window needs "
                         f"x in [{p.u}, {width - 1 - p.u}] and y in [{p.v}, {height - 1 - p.v}]")
-        frames_k = [kernel_frame(g.astype(self._dtype, copy=False)) for g in grey]
-        self._frame = frames_k[-1]
+        grey = [g.astype(self._dtype, copy=False) for g in grey]
+        self._sigma = (float(p.presmooth) if p.presmooth is not None
+                       else prefilter.auto_sigma(grey[-1], init_arr[-1], p.u, p.v))
+        self._frame = self._matched(grey[-1])
+        self._grey = grey[-1]
         n_start = len(init_arr)
         self._points, self._track, self._status, self._phi, self._score = [], [], [], [], []
         self._nsets = []
@@ -291,7 +295,9 @@ class Tracker:
         index = len(self._points)
         grey = as_gray_frame(frame, f"frame {index}")
         self._check_frame(grey, index)
-        cur = kernel_frame(grey.astype(self._dtype, copy=False))
+        grey = grey.astype(self._dtype, copy=False)
+        cur = self._matched(grey)
+        self._cur_grey = grey            # what a person asked about is shown
         n_points = len(self._states)
         reported = np.full((n_points, 2), np.nan)
         tracked = np.full((n_points, 2), np.nan)
@@ -314,7 +320,7 @@ class Tracker:
             out = self._step_point(j, state, cur, index)
             status[j], tracked[j], reported[j], phi[j], score[j], nsets[j] = out
         self._append_frame(tracked, reported, status, phi, score, nsets)
-        self._frame = cur
+        self._frame, self._grey = cur, grey
         self._run_due_smoothing(final=False)
         return self._points[-1].copy(), self._status[-1].copy()
 
@@ -325,9 +331,13 @@ class Tracker:
         self._run_due_smoothing(final=True)
         return Result(points=np.array(self._points), status=np.array(self._status, dtype=np.int8),
                       phi=np.array(self._phi), score=np.array(self._score),
-                      names=self.names, params=self.params)
+                      names=self.names, params=self.params.replace(presmooth=self._sigma))
 
     # -------------------------------------------------------------- internals
+    def _matched(self, grey):
+        """The frame as matching sees it: presmoothed, in the kernel's layout."""
+        return kernel_frame(prefilter.smooth_frame(grey, self._sigma))
+
     def _check_frame(self, grey, index):
         if grey.shape != self._shape:
             raise ValueError(f"frame {index} has shape {grey.shape}, but the sequence started "
@@ -624,7 +634,7 @@ class Tracker:
                           p_velocity=found.p_vel, p_acceleration=found.p_acc, prediction=m,
                           region=motion.fan_region(*found.geometry, self._shape, p.u, p.v),
                           best_phi=float(best_phi) if np.isfinite(best_phi) else np.nan,
-                          previous_frame=self._frame, frame=cur)
+                          previous_frame=self._grey, frame=self._cur_grey)
         answer = self.on_lost(event) if self.on_lost is not None else None
         if answer is not None:
             point = self._check_answer(answer, event)

@@ -1,0 +1,86 @@
+"""Smoothing noisy frames before matching, and deciding when to.
+
+NCC of a 9x9 window follows the noise once the window's own contrast is only a
+few times the noise: the frame-to-frame templates then random-walk. A light
+Gaussian blur (sigma 0.7 px) restores the match on such footage and costs
+accuracy on clean footage (runner suite, tuning seeds: noise 0.61 -> 0.76,
+low contrast 0.77 -> 0.81 delta_avg; plain 0.79 -> 0.78, long 0.72 -> 0.69),
+so by default it is applied only where the contrast-to-noise ratio at the
+hand-placed points is low.
+"""
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+__all__ = ["estimate_noise", "contrast_to_noise", "auto_sigma", "smooth_frame",
+           "AUTO_SIGMA", "AUTO_BELOW"]
+
+#: Gaussian sigma (px) applied when the automatic rule decides to smooth.
+AUTO_SIGMA = 0.7
+#: Smooth when the median window contrast at the points is below this many noise sigmas.
+AUTO_BELOW = 5.0
+
+# Second-difference mask: flat and linear ramps give 0, white noise of
+# standard deviation s gives a response of standard deviation 6 s.
+_MASK = np.array([[1.0, -2.0, 1.0], [-2.0, 4.0, -2.0], [1.0, -2.0, 1.0]])
+_MAD_TO_SIGMA = 1.0 / (0.6745 * 6.0)
+
+
+def estimate_noise(frame):
+    """Standard deviation of additive white noise in a grey frame.
+
+    The median absolute response of a second-difference mask, which image
+    structure (edges, ramps) disturbs far less than a plain standard deviation
+    would.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W), H, W >= 3
+
+    Returns
+    -------
+    float
+        In the frame's grey-level units.
+    """
+    response = cv2.filter2D(np.asarray(frame, dtype=np.float64), -1, _MASK)[1:-1, 1:-1]
+    return float(np.median(np.abs(response)) * _MAD_TO_SIGMA)
+
+
+def contrast_to_noise(frame, points, u, v):
+    """Median, over the points, of their window's standard deviation over the noise.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W)
+    points : ndarray, shape (J, 2)
+        (x, y) positions whose (2v+1) x (2u+1) windows lie inside the frame.
+    u, v : int
+
+    Returns
+    -------
+    float
+        inf for a noise-free frame.
+    """
+    f = np.asarray(frame, dtype=np.float64)
+    spread = []
+    for x, y in np.rint(np.asarray(points, dtype=np.float64)).astype(int):
+        spread.append(f[y - v:y + v + 1, x - u:x + u + 1].std())
+    noise = estimate_noise(f)
+    contrast = float(np.median(spread))
+    return math.inf if noise <= 0.0 else contrast / noise
+
+
+def auto_sigma(frame, points, u, v):
+    """The presmoothing sigma the default ``presmooth=None`` picks: AUTO_SIGMA
+    when :func:`contrast_to_noise` is below AUTO_BELOW, else 0."""
+    return AUTO_SIGMA if contrast_to_noise(frame, points, u, v) < AUTO_BELOW else 0.0
+
+
+def smooth_frame(frame, sigma):
+    """``frame`` blurred by a Gaussian of ``sigma`` px (same dtype; 0 returns it as is)."""
+    if sigma <= 0.0:
+        return frame
+    return cv2.GaussianBlur(frame, (0, 0), sigma, borderType=cv2.BORDER_REFLECT)
