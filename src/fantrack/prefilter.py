@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 __all__ = ["estimate_noise", "contrast_to_noise", "auto_sigma", "smooth_frame",
-           "AUTO_SIGMA", "AUTO_BELOW"]
+           "AUTO_SIGMA", "AUTO_BELOW", "NOISE_PATCH"]
 
 #: Gaussian sigma (px) applied when the automatic rule decides to smooth.
 AUTO_SIGMA = 0.7
@@ -45,12 +45,25 @@ def estimate_noise(frame):
     float
         In the frame's grey-level units.
     """
-    response = cv2.filter2D(np.asarray(frame, dtype=np.float64), -1, _MASK)[1:-1, 1:-1]
-    return float(np.median(np.abs(response)) * _MAD_TO_SIGMA)
+    return float(np.median(np.abs(_residuals(np.asarray(frame, dtype=np.float64))))
+                 * _MAD_TO_SIGMA)
+
+
+def _residuals(image):
+    """The second-difference response at every interior pixel, flattened."""
+    return cv2.filter2D(image, -1, _MASK)[1:-1, 1:-1].ravel()
+
+
+#: Half-size (px) of the patch around each point the noise is measured on.
+NOISE_PATCH = 24
 
 
 def contrast_to_noise(frame, points, u, v):
     """Median, over the points, of their window's standard deviation over the noise.
+
+    The noise is measured on the (2 NOISE_PATCH + 1)^2 patches around the
+    points (where they lie in the frame), not the whole frame: the noise that
+    matters is there, and a start on a large frame stays cheap.
 
     Parameters
     ----------
@@ -65,10 +78,14 @@ def contrast_to_noise(frame, points, u, v):
         inf for a noise-free frame.
     """
     f = np.asarray(frame, dtype=np.float64)
-    spread = []
+    height, width = f.shape
+    spread, residuals = [], []
     for x, y in np.rint(np.asarray(points, dtype=np.float64)).astype(int):
         spread.append(f[y - v:y + v + 1, x - u:x + u + 1].std())
-    noise = estimate_noise(f)
+        patch = f[max(y - NOISE_PATCH, 0):min(y + NOISE_PATCH + 1, height),
+                  max(x - NOISE_PATCH, 0):min(x + NOISE_PATCH + 1, width)]
+        residuals.append(_residuals(patch))
+    noise = float(np.median(np.abs(np.concatenate(residuals)))) * _MAD_TO_SIGMA
     contrast = float(np.median(spread))
     return math.inf if noise <= 0.0 else contrast / noise
 
