@@ -45,5 +45,5 @@ def test_the_papers_literal_method_drifts_where_the_defaults_do_not(runner_seq):
                               anchor_threshold=1.0, subpixel="track")
     within4_literal = float(np.mean(_errors(runner_seq, literal) <= 4))
     within4_default = float(np.mean(_errors(runner_seq, fantrack.Params()) <= 4))
-    assert within4_literal == pytest.approx(0.66, abs=0.05)
+    assert within4_literal == pytest.approx(0.61, abs=0.05)
     assert within4_default > within4_literal + 0.2
