@@ -54,19 +54,26 @@ def test_kernel_fan_ncc_with_fan_pixels(benchmark, half):
 
 @pytest.mark.parametrize("half", [4, 7, 10], ids=["9x9", "15x15", "21x21"])
 def test_kernel_fans_of_7_points_in_one_call(benchmark, half):
-    """What tracking runs: search_fans over 7 points' fans (the same fan here),
-    fan layout, NCC, best candidates and their neighbours; timed per point."""
+    """What tracking runs, less the anchor: step_points over 7 points' fans (the same
+    fan here): prediction, fan layout, NCC, best candidates and their neighbours,
+    F, choice, next window; timed per point."""
     from fantrack import _ncc
     frame, region, template = _fan_case(half)
     n = 7
     templates = np.ascontiguousarray(np.repeat(template[None], n, axis=0))
-    p_k = np.tile([256.0, 256.0], (n, 1))
-    aim = np.tile([260.0, 256.0], (n, 1))
-    beta, radius = np.full(n, 120.0), np.full(n, 7.0)
-    outs = (np.zeros((n, 5, 2), np.intp), np.zeros((n, 5)), np.zeros((n, 5, 4)), np.zeros((n, 3)))
+    history = np.ascontiguousarray(np.tile([(248.0, 256.0), (252.0, 256.0), (256.0, 256.0)],
+                                           (n, 1, 1)))
+    p = fantrack.Params()
+    # threshold, theta, v_max, beta_min, beta_max, r_min, w1, w2, w3, v0, anchor off
+    settings = np.array([0.5, p.theta, p.v_max, p.beta_min, p.beta_max, p.r_min, p.w1, p.w2,
+                         p.w3, p.speed_scale, 1.0])
+    outs = (np.empty((n, p.n_max, 6)), np.empty(n, np.intp), np.empty(n, np.intp),
+            np.empty_like(templates))
     benchmark.group = f"kernel {2 * half + 1}x{2 * half + 1}, 7 points"
     benchmark.extra_info.update(role="ours", point_frames=n)
-    benchmark(_ncc.search_fans, templates, frame, p_k, aim, beta, radius, 0.5, *outs)
+    benchmark(_ncc.step_points, templates, templates, np.zeros((n, 2)), frame, history,
+              settings, p.anchor_radius, 1, *outs)
+    assert np.all(outs[1] > 0)            # every point found its match
 
 
 @pytest.mark.parametrize("half", [4, 7, 10], ids=["9x9", "15x15", "21x21"])

@@ -171,25 +171,6 @@ def ncc_patch(const double[:, ::1] template, const pixel_t[:, ::1] frame,
         _ncc_many(template, frame, candidates, out, tmpl, isum, isq, vals)
 
 
-def ncc_patches(const double[:, :, ::1] templates, const pixel_t[:, ::1] frame,
-                const Py_ssize_t[:, :, ::1] candidates, double[:, ::1] out):
-    """ncc_patch for A points at once: templates (A, 2v+1, 2u+1), candidates
-    (A, K, 2), out (A, K)."""
-    cdef Py_ssize_t a, x0, y0, bw, bh, bw_max = 0, bh_max = 0
-    cdef Py_ssize_t n_points = templates.shape[0]
-    if n_points == 0 or candidates.shape[1] == 0:
-        return
-    for a in range(n_points):
-        _box(candidates[a], templates.shape[2] // 2, templates.shape[1] // 2, &x0, &y0, &bw, &bh)
-        bw_max = max(bw_max, bw)
-        bh_max = max(bh_max, bh)
-    cdef double[:, ::1] tmpl, isum, isq, vals
-    tmpl, isum, isq, vals = _buffers(templates.shape[1], templates.shape[2], bh_max + 1, bw_max + 1)
-    with nogil:
-        for a in range(n_points):
-            _ncc_many(templates[a], frame, candidates[a], out[a], tmpl, isum, isq, vals)
-
-
 cdef void _search_one(const double[:, ::1] template, const pixel_t[:, ::1] frame,
                       double px, double py, double ax, double ay, double cos_half, bint full,
                       double radius, Py_ssize_t x_lo, Py_ssize_t x_hi, Py_ssize_t y_lo,
@@ -306,34 +287,6 @@ def search_fan(const double[:, ::1] template, const pixel_t[:, ::1] frame,
                     y_lo, y_hi, vx, vy, vertex_ok, threshold, top_xy, top_phi,
                     top_neighbours, tmpl, isum, isq, vals, res)
     return int(result[0]), int(result[1]), float(result[2])
-
-
-def search_fans(const double[:, :, ::1] templates, const pixel_t[:, ::1] frame,
-                const double[:, ::1] p_k, const double[:, ::1] aim, const double[::1] beta,
-                const double[::1] radius, double threshold, Py_ssize_t[:, :, ::1] top_xy,
-                double[:, ::1] top_phi, double[:, :, ::1] top_neighbours,
-                double[:, ::1] result):
-    """search_fan for A points at once, each fan given by its vertex ``p_k``
-    (A, 2), aim point ``aim`` (A, 2), vertex angle ``beta`` (A,) in degrees and
-    ``radius`` (A,), laid out as ``fantrack.motion.fan_bounds`` does. Outputs
-    (A, n, 2), (A, n), (A, n, 4) and ``result`` (A, 3): region size, number
-    above threshold, highest Phi.
-    """
-    cdef Py_ssize_t a, bw_max = 1, bh_max = 1
-    cdef Py_ssize_t n_points = templates.shape[0]
-    cdef Py_ssize_t u = templates.shape[2] // 2, v = templates.shape[1] // 2
-    cdef double[:, ::1] geo = _alloc2(n_points, 6)
-    cdef Py_ssize_t[:, ::1] box = np.empty((n_points, 8), dtype=np.intp)
-    with nogil:
-        for a in range(n_points):
-            _fan_layout(p_k[a, 0], p_k[a, 1], aim[a, 0], aim[a, 1], beta[a], radius[a], u, v,
-                        frame.shape[1], frame.shape[0], geo[a], box[a], &bw_max, &bh_max)
-    cdef double[:, ::1] tmpl, isum, isq, vals
-    tmpl, isum, isq, vals = _buffers(templates.shape[1], templates.shape[2], bh_max + 1, bw_max + 1)
-    with nogil:
-        for a in range(n_points):
-            _search_laid_out(templates[a], frame, geo[a], box[a], threshold, top_xy[a],
-                             top_phi[a], top_neighbours[a], tmpl, isum, isq, vals, result[a])
 
 
 cdef void _fan_layout(double px, double py, double mx, double my, double beta, double radius,
