@@ -1,9 +1,11 @@
 # cython: language_level=3, boundscheck=False, wraparound=False, cdivision=True, initializedcheck=False
 """Compiled NCC kernel of fantrack (private).
 
-The Python layer (``fantrack.similarity``) validates every argument once; the
-functions here trust their inputs: odd-sized templates, pixel coordinates whose
-windows lie inside the frames, C-contiguous arrays, outputs of the right size.
+The Python layer (``fantrack.similarity``, ``fantrack.tracker``) validates every
+argument once; the functions here trust their inputs: odd-sized templates, pixel
+coordinates whose windows lie inside the frames (fan vertices and anchor points
+may lie anywhere: the searches clip to where windows fit), finite histories,
+C-contiguous arrays, outputs of the right size.
 """
 from libc.math cimport INFINITY, M_PI, NAN, ceil, cos, floor, hypot, nearbyint, pow, sqrt
 
@@ -84,8 +86,8 @@ cdef double _ncc_one(const double[:, ::1] tmpl, double ssq_a, const double[:, ::
     if var_b <= FLAT_RELATIVE * s2 or var_b <= 0.0:
         return 0.0
     # The template is zero-mean, so sum(a0 * b) needs no mean term (and the
-    # box's shift drops out). Two running sums, even and odd columns: the
-    # compiler pairs them into one vector operation.
+    # box's shift drops out). Four running sums over consecutive columns:
+    # their additions need not wait on one another, and pair into vector ones.
     acc0 = 0.0
     acc1 = 0.0
     acc2 = 0.0
