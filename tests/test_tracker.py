@@ -367,3 +367,14 @@ def test_presmoothing_is_chosen_from_the_noise_and_recorded():
     blurred = np.stack([prefilter.smooth_frame(f, 1.5) for f in noisy.frames])
     d = track(blurred, noisy.points[:3], params=Params(presmooth=0.0))
     assert np.allclose(c.points, d.points, equal_nan=True)
+
+
+def test_a_person_is_shown_the_frames_as_given_not_as_presmoothed():
+    truth = [(30 + 4 * t, 40) for t in range(8)]
+    frames = moving_patch(truth, change_at=5)
+    events = []
+    track(frames, [truth[0]], params=Params(presmooth=0.5),
+          on_lost=lambda e: events.append(e) or truth[e.frame_index])
+    assert events and events[0].frame_index == 5
+    assert np.array_equal(events[0].frame, frames[5])
+    assert np.array_equal(events[0].previous_frame, frames[4])

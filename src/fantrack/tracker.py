@@ -297,7 +297,6 @@ class Tracker:
         self._check_frame(grey, index)
         grey = grey.astype(self._dtype, copy=False)
         cur = self._matched(grey)
-        self._cur_grey = grey            # what a person asked about is shown
         n_points = len(self._states)
         reported = np.full((n_points, 2), np.nan)
         tracked = np.full((n_points, 2), np.nan)
@@ -317,7 +316,7 @@ class Tracker:
             if not state.active:
                 status[j] = self._status[-1][j]  # LOST or OUT_OF_FRAME persist
                 continue
-            out = self._step_point(j, state, cur, index)
+            out = self._step_point(j, state, cur, grey, index)
             status[j], tracked[j], reported[j], phi[j], score[j], nsets[j] = out
         self._append_frame(tracked, reported, status, phi, score, nsets)
         self._frame, self._grey = cur, grey
@@ -493,7 +492,9 @@ class Tracker:
             nsets[j] = st.nset
         return set(points.tolist())
 
-    def _step_point(self, j, state, cur, index):
+    def _step_point(self, j, state, cur, grey, index):
+        """One point's step, one stage at a time: search, correction, choice,
+        anchor, or asking (``cur``: the frame as matched; ``grey``: as given)."""
         hist = self._history(j)
         found = self._search(hist, state.template, cur)
         best_phi = found.phi_max
@@ -518,7 +519,7 @@ class Tracker:
                         row[_PHI], row[_SCORE], rows)
             # Matched forward but not back: treat as no match at all.
             best_phi = min(best_phi, float(row[_PHI]))
-        return self._lost(j, state, cur, index, found, best_phi)
+        return self._lost(j, state, cur, grey, index, found, best_phi)
 
     def _consistent(self, fresh, previous):
         """Forward-backward check: the new window, searched for in the previous
@@ -620,7 +621,7 @@ class Tracker:
                 return (alt_hist, found), best_phi
         return None, best_phi
 
-    def _lost(self, j, state, cur, index, found, best_phi):
+    def _lost(self, j, state, cur, grey, index, found, best_phi):
         p = self.params
         nan2 = np.array([np.nan, np.nan])
         height, width = self._shape
@@ -634,7 +635,7 @@ class Tracker:
                           p_velocity=found.p_vel, p_acceleration=found.p_acc, prediction=m,
                           region=motion.fan_region(*found.geometry, self._shape, p.u, p.v),
                           best_phi=float(best_phi) if np.isfinite(best_phi) else np.nan,
-                          previous_frame=self._grey, frame=self._cur_grey)
+                          previous_frame=self._grey, frame=grey)
         answer = self.on_lost(event) if self.on_lost is not None else None
         if answer is not None:
             point = self._check_answer(answer, event)
