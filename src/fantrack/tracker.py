@@ -113,6 +113,16 @@ class _Found(NamedTuple):
     neigh: np.ndarray
 
 
+def _shared(field):
+    """A property that reads and writes row ``index`` of the tracker's ``field`` array."""
+    def read(state):
+        return getattr(state._windows, field)[state.index]
+
+    def write(state, value):
+        getattr(state._windows, field)[state.index] = value
+    return property(read, write)
+
+
 class _PointState:
     """Per-point memory between frames.
 
@@ -135,29 +145,9 @@ class _PointState:
         self.chosen_row = None            # which N-set row was chosen
         self.n_predicted = 0              # predicted frames in a row
 
-    @property
-    def template(self):
-        return self._windows.templates[self.index]
-
-    @template.setter
-    def template(self, window):
-        self._windows.templates[self.index] = window
-
-    @property
-    def anchor(self):
-        return self._windows.anchors[self.index]
-
-    @anchor.setter
-    def anchor(self, window):
-        self._windows.anchors[self.index] = window
-
-    @property
-    def anchor_offset(self):
-        return self._windows.anchor_offsets[self.index]
-
-    @anchor_offset.setter
-    def anchor_offset(self, offset):
-        self._windows.anchor_offsets[self.index] = offset
+    template = _shared("templates")
+    anchor = _shared("anchors")
+    anchor_offset = _shared("anchor_offsets")
 
 
 class _Windows(NamedTuple):
