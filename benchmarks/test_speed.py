@@ -13,6 +13,7 @@ import pytest
 import fantrack
 from fantrack import motion
 from fantrack.similarity import cut_template, phi_patch
+from fantrack.tracker import step_settings
 
 import peers
 
@@ -64,9 +65,7 @@ def test_kernel_fans_of_7_points_in_one_call(benchmark, half):
     history = np.ascontiguousarray(np.tile([(248.0, 256.0), (252.0, 256.0), (256.0, 256.0)],
                                            (n, 1, 1)))
     p = fantrack.Params()
-    # threshold, theta, v_max, beta_min, beta_max, r_min, w1, w2, w3, v0, anchor off
-    settings = np.array([0.5, p.theta, p.v_max, p.beta_min, p.beta_max, p.r_min, p.w1, p.w2,
-                         p.w3, p.speed_scale, 1.0])
+    settings = step_settings(p.replace(anchor_threshold=1.0))     # the anchor off
     outs = (np.empty((n, p.n_max, 6)), np.empty(n, np.intp), np.empty(n, np.intp),
             np.empty_like(templates))
     benchmark.group = f"kernel {2 * half + 1}x{2 * half + 1}, 7 points"

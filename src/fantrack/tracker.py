@@ -260,9 +260,7 @@ class Tracker:
                                  np.array([self._cut_offset(point) for point in last]))
         self._states = [_PointState(j, self._windows) for j in range(n_points)]
         self._pending_smooth = []  # (point index, frame index of a manual point)
-        self._kernel_settings = np.array([p.threshold, p.theta, p.v_max, p.beta_min, p.beta_max,
-                                          p.r_min, p.w1, p.w2, p.w3, p.speed_scale,
-                                          p.anchor_threshold], dtype=np.float64)
+        self._kernel_settings = step_settings(p)
         self._started = True
         return self._points[-1].copy(), self._status[-1].copy()
 
@@ -758,6 +756,13 @@ def track(frames, init, *, params=None, names=None, on_lost=None, progress=None)
         raise ValueError(f"frames holds {n_start} frame(s); tracking from {n_start} initial "
                          f"frame(s) needs at least {n_start + 1}")
     return tracker.result()
+
+
+def step_settings(params):
+    """The ``settings`` array ``fantrack._ncc.step_points`` takes, from a :class:`Params`."""
+    p = params
+    return np.array([p.threshold, p.theta, p.v_max, p.beta_min, p.beta_max, p.r_min, p.w1, p.w2,
+                     p.w3, p.speed_scale, p.anchor_threshold], dtype=np.float64)
 
 
 def _round_xy(p):
