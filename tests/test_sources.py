@@ -76,3 +76,22 @@ def test_sources_give_colour_as_stored_and_grey_on_request(tmp_path):
     for i, f in enumerate(frames):
         cv2.imwrite(str(folder / f"f{i}.png"), f)
     assert all(np.array_equal(a, b) for a, b in zip(open_frames(folder).grey_frames(), frames))
+
+
+def test_a_source_left_early_is_closed_at_once():
+    from fantrack.sources import FrameSource
+    closed = threading.Event()
+
+    def frames():
+        try:
+            for i in range(100):
+                yield np.full((4, 4), i, dtype=np.uint8)
+        finally:
+            closed.set()
+    source = FrameSource("test frames", 100, None, frames, max_frames=50)
+    for i, frame in enumerate(source.grey_frames()):
+        if i == 3:
+            break
+    assert closed.is_set() and not _reader_threads()
+    assert [int(f[0, 0]) for f in source] == list(range(50))
+    assert closed.is_set()

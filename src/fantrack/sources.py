@@ -48,14 +48,19 @@ class FrameSource:
 
     def __iter__(self):
         """The frames as stored (grey or BGR colour), read ahead in a second thread."""
-        return read_ahead(self._limited())
+        return read_ahead(self._read(grey=False))
 
     def grey_frames(self):
         """The frames converted to grey, the conversion done by the reading thread too."""
-        return read_ahead(as_gray_frame(f, f"frame {i}") for i, f in enumerate(self._limited()))
+        return read_ahead(self._read(grey=True))
 
-    def _limited(self):
-        return itertools.islice(self._open(), self.max_frames)
+    def _read(self, grey):
+        frames = self._open()
+        try:
+            for i, frame in enumerate(itertools.islice(frames, self.max_frames)):
+                yield as_gray_frame(frame, f"frame {i}") if grey else frame
+        finally:
+            frames.close()      # a video's capture is released now, not when collected
 
     @property
     def expected_frames(self):
@@ -188,7 +193,7 @@ def read_ahead(frames, depth=READ_AHEAD):
         finally:
             close = getattr(frames, "close", None)
             if close is not None:
-                close()         # a generator's finally: a video's capture released
+                close()         # runs the source's own clean-up (a generator's finally)
         offer(_DONE)
 
     reader = threading.Thread(target=work, name="fantrack-read-ahead", daemon=True)
