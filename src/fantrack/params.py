@@ -165,6 +165,28 @@ class Params:
             raise ValueError("smooth_w1 + smooth_w2 must be positive, got "
                              f"{self.smooth_w1!r} + {self.smooth_w2!r}")
 
+    @classmethod
+    def literal(cls, **changes) -> "Params":
+        """The paper's method as SPEC.md reads it, with nothing added.
+
+        15x15 windows, T = 0.7, weights 0.25/0.25/0.5, integer pixels
+        (``subpixel='off'``), no anchor against drift (``anchor_threshold=1``);
+        every other field at SPEC's value, which is also its default here.
+        Keyword ``changes`` override fields of the preset.
+
+        Examples
+        --------
+        >>> p = Params.literal()
+        >>> (p.u, p.v, p.threshold, p.w1, p.w2, p.w3, p.subpixel, p.anchor_threshold)
+        (7, 7, 0.7, 0.25, 0.25, 0.5, 'off', 1.0)
+        >>> Params.literal(subpixel="track").subpixel
+        'track'
+        """
+        preset = dict(u=7, v=7, threshold=0.7, w1=0.25, w2=0.25, w3=0.5, subpixel="off",
+                      anchor_threshold=1.0)
+        preset.update(changes)
+        return cls(**preset)
+
     @property
     def speed_scale(self) -> float:
         """V0 of the evaluation function: ``v0``, or ``v_max`` when unset."""
