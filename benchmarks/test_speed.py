@@ -13,7 +13,6 @@ import pytest
 import fantrack
 from fantrack import motion
 from fantrack.similarity import cut_template, phi_patch
-from fantrack.tracker import step_settings
 
 import peers
 
@@ -40,39 +39,37 @@ def test_kernel_fan_ncc(benchmark, half):
     benchmark(phi_patch, template, frame, region)
 
 
+def _step_case(half, n):
+    """The compiled frame step of n copies of the fan case, the anchor off."""
+    from fantrack.matching import CompiledMatcher
+    frame, region, template = _fan_case(half)
+    matcher = CompiledMatcher(fantrack.Params(u=half, v=half, anchor_threshold=1.0))
+    templates = np.ascontiguousarray(np.repeat(template[None], n, axis=0))
+    history = np.ascontiguousarray(np.tile([(248.0, 256.0), (252.0, 256.0), (256.0, 256.0)],
+                                           (n, 1, 1)))
+    args = (templates, templates, np.zeros((n, 2)), frame, history)
+    return matcher, args
+
+
 @pytest.mark.parametrize("half", [4, 7, 10], ids=["9x9", "15x15", "21x21"])
 def test_kernel_fan_ncc_with_fan_pixels(benchmark, half):
-    frame, region, template = _fan_case(half)
-    hist = np.array([(248.0, 256.0), (252.0, 256.0), (256.0, 256.0)])
+    """One point's whole step: the fan enumerated, NCC over it, candidates, F, window."""
+    matcher, args = _step_case(half, 1)
     benchmark.group = f"kernel {2 * half + 1}x{2 * half + 1}"
     benchmark.extra_info.update(role="ours")
-
-    def fan_and_ncc():
-        reg = motion.fan_region(hist[-1], (260.0, 256.0), 120.0, 7.0, frame.shape, half, half)
-        return phi_patch(template, frame, reg)
-    benchmark(fan_and_ncc)
+    assert benchmark(matcher.step, *args).n_keep[0] > 0
 
 
 @pytest.mark.parametrize("half", [4, 7, 10], ids=["9x9", "15x15", "21x21"])
 def test_kernel_fans_of_7_points_in_one_call(benchmark, half):
-    """What tracking runs, less the anchor: step_points over 7 points' fans (the same
-    fan here): prediction, fan layout, NCC, best candidates and their neighbours,
+    """What tracking runs, less the anchor: the matcher's step over 7 points' fans (the
+    same fan here): prediction, fan layout, NCC, best candidates and their neighbours,
     F, choice, next window; timed per point."""
-    from fantrack import _ncc
-    frame, region, template = _fan_case(half)
-    n = 7
-    templates = np.ascontiguousarray(np.repeat(template[None], n, axis=0))
-    history = np.ascontiguousarray(np.tile([(248.0, 256.0), (252.0, 256.0), (256.0, 256.0)],
-                                           (n, 1, 1)))
-    p = fantrack.Params()
-    settings = step_settings(p.replace(anchor_threshold=1.0))     # the anchor off
-    outs = (np.empty((n, p.n_max, 6)), np.empty(n, np.intp), np.empty(n, np.intp),
-            np.empty_like(templates))
+    matcher, args = _step_case(half, 7)
     benchmark.group = f"kernel {2 * half + 1}x{2 * half + 1}, 7 points"
-    benchmark.extra_info.update(role="ours", point_frames=n)
-    benchmark(_ncc.step_points, templates, templates, np.zeros((n, 2)), frame, history,
-              settings, p.anchor_radius, 1, *outs)
-    assert np.all(outs[1] > 0)            # every point found its match
+    benchmark.extra_info.update(role="ours", point_frames=7)
+    out = benchmark(matcher.step, *args)
+    assert np.all(out.n_keep > 0)            # every point found its match
 
 
 @pytest.mark.parametrize("half", [4, 7, 10], ids=["9x9", "15x15", "21x21"])

@@ -170,100 +170,74 @@ def test_sub_pixel_cut_at_integer_positions_is_the_window():
     assert np.allclose(cut_template(f, (4.5, 5), 2, 1), (f[4:7, 2:7] + f[4:7, 3:8]) / 2)
 
 
-def test_whole_fan_search_matches_the_step_by_step_reference():
-    """search_fan (one call: fan, NCC, best above T, neighbours) against fan_region,
-    the NumPy NCC and a sort, on random frames, fans and windows."""
-    from fantrack import _ncc, motion
+def _config(**changes):
+    """A kernel StepConfig from Params fields (``n_max`` may exceed Params' range)."""
+    from fantrack import _ncc
+    p = fantrack.Params()
+    fields = dict(threshold=p.threshold, theta=p.theta, v_max=p.v_max, beta_min=p.beta_min,
+                  beta_max=p.beta_max, r_min=p.r_min, w1=p.w1, w2=p.w2, w3=p.w3,
+                  v0=p.speed_scale, anchor_threshold=p.anchor_threshold, n_max=p.n_max,
+                  anchor_radius=p.anchor_radius, subpixel=p.subpixel)
+    fields.update(changes)
+    return _ncc.StepConfig(**fields)
+
+
+def _step(config, templates, anchors, offsets, frame, history, n_max):
+    from fantrack import _ncc
+    n = len(templates)
+    out = dict(rows=np.full((n, n_max, 6), np.nan), n_keep=np.empty(n, np.intp),
+               best=np.empty(n, np.intp), fresh=np.empty_like(templates),
+               n_region=np.empty(n, np.intp), phi_max=np.empty(n))
+    _ncc.step_points(config, templates, anchors, offsets, frame, history, *out.values())
+    return out
+
+
+def test_kernel_fans_hold_the_same_pixels_as_the_numpy_fans():
+    """The kernel's fan (its size, and every member where all of them are kept)
+    against motion.fan_region, which is NumPy only: vertices anywhere, borders
+    included, discs and narrow fans, one to three positions of history."""
+    from fantrack import motion
     from fantrack._reference import ncc_patch_reference
     rng = np.random.default_rng(11)
-    for case in range(150):
-        h, w = rng.integers(30, 70, 2)
-        half = int(rng.integers(1, 6))
+    whole = 0
+    for case in range(300):
+        h, w = rng.integers(20, 50, 2)
+        half = int(rng.integers(1, 4))
         f = _frame(rng, (h, w), DTYPES[case % 4])
-        p_k = rng.uniform(0, [w - 1, h - 1])             # anywhere, borders included
-        m = p_k + rng.normal(0, 5, 2) * (case % 3 != 0)  # a third with M = P_k: a disc
-        beta, radius = float(rng.uniform(20, 360)), float(rng.uniform(0, 12))
+        depth = int(rng.integers(1, 4))
+        p_k = rng.uniform(-2, [w + 1, h + 1])             # anywhere, outside included
+        steps = rng.normal(0, 2.5, (depth - 1, 2)) * (case % 3 != 0)
+        history = np.vstack([p_k - np.cumsum(steps[::-1], axis=0)[::-1], p_k])
+        v_max, beta_min, r_min = float(rng.uniform(1, 6)), float(rng.uniform(10, 120)), 0.5
         tmpl = rng.uniform(0, 255, (2 * half + 1, 2 * half + 1))
-        threshold, n_top = float(rng.uniform(-0.2, 0.3)), int(rng.integers(1, 6))
-        region = motion.fan_region(p_k, m, beta, radius, f.shape, half, half)
+        geometry = motion.fan_geometry(history, v_max, beta_min, 360.0, r_min)
+        region = motion.fan_region(*geometry, f.shape, half, half)
+        n_max = 200
+        config = _config(threshold=-1.0, theta=1.0, v_max=v_max, beta_min=beta_min,
+                         r_min=r_min, anchor_threshold=1.0, n_max=n_max, subpixel="off")
+        out = _step(config, tmpl[None], tmpl[None], np.zeros((1, 2)), f,
+                    np.ascontiguousarray(history[None]), n_max)
+        assert out["n_region"][0] == len(region), case
         phi = ncc_patch_reference(tmpl, f, region)
-        above = np.flatnonzero(phi > threshold)
-        order = above[np.argsort(-phi[above], kind="stable")[:n_top]]
-        xy, top, neigh = np.empty((n_top, 2), np.intp), np.empty(n_top), np.empty((n_top, 4))
-        bounds = motion.fan_bounds(p_k, m, beta, radius, f.shape, half, half)
-        n_region, n_above, phi_max = _ncc.search_fan(tmpl, f, *bounds, threshold, xy, top, neigh)
-        assert n_region == len(region) and n_above == len(above)
-        assert phi_max == pytest.approx(phi.max() if len(phi) else -np.inf, abs=1e-9)
-        k = len(order)
-        assert np.array_equal(xy[:k], region[order]) and np.allclose(top[:k], phi[order], atol=1e-9)
-        for (x, y), row in zip(region[order], neigh[:k]):
-            for (dx, dy), got in zip([(-1, 0), (1, 0), (0, -1), (0, 1)], row):
-                nx, ny = x + dx, y + dy
-                if half <= nx <= w - 1 - half and half <= ny <= h - 1 - half:
-                    ref = ncc_patch_reference(tmpl, f, np.array([[nx, ny]]))[0]
-                    assert got == pytest.approx(ref, abs=1e-9)
-                else:
-                    assert np.isnan(got)
+        assert out["phi_max"][0] == pytest.approx(phi.max() if len(phi) else -np.inf, abs=1e-9)
+        kept = out["n_keep"][0]
+        got = out["rows"][0, :kept, :2].astype(np.intp)
+        order = np.argsort(-phi, kind="stable")[:kept]
+        assert np.array_equal(got, region[order]), case
+        if kept == len(region):
+            whole += 1
+            assert {tuple(q) for q in got} == {tuple(q) for q in region}
+    assert whole > 100        # most cases compare every member
 
 
-def _anchor_reading(anchor, f, x, y, r, threshold, refine=True):
-    """The drift correction spelled out in NumPy: (taken, pixel, refined position)."""
-    from fantrack._reference import ncc_patch_reference
-    from fantrack.subpixel import parabola_offset
-    v, u = anchor.shape[0] // 2, anchor.shape[1] // 2
-    h, w = f.shape
-    cx, cy = int(np.rint(x)), int(np.rint(y))
-    if not (u + r <= cx <= w - 1 - u - r and v + r <= cy <= h - 1 - v - r):
-        return False, None, None
-    d = np.arange(-r, r + 1)
-    grid = np.array([(cx + i, cy + j) for j in d for i in d])
-    phi = ncc_patch_reference(anchor, f, grid).reshape(2 * r + 1, 2 * r + 1)
-    iy, ix = np.unravel_index(np.argmax(phi), phi.shape)
-    spot = np.array([cx + ix - r, cy + iy - r], dtype=float)
-    fine = spot.copy()
-    if refine and 0 < ix < 2 * r and 0 < iy < 2 * r:
-        fine += [parabola_offset(phi[iy, ix - 1], phi[iy, ix], phi[iy, ix + 1]),
-                 parabola_offset(phi[iy - 1, ix], phi[iy, ix], phi[iy + 1, ix])]
-    taken = phi[iy, ix] >= threshold and np.hypot(*(fine - (x, y))) <= r
-    return bool(taken), spot, fine
-
-
-def test_anchor_pull_matches_a_numpy_reading():
-    """The drift correction's kernel: best of the (2r+1)^2 grid, threshold, parabola, reach."""
-    from fantrack import _ncc
-    rng = np.random.default_rng(5)
-    for case in range(60):
-        f = cv2_blur(rng.uniform(0, 255, (60, 60)))
-        r, half = int(rng.integers(1, 5)), int(rng.integers(1, 5))
-        points = rng.uniform(0, 59, (4, 2))
-        anchors = np.stack([f[int(y) - half:int(y) + half + 1, int(x) - half:int(x) + half + 1]
-                            if half <= int(x) <= 59 - half and half <= int(y) <= 59 - half
-                            else rng.uniform(0, 255, (2 * half + 1, 2 * half + 1))
-                            for x, y in points + rng.normal(0, 1.5, (4, 2))])
-        threshold = float(rng.uniform(0.3, 0.9))
-        found, fine = np.empty((4, 2)), np.empty((4, 2))
-        taken = np.empty(4, dtype=np.int8)
-        _ncc.anchor_pull(np.ascontiguousarray(anchors), f, points, r, threshold, True,
-                         found, fine, taken)
-        for a, (x, y) in enumerate(points):
-            expect, spot, ref = _anchor_reading(anchors[a], f, x, y, r, threshold)
-            assert bool(taken[a]) == expect
-            if expect:
-                assert np.array_equal(found[a], spot) and np.allclose(fine[a], ref, atol=1e-9)
-
-
-def test_frame_step_matches_the_python_layer_step_by_step():
-    """step_points (the whole frame step of A points in one call) against the
-    Python layer's functions one by one: prediction, fan, NCC, adaptive N,
-    parabola, F, choice, anchor, the next window."""
-    from fantrack import _ncc, motion
-    from fantrack._reference import cut_patch_reference, ncc_patch_reference
-    from fantrack.candidates import select_candidates
-    from fantrack.evaluation import evaluate
-    from fantrack.subpixel import parabola_offset
+def test_frame_step_matches_the_numpy_reference_step():
+    """step_points (the whole frame step of A points in one call) against
+    _reference.step_point_reference, which shares no code with it: prediction,
+    fan, NCC, adaptive N, parabola, F, choice, anchor, the next window."""
+    from fantrack._reference import cut_patch_reference, step_point_reference
     rng = np.random.default_rng(17)
-    sides = [(-1, 0), (1, 0), (0, -1), (0, 1)]
-    for case in range(120):
+    anchored = 0
+    for case in range(150):
         h, w = rng.integers(30, 70, 2)
         half, r_anchor = int(rng.integers(1, 5)), int(rng.integers(1, 5))
         f = _frame(rng, (h, w), DTYPES[case % 4])
@@ -281,62 +255,120 @@ def test_frame_step_matches_the_python_layer_step_by_step():
                                                             half, [w - 1 - half, h - 1 - half]),
                                                 half, half) for p in last])
         offsets = rng.uniform(-0.5, 0.5, (n_points, 2))
-        threshold, theta = float(rng.uniform(-0.3, 0.5)), float(rng.uniform(0.5, 1.0))
-        v_max, beta_min, r_min = float(rng.uniform(2, 15)), float(rng.uniform(10, 90)), float(rng.uniform(0, 5))
         w1, w2 = rng.uniform(0, 0.4, 2)
-        w3, v0 = 1.0 - w1 - w2, float(rng.uniform(2, 20))
-        anchor_threshold = float(rng.choice([0.3, 0.7, 1.0]))
-        settings = np.array([threshold, theta, v_max, beta_min, 360.0, r_min, w1, w2, w3, v0,
-                             anchor_threshold])
-        rows = np.full((n_points, n_max, 6), np.nan)
-        n_keep, best = np.empty(n_points, np.intp), np.empty(n_points, np.intp)
-        fresh = np.empty_like(templates)
-        _ncc.step_points(templates, anchors, offsets, f, history, settings, r_anchor,
-                         ["off", "report", "track"].index(mode), rows, n_keep, best, fresh)
+        params = fantrack.Params(
+            u=half, v=half, threshold=float(rng.uniform(-0.3, 0.5)),
+            theta=float(rng.uniform(0.5, 1.0)), v_max=float(rng.uniform(2, 15)),
+            beta_min=float(rng.uniform(10, 90)), r_min=float(rng.uniform(0, 5)), w1=w1, w2=w2,
+            w3=1.0 - w1 - w2, v0=float(rng.uniform(2, 20)), n_max=n_max,
+            anchor_threshold=float(rng.choice([0.3, 0.7, 1.0])), anchor_radius=r_anchor,
+            subpixel=mode)
+        config = _config(threshold=params.threshold, theta=params.theta, v_max=params.v_max,
+                         beta_min=params.beta_min, r_min=params.r_min, w1=w1, w2=w2,
+                         w3=params.w3, v0=params.v0, anchor_threshold=params.anchor_threshold,
+                         n_max=n_max, anchor_radius=r_anchor, subpixel=mode)
+        out = _step(config, templates, anchors, offsets, f, history, n_max)
         for a in range(n_points):
-            hist = history[a]
-            p_vel, p_acc, m = motion.predict(hist)
-            p_k, p_km1 = hist[-1], hist[-2] if depth >= 2 else hist[-1]
-            speed = np.hypot(*(p_k - p_km1))
-            beta = motion.vertex_angle(speed, v_max, beta_min, 360.0)
-            radius = motion.search_radius(p_k, p_vel, p_acc, m, v_max, r_min) if depth >= 2 else v_max
-            region = motion.fan_region(p_k, m, beta, radius, f.shape, half, half)
-            phi = ncc_patch_reference(templates[a], f, region)
-            cands, cphi = select_candidates(region, phi, threshold, theta, n_max)
-            assert n_keep[a] == len(cands), case
-            if len(cands) == 0:
-                assert best[a] == -1
-                continue
-            neigh = np.array([[ncc_patch_reference(templates[a], f, np.array([c + d]))[0]
-                               if half <= c[0] + d[0] <= w - 1 - half
-                               and half <= c[1] + d[1] <= h - 1 - half else np.nan
-                               for d in sides] for c in cands])
-            refined = cands + (0.0 if mode == "off" else np.stack(
-                [parabola_offset(neigh[:, 0], cphi, neigh[:, 1]),
-                 parabola_offset(neigh[:, 2], cphi, neigh[:, 3])], axis=1))
-            use = refined if mode == "track" else cands.astype(float)
-            score = evaluate(p_km1, p_k, use, cphi, w1, w2, w3, v0)
-            k = int(np.argmax(score))
-            assert best[a] == k, case
-            got = rows[a, :len(cands)]
-            expect_rows = np.column_stack([use, refined, cphi, score])
-            expect_rows[k] = got[k]          # the chosen row, checked against the anchor below
-            assert np.allclose(got, expect_rows, atol=1e-9), case
-            point = use[k]
-            taken = False
-            if anchor_threshold < 1.0:
-                taken, spot, fine = _anchor_reading(anchors[a], f, *point, r_anchor,
-                                                    anchor_threshold, mode != "off")
-            if taken:
-                point = fine if mode == "track" else spot
-                shown = fine + (offsets[a] if mode == "report" else 0.0)
-            else:
-                shown = refined[k]
-            assert np.allclose(got[k, 0:2], point, atol=1e-9), case
-            assert np.allclose(got[k, 2:4], shown, atol=1e-9), case
-            assert np.allclose(got[k, 4:6], [cphi[k], score[k]], atol=1e-9)
-            where = point if mode == "track" else np.rint(point)
-            assert np.allclose(fresh[a], cut_patch_reference(f, *where, half, half), atol=1e-9)
+            ref = step_point_reference(params, templates[a], anchors[a], offsets[a], f,
+                                       history[a])
+            k = len(ref.rows)
+            assert out["n_keep"][a] == k and out["best"][a] == ref.best, case
+            assert out["n_region"][a] == ref.n_region, case
+            assert out["phi_max"][a] == pytest.approx(ref.phi_max, abs=1e-9)
+            assert np.allclose(out["rows"][a, :k], ref.rows, atol=1e-9), case
+            if k:
+                assert np.allclose(out["fresh"][a], ref.fresh, atol=1e-9), case
+                plain = step_point_reference(params.replace(anchor_threshold=1.0), templates[a],
+                                             anchors[a], offsets[a], f, history[a])
+                anchored += not np.allclose(plain.rows[ref.best], ref.rows[ref.best])
+    assert anchored > 40, anchored     # the anchor moved the chosen point in that many cases
+
+
+def test_anchor_reference_on_a_known_shift():
+    """The reference's anchor pull on a blob moved by a known amount: the pixel, the
+    parabola's refinement towards the true sub-pixel spot, the threshold, the reach."""
+    import cv2
+    from fantrack._reference import anchor_pull_reference
+    base = np.zeros((40, 40))
+    base[20, 20] = 255.0
+    base = cv2.GaussianBlur(base, (0, 0), 1.5)
+    anchor = base[16:25, 16:25].copy()
+    moved = cv2.warpAffine(base, np.float32([[1, 0, 2.3], [0, 1, -1.2]]), (40, 40),
+                           flags=cv2.INTER_CUBIC)
+    taken, spot, fine = anchor_pull_reference(anchor, moved, (20.0, 20.0), 4, 0.6, True)
+    assert taken and spot.tolist() == [22.0, 19.0]
+    assert np.allclose(fine, (22.3, 18.8), atol=0.15)
+    # Asked too far off (the match lies 3.5 px beyond a 2 px reach), or too strictly.
+    assert not anchor_pull_reference(anchor, moved, (19.0, 21.0), 2, 0.6, True)[0]
+    assert not anchor_pull_reference(anchor, moved * 0 + np.arange(40.0), (20, 20), 4, 0.6,
+                                     True)[0]
+
+
+@pytest.mark.parametrize("change, match", [
+    (dict(n_max=0), "n_max"),
+    (dict(anchor_radius=-1), "anchor_radius"),
+    (dict(subpixel="fine"), "subpixel"),
+    (dict(v_max=float("nan")), "v_max"),
+    (dict(v0=0.0), "v0"),
+])
+def test_step_config_refuses_what_the_kernel_cannot_use(change, match):
+    with pytest.raises(ValueError, match=match):
+        _config(**change)
+
+
+def _good_step_arrays(n=2, half=2, depth=3, n_max=5):
+    rng = np.random.default_rng(0)
+    side = 2 * half + 1
+    return dict(templates=rng.random((n, side, side)), anchors=rng.random((n, side, side)),
+                anchor_offsets=np.zeros((n, 2)), frame=rng.random((30, 30)),
+                history=np.tile([(10.0, 10.0), (11.0, 10.0), (12.0, 10.0)][-depth:], (n, 1, 1)),
+                rows=np.empty((n, n_max, 6)), n_keep=np.empty(n, np.intp),
+                best=np.empty(n, np.intp), fresh=np.empty((n, side, side)),
+                n_region=np.empty(n, np.intp), phi_max=np.empty(n))
+
+
+@pytest.mark.parametrize("name, bad, match", [
+    ("history", np.zeros((2, 0, 2)), "1 to 3 positions"),
+    ("history", np.zeros((2, 4, 2)), "1 to 3 positions"),
+    ("history", np.full((2, 3, 2), np.nan), "finite"),
+    ("history", np.full((2, 3, 2), 1e300), "finite"),
+    ("anchors", np.zeros((2, 7, 7)), "anchors must have shape"),
+    ("fresh", np.zeros((2, 3, 3)), "fresh must have shape"),
+    ("templates", np.zeros((2, 4, 5)), "odd"),
+    ("rows", np.zeros((2, 4, 6)), "n_max"),
+    ("rows", np.zeros((1, 5, 6)), "rows"),
+    ("n_keep", np.zeros(1, np.intp), "n_keep"),
+    ("phi_max", np.zeros(3), "phi_max"),
+    ("anchor_offsets", np.zeros((2, 3)), "anchor_offsets"),
+    ("frame", np.zeros((3, 30)), "smaller than"),
+])
+def test_step_points_checks_what_it_indexes(name, bad, match):
+    from fantrack import _ncc
+    arrays = _good_step_arrays()
+    arrays[name] = bad
+    if name == "templates":
+        arrays["anchors"] = arrays["fresh"] = np.zeros_like(bad)
+    with pytest.raises(ValueError, match=match):
+        _ncc.step_points(_config(), **arrays)
+    _ncc.step_points(_config(), **_good_step_arrays())      # and the good case runs
+
+
+def test_ncc_patch_and_cut_patch_check_what_they_index():
+    from fantrack import _ncc
+    f = np.random.default_rng(1).random((20, 20))
+    t = np.ones((5, 5)) + np.eye(5)
+    with pytest.raises(ValueError, match="leaves"):
+        _ncc.ncc_patch(t, f, np.array([[1, 10]], dtype=np.intp), np.empty(1))
+    with pytest.raises(ValueError, match="out"):
+        _ncc.ncc_patch(t, f, np.array([[10, 10]], dtype=np.intp), np.empty(2))
+    with pytest.raises(ValueError, match="odd"):
+        _ncc.ncc_patch(np.ones((4, 5)), f, np.array([[10, 10]], dtype=np.intp), np.empty(1))
+    with pytest.raises(ValueError, match="leaves"):
+        _ncc.cut_patch(f, 17.5, 10.0, np.empty((5, 5)))
+    with pytest.raises(ValueError, match="leaves"):
+        _ncc.cut_patch(f, float("nan"), 10.0, np.empty((5, 5)))
+    with pytest.raises(ValueError, match="odd"):
+        _ncc.cut_patch(f, 10.0, 10.0, np.empty((5, 4)))
 
 
 def cv2_blur(img):

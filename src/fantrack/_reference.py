@@ -1,17 +1,31 @@
-"""Plain NumPy NCC, the reference the compiled kernel is tested against.
+"""The frame step in plain NumPy: the reference the compiled kernel is tested against.
 
-Same definition as ``fantrack._ncc.ncc_at``, written for clarity, not speed:
-each window is cut out and correlated directly, without integral images.
+Same definitions as ``fantrack._ncc``, written for clarity, not speed: each
+window is cut out and correlated directly, without integral images, and each
+stage of a point's step (prediction and fan, NCC, the N-set, sub-pixel
+refinement, F, choice, anchor, the next window) is a call of its own. Nothing
+here calls the compiled module, so the two implementations check each other.
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
+
+from . import motion
+from .candidates import select_candidates
+from .evaluation import evaluate
+from .subpixel import parabola_offset
 
 # Same flatness rule as the kernel: a window whose variance is below this
 # fraction of its sum of squares (values shifted by the template's mean) is flat.
 FLAT_RELATIVE = 1e-10
 
-__all__ = ["ncc_reference", "ncc_patch_reference", "cut_patch_reference"]
+# Left, right, up, down: the neighbours a parabola is fitted through.
+NEIGHBOURS = np.array([(-1, 0), (1, 0), (0, -1), (0, 1)], dtype=np.intp)
+
+__all__ = ["ncc_reference", "ncc_patch_reference", "cut_patch_reference", "neighbour_phi",
+           "anchor_pull_reference", "PointStep", "step_point_reference"]
 
 
 def ncc_reference(frame_a, frame_b, p, candidates, u, v):
@@ -30,6 +44,12 @@ def ncc_reference(frame_a, frame_b, p, candidates, u, v):
     Returns
     -------
     ndarray of float64, shape (K,)
+
+    Examples
+    --------
+    >>> a = np.arange(25.0).reshape(5, 5) ** 2
+    >>> ncc_reference(a, a, (2, 2), np.array([[2, 2]]), 1, 1).round(6).tolist()
+    [1.0]
     """
     x, y = int(p[0]), int(p[1])
     tmpl = np.asarray(frame_a, dtype=np.float64)[y - v:y + v + 1, x - u:x + u + 1]
@@ -37,7 +57,14 @@ def ncc_reference(frame_a, frame_b, p, candidates, u, v):
 
 
 def ncc_patch_reference(template, frame, candidates):
-    """NCC of a (2v+1, 2u+1) template against frame's window at each candidate."""
+    """NCC of a (2v+1, 2u+1) template against frame's window at each (x, y) candidate.
+
+    Examples
+    --------
+    >>> t = np.array([[0.0, 1.0, 0.0], [1.0, 2.0, 1.0], [0.0, 1.0, 0.0]])
+    >>> ncc_patch_reference(t, np.pad(-t, 1), np.array([[2, 2]])).tolist()
+    [-1.0]
+    """
     tmpl = np.asarray(template, dtype=np.float64)
     b = np.asarray(frame, dtype=np.float64)
     v, u = tmpl.shape[0] // 2, tmpl.shape[1] // 2
@@ -59,7 +86,14 @@ def ncc_patch_reference(template, frame, candidates):
 
 
 def cut_patch_reference(frame, x, y, u, v):
-    """Bilinear sample of the (2v+1, 2u+1) window centred at (x, y)."""
+    """Bilinear sample of the (2v+1, 2u+1) window centred at (x, y).
+
+    Examples
+    --------
+    >>> f = np.arange(16.0).reshape(4, 4)
+    >>> cut_patch_reference(f, 1.5, 1.0, 1, 1).tolist()
+    [[0.5, 1.5, 2.5], [4.5, 5.5, 6.5], [8.5, 9.5, 10.5]]
+    """
     f = np.asarray(frame, dtype=np.float64)
     ix, iy = int(np.floor(x)), int(np.floor(y))
     fx, fy = x - ix, y - iy
@@ -67,3 +101,144 @@ def cut_patch_reference(frame, x, y, u, v):
     win = lambda dy, dx: pad[iy - v + dy:iy + v + 1 + dy, ix - u + dx:ix + u + 1 + dx]
     return ((1 - fx) * (1 - fy) * win(0, 0) + fx * (1 - fy) * win(0, 1)
             + (1 - fx) * fy * win(1, 0) + fx * fy * win(1, 1))
+
+
+def _fits(x, y, u, v, shape):
+    height, width = shape
+    return u <= x <= width - 1 - u and v <= y <= height - 1 - v
+
+
+def neighbour_phi(template, frame, candidates):
+    """Phi at the left, right, upper and lower neighbour of each candidate.
+
+    Returns
+    -------
+    ndarray, shape (K, 4)
+        NaN where that neighbour's window leaves the frame.
+
+    Examples
+    --------
+    >>> t = np.arange(9.0).reshape(3, 3) ** 2
+    >>> neighbour_phi(t, np.pad(t, 1), np.array([[2, 2]]))[0, 0]   # (1, 2): window leaves
+    nan
+    """
+    v, u = template.shape[0] // 2, template.shape[1] // 2
+    out = np.full((len(candidates), 4), np.nan)
+    for k, c in enumerate(np.asarray(candidates)):
+        for side, (nx, ny) in enumerate(c + NEIGHBOURS):
+            if _fits(nx, ny, u, v, frame.shape):
+                out[k, side] = ncc_patch_reference(template, frame, np.array([[nx, ny]]))[0]
+    return out
+
+
+def anchor_pull_reference(anchor, frame, point, radius, threshold, refine):
+    """Drift correction: the anchor's best match around the point's nearest pixel.
+
+    NCC on the (2r+1)^2 pixels around it; taken where that grid fits the
+    frame, the best NCC reaches ``threshold`` and the match (refined by a
+    parabola per axis when ``refine`` and the peak is not on the grid's
+    edge) lies within ``radius`` px of ``point``.
+
+    Returns
+    -------
+    taken : bool
+    spot, fine : ndarray, shape (2,), or None
+        The matched pixel and its refined position (x, y); None when the grid
+        does not fit.
+
+    Examples
+    --------
+    >>> f = np.zeros((20, 20)); f[9:12, 11:14] = [[1, 2, 1], [2, 5, 2], [1, 2, 1]]
+    >>> taken, spot, fine = anchor_pull_reference(f[9:12, 11:14], f, (10.2, 10.4), 3, 0.9, False)
+    >>> taken, spot.tolist()
+    (True, [12.0, 10.0])
+    """
+    v, u = anchor.shape[0] // 2, anchor.shape[1] // 2
+    height, width = frame.shape
+    cx, cy = int(np.rint(point[0])), int(np.rint(point[1]))
+    if not (u + radius <= cx <= width - 1 - u - radius
+            and v + radius <= cy <= height - 1 - v - radius):
+        return False, None, None
+    d = np.arange(-radius, radius + 1)
+    grid = np.array([(cx + i, cy + j) for j in d for i in d], dtype=np.intp)
+    phi = ncc_patch_reference(anchor, frame, grid).reshape(2 * radius + 1, 2 * radius + 1)
+    iy, ix = np.unravel_index(int(np.argmax(phi)), phi.shape)
+    spot = np.array([cx + ix - radius, cy + iy - radius], dtype=np.float64)
+    fine = spot.copy()
+    if refine and 0 < ix < 2 * radius and 0 < iy < 2 * radius:
+        fine += [parabola_offset(phi[iy, ix - 1], phi[iy, ix], phi[iy, ix + 1]),
+                 parabola_offset(phi[iy - 1, ix], phi[iy, ix], phi[iy + 1, ix])]
+    taken = phi[iy, ix] >= threshold and np.hypot(*(fine - np.asarray(point))) <= radius
+    return bool(taken), spot, fine
+
+
+class PointStep(NamedTuple):
+    """One point's step: its N-set ``rows`` (n, 6: tracking x, y; reported x, y;
+    Phi; F), the chosen row ``best`` (-1 when n = 0), the window ``fresh`` cut
+    at the chosen tracking position (None when n = 0), the fan's size and its
+    highest Phi (-inf when empty)."""
+
+    rows: np.ndarray
+    best: int
+    fresh: object
+    n_region: int
+    phi_max: float
+
+
+def step_point_reference(params, template, anchor, anchor_offset, frame, history):
+    """One point's frame step, stage by stage (what ``_ncc.step_points`` does for many).
+
+    Parameters
+    ----------
+    params : fantrack.Params
+    template, anchor : ndarray, shape (2v+1, 2u+1)
+    anchor_offset : ndarray, shape (2,)
+        The placed point less the anchor's centre (x, y).
+    frame : ndarray, shape (H, W)
+    history : ndarray, shape (m, 2), m = 1..3
+        Last tracking positions (x, y), oldest first.
+
+    Returns
+    -------
+    PointStep
+
+    Examples
+    --------
+    >>> from fantrack import Params
+    >>> f = np.zeros((30, 30)); f[13:18, 16:21] = np.arange(25.0).reshape(5, 5) % 7
+    >>> step = step_point_reference(Params(u=2, v=2), f[13:18, 16:21], f[13:18, 16:21],
+    ...                             np.zeros(2), f, np.array([(16.0, 15.0), (18.0, 15.0)]))
+    >>> step.rows[step.best, :2].tolist(), round(step.phi_max, 6)
+    ([18.0, 15.0], 1.0)
+    """
+    p = params
+    v, u = template.shape[0] // 2, template.shape[1] // 2
+    geometry = motion.fan_geometry(history, p.v_max, p.beta_min, p.beta_max, p.r_min)
+    region = motion.fan_region(*geometry, frame.shape, u, v)
+    phi = ncc_patch_reference(template, frame, region)
+    phi_max = float(phi.max()) if len(phi) else -np.inf
+    cands, cphi = select_candidates(region, phi, p.threshold, p.theta, p.n_max)
+    if len(cands) == 0:
+        return PointStep(np.empty((0, 6)), -1, None, len(region), phi_max)
+    refined = cands.astype(np.float64)
+    if p.subpixel != "off":
+        neigh = neighbour_phi(template, frame, cands)
+        refined = refined + np.stack([parabola_offset(neigh[:, 0], cphi, neigh[:, 1]),
+                                      parabola_offset(neigh[:, 2], cphi, neigh[:, 3])], axis=1)
+    use = refined if p.subpixel == "track" else cands.astype(np.float64)
+    p_k = history[-1]
+    p_km1 = history[-2] if len(history) >= 2 else p_k
+    score = evaluate(p_km1, p_k, use, cphi, p.w1, p.w2, p.w3, p.speed_scale)
+    rows = np.column_stack([use, refined, cphi, score])
+    best = int(np.argmax(score))
+    if p.anchor_threshold < 1.0:
+        taken, spot, fine = anchor_pull_reference(anchor, frame, use[best], p.anchor_radius,
+                                                  p.anchor_threshold, p.subpixel != "off")
+        if taken:
+            rows[best, 0:2] = fine if p.subpixel == "track" else spot
+            # The anchor locates its centre pixel; the placed point lay
+            # anchor_offset off it.
+            rows[best, 2:4] = fine + (anchor_offset if p.subpixel == "report" else 0.0)
+    where = rows[best, 0:2] if p.subpixel == "track" else np.rint(rows[best, 0:2])
+    fresh = cut_patch_reference(frame, float(where[0]), float(where[1]), u, v)
+    return PointStep(rows, best, fresh, len(region), phi_max)

@@ -6,7 +6,8 @@ import numbers
 import cv2
 import numpy as np
 
-__all__ = ["as_gray_frame", "check_window", "as_points"]
+__all__ = ["as_gray_frame", "check_window", "as_points", "start_frames", "check_names",
+           "check_window_fits", "check_start_points"]
 
 
 def check_window(u, v):
@@ -86,3 +87,70 @@ def as_points(value, name, shape=None):
         bad = np.argwhere(~np.isfinite(arr).all(axis=-1))
         raise ValueError(f"{name} contains NaN or infinite coordinates at index {tuple(bad[0])}")
     return arr
+
+
+def start_frames(frames, init):
+    """The placed points as (S, J, 2) and the S start frames as a list (S = 1 or 3).
+
+    ``init`` of shape (J, 2) goes with one frame, (3, J, 2) with three;
+    ``frames`` is that frame, or a list or array of them.
+    """
+    placed = as_points(init, "init")
+    if placed.ndim == 2:
+        placed = placed[None]
+    elif not (placed.ndim == 3 and placed.shape[0] == 3):
+        raise ValueError(f"init must have shape (J, 2) or (3, J, 2), got {placed.shape}")
+    if placed.shape[1] == 0:
+        raise ValueError("init holds no points; give at least one (x, y)")
+    count = len(placed)
+    if isinstance(frames, np.ndarray):
+        if count == 1 and (frames.ndim == 2 or (frames.ndim == 3 and frames.shape[-1] in (3, 4)
+                                                  and frames.shape[0] != 1)):
+            return placed, [frames]
+        out = list(frames)
+    elif isinstance(frames, (list, tuple)):
+        out = list(frames)
+    else:
+        raise TypeError(f"frames must be an array or a list of frames, got {type(frames).__name__}")
+    if len(out) != count:
+        raise ValueError(f"init asks for {count} start frame(s) but {len(out)} were given")
+    return placed, out
+
+
+def check_names(names, n_points, default_seven):
+    """Point names as a tuple: ``names`` checked, or ``default_seven`` for seven
+    points and ``p0, p1, ...`` otherwise when it is None."""
+    if names is None:
+        return default_seven if n_points == len(default_seven) else tuple(
+            f"p{j}" for j in range(n_points))
+    if isinstance(names, str):
+        raise TypeError("names must be a sequence of strings, not one string")
+    names = tuple(names)
+    if len(names) != n_points:
+        raise ValueError(f"names has {len(names)} entries but init has {n_points} points")
+    for n in names:
+        if not isinstance(n, str) or not n.strip():
+            raise TypeError(f"every name must be a non-empty string, got {n!r}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"names must be unique, got {names!r}")
+    return names
+
+
+def check_window_fits(shape, u, v):
+    """Raise ValueError when the (2u+1) x (2v+1) window is larger than (H, W) frames."""
+    if 2 * u + 1 > shape[1] or 2 * v + 1 > shape[0]:
+        raise ValueError(
+            f"the {2 * u + 1}x{2 * v + 1} window (u={u}, v={v}) is larger than "
+            f"the {shape[1]}x{shape[0]} frames")
+
+
+def check_start_points(placed, shape, u, v, names):
+    """Raise ValueError for a placed point (S, J, 2) whose window leaves the (H, W) frame."""
+    height, width = shape
+    for t, pts in enumerate(placed):
+        for j, (x, y) in enumerate(pts):
+            if not (u <= x <= width - 1 - u and v <= y <= height - 1 - v):
+                raise ValueError(
+                    f"init point {names[j]!r} in frame {t} at ({x:g}, {y:g}) is too close "
+                    f"to the border or outside the {width}x{height} frame: its window needs "
+                    f"x in [{u}, {width - 1 - u}] and y in [{v}, {height - 1 - v}]")

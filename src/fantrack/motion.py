@@ -8,9 +8,7 @@ import math
 
 import numpy as np
 
-from . import _ncc
-
-__all__ = ["predict", "vertex_angle", "search_radius", "fan_region", "fan_bounds"]
+__all__ = ["predict", "vertex_angle", "search_radius", "fan_geometry", "fan_region"]
 
 
 def predict(history):
@@ -67,6 +65,40 @@ def search_radius(p_k, p_vel, p_acc, m, v_max, r_min):
     return float(radius) if radius.ndim == 0 else radius
 
 
+def fan_geometry(history, v_max, beta_min, beta_max, r_min):
+    """The fan a point is searched in next: vertex, aim, vertex angle, radius.
+
+    Parameters
+    ----------
+    history : array_like, shape (m, 2), m = 1..3
+        The point's last positions (x, y), oldest first.
+    v_max, beta_min, beta_max, r_min : float
+        As in :class:`fantrack.Params`.
+
+    Returns
+    -------
+    tuple
+        ``(p_k, m, beta, radius)``, the arguments of :func:`fan_region`
+        before ``shape``. With one position the speed is unknown, not zero,
+        so the fan is the disc of radius ``v_max``.
+
+    Examples
+    --------
+    >>> p_k, m, beta, radius = fan_geometry([(0, 0), (4, 0), (8, 0)], 12.0, 40.0, 360.0, 3.0)
+    >>> p_k.tolist(), m.tolist(), beta, radius
+    ([8.0, 0.0], [12.0, 0.0], 120.0, 7.0)
+    """
+    hist = np.asarray(history, dtype=np.float64)
+    p_vel, p_acc, m = predict(hist)
+    p_k = hist[-1]
+    if len(hist) >= 2:
+        speed = math.hypot(*(hist[-1] - hist[-2]))
+        radius = search_radius(p_k, p_vel, p_acc, m, v_max, r_min)
+    else:
+        speed, radius = 0.0, float(v_max)
+    return p_k, m, vertex_angle(speed, v_max, beta_min, beta_max), radius
+
+
 def fan_region(p_k, m, beta, radius, shape, u, v):
     """Integer pixels of the fan-shaped search region.
 
@@ -91,48 +123,37 @@ def fan_region(p_k, m, beta, radius, shape, u, v):
     -------
     ndarray of intp, shape (K, 2)
         (x, y) of every pixel q with |q - p_k| <= radius and
-        angle(q - p_k, m - p_k) <= beta / 2, plus the pixel nearest ``p_k``;
-        K may be 0 when every such pixel is too close to the border.
-    """
-    bounds = fan_bounds(p_k, m, beta, radius, shape, u, v)
-    px, py, ax, ay, cos_half, full, r, x_lo, x_hi, y_lo, y_hi, vx, vy, vertex_ok = bounds
-    if x_lo > x_hi or y_lo > y_hi:
-        pts = np.empty((0, 2), dtype=np.intp)
-    else:
-        buf = np.empty(((x_hi - x_lo + 1) * (y_hi - y_lo + 1), 2), dtype=np.intp)
-        count = _ncc.fan_pixels(px, py, ax, ay, cos_half, full, r, x_lo, x_hi, y_lo, y_hi, buf)
-        pts = buf[:count]
-    if vertex_ok and not np.any((pts[:, 0] == vx) & (pts[:, 1] == vy)):
-        # The vertex has no direction; it always belongs to the region.
-        pts = np.concatenate([np.array([(vx, vy)], dtype=np.intp), pts])
-    return pts
+        angle(q - p_k, m - p_k) <= beta / 2, in row-major order, after the
+        pixel nearest ``p_k`` when the fan does not hold it; K may be 0 when
+        every such pixel is too close to the border.
 
-
-def fan_bounds(p_k, m, beta, radius, shape, u, v):
-    """The fan as the compiled kernel takes it (see :func:`fan_region`).
-
-    Returns
-    -------
-    tuple
-        (px, py, ax, ay, cos_half, full, radius, x_lo, x_hi, y_lo, y_hi, vx, vy,
-        vertex_ok): the vertex, the unit axis, cos(beta/2), whether the fan is
-        a full disc, the radius, the scan box clipped to where windows fit,
-        the vertex pixel and whether its window fits.
+    Examples
+    --------
+    >>> fan_region((10, 10), (12, 10), 90.0, 2.0, (40, 40), 3, 3).tolist()
+    [[11, 9], [10, 10], [11, 10], [12, 10], [11, 11]]
     """
     height, width = shape
     px, py = float(p_k[0]), float(p_k[1])
     r = max(float(radius), 0.0)
-    x_lo = max(math.ceil(px - r), u)
-    x_hi = min(math.floor(px + r), width - 1 - u)
-    y_lo = max(math.ceil(py - r), v)
-    y_hi = min(math.floor(py + r), height - 1 - v)
-    vx, vy = round(px), round(py)
-    vertex_ok = u <= vx <= width - 1 - u and v <= vy <= height - 1 - v
     ax, ay = float(m[0]) - px, float(m[1]) - py
-    axis_len = math.hypot(ax, ay)
+    axis_len = math.sqrt(ax * ax + ay * ay)
     full = beta >= 360.0 or axis_len <= 1e-12
     if not full:
         ax, ay = ax / axis_len, ay / axis_len
-    return (px, py, ax, ay, math.cos(math.radians(beta) / 2.0), full, r,
-            x_lo, x_hi, y_lo, y_hi, vx, vy, vertex_ok)
-
+    cos_half = math.cos(math.radians(beta) / 2.0)
+    xs = np.arange(max(math.ceil(px - r), u), min(math.floor(px + r), width - 1 - u) + 1)
+    ys = np.arange(max(math.ceil(py - r), v), min(math.floor(py + r), height - 1 - v) + 1)
+    gx, gy = np.meshgrid(xs, ys)
+    dx, dy = gx.ravel() - px, gy.ravel() - py
+    dist2 = dx * dx + dy * dy
+    inside = dist2 <= r * r + 1e-9
+    if not full:
+        # angle <= beta/2  <=>  cos(angle) >= cos(beta/2)
+        inside &= dx * ax + dy * ay >= cos_half * np.sqrt(dist2) - 1e-9
+    pts = np.stack([gx.ravel()[inside], gy.ravel()[inside]], axis=1).astype(np.intp)
+    vx, vy = round(px), round(py)
+    vertex_ok = u <= vx <= width - 1 - u and v <= vy <= height - 1 - v
+    if vertex_ok and not np.any((pts[:, 0] == vx) & (pts[:, 1] == vy)):
+        # The vertex has no direction; it always belongs to the region.
+        pts = np.concatenate([np.array([(vx, vy)], dtype=np.intp), pts])
+    return pts

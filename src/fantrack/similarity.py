@@ -8,7 +8,6 @@ from __future__ import annotations
 import numpy as np
 
 from . import _ncc
-from ._reference import cut_patch_reference, ncc_patch_reference
 from ._validation import as_gray_frame, check_window
 
 __all__ = ["ncc", "window_inside", "cut_template", "phi_patch", "kernel_frame"]
@@ -39,25 +38,20 @@ def kernel_frame(frame):
     return np.ascontiguousarray(frame)
 
 
-def phi_patch(template, frame, candidates, backend="compiled"):
-    """NCC of a template patch at trusted inputs: candidates whose windows fit.
+def phi_patch(template, frame, candidates):
+    """NCC of a template patch at candidates whose windows fit (compiled).
 
-    Internal fast path of the tracker: ``template`` a C-contiguous float64
-    (2v+1, 2u+1) array, ``frame`` a kernel frame, ``candidates`` a C-contiguous
-    intp (K, 2) array.
+    ``template`` a C-contiguous float64 (2v+1, 2u+1) array, ``frame`` a kernel
+    frame, ``candidates`` an intp (K, 2) array; the kernel checks each.
     """
-    if backend == "numpy":
-        return ncc_patch_reference(template, frame, candidates)
     out = np.empty(len(candidates), dtype=np.float64)
-    _ncc.ncc_patch(template, frame, candidates, out)
+    _ncc.ncc_patch(template, frame, np.ascontiguousarray(candidates, dtype=np.intp), out)
     return out
 
 
-def cut_template(frame, point, u, v, backend="compiled"):
+def cut_template(frame, point, u, v):
     """The (2v+1, 2u+1) float64 window centred at the (x, y) ``point``, bilinearly
-    sampled; its window must lie inside the frame (the caller checks)."""
-    if backend == "numpy":
-        return cut_patch_reference(frame, float(point[0]), float(point[1]), u, v)
+    sampled (compiled); the window must lie inside the frame."""
     out = np.empty((2 * v + 1, 2 * u + 1), dtype=np.float64)
     _ncc.cut_patch(frame, float(point[0]), float(point[1]), out)
     return out

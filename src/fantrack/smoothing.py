@@ -12,8 +12,9 @@ import math
 import numpy as np
 
 from .evaluation import ZERO_MOTION
+from .history import TX, TY
 
-__all__ = ["triple_deviation", "path_deviation", "smooth_trajectory"]
+__all__ = ["triple_deviation", "path_deviation", "smooth_trajectory", "SmoothingSchedule"]
 
 
 def triple_deviation(a, b, c, w1, w2, v0):
@@ -121,3 +122,65 @@ def smooth_trajectory(points, alternatives, fixed, start, stop, w1=0.5, w2=0.5, 
         pts[k] = a
         swapped.add(k)
     return np.array(pts, dtype=np.float64).reshape(p.shape), sorted(swapped)
+
+
+class SmoothingSchedule:
+    """When to smooth around the points a person placed, and doing it.
+
+    A point placed in frame m is smoothed over frames m - w .. m + w
+    (w = ``smooth_window``) once frame m + w exists, or at the end of the run;
+    each frame of that span may take another member of its N-set.
+
+    Parameters
+    ----------
+    params : fantrack.Params
+        ``smooth_window``, ``smooth_w1``, ``smooth_w2`` and the speed scale.
+
+    Examples
+    --------
+    >>> from fantrack import Params
+    >>> s = SmoothingSchedule(Params(smooth_window=3))
+    >>> s.add(0, 8)
+    >>> s.pending
+    [(0, 8)]
+    """
+
+    def __init__(self, params):
+        self.window = params.smooth_window
+        self._weights = (params.smooth_w1, params.smooth_w2, params.speed_scale)
+        self.pending = []          # (point index, frame index of a manual point)
+
+    def add(self, j, frame_index):
+        """Point j was placed by hand in frame ``frame_index``."""
+        self.pending.append((j, frame_index))
+
+    def run_due(self, history, final):
+        """Smooth every pending span whose later half exists (all when ``final``).
+
+        Swaps go into ``history`` through its ``take_row``.
+
+        Returns
+        -------
+        list of int
+            Points whose latest frame now stands at another N-set member.
+        """
+        w = self.window
+        last = len(history) - 1
+        due = [(j, m) for j, m in self.pending if final or m + w <= last]
+        if not due:
+            return []
+        self.pending = [e for e in self.pending if e not in due]
+        if w == 0:
+            return []
+        moved = []
+        for j, m in due:
+            start, stop = max(0, m - w), min(last, m + w) + 1
+            tracked, placed, nsets = history.span(j, start, stop)
+            smoothed, swapped = smooth_trajectory(tracked, [ns[:, TX:TY + 1] for ns in nsets],
+                                                  placed, 0, len(tracked), *self._weights)
+            for i in swapped:
+                row = int(np.argmin(np.hypot(*(nsets[i][:, TX:TY + 1] - smoothed[i]).T)))
+                history.take_row(start + i, j, row)
+                if start + i == last:
+                    moved.append(j)
+        return moved

@@ -1,0 +1,177 @@
+"""Everything a tracking run has recorded, frame by frame, and its one writer.
+
+Each frame holds, per point: the position tracking runs on, the position
+reported, the status, Phi, F, the frame's N-set (candidate set) and which of
+its rows was chosen. Correction and smoothing revise earlier frames, but only
+through :meth:`History.take_row`; N-sets older than smoothing can reach are
+dropped, so that memory grows by the result arrays alone.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .params import Params
+from .result import Result
+from .status import Status
+
+__all__ = ["TX", "TY", "RX", "RY", "PHI", "SCORE", "FrameRecord", "History"]
+
+#: Columns of an N-set row: tracking x, y; reported x, y; Phi; F.
+TX, TY, RX, RY, PHI, SCORE = range(6)
+
+
+class FrameRecord(NamedTuple):
+    """One frame of J points, as :meth:`FrameRecord.empty` lays it out.
+
+    Attributes
+    ----------
+    tracked, reported : ndarray, shape (J, 2)
+        (x, y) tracking and reported positions, NaN where there is none.
+    status : ndarray of int8, shape (J,)
+    phi, score : ndarray, shape (J,)
+    nsets : list of (ndarray of shape (n, 6) or None), length J
+    chosen : ndarray of intp, shape (J,)
+        The N-set row each point took, -1 where it has no N-set.
+    """
+
+    tracked: np.ndarray
+    reported: np.ndarray
+    status: np.ndarray
+    phi: np.ndarray
+    score: np.ndarray
+    nsets: list
+    chosen: np.ndarray
+
+    @classmethod
+    def empty(cls, n_points):
+        """A frame with no position, Phi or N-set for any point (status to be set).
+
+        Examples
+        --------
+        >>> FrameRecord.empty(2).tracked.shape
+        (2, 2)
+        """
+        nan2 = np.full((n_points, 2), np.nan)
+        return cls(nan2, nan2.copy(), np.zeros(n_points, dtype=np.int8),
+                   np.full(n_points, np.nan), np.full(n_points, np.nan), [None] * n_points,
+                   np.full(n_points, -1, dtype=np.intp))
+
+    @classmethod
+    def placed(cls, points):
+        """Points placed by hand: both positions ``points`` (J, 2), status MANUAL.
+
+        Examples
+        --------
+        >>> FrameRecord.placed([(1.0, 2.0)]).status.tolist()
+        [0]
+        """
+        rec = cls.empty(len(points))
+        rec.set_point(slice(None), Status.MANUAL, points)
+        return rec
+
+    def set_point(self, j, status, position=None):
+        """Point j's entry without a match: a status and, where it has one, its
+        (x, y) position (both tracking and reported)."""
+        self.status[j] = status
+        if position is not None:
+            self.tracked[j] = position
+            self.reported[j] = position
+
+    def take_rows(self, points, rows, chosen, nsets, status=None):
+        """Points that took a member of their N-set.
+
+        Parameters
+        ----------
+        points : ndarray of int, shape (K,)
+        rows : ndarray, shape (K, 6)
+            The members taken (N-set rows).
+        chosen : ndarray of int, shape (K,)
+            Their indices in their N-sets.
+        nsets : sequence of ndarray, length K
+        status : Status, optional
+            The points' new status; None keeps it.
+        """
+        if status is not None:
+            self.status[points] = status
+        self.tracked[points] = rows[:, TX:TY + 1]
+        self.reported[points] = rows[:, RX:RY + 1]
+        self.phi[points] = rows[:, PHI]
+        self.score[points] = rows[:, SCORE]
+        self.chosen[points] = chosen
+        for j, nset in zip(np.asarray(points).tolist(), nsets):
+            self.nsets[j] = nset
+
+
+class History:
+    """The frames of one tracking run, appended one at a time.
+
+    Parameters
+    ----------
+    n_points : int
+    keep_nsets : int
+        How many of the latest frames keep their N-sets (older ones are
+        dropped; nothing reaches back further).
+
+    Examples
+    --------
+    >>> h = History(1, keep_nsets=4)
+    >>> h.append(FrameRecord.placed([(3.0, 4.0)]))
+    >>> len(h), h.recent([0]).tolist()
+    (1, [[[3.0, 4.0]]])
+    """
+
+    def __init__(self, n_points, keep_nsets):
+        self.n_points = n_points
+        self._keep = keep_nsets
+        self._frames: list[FrameRecord] = []
+
+    def __len__(self):
+        return len(self._frames)
+
+    def append(self, record: FrameRecord):
+        """Add the next frame."""
+        self._frames.append(record)
+        old = len(self._frames) - 1 - self._keep
+        if old >= 0 and any(ns is not None for ns in self._frames[old].nsets):
+            self._frames[old] = self._frames[old]._replace(nsets=[None] * self.n_points)
+
+    def last(self) -> FrameRecord:
+        """The latest frame (read it; revise it only through :meth:`take_row`)."""
+        return self._frames[-1]
+
+    def recent(self, points, depth=3):
+        """The last ``depth`` tracking positions of ``points``: (A, m, 2), oldest first."""
+        return np.stack([f.tracked[points] for f in self._frames[-depth:]], axis=1)
+
+    def take_row(self, t, j, row, status=None):
+        """Point j in frame t takes row ``row`` of that frame's N-set (and ``status``)."""
+        rec = self._frames[t]
+        nset = rec.nsets[j]
+        rec.take_rows([j], nset[row][None], [row], [nset], status)
+
+    def span(self, j, start, stop):
+        """Point j over frames start..stop-1, as smoothing reads it.
+
+        Returns
+        -------
+        tracked : ndarray, shape (n, 2)
+        placed : ndarray of bool, shape (n,)
+            Frames where it was placed by hand.
+        nsets : list of ndarray, each (n_k, 6)
+            Each frame's N-set, empty where there is none.
+        """
+        frames = self._frames[start:stop]
+        tracked = np.array([f.tracked[j] for f in frames])
+        placed = np.array([f.status[j] == Status.MANUAL for f in frames])
+        nsets = [np.empty((0, 6)) if f.nsets[j] is None else f.nsets[j] for f in frames]
+        return tracked, placed, nsets
+
+    def result(self, names, params: Params) -> Result:
+        """The reported positions, statuses, Phi and F of every frame as a :class:`Result`."""
+        return Result(points=np.array([f.reported for f in self._frames]),
+                      status=np.array([f.status for f in self._frames], dtype=np.int8),
+                      phi=np.array([f.phi for f in self._frames]),
+                      score=np.array([f.score for f in self._frames]),
+                      names=tuple(names), params=params)

@@ -1,0 +1,214 @@
+"""Matching points into a frame: one interface, a compiled and a reference engine.
+
+A :class:`Matcher` does everything the tracker asks of pixels: a whole frame's
+step for many points (:meth:`Matcher.step`), the windows points are matched
+with (:meth:`Matcher.cut`) and the forward-backward check
+(:meth:`Matcher.consistent`). :class:`CompiledMatcher` runs the kernel
+``fantrack._ncc``; :class:`ReferenceMatcher` the plain NumPy reading in
+``fantrack._reference`` and nothing compiled. :func:`make_matcher` picks one
+from ``Params.backend``, once per tracking run.
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from . import _ncc, motion
+from ._reference import cut_patch_reference, ncc_patch_reference, step_point_reference
+from .params import Params
+from .similarity import cut_template, phi_patch
+
+__all__ = ["StepOutcome", "Matcher", "CompiledMatcher", "ReferenceMatcher", "make_matcher"]
+
+
+class StepOutcome(NamedTuple):
+    """What one frame step found for A points.
+
+    Attributes
+    ----------
+    rows : ndarray, shape (A, n_max, 6)
+        N-set rows (columns: see ``fantrack.history``); only the first
+        ``n_keep[a]`` of point a are set.
+    n_keep : ndarray of intp, shape (A,)
+        Candidates kept (0: no pixel had Phi above the threshold).
+    best : ndarray of intp, shape (A,)
+        The chosen row, -1 where n_keep is 0.
+    fresh : ndarray, shape (A, 2v+1, 2u+1)
+        The window at the chosen tracking position (where n_keep > 0).
+    n_region : ndarray of intp, shape (A,)
+        Pixels in each point's fan.
+    phi_max : ndarray, shape (A,)
+        Highest Phi in each fan, -inf when it is empty.
+    """
+
+    rows: np.ndarray
+    n_keep: np.ndarray
+    best: np.ndarray
+    fresh: np.ndarray
+    n_region: np.ndarray
+    phi_max: np.ndarray
+
+    def nset(self, a):
+        """Point a's N-set, shape (n_keep[a], 6)."""
+        return self.rows[a, :self.n_keep[a]]
+
+
+class Matcher:
+    """The pixel work of tracking with fixed :class:`~fantrack.Params`.
+
+    Subclasses implement :meth:`step`, :meth:`phi` and :meth:`_cut_at`.
+
+    Parameters
+    ----------
+    params : Params
+    """
+
+    def __init__(self, params: Params):
+        self.params = params
+
+    def step(self, templates, anchors, anchor_offsets, frame, history) -> StepOutcome:
+        """Predict, search, choose, anchor and re-cut the window of A points.
+
+        Parameters
+        ----------
+        templates, anchors : ndarray, shape (A, 2v+1, 2u+1)
+        anchor_offsets : ndarray, shape (A, 2)
+        frame : ndarray, shape (H, W)
+            A frame in the kernel's layout (``similarity.kernel_frame``).
+        history : ndarray, shape (A, m, 2), m = 1..3
+            Each point's last tracking positions (x, y), oldest first.
+        """
+        raise NotImplementedError
+
+    def phi(self, template, frame, pixels):
+        """NCC of ``template`` at integer (x, y) ``pixels`` (K, 2) whose windows fit."""
+        raise NotImplementedError
+
+    def _cut_at(self, frame, x, y):
+        raise NotImplementedError
+
+    def cut(self, frame, point):
+        """The window a point at (x, y) is matched with, and the point's offset from its centre.
+
+        Centred exactly on the point when tracking sub-pixel positions, else on
+        its nearest pixel; the offset (x, y) is then what the anchor's match
+        adds back.
+
+        Returns
+        -------
+        window : ndarray, shape (2v+1, 2u+1)
+        offset : ndarray, shape (2,)
+        """
+        point = np.asarray(point, dtype=np.float64)
+        where = point if self.params.subpixel == "track" else np.rint(point)
+        return self._cut_at(frame, float(where[0]), float(where[1])), point - where
+
+    def consistent(self, fresh, previous_frame, previous_point):
+        """Forward-backward check: ``fresh`` (the new frame's window at the chosen
+        point), searched for in the previous frame within ``fb_tolerance`` + 1 px
+        of the previous position, must be found within ``fb_tolerance`` px of it.
+        Always true when ``fb_tolerance`` is 0."""
+        p = self.params
+        if p.fb_tolerance <= 0:
+            return True
+        r = int(math.ceil(p.fb_tolerance)) + 1
+        region = motion.fan_region(previous_point, previous_point, 360.0, r,
+                                   previous_frame.shape, p.u, p.v)
+        if len(region) == 0:
+            return True
+        back = region[int(np.argmax(self.phi(fresh, previous_frame, region)))]
+        return math.hypot(back[0] - previous_point[0], back[1] - previous_point[1]) \
+            <= p.fb_tolerance
+
+
+class CompiledMatcher(Matcher):
+    """The kernel's engine: one ``_ncc.step_points`` call per frame step.
+
+    Examples
+    --------
+    >>> from fantrack import Params
+    >>> f = np.zeros((30, 30)); f[13:18, 16:21] = np.arange(25.0).reshape(5, 5) % 7
+    >>> m = CompiledMatcher(Params(u=2, v=2))
+    >>> window, _ = m.cut(f, (18, 15))
+    >>> out = m.step(window[None], window[None], np.zeros((1, 2)), f,
+    ...              np.array([[(16.0, 15.0), (18.0, 15.0)]]))
+    >>> out.nset(0)[out.best[0], :2].tolist()
+    [18.0, 15.0]
+    """
+
+    def __init__(self, params: Params):
+        super().__init__(params)
+        p = params
+        self._config = _ncc.StepConfig(
+            threshold=p.threshold, theta=p.theta, v_max=p.v_max, beta_min=p.beta_min,
+            beta_max=p.beta_max, r_min=p.r_min, w1=p.w1, w2=p.w2, w3=p.w3, v0=p.speed_scale,
+            anchor_threshold=p.anchor_threshold, n_max=p.n_max, anchor_radius=p.anchor_radius,
+            subpixel=p.subpixel)
+
+    def step(self, templates, anchors, anchor_offsets, frame, history) -> StepOutcome:
+        n = len(templates)
+        out = StepOutcome(np.empty((n, self.params.n_max, 6)), np.empty(n, np.intp),
+                          np.empty(n, np.intp), np.empty_like(templates),
+                          np.empty(n, np.intp), np.empty(n))
+        _ncc.step_points(self._config, templates, anchors, anchor_offsets, frame,
+                         np.ascontiguousarray(history, dtype=np.float64), out.rows,
+                         out.n_keep, out.best, out.fresh, out.n_region, out.phi_max)
+        return out
+
+    def phi(self, template, frame, pixels):
+        return phi_patch(template, frame, pixels)
+
+    def _cut_at(self, frame, x, y):
+        return cut_template(frame, (x, y), self.params.u, self.params.v)
+
+
+class ReferenceMatcher(Matcher):
+    """The NumPy engine (``backend='numpy'``): ``fantrack._reference``, point by point.
+
+    Examples
+    --------
+    >>> from fantrack import Params
+    >>> f = np.zeros((30, 30)); f[13:18, 16:21] = np.arange(25.0).reshape(5, 5) % 7
+    >>> m = ReferenceMatcher(Params(u=2, v=2))
+    >>> window, _ = m.cut(f, (18, 15))
+    >>> out = m.step(window[None], window[None], np.zeros((1, 2)), f,
+    ...              np.array([[(16.0, 15.0), (18.0, 15.0)]]))
+    >>> out.nset(0)[out.best[0], :2].tolist()
+    [18.0, 15.0]
+    """
+
+    def step(self, templates, anchors, anchor_offsets, frame, history) -> StepOutcome:
+        n = len(templates)
+        out = StepOutcome(np.full((n, self.params.n_max, 6), np.nan), np.zeros(n, np.intp),
+                          np.full(n, -1, np.intp), np.zeros_like(templates),
+                          np.zeros(n, np.intp), np.full(n, -np.inf))
+        for a in range(n):
+            found = step_point_reference(self.params, templates[a], anchors[a],
+                                         anchor_offsets[a], frame, np.asarray(history[a]))
+            k = len(found.rows)
+            out.rows[a, :k] = found.rows
+            out.n_keep[a], out.best[a] = k, found.best
+            out.n_region[a], out.phi_max[a] = found.n_region, found.phi_max
+            if found.fresh is not None:
+                out.fresh[a] = found.fresh
+        return out
+
+    def phi(self, template, frame, pixels):
+        return ncc_patch_reference(template, frame, pixels)
+
+    def _cut_at(self, frame, x, y):
+        return cut_patch_reference(frame, x, y, self.params.u, self.params.v)
+
+
+def make_matcher(params: Params) -> Matcher:
+    """The engine ``params.backend`` names: 'compiled' or 'numpy'.
+
+    Examples
+    --------
+    >>> from fantrack import Params
+    >>> type(make_matcher(Params(backend="numpy"))).__name__
+    'ReferenceMatcher'
+    """
+    return ReferenceMatcher(params) if params.backend == "numpy" else CompiledMatcher(params)

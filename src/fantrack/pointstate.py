@@ -1,0 +1,70 @@
+"""What each point carries from one frame to the next, as (J, ...) arrays.
+
+Kept as arrays so that a frame's kernel call reads every point's windows
+without gathering them. The N-set and the chosen row live in the history,
+which they are part of.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["PointStates"]
+
+
+class PointStates:
+    """Templates, anchors and counters of J points.
+
+    Parameters
+    ----------
+    windows : ndarray, shape (J, 2v+1, 2u+1)
+        Each point's window where it was placed; the first template and anchor.
+    offsets : ndarray, shape (J, 2)
+        Each placed point less its window's centre (x, y).
+
+    Attributes
+    ----------
+    templates : ndarray, shape (J, 2v+1, 2u+1)
+        The window each point is matched with in the next frame.
+    anchors : ndarray, shape (J, 2v+1, 2u+1)
+        The window cut where a person last placed the point, which pulls it
+        back when frame-to-frame matching drifts off it.
+    anchor_offsets : ndarray, shape (J, 2)
+        That placed point less the anchor's centre (x, y): non-zero when the
+        anchor was cut on the nearest whole pixel.
+    active : ndarray of bool, shape (J,)
+        False once a point is lost or out of frame: it is not searched again.
+    n_predicted : ndarray of int, shape (J,)
+        Predicted frames in a row.
+
+    Examples
+    --------
+    >>> s = PointStates(np.zeros((2, 3, 3)), np.zeros((2, 2)))
+    >>> s.active.tolist(), s.templates is s.anchors
+    ([True, True], False)
+    """
+
+    def __init__(self, windows, offsets):
+        self.templates = np.array(windows, dtype=np.float64)
+        self.anchors = self.templates.copy()
+        self.anchor_offsets = np.array(offsets, dtype=np.float64)
+        n = len(self.templates)
+        self.active = np.ones(n, dtype=bool)
+        self.n_predicted = np.zeros(n, dtype=np.intp)
+
+    def active_points(self):
+        """Indices of the points still searched, ascending."""
+        return np.flatnonzero(self.active)
+
+    def matched(self, points, fresh, blend):
+        """Points matched this frame: their templates move towards ``fresh``
+        (A, 2v+1, 2u+1) by ``blend`` (1 replaces them)."""
+        self.templates[points] = fresh if blend >= 1.0 else (
+            (1.0 - blend) * self.templates[points] + blend * fresh)
+        self.n_predicted[points] = 0
+
+    def placed(self, j, window, offset):
+        """Point j placed by a person: its template and anchor become ``window``."""
+        self.templates[j] = window
+        self.anchors[j] = window
+        self.anchor_offsets[j] = offset
+        self.n_predicted[j] = 0

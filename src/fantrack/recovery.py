@@ -1,0 +1,236 @@
+"""When a point finds no match: correction, then a person, then the policy.
+
+Correction (SPEC D) retries the point from the other members of the previous
+frame's N-set, through the same matcher step as every other search. When that
+fails too, ``on_lost`` is asked with a :class:`LostEvent`; without an answer,
+``Params.policy`` decides: predict, stop, or raise :class:`TrackingLost`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from . import motion
+from .history import TX, TY
+from .status import Status
+
+__all__ = ["LostEvent", "TrackingLost", "FramePair", "Retry", "Recovery"]
+
+
+@dataclass(frozen=True)
+class LostEvent:
+    """What ``on_lost`` is told when neither matching nor correction found a point.
+
+    Attributes
+    ----------
+    frame_index : int
+        Index of the frame the point is missing in.
+    point_name : str
+    point_index : int
+    p_velocity, p_acceleration : ndarray, shape (2,)
+        P' and P'', the constant-velocity and constant-acceleration
+        predictions (x, y), offered as reference points; computed from the
+        positions the tracker runs on (whole pixels unless
+        ``subpixel='track'``).
+    prediction : ndarray, shape (2,)
+        M, the midpoint of the two, where the 'predict' policy would put it.
+    region : ndarray of intp, shape (K, 2)
+        (x, y) pixels of the search region.
+    best_phi : float
+        Highest NCC seen in the region and in the correction attempts (NaN if
+        the region was empty).
+    previous_frame, frame : ndarray, shape (H, W)
+        Greyscale frames ``frame_index - 1`` and ``frame_index`` as given
+        (before any ``presmooth``).
+
+    Examples
+    --------
+    >>> import fantrack
+    >>> frames = np.zeros((4, 30, 30)); frames[:3, 10:15, 10:15] = np.arange(25.0).reshape(5, 5)
+    >>> seen = []
+    >>> r = fantrack.track(frames, [(12, 12)], params=fantrack.Params(u=2, v=2, policy="stop"),
+    ...                    on_lost=seen.append)
+    >>> seen[0].frame_index, seen[0].point_name, r.status[3, 0] == fantrack.Status.LOST
+    (3, 'p0', True)
+    """
+
+    frame_index: int
+    point_name: str
+    point_index: int
+    p_velocity: np.ndarray
+    p_acceleration: np.ndarray
+    prediction: np.ndarray
+    region: np.ndarray
+    best_phi: float
+    previous_frame: np.ndarray
+    frame: np.ndarray
+
+
+class TrackingLost(RuntimeError):
+    """Raised by the 'raise' policy; ``.event`` holds the :class:`LostEvent`.
+
+    Examples
+    --------
+    >>> import fantrack
+    >>> frames = np.zeros((4, 30, 30)); frames[:3, 10:15, 10:15] = np.arange(25.0).reshape(5, 5)
+    >>> try:
+    ...     fantrack.track(frames, [(12, 12)], params=fantrack.Params(u=2, v=2, policy="raise"))
+    ... except TrackingLost as lost:
+    ...     print(lost.event.frame_index)
+    3
+    """
+
+    def __init__(self, event: LostEvent):
+        self.event = event
+        super().__init__(
+            f"point {event.point_name!r} lost in frame {event.frame_index}: no pixel of the "
+            f"search region has Phi above the threshold (best {event.best_phi:.3f}) and "
+            f"correction failed")
+
+
+class FramePair(NamedTuple):
+    """The frame being tracked into and the one before it, each as given
+    (grey) and as matched (presmoothed, kernel layout)."""
+
+    index: int
+    previous_grey: np.ndarray
+    previous: np.ndarray
+    grey: np.ndarray
+    current: np.ndarray
+
+
+class Retry(NamedTuple):
+    """A correction that found candidates: the history it searched from, the
+    template it used and the matcher's one-point outcome."""
+
+    history: np.ndarray
+    template: np.ndarray
+    outcome: object
+
+
+class Recovery:
+    """Correction, asking and the policy for one tracking run.
+
+    Parameters
+    ----------
+    params : Params
+    names : tuple of str
+    on_lost : callable or None
+        ``on_lost(event) -> (x, y) or None``.
+    matcher : fantrack.matching.Matcher
+    points : fantrack.pointstate.PointStates
+    history : fantrack.history.History
+    schedule : fantrack.smoothing.SmoothingSchedule
+        Told about every point a person places.
+    """
+
+    def __init__(self, params, names, on_lost, matcher, points, history, schedule):
+        self.params = params
+        self.names = names
+        self.on_lost = on_lost
+        self._matcher = matcher
+        self._points = points
+        self._history = history
+        self._schedule = schedule
+
+    def correct(self, j, hist, frames):
+        """SPEC D: retry point j from the other members of the previous N-set, nearest first.
+
+        A point with an N-set was tracked into the previous frame, so its
+        template frame is that frame. Where a retry finds candidates, the
+        previous frame takes that member (status CORRECTED) and the point's
+        template becomes the window there.
+
+        Returns
+        -------
+        retry : Retry or None
+        best_phi : float
+            The highest Phi the retries saw (-inf when none ran).
+        """
+        previous = self._history.last()
+        nset = previous.nsets[j]
+        best_phi = -np.inf
+        if nset is None:
+            return None, best_phi
+        chosen = nset[previous.chosen[j], TX:TY + 1]
+        others = [r for r in range(len(nset)) if r != previous.chosen[j]]
+        others.sort(key=lambda r: math.hypot(*(nset[r, TX:TY + 1] - chosen)))
+        pts = self._points
+        for r in others:
+            alt_hist = hist.copy()
+            alt_hist[-1] = nset[r, TX:TY + 1]
+            template, _ = self._matcher.cut(frames.previous, alt_hist[-1])
+            outcome = self._matcher.step(template[None], pts.anchors[j:j + 1],
+                                         pts.anchor_offsets[j:j + 1], frames.current,
+                                         alt_hist[None])
+            best_phi = max(best_phi, float(outcome.phi_max[0]))
+            if outcome.n_keep[0] > 0:
+                self._history.take_row(len(self._history) - 1, j, r, Status.CORRECTED)
+                pts.templates[j] = template
+                return Retry(alt_hist, template, outcome), best_phi
+        return None, best_phi
+
+    def give_up(self, j, hist, n_region, best_phi, frames, record):
+        """Point j has no match in ``frames.index``: out of frame, a person's
+        answer, a prediction, or lost; written into ``record``.
+
+        Parameters
+        ----------
+        hist : ndarray, shape (m, 2)
+            The history the last search ran from.
+        n_region : int
+            Pixels in that search's fan.
+        best_phi : float
+            Highest Phi seen for it this frame.
+        record : fantrack.history.FrameRecord
+        """
+        p = self.params
+        p_vel, p_acc, m = motion.predict(hist)
+        height, width = frames.current.shape
+        if n_region == 0 or not (p.u <= m[0] <= width - 1 - p.u
+                                 and p.v <= m[1] <= height - 1 - p.v):
+            self._points.active[j] = False
+            record.set_point(j, Status.OUT_OF_FRAME)
+            return
+        geometry = motion.fan_geometry(hist, p.v_max, p.beta_min, p.beta_max, p.r_min)
+        event = LostEvent(frame_index=frames.index, point_name=self.names[j], point_index=j,
+                          p_velocity=p_vel, p_acceleration=p_acc, prediction=m,
+                          region=motion.fan_region(*geometry, frames.current.shape, p.u, p.v),
+                          best_phi=float(best_phi) if np.isfinite(best_phi) else np.nan,
+                          previous_frame=frames.previous_grey, frame=frames.grey)
+        answer = self.on_lost(event) if self.on_lost is not None else None
+        if answer is not None:
+            point = self._check_answer(answer, event, frames.current.shape)
+            self._points.placed(j, *self._matcher.cut(frames.current, point))
+            self._schedule.add(j, frames.index)
+            record.set_point(j, Status.MANUAL, point)
+            return
+        if p.policy == "raise":
+            raise TrackingLost(event)
+        if p.policy == "predict" and self._points.n_predicted[j] < p.lost_after:
+            self._points.n_predicted[j] += 1
+            record.set_point(j, Status.PREDICTED, m)
+            return
+        self._points.active[j] = False
+        record.set_point(j, Status.LOST)
+
+    def _check_answer(self, answer, event, shape):
+        p = self.params
+        try:
+            point = np.asarray(answer, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise TypeError(f"on_lost must return an (x, y) pair or None, got {answer!r}") from None
+        if point.shape != (2,) or not np.all(np.isfinite(point)):
+            raise ValueError(f"on_lost must return a finite (x, y) pair or None, got {answer!r}")
+        height, width = shape
+        x, y = point
+        if not (p.u <= x <= width - 1 - p.u and p.v <= y <= height - 1 - p.v):
+            raise ValueError(
+                f"on_lost returned ({x:g}, {y:g}) for point {event.point_name!r} in frame "
+                f"{event.frame_index}: its window leaves the frame; x must be in "
+                f"[{p.u}, {width - 1 - p.u}] and y in [{p.v}, {height - 1 - p.v}]")
+        return point
+
