@@ -27,3 +27,9 @@ def runner_seq():
     """The default synthetic runner, 120 frames (shared: it takes a second to draw)."""
     from fantrack import synthetic
     return synthetic.runner(length=120, seed=0)
+
+
+@pytest.fixture(params=["compiled", "numpy"])
+def backend(request):
+    """Each tracker scenario runs on both engines: the kernel and the NumPy reference."""
+    return request.param

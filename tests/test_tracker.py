@@ -11,10 +11,10 @@ from scenes import frame_with, moving_patch
 WIDE = dict(r_min=20.0, v_max=40.0)
 
 
-def test_straight_motion_is_tracked_to_subpixel_accuracy():
+def test_straight_motion_is_tracked_to_subpixel_accuracy(backend):
     truth = [(30 + 4 * t, 40) for t in range(12)]
     frames = moving_patch(truth)
-    r = track(frames, [truth[0]])
+    r = track(frames, [truth[0]], params=Params(backend=backend))
     assert r.points.shape == (12, 1, 2) and r.status.shape == (12, 1)
     assert r.status[0, 0] == Status.MANUAL and np.all(r.status[1:, 0] == Status.TRACKED)
     assert np.max(np.abs(r.points[:, 0] - np.array(truth))) < 0.5
@@ -22,15 +22,15 @@ def test_straight_motion_is_tracked_to_subpixel_accuracy():
     assert np.all(np.isfinite(r.score[1:, 0]))
 
 
-def test_start_from_three_frames():
+def test_start_from_three_frames(backend):
     truth = np.array([(30 + 4 * t, 40 + t) for t in range(10)], dtype=float)
     frames = moving_patch([tuple(map(int, p)) for p in truth])
-    r = track(frames, truth[:3, None, :])
+    r = track(frames, truth[:3, None, :], params=Params(backend=backend))
     assert np.all(r.status[:3, 0] == Status.MANUAL) and np.all(r.status[3:, 0] == Status.TRACKED)
     assert np.max(np.abs(r.points[3:, 0] - truth[3:])) < 0.5
 
 
-def test_correction_through_the_previous_n_set():
+def test_correction_through_the_previous_n_set(backend):
     # Frame 1 shows two copies of the patch: the tracker keeps the one at rest
     # (P0). In frame 2 only the other copy's continuation exists, beyond reach
     # from P0: correction must switch frame 1 to the other copy and go on.
@@ -39,14 +39,14 @@ def test_correction_through_the_previous_n_set():
     frames = np.stack([frame_with(rng, [p0]), frame_with(rng, [p0, q]),
                        frame_with(rng, [q2]), frame_with(rng, [q3])])
     # presmooth=0: a frame of pixel-fine random texture reads as pure noise.
-    r = track(frames, [p0], params=Params(presmooth=0.0, **WIDE))
+    r = track(frames, [p0], params=Params(presmooth=0.0, backend=backend, **WIDE))
     assert r.status[1, 0] == Status.CORRECTED
     assert np.allclose(r.points[1, 0], q, atol=0.5)
     assert r.status[2, 0] == Status.TRACKED and np.allclose(r.points[2, 0], q2, atol=0.5)
     assert r.status[3, 0] == Status.TRACKED and np.allclose(r.points[3, 0], q3, atol=0.5)
 
 
-def test_intervention_asks_with_the_right_event_and_takes_the_answer():
+def test_intervention_asks_with_the_right_event_and_takes_the_answer(backend):
     # The patch changes its texture in frame 5: no match; a person places it.
     truth = [(30 + 4 * t, 40 + (t > 4) * 2) for t in range(11)]
     frames = moving_patch(truth, change_at=5)
@@ -58,7 +58,7 @@ def test_intervention_asks_with_the_right_event_and_takes_the_answer():
 
     # subpixel="track": the positions reported are the ones the motion model uses
     r = track(frames, [truth[0]], names=["wrist"], on_lost=on_lost,
-              params=Params(subpixel="track", presmooth=0.0))
+              params=Params(subpixel="track", presmooth=0.0, backend=backend))
     assert len(events) == 1
     e = events[0]
     assert e.frame_index == 5 and e.point_name == "wrist" and e.point_index == 0
@@ -74,18 +74,18 @@ def test_intervention_asks_with_the_right_event_and_takes_the_answer():
     assert np.max(np.abs(r.points[6:, 0] - np.array(truth[6:]))) < 0.5
 
 
-def test_manual_point_triggers_smoothing_over_the_window(monkeypatch):
+def test_manual_point_triggers_smoothing_over_the_window(monkeypatch, backend):
     calls = []
-    real = fantrack.tracker.smooth_trajectory
+    real = fantrack.smoothing.smooth_trajectory
 
     def spy(points, alternatives, fixed, start, stop, *args):
         calls.append((len(points), fixed.copy()))
         return real(points, alternatives, fixed, start, stop, *args)
 
-    monkeypatch.setattr(fantrack.tracker, "smooth_trajectory", spy)
+    monkeypatch.setattr(fantrack.smoothing, "smooth_trajectory", spy)
     truth = [(30 + 3 * t, 40) for t in range(20)]
     frames = moving_patch(truth, change_at=8)
-    r = track(frames, [truth[0]], params=Params(smooth_window=3),
+    r = track(frames, [truth[0]], params=Params(smooth_window=3, backend=backend),
               on_lost=lambda e: truth[e.frame_index])
     assert r.status[8, 0] == Status.MANUAL
     # frames 5..11 (3 either side of frame 8); frame 8 is fixed
@@ -94,10 +94,11 @@ def test_manual_point_triggers_smoothing_over_the_window(monkeypatch):
 
 
 @pytest.mark.parametrize("lost_after", [1, 3])
-def test_predict_policy_then_lost(lost_after):
+def test_predict_policy_then_lost(lost_after, backend):
     truth = [(30 + 4 * t, 40) for t in range(5)] + [None] * 6
     frames = moving_patch(truth)
-    r = track(frames, [truth[0]], params=Params(lost_after=lost_after, subpixel="track"))
+    r = track(frames, [truth[0]], params=Params(lost_after=lost_after, subpixel="track",
+                                                  backend=backend))
     assert np.all(r.status[5:5 + lost_after, 0] == Status.PREDICTED)
     assert np.all(r.status[5 + lost_after:, 0] == Status.LOST)
     assert np.all(np.isnan(r.points[5 + lost_after:, 0]))
@@ -106,23 +107,23 @@ def test_predict_policy_then_lost(lost_after):
     assert np.allclose(r.points[5, 0], m)
 
 
-def test_stop_policy_and_callback_returning_none():
+def test_stop_policy_and_callback_returning_none(backend):
     truth = [(30 + 4 * t, 40) for t in range(5)] + [None] * 3
     asked = []
-    r = track(moving_patch(truth), [truth[0]], params=Params(policy="stop"),
+    r = track(moving_patch(truth), [truth[0]], params=Params(policy="stop", backend=backend),
               on_lost=lambda e: asked.append(e.frame_index))
     assert asked == [5]
     assert np.all(r.status[5:, 0] == Status.LOST) and np.all(np.isnan(r.points[5:, 0]))
 
 
-def test_raise_policy():
+def test_raise_policy(backend):
     truth = [(30 + 4 * t, 40) for t in range(5)] + [None] * 3
     with pytest.raises(TrackingLost) as info:
-        track(moving_patch(truth), [truth[0]], params=Params(policy="raise"))
+        track(moving_patch(truth), [truth[0]], params=Params(policy="raise", backend=backend))
     assert info.value.event.frame_index == 5
 
 
-def test_a_point_leaving_the_image_is_out_of_frame_and_others_go_on():
+def test_a_point_leaving_the_image_is_out_of_frame_and_others_go_on(backend):
     rng = np.random.default_rng(5)
     leaving = [(40 - 6 * t, 40) for t in range(8)]
     staying = [(100 + 2 * t, 40) for t in range(8)]
@@ -135,7 +136,7 @@ def test_a_point_leaving_the_image_is_out_of_frame_and_others_go_on():
         if x + 10 >= 0:
             img[30:51, lo:x + 11] = tex[:, lo - (x - 10):]
         frames.append(img)
-    r = track(np.stack(frames), [leaving[0], staying[0]])
+    r = track(np.stack(frames), [leaving[0], staying[0]], params=Params(backend=backend))
     out = np.flatnonzero(r.status[:, 0] == Status.OUT_OF_FRAME)
     assert len(out) > 0 and np.all(r.status[out[0]:, 0] == Status.OUT_OF_FRAME)
     assert np.all(np.isnan(r.points[out[0]:, 0]))
@@ -143,12 +144,13 @@ def test_a_point_leaving_the_image_is_out_of_frame_and_others_go_on():
     assert np.max(np.abs(r.points[:, 1] - np.array(staying))) < 0.5
 
 
-def test_streaming_equals_batch_and_iterables_equal_arrays():
+def test_streaming_equals_batch_and_iterables_equal_arrays(backend):
     truth = [(30 + 3 * t, 40 + t) for t in range(10)]
     frames = moving_patch(truth)
-    batch = track(frames, [truth[0]])
-    gen = track((f for f in frames), [truth[0]])
-    tr = Tracker()
+    params = Params(backend=backend)
+    batch = track(frames, [truth[0]], params=params)
+    gen = track((f for f in frames), [truth[0]], params=params)
+    tr = Tracker(params)
     tr.start(frames[0], [truth[0]])
     for f in frames[1:]:
         pts, st = tr.update(f)
@@ -159,19 +161,19 @@ def test_streaming_equals_batch_and_iterables_equal_arrays():
         assert np.array_equal(other.status, batch.status)
 
 
-def test_colour_frames_are_converted_to_grey():
+def test_colour_frames_are_converted_to_grey(backend):
     truth = [(30 + 3 * t, 40) for t in range(6)]
     grey = moving_patch(truth).astype(np.uint8)
     colour = np.repeat(grey[..., None], 3, axis=3)
-    a = track(grey, [truth[0]])
-    b = track(colour, [truth[0]])
+    a = track(grey, [truth[0]], params=Params(backend=backend))
+    b = track(colour, [truth[0]], params=Params(backend=backend))
     assert np.allclose(a.points, b.points)
 
 
-def test_default_names_and_to_csv(tmp_path):
+def test_default_names_and_to_csv(tmp_path, backend):
     truth = [(30 + 3 * t, 40) for t in range(6)]
     frames = moving_patch(truth + [None] * 2)
-    r = track(frames, [truth[0]] * 7, params=Params(policy="stop"))
+    r = track(frames, [truth[0]] * 7, params=Params(policy="stop", backend=backend))
     assert r.names == fantrack.JOINT_NAMES
     path = tmp_path / "points.csv"
     r.to_csv(path)
@@ -262,16 +264,8 @@ def test_update_before_start():
         Tracker().update(np.zeros((20, 20)))
 
 
-def test_numpy_backend_gives_the_same_result():
-    truth = [(30 + 3 * t, 40 + t) for t in range(8)]
-    frames = moving_patch(truth)
-    a = track(frames, [truth[0]])
-    b = track(frames, [truth[0]], params=Params(backend="numpy"))
-    assert np.allclose(a.points, b.points, atol=1e-9) and np.array_equal(a.status, b.status)
-
-
 @pytest.mark.parametrize("mode", ["off", "report", "track"])
-def test_subpixel_modes(mode):
+def test_subpixel_modes(mode, backend):
     truth = [(30.0 + 3.5 * t, 40.0) for t in range(8)]
     rng = np.random.default_rng(2)
     tex = rng.uniform(0, 255, (80, 300))
@@ -281,7 +275,7 @@ def test_subpixel_modes(mode):
     for x, _ in truth:
         m = np.float32([[1, 0, x - 30.0], [0, 1, 0]])
         frames.append(cv2.warpAffine(tex, m, (140, 80), flags=cv2.INTER_CUBIC))
-    r = track(np.stack(frames), [truth[0]], params=Params(subpixel=mode))
+    r = track(np.stack(frames), [truth[0]], params=Params(subpixel=mode, backend=backend))
     err = np.abs(r.points[1:, 0, 0] - np.array(truth)[1:, 0])
     if mode == "off":
         # integer steps from the hand-placed position: 3 or 4 px
@@ -330,7 +324,7 @@ def test_compiled_and_numpy_paths_agree_on_random_configurations():
         assert np.all(np.isfinite(a.points[placed])) and np.all(np.isnan(a.points[~placed]))
 
 
-def test_reported_positions_keep_the_placed_points_fraction_of_a_pixel():
+def test_reported_positions_keep_the_placed_points_fraction_of_a_pixel(backend):
     # A person places the point between pixels; whole-pixel windows are cut on
     # its nearest pixel, so unless that fraction is carried the reported
     # track sits up to half a pixel off for the whole run.
@@ -341,13 +335,13 @@ def test_reported_positions_keep_the_placed_points_fraction_of_a_pixel():
     frames = np.stack([cv2.warpAffine(tex, np.float32([[1, 0, dx], [0, 1, dy]]), (140, 80),
                                       flags=cv2.INTER_CUBIC) for dx, dy in steps])
     truth = start + np.array(steps)
-    r = track(frames, [start], params=Params(subpixel="report"))
+    r = track(frames, [start], params=Params(subpixel="report", backend=backend))
     assert np.all(r.status[1:, 0] == Status.TRACKED)
     bias = np.mean(r.points[1:, 0] - truth[1:], axis=0)
     assert np.all(np.abs(bias) < 0.15), bias
 
 
-def test_presmoothing_is_chosen_from_the_noise_and_recorded():
+def test_presmoothing_is_chosen_from_the_noise_and_recorded(backend):
     from fantrack import prefilter, synthetic
     rng = np.random.default_rng(4)
     # The estimator: white noise on a smooth image with a hard edge.
@@ -358,22 +352,22 @@ def test_presmoothing_is_chosen_from_the_noise_and_recorded():
         assert prefilter.estimate_noise(noisy) == pytest.approx(sigma, abs=0.05 * sigma + 0.05)
     clean = synthetic.runner(length=6, seed=3)
     noisy = synthetic.runner(length=6, seed=3, noise=12.0)
-    a = track(clean.frames, clean.points[:3])
-    b = track(noisy.frames, noisy.points[:3])
+    a = track(clean.frames, clean.points[:3], params=Params(backend=backend))
+    b = track(noisy.frames, noisy.points[:3], params=Params(backend=backend))
     assert a.params.presmooth == 0.0 and b.params.presmooth == prefilter.AUTO_SIGMA
     # An explicit value is used as given; what ran is what the result says.
-    c = track(noisy.frames, noisy.points[:3], params=Params(presmooth=1.5))
+    c = track(noisy.frames, noisy.points[:3], params=Params(presmooth=1.5, backend=backend))
     assert c.params.presmooth == 1.5
     blurred = np.stack([prefilter.smooth_frame(f, 1.5) for f in noisy.frames])
-    d = track(blurred, noisy.points[:3], params=Params(presmooth=0.0))
+    d = track(blurred, noisy.points[:3], params=Params(presmooth=0.0, backend=backend))
     assert np.allclose(c.points, d.points, equal_nan=True)
 
 
-def test_a_person_is_shown_the_frames_as_given_not_as_presmoothed():
+def test_a_person_is_shown_the_frames_as_given_not_as_presmoothed(backend):
     truth = [(30 + 4 * t, 40) for t in range(8)]
     frames = moving_patch(truth, change_at=5)
     events = []
-    track(frames, [truth[0]], params=Params(presmooth=0.5),
+    track(frames, [truth[0]], params=Params(presmooth=0.5, backend=backend),
           on_lost=lambda e: events.append(e) or truth[e.frame_index])
     assert events and events[0].frame_index == 5
     assert np.array_equal(events[0].frame, frames[5])
