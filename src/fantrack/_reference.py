@@ -119,8 +119,8 @@ def neighbour_phi(template, frame, candidates):
     Examples
     --------
     >>> t = np.arange(9.0).reshape(3, 3) ** 2
-    >>> neighbour_phi(t, np.pad(t, 1), np.array([[2, 2]]))[0, 0]   # (1, 2): window leaves
-    nan
+    >>> np.isnan(neighbour_phi(t, np.pad(t, 1), np.array([[1, 1]]))).tolist()   # left, up leave
+    [[True, False, True, False]]
     """
     v, u = template.shape[0] // 2, template.shape[1] // 2
     out = np.full((len(candidates), 4), np.nan)
@@ -176,7 +176,17 @@ class PointStep(NamedTuple):
     """One point's step: its N-set ``rows`` (n, 6: tracking x, y; reported x, y;
     Phi; F), the chosen row ``best`` (-1 when n = 0), the window ``fresh`` cut
     at the chosen tracking position (None when n = 0), the fan's size and its
-    highest Phi (-inf when empty)."""
+    highest Phi (-inf when empty).
+
+    Examples
+    --------
+    >>> from fantrack import Params
+    >>> f = np.zeros((20, 20)); f[8:11, 8:11] = [[1, 2, 1], [2, 5, 2], [1, 2, 1]]
+    >>> step = step_point_reference(Params(u=1, v=1), f[8:11, 8:11], f[8:11, 8:11], np.zeros(2),
+    ...                             f, np.array([(9.0, 9.0)]))
+    >>> step.best, step.n_region > 0, step.fresh.shape
+    (0, True, (3, 3))
+    """
 
     rows: np.ndarray
     best: int

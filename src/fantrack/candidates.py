@@ -13,6 +13,11 @@ def adaptive_count(phi_max, theta=0.99, n_max=5):
 
     High similarity needs few candidates, low similarity more:
     phi_max = 1 gives 1, phi_max = 0.7 gives 5 (theta = 0.99).
+
+    Examples
+    --------
+    >>> adaptive_count(1.0), adaptive_count(0.7), adaptive_count(0.9)
+    (1, 5, 2)
     """
     if phi_max <= 0.0:
         return int(n_max)
@@ -36,6 +41,13 @@ def select_candidates(region, phi, threshold=0.7, theta=0.99, n_max=5):
         Phi > T.
     values : ndarray, shape (N,)
         Their Phi.
+
+    Examples
+    --------
+    >>> region = np.array([(0, 0), (1, 0), (2, 0), (3, 0)])
+    >>> points, values = select_candidates(region, np.array([0.2, 0.95, 0.8, 0.9]), threshold=0.7)
+    >>> points.tolist(), values.tolist()
+    ([[1, 0], [3, 0]], [0.95, 0.9])
     """
     above = np.flatnonzero(phi > threshold)
     if above.size == 0:

@@ -26,7 +26,13 @@ class UserError(Exception):
 
 
 def main(argv=None) -> int:
-    """Entry point of the ``fantrack`` console script; returns the exit code."""
+    """Entry point of the ``fantrack`` console script; returns the exit code.
+
+    Examples
+    --------
+    >>> main(["track", "no-such-video.mp4", "--init", "points.csv"])
+    2
+    """
     parser = _parser()
     args = parser.parse_args(argv)
     if args.command is None:

@@ -32,6 +32,12 @@ def motion_similarity(p_km1, p_k, q, w1, w2, v0):
     motion : ndarray, shape (K,) or (A, K)
     extra_phi_weight : ndarray, shape (K,) or (A, K)
         Weight added to W3 on Phi: W1 when d2 = 0 < d1; W1 + W2 when both are 0.
+
+    Examples
+    --------
+    >>> motion, extra = motion_similarity((0, 0), (4, 0), [(8, 0), (4, 0)], 0.25, 0.25, 12.0)
+    >>> motion.round(4).tolist(), extra.tolist()
+    ([0.5, 0.1667], [0.0, 0.25])
     """
     p_km1 = np.asarray(p_km1, dtype=np.float64)
     p_k = np.asarray(p_k, dtype=np.float64)
@@ -77,6 +83,11 @@ def evaluate(p_km1, p_k, q, phi, w1, w2, w3, v0):
     Returns
     -------
     ndarray, shape (K,) or (A, K)
+
+    Examples
+    --------
+    >>> evaluate((0, 0), (4, 0), [(8, 0), (4, 4)], [0.9, 0.9], 0.25, 0.25, 0.5, 12.0).round(4).tolist()
+    [0.95, 0.7]
     """
     motion, extra = motion_similarity(p_km1, p_k, q, w1, w2, v0)
     return motion + (w3 + extra) * np.asarray(phi, dtype=np.float64)

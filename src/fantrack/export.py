@@ -25,6 +25,14 @@ class KinematicsTable:
     Arrays are (T, J) or (T, J, 2); NaN wherever a point has no measured
     position (not tracked, lost, out of frame, or only predicted) or a
     neighbouring frame is missing.
+
+    Examples
+    --------
+    >>> from fantrack import synthetic, track
+    >>> seq = synthetic.runner(length=10, seed=2)
+    >>> table = kinematics_table(track(seq.frames, seq.points[:3], names=seq.names), fps=100.0)
+    >>> table.speed.shape, table.speed_unit, sorted(table.angles)
+    ((10, 7), 'px/s', ['elbow', 'hip', 'knee'])
     """
 
     names: tuple
@@ -61,6 +69,15 @@ def kinematics_table(result, fps=None, scale=None, cutoff=None):
     cutoff : float, optional
         Zero-lag Butterworth low-pass cut-off in Hz applied to the positions
         first (requires ``fps``).
+
+    Examples
+    --------
+    >>> from fantrack import Params, Result, Status
+    >>> pts = np.array([[[0.0, 0.0]], [[2.0, 0.0]], [[4.0, 0.0]], [[6.0, 0.0]]])
+    >>> r = Result(pts, np.full((4, 1), Status.TRACKED, np.int8), np.ones((4, 1)),
+    ...            np.ones((4, 1)), ("p0",), Params())
+    >>> kinematics_table(r, fps=10.0).speed[:, 0].tolist()
+    [nan, 20.0, 20.0, nan]
     """
     if cutoff is not None and fps is None:
         raise ValueError("a low-pass cutoff in Hz needs the frame rate: give fps")
@@ -93,7 +110,19 @@ def kinematics_table(result, fps=None, scale=None, cutoff=None):
 
 def write_kinematics_csv(path, table):
     """One row per frame: time, then per point x, y, vx, vy, speed, ax, ay, |a|,
-    then the joint angles; units in the column names, empty fields in gaps."""
+    then the joint angles; units in the column names, empty fields in gaps.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from fantrack import Params, Result, Status
+    >>> r = Result(np.zeros((3, 1, 2)), np.zeros((3, 1), np.int8), np.ones((3, 1)),
+    ...            np.ones((3, 1)), ("p0",), Params())
+    >>> path = os.path.join(tempfile.mkdtemp(), "kinematics.csv")
+    >>> write_kinematics_csv(path, kinematics_table(r))
+    >>> open(path).readline().split(",")[:3]
+    ['frame', 'p0_x[px]', 'p0_y[px]']
+    """
     v, a = table.speed_unit, table.acceleration_unit
     header = ["frame"] + (["time[s]"] if table.time_unit.startswith("time") else [])
     for n in table.names:
@@ -116,7 +145,17 @@ def write_kinematics_csv(path, table):
 
 def dlc_likelihood(result):
     """(T, J) likelihood for DeepLabCut-style files: Phi clipped to [0, 1] where
-    matched, 1 where placed by hand, 0 where predicted or without position."""
+    matched, 1 where placed by hand, 0 where predicted or without position.
+
+    Examples
+    --------
+    >>> from fantrack import Params, Result, Status
+    >>> status = np.array([[Status.MANUAL, Status.TRACKED, Status.PREDICTED]], np.int8)
+    >>> r = Result(np.zeros((1, 3, 2)), status, np.array([[np.nan, 0.8, np.nan]]),
+    ...            np.zeros((1, 3)), ("a", "b", "c"), Params())
+    >>> dlc_likelihood(r).tolist()
+    [[1.0, 0.8, 0.0]]
+    """
     like = np.clip(np.nan_to_num(result.phi, nan=0.0), 0.0, 1.0)
     like = np.where(result.status == Status.MANUAL, 1.0, like)
     matched = np.isin(result.status, [Status.TRACKED, Status.CORRECTED, Status.MANUAL])
@@ -125,7 +164,19 @@ def dlc_likelihood(result):
 
 def write_dlc_csv(path, result, scorer="fantrack"):
     """DeepLabCut's CSV layout: header rows scorer / bodyparts / coords, then one
-    row per frame with x, y, likelihood per point (empty x, y without position)."""
+    row per frame with x, y, likelihood per point (empty x, y without position).
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from fantrack import Params, Result
+    >>> r = Result(np.zeros((2, 1, 2)), np.zeros((2, 1), np.int8), np.ones((2, 1)),
+    ...            np.ones((2, 1)), ("head",), Params())
+    >>> path = os.path.join(tempfile.mkdtemp(), "points_dlc.csv")
+    >>> write_dlc_csv(path, r)
+    >>> [line.split(",")[:2] for line in open(path).read().split()[:3]]
+    [['scorer', 'fantrack'], ['bodyparts', 'head'], ['coords', 'x']]
+    """
     like = dlc_likelihood(result)
     with atomic_open(path, "w", newline="") as fh:
         writer = csv.writer(fh)
@@ -145,6 +196,16 @@ def write_frame_pictures(out_dir, result, frames, fps):
 
     Returns their paths; raises ValueError when ``frames`` ends before the
     frames that trajectories.png shows.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from fantrack import synthetic, track
+    >>> seq = synthetic.runner(length=6, seed=1)
+    >>> out = tempfile.mkdtemp()
+    >>> paths = write_frame_pictures(out, track(seq.frames, seq.points[:3]), seq.frames, 25.0)
+    >>> [os.path.basename(p) for p in paths]
+    ['overlay.mp4', 'trajectories.png']
     """
     wanted = set(figure_frames(result.n_frames))
     kept = {}
@@ -180,6 +241,17 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
         Frame rate (Hz), metres per pixel and low-pass cut-off (Hz) for kinematics.
     video_fps : float, optional
         Frame rate of the overlay video; defaults to ``fps``, else 25.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from fantrack import synthetic, track
+    >>> seq = synthetic.runner(length=6, seed=1)
+    >>> out = tempfile.mkdtemp()
+    >>> paths = write_outputs(out, track(seq.frames, seq.points[:3]), None, source="synthetic",
+    ...                       pictures=False)
+    >>> sorted(os.path.basename(p) for p in paths)
+    ['kinematics.csv', 'points.csv', 'points_dlc.csv', 'result.json', 'result.npz']
     """
     os.makedirs(out_dir, exist_ok=True)
     path = lambda name: os.path.join(out_dir, name)

@@ -40,7 +40,13 @@ def _point_colours(n):
 
 def figure_frames(n_frames):
     """Frames shown in trajectories.png: the paper's 1, 4, 7, 11, 15 when the sequence
-    has 15-29 frames, else five evenly spaced ones (fewer when it is shorter)."""
+    has 15-29 frames, else five evenly spaced ones (fewer when it is shorter).
+
+    Examples
+    --------
+    >>> figure_frames(20), figure_frames(100), figure_frames(3)
+    ([0, 3, 6, 10, 14], [0, 25, 50, 74, 99], [0, 1, 2])
+    """
     if 15 <= n_frames < 30:
         return list(_PAPER_FRAMES)
     return sorted(set(np.linspace(0, n_frames - 1, min(5, n_frames)).round().astype(int).tolist()))
@@ -75,6 +81,17 @@ def save_trajectories_png(path, result, frames_by_index):
     result : Result
     frames_by_index : dict of int -> ndarray
         At least the frames named by :func:`figure_frames` (grey or BGR).
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from fantrack import synthetic, track
+    >>> seq = synthetic.runner(length=6, seed=1)
+    >>> r = track(seq.frames, seq.points[:3])
+    >>> path = os.path.join(tempfile.mkdtemp(), "trajectories.png")
+    >>> save_trajectories_png(path, r, {t: seq.frames[t] for t in figure_frames(6)})
+    >>> os.path.getsize(path) > 1000
+    True
     """
     plt = _mpl()
     shown = figure_frames(result.n_frames)
@@ -131,6 +148,17 @@ def save_kinematics_png(path, table):
     ----------
     table : KinematicsTable
         From :func:`fantrack.export.kinematics_table`.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from fantrack import synthetic, track
+    >>> from fantrack.export import kinematics_table
+    >>> seq = synthetic.runner(length=6, seed=1)
+    >>> path = os.path.join(tempfile.mkdtemp(), "kinematics.png")
+    >>> save_kinematics_png(path, kinematics_table(track(seq.frames, seq.points[:3])))
+    >>> os.path.getsize(path) > 1000
+    True
     """
     plt = _mpl()
     n_panels = 3 if table.angles else 2
@@ -175,6 +203,16 @@ def write_overlay(path, result, frames, fps=25.0):
     frames : iterable of ndarray
         The input frames again, in order (grey or BGR).
     fps : float
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from fantrack import synthetic, track
+    >>> seq = synthetic.runner(length=6, seed=1)
+    >>> path = os.path.join(tempfile.mkdtemp(), "overlay.mp4")
+    >>> write_overlay(path, track(seq.frames, seq.points[:3]), seq.frames)
+    >>> os.path.getsize(path) > 1000
+    True
     """
     colours = [tuple(int(255 * c) for c in rgba[2::-1]) for rgba in _point_colours(len(result.names))]
     writer = None

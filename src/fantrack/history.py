@@ -34,6 +34,13 @@ class FrameRecord(NamedTuple):
     nsets : list of (ndarray of shape (n, 6) or None), length J
     chosen : ndarray of intp, shape (J,)
         The N-set row each point took, -1 where it has no N-set.
+
+    Examples
+    --------
+    >>> rec = FrameRecord.empty(2)
+    >>> rec.set_point(1, 3, (5.0, 6.0))
+    >>> rec.status.tolist(), rec.reported[1].tolist(), bool(np.isnan(rec.phi[1]))
+    ([0, 3], [5.0, 6.0], True)
     """
 
     tracked: np.ndarray

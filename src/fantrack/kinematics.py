@@ -26,7 +26,13 @@ _TWO_PASS_CORRECTION = 1.0 / (math.sqrt(2.0) - 1.0) ** 0.25   # 1 / 0.802
 
 
 def runs_of_finite(values):
-    """(start, stop) of each run of consecutive finite entries of a 1-D array."""
+    """(start, stop) of each run of consecutive finite entries of a 1-D array.
+
+    Examples
+    --------
+    >>> runs_of_finite(np.array([1.0, 2.0, np.nan, 3.0])) == [(0, 2), (3, 4)]
+    True
+    """
     ok = np.isfinite(values)
     edges = np.diff(np.concatenate([[0], ok.astype(np.int8), [0]]))
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
@@ -85,6 +91,14 @@ def butterworth_lowpass(values, cutoff, fs, pad=10):
     ------
     ValueError
         When cutoff is not below the Nyquist frequency fs / 2.
+
+    Examples
+    --------
+    >>> t = np.arange(200) / 100.0
+    >>> slow, fast = np.sin(2 * np.pi * 1.0 * t), 0.5 * np.sin(2 * np.pi * 30.0 * t)
+    >>> smooth = butterworth_lowpass(slow + fast, cutoff=6.0, fs=100.0)
+    >>> bool(np.max(np.abs(smooth - slow)[20:-20]) < 0.05)
+    True
     """
     if not (cutoff > 0 and fs > 0 and math.isfinite(cutoff) and math.isfinite(fs)):
         raise ValueError(f"cutoff={cutoff!r} Hz and fs={fs!r} Hz must be positive numbers")
@@ -126,6 +140,12 @@ def derivatives(positions, fps=None, scale=None):
         v_t = (p_{t+1} - p_{t-1}) / 2 and a_t = p_{t+1} - 2 p_t + p_{t-1}, per
         frame (px/frame, px/frame^2), times fps (fps^2) and scale when given;
         NaN where a neighbour is missing, at both ends included.
+
+    Examples
+    --------
+    >>> vel, acc = derivatives(np.array([(0.0, 0.0), (1.0, 0.0), (4.0, 0.0), (9.0, 0.0)]), fps=10.0)
+    >>> vel[:, 0].tolist(), acc[:, 0].tolist()
+    ([nan, 20.0, 40.0, nan], [nan, 200.0, 200.0, nan])
     """
     p = np.asarray(positions, dtype=np.float64)
     vel = np.full_like(p, np.nan)
@@ -155,6 +175,11 @@ def joint_angle(proximal, vertex, distal):
     ndarray, shape (...)
         In [0, 180]; 180 for a straight limb; NaN where a point is missing or
         two coincide.
+
+    Examples
+    --------
+    >>> float(joint_angle((0, 1), (0, 0), (1, 0))), float(joint_angle((0, 1), (0, 0), (0, -1)))
+    (90.0, 180.0)
     """
     a = np.asarray(proximal, dtype=np.float64) - vertex
     b = np.asarray(distal, dtype=np.float64) - vertex

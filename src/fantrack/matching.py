@@ -41,6 +41,15 @@ class StepOutcome(NamedTuple):
         Pixels in each point's fan.
     phi_max : ndarray, shape (A,)
         Highest Phi in each fan, -inf when it is empty.
+
+    Examples
+    --------
+    >>> from fantrack import Params
+    >>> f = np.zeros((20, 20)); f[8:11, 8:11] = [[1, 2, 1], [2, 5, 2], [1, 2, 1]]
+    >>> out = make_matcher(Params(u=1, v=1)).step(f[None, 8:11, 8:11], f[None, 8:11, 8:11],
+    ...                                           np.zeros((1, 2)), f, np.array([[(9.0, 9.0)]]))
+    >>> out.n_keep.tolist(), out.nset(0).shape
+    ([1], (1, 6))
     """
 
     rows: np.ndarray
@@ -63,6 +72,14 @@ class Matcher:
     Parameters
     ----------
     params : Params
+
+    Examples
+    --------
+    >>> from fantrack import Params
+    >>> matcher = make_matcher(Params(u=1, v=1, subpixel="report"))
+    >>> window, offset = matcher.cut(np.arange(100.0).reshape(10, 10), (4.3, 5.0))
+    >>> window[1].tolist(), offset.round(6).tolist()
+    ([53.0, 54.0, 55.0], [0.3, 0.0])
     """
 
     def __init__(self, params: Params):
@@ -149,12 +166,15 @@ class CompiledMatcher(Matcher):
 
     def step(self, templates, anchors, anchor_offsets, frame, history) -> StepOutcome:
         n = len(templates)
+        templates, anchors, anchor_offsets, history = (
+            np.ascontiguousarray(a, dtype=np.float64)
+            for a in (templates, anchors, anchor_offsets, history))
         out = StepOutcome(np.empty((n, self.params.n_max, 6)), np.empty(n, np.intp),
                           np.empty(n, np.intp), np.empty_like(templates),
                           np.empty(n, np.intp), np.empty(n))
-        _ncc.step_points(self._config, templates, anchors, anchor_offsets, frame,
-                         np.ascontiguousarray(history, dtype=np.float64), out.rows,
-                         out.n_keep, out.best, out.fresh, out.n_region, out.phi_max)
+        _ncc.step_points(self._config, templates, anchors, anchor_offsets,
+                         np.ascontiguousarray(frame), history, out.rows, out.n_keep, out.best,
+                         out.fresh, out.n_region, out.phi_max)
         return out
 
     def phi(self, template, frame, pixels):

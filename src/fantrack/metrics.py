@@ -24,6 +24,12 @@ def point_errors(points, truth):
     Returns
     -------
     ndarray, shape (T, J)
+
+    Examples
+    --------
+    >>> truth = np.zeros((2, 1, 2))
+    >>> point_errors(np.array([[[3.0, 4.0]], [[np.nan, np.nan]]]), truth).tolist()
+    [[5.0], [inf]]
     """
     points = np.asarray(points, dtype=np.float64)
     truth = np.asarray(truth, dtype=np.float64)
@@ -35,7 +41,13 @@ def point_errors(points, truth):
 
 
 def within(errors, threshold):
-    """Fraction of labelled point-frames with error <= threshold, per point, shape (J,)."""
+    """Fraction of labelled point-frames with error <= threshold, per point, shape (J,).
+
+    Examples
+    --------
+    >>> within(np.array([[0.5, 3.0], [1.5, np.nan]]), 2).tolist()
+    [1.0, 0.0]
+    """
     labelled = ~np.isnan(errors)
     hits = np.where(labelled, errors <= threshold, False)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -63,6 +75,12 @@ def summary(errors):
         ``median_px`` (median error; inf when most points have no position),
         ``survival`` (mean over points of the fraction of frames before the
         first error above 10 px), ``n`` (labelled point-frames).
+
+    Examples
+    --------
+    >>> s = summary(np.array([[0.5], [3.0], [20.0]]))
+    >>> s["within_1"], s["within_4"], s["n"]
+    (0.3333333333333333, 0.6666666666666666, 3)
     """
     e = errors[~np.isnan(errors)]
     out = {f"within_{t}": float(np.mean(e <= t)) if len(e) else np.nan for t in THRESHOLDS}
@@ -74,7 +92,13 @@ def summary(errors):
 
 
 def accuracy_table(errors, names):
-    """Rows (name, within 2 px, within 4 px, median error) per point and 'all'."""
+    """Rows (name, within 2 px, within 4 px, median error) per point and 'all'.
+
+    Examples
+    --------
+    >>> accuracy_table(np.array([[1.0, 3.0], [5.0, 1.0]]), ("a", "b"))[0]
+    ('a', 0.5, 0.5, 3.0)
+    """
     rows = []
     for j, name in enumerate(names):
         e = errors[:, j][~np.isnan(errors[:, j])]

@@ -30,6 +30,12 @@ def predict(history):
         P'' = 3 P_k - 3 P_{k-1} + P_{k-2}.
     m : ndarray, shape (2,) or (A, 2)
         M = (P' + P'') / 2, the fan's aim point.
+
+    Examples
+    --------
+    >>> p_vel, p_acc, m = predict([(0, 0), (1, 0), (3, 0)])
+    >>> p_vel.tolist(), p_acc.tolist(), m.tolist()
+    ([5.0, 0.0], [6.0, 0.0], [5.5, 0.0])
     """
     h = np.asarray(history, dtype=np.float64)
     depth = h.shape[-2]
@@ -46,6 +52,11 @@ def vertex_angle(speed, v_max, beta_min, beta_max):
 
     beta(V) = clamp(beta_min * v_max / V, beta_min, beta_max); beta(0) = beta_max.
     ``speed`` may be an array; the result then has its shape.
+
+    Examples
+    --------
+    >>> vertex_angle(0.0, 12, 40, 360), vertex_angle(4.0, 12, 40, 360), vertex_angle(24.0, 12, 40, 360)
+    (360.0, 120.0, 40.0)
     """
     v = np.asarray(speed, dtype=np.float64)
     with np.errstate(divide="ignore"):
@@ -57,6 +68,11 @@ def search_radius(p_k, p_vel, p_acc, m, v_max, r_min):
     """R = min(v_max, |M - P_k| + max(r_min, |P' - P''|)) in pixels.
 
     Points may be (2,) or (A, 2); the result is a float or an (A,) array.
+
+    Examples
+    --------
+    >>> search_radius((8, 0), (12, 0), (12, 0), (12, 0), v_max=12, r_min=3)
+    7.0
     """
     p_k, p_vel, p_acc, m = (np.asarray(a, dtype=np.float64) for a in (p_k, p_vel, p_acc, m))
     reach = np.hypot(m[..., 0] - p_k[..., 0], m[..., 1] - p_k[..., 1])

@@ -89,6 +89,16 @@ class Params:
     backend : {'compiled', 'numpy'}
         NCC implementation: the compiled kernel, or the plain NumPy reference
         (slow; for checking).
+
+    Examples
+    --------
+    >>> p = Params(u=7, v=7)
+    >>> p.u, p.threshold, p.speed_scale
+    (7, 0.5, 12.0)
+    >>> Params(w1=0.5)
+    Traceback (most recent call last):
+    ...
+    ValueError: w1 + w2 + w3 must be 1, got 0.5 + 0.15 + 0.7 = 1.35
     """
 
     u: int = 4

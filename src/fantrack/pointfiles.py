@@ -34,6 +34,15 @@ def read_points(path):
     ------
     ValueError
         Naming the file, the line or point, and what is wrong.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> path = os.path.join(tempfile.mkdtemp(), "points.csv")
+    >>> _ = open(path, "w").write("frame,point,x,y\\n0,head,10,20\\n0,knee,30.5,40\\n")
+    >>> init, names = read_points(path)
+    >>> init.tolist(), names
+    ([[10.0, 20.0], [30.5, 40.0]], ('head', 'knee'))
     """
     path = os.fspath(path)
     if not os.path.isfile(path):
@@ -114,7 +123,16 @@ def _pair(x, y, where):
 
 
 def write_points_json(path, init, names):
-    """Write starting points as JSON (the inverse of :func:`read_points`)."""
+    """Write starting points as JSON (the inverse of :func:`read_points`).
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> path = os.path.join(tempfile.mkdtemp(), "points.json")
+    >>> write_points_json(path, [(10.0, 20.0)], ("head",))
+    >>> read_points(path)
+    (array([[10., 20.]]), ('head',))
+    """
     init = np.asarray(init, dtype=np.float64)
     frames = init if init.ndim == 3 else init[None]
     data = {name: [[float(x), float(y)] for x, y in frames[:, j]] for j, name in enumerate(names)}

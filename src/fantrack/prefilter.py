@@ -44,6 +44,13 @@ def estimate_noise(frame):
     -------
     float
         In the frame's grey-level units.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> ramp = np.tile(np.linspace(0, 200, 200), (150, 1))
+    >>> round(estimate_noise(ramp + rng.normal(0, 3.0, ramp.shape)), 1)
+    3.0
     """
     return float(np.median(np.abs(_residuals(np.asarray(frame, dtype=np.float64))))
                  * _MAD_TO_SIGMA)
@@ -76,6 +83,13 @@ def contrast_to_noise(frame, points, u, v):
     -------
     float
         inf for a noise-free frame.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> texture = rng.uniform(0, 255, (100, 100))
+    >>> bool(contrast_to_noise(texture + rng.normal(0, 30, texture.shape), [(50, 50)], 4, 4) < 5)
+    True
     """
     f = np.asarray(frame, dtype=np.float64)
     height, width = f.shape
@@ -92,12 +106,27 @@ def contrast_to_noise(frame, points, u, v):
 
 def auto_sigma(frame, points, u, v):
     """The presmoothing sigma the default ``presmooth=None`` picks: AUTO_SIGMA
-    when :func:`contrast_to_noise` is below AUTO_BELOW, else 0."""
+    when :func:`contrast_to_noise` is below AUTO_BELOW, else 0.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> blobs = np.kron(rng.uniform(0, 255, (10, 10)), np.ones((10, 10)))
+    >>> auto_sigma(blobs, [(50, 50)], 4, 4), auto_sigma(blobs + rng.normal(0, 40, blobs.shape), [(50, 50)], 4, 4)
+    (0.0, 0.7)
+    """
     return AUTO_SIGMA if contrast_to_noise(frame, points, u, v) < AUTO_BELOW else 0.0
 
 
 def smooth_frame(frame, sigma):
-    """``frame`` blurred by a Gaussian of ``sigma`` px (same dtype; 0 returns it as is)."""
+    """``frame`` blurred by a Gaussian of ``sigma`` px (same dtype; 0 returns it as is).
+
+    Examples
+    --------
+    >>> f = np.zeros((9, 9), np.uint8); f[4, 4] = 255
+    >>> smooth_frame(f, 0.0) is f, int(smooth_frame(f, 1.0)[4, 4]) < 255
+    (True, True)
+    """
     if sigma <= 0.0:
         return frame
     return cv2.GaussianBlur(frame, (0, 0), sigma, borderType=cv2.BORDER_REFLECT)

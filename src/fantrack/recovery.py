@@ -53,8 +53,8 @@ class LostEvent:
     >>> seen = []
     >>> r = fantrack.track(frames, [(12, 12)], params=fantrack.Params(u=2, v=2, policy="stop"),
     ...                    on_lost=seen.append)
-    >>> seen[0].frame_index, seen[0].point_name, r.status[3, 0] == fantrack.Status.LOST
-    (3, 'p0', True)
+    >>> seen[0].frame_index, seen[0].point_name, fantrack.Status(r.status[3, 0]).label
+    (3, 'p0', 'lost')
     """
 
     frame_index: int
@@ -93,7 +93,14 @@ class TrackingLost(RuntimeError):
 
 class FramePair(NamedTuple):
     """The frame being tracked into and the one before it, each as given
-    (grey) and as matched (presmoothed, kernel layout)."""
+    (grey) and as matched (presmoothed, kernel layout).
+
+    Examples
+    --------
+    >>> f = np.zeros((5, 5))
+    >>> FramePair(7, f, f, f, f).index
+    7
+    """
 
     index: int
     previous_grey: np.ndarray
@@ -104,7 +111,13 @@ class FramePair(NamedTuple):
 
 class Retry(NamedTuple):
     """A correction that found candidates: the history it searched from, the
-    template it used and the matcher's one-point outcome."""
+    template it used and the matcher's one-point outcome.
+
+    Examples
+    --------
+    >>> Retry(np.zeros((3, 2)), np.zeros((3, 3)), None).history.shape
+    (3, 2)
+    """
 
     history: np.ndarray
     template: np.ndarray
@@ -125,6 +138,16 @@ class Recovery:
     history : fantrack.history.History
     schedule : fantrack.smoothing.SmoothingSchedule
         Told about every point a person places.
+
+    Examples
+    --------
+    >>> import fantrack
+    >>> frames = np.zeros((6, 30, 40)); frames[:4, 10:15, 10:15] = np.arange(25.0).reshape(5, 5)
+    >>> asked = []
+    >>> r = fantrack.track(frames, [(12, 12)], params=fantrack.Params(u=2, v=2),
+    ...                    on_lost=lambda e: asked.append(e.frame_index) or (20, 20))
+    >>> asked[0], fantrack.Status(r.status[4, 0]).label
+    (4, 'manual')
     """
 
     def __init__(self, params, names, on_lost, matcher, points, history, schedule):

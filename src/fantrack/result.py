@@ -34,6 +34,14 @@ class Result:
         Evaluation value F of the chosen point; NaN where none was computed.
     names : tuple of str, length J
     params : Params
+
+    Examples
+    --------
+    >>> from fantrack import synthetic, track
+    >>> seq = synthetic.runner(length=8, seed=1)
+    >>> r = track(seq.frames, seq.points[:3], names=seq.names)
+    >>> r.n_frames, r.trajectory("knee").shape, r.counts()["manual"]
+    (8, (8, 2), 21)
     """
 
     points: np.ndarray

@@ -24,6 +24,11 @@ def window_inside(points, shape, u, v):
         Integer (x, y) window centres.
     shape : tuple of int
         (H, W) of the frame.
+
+    Examples
+    --------
+    >>> window_inside(np.array([(2, 2), (1, 5), (7, 7)]), (10, 10), 2, 2).tolist()
+    [True, False, True]
     """
     height, width = shape
     pts = np.asarray(points)
@@ -32,7 +37,13 @@ def window_inside(points, shape, u, v):
 
 
 def kernel_frame(frame):
-    """The frame as a C-contiguous array of a dtype the kernel is compiled for."""
+    """The frame as a C-contiguous array of a dtype the kernel is compiled for.
+
+    Examples
+    --------
+    >>> kernel_frame(np.zeros((3, 3), np.int32)).dtype, kernel_frame(np.zeros((3, 3), np.uint8)).dtype
+    (dtype('float64'), dtype('uint8'))
+    """
     if frame.dtype not in _KERNEL_DTYPES:
         frame = frame.astype(np.float64)
     return np.ascontiguousarray(frame)
@@ -43,6 +54,12 @@ def phi_patch(template, frame, candidates):
 
     ``template`` a C-contiguous float64 (2v+1, 2u+1) array, ``frame`` a kernel
     frame, ``candidates`` an intp (K, 2) array; the kernel checks each.
+
+    Examples
+    --------
+    >>> f = np.arange(49.0).reshape(7, 7) ** 2
+    >>> phi_patch(cut_template(f, (3, 3), 1, 1), f, np.array([(3, 3)])).round(6).tolist()
+    [1.0]
     """
     out = np.empty(len(candidates), dtype=np.float64)
     _ncc.ncc_patch(template, frame, np.ascontiguousarray(candidates, dtype=np.intp), out)
@@ -51,7 +68,14 @@ def phi_patch(template, frame, candidates):
 
 def cut_template(frame, point, u, v):
     """The (2v+1, 2u+1) float64 window centred at the (x, y) ``point``, bilinearly
-    sampled (compiled); the window must lie inside the frame."""
+    sampled (compiled); the window must lie inside the frame.
+
+    Examples
+    --------
+    >>> f = np.arange(16.0).reshape(4, 4)
+    >>> cut_template(f, (1.5, 1.0), 1, 1).tolist()
+    [[0.5, 1.5, 2.5], [4.5, 5.5, 6.5], [8.5, 9.5, 10.5]]
+    """
     out = np.empty((2 * v + 1, 2 * u + 1), dtype=np.float64)
     _ncc.cut_patch(frame, float(point[0]), float(point[1]), out)
     return out
@@ -89,6 +113,12 @@ def ncc(frame_a, frame_b, p, candidates, u=7, v=7):
         contain non-finite values, or an argument has the wrong shape.
     TypeError
         When a frame or coordinate has a non-numeric dtype.
+
+    Examples
+    --------
+    >>> a = np.arange(100.0).reshape(10, 10) ** 1.5
+    >>> ncc(a, a, (5, 5), [(5, 5), (0, 0)], u=2, v=2).round(6).tolist()
+    [1.0, nan]
     """
     u, v = check_window(u, v)
     a = as_gray_frame(frame_a, "frame_a", allow_colour=False)

@@ -25,6 +25,11 @@ def triple_deviation(a, b, c, w1, w2, v0):
     (w1 + w2) minus its motion part, so a point at rest that stays at rest
     deviates by 0 and a start or stop deviates in proportion to the speed
     relative to ``v0``. NaN when any point is NaN.
+
+    Examples
+    --------
+    >>> triple_deviation((0, 0), (1, 0), (2, 0), 0.5, 0.5, 12.0), triple_deviation((0, 0), (1, 0), (1, 1), 0.5, 0.5, 12.0)
+    (0.0, 0.5)
     """
     e1x, e1y = b[0] - a[0], b[1] - a[1]
     e2x, e2y = c[0] - b[0], c[1] - b[1]
@@ -49,6 +54,11 @@ def path_deviation(points, w1=0.5, w2=0.5, v0=12.0):
     ----------
     points : array_like, shape (T, 2)
         (x, y) per frame; triples touching a NaN are left out.
+
+    Examples
+    --------
+    >>> float(path_deviation([(0, 0), (1, 0), (2, 0), (2, 1)]))
+    0.5
     """
     p = np.asarray(points, dtype=np.float64)
     total = 0.0
@@ -80,6 +90,15 @@ def smooth_trajectory(points, alternatives, fixed, start, stop, w1=0.5, w2=0.5, 
     smoothed : ndarray, shape (T, 2)
     swapped : list of int
         Frames whose point changed.
+
+    Examples
+    --------
+    >>> track = np.array([(0.0, 0.0), (1.0, 0.0), (2.0, 3.0), (3.0, 0.0), (4.0, 0.0)])
+    >>> alternatives = [np.empty((0, 2))] * 2 + [np.array([(2.0, 3.0), (2.0, 0.0)])] + [np.empty((0, 2))] * 2
+    >>> fixed = np.array([True, False, False, False, True])
+    >>> smoothed, swapped = smooth_trajectory(track, alternatives, fixed, 0, 5)
+    >>> smoothed[2].tolist(), swapped
+    ([2.0, 0.0], [2])
     """
     p = np.array(points, dtype=np.float64)
     pts = [tuple(row) for row in p]

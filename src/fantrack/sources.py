@@ -38,6 +38,15 @@ class FrameSource:
         Frame rate stored in a video file, else None.
     max_frames : int or None
         Stop after this many frames.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> path = os.path.join(tempfile.mkdtemp(), "frames.npy")
+    >>> np.save(path, np.zeros((4, 20, 30), np.uint8))
+    >>> source = open_frames(path)
+    >>> source.n_frames, [f.shape for f in source.grey_frames()][:2]
+    (4, [(20, 30), (20, 30)])
     """
 
     description: str
@@ -88,6 +97,18 @@ def open_frames(path, max_frames=None) -> FrameSource:
     ------
     ValueError
         When nothing readable is there, with what was tried.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> path = os.path.join(tempfile.mkdtemp(), "frames.npy")
+    >>> np.save(path, np.zeros((4, 20, 30), np.uint8))
+    >>> sum(1 for _ in open_frames(path, max_frames=3))
+    3
+    >>> open_frames("no/such/file.mp4")
+    Traceback (most recent call last):
+    ...
+    ValueError: input 'no/such/file.mp4' does not exist
     """
     path = os.fspath(path)
     if max_frames is not None and max_frames < 1:

@@ -18,6 +18,11 @@ class Status(enum.IntEnum):
     policy); no position from here on.
     OUT_OF_FRAME: the point left the image (its window no longer fits); no
     position from here on.
+
+    Examples
+    --------
+    >>> Status.TRACKED.label, Status.from_label("out_of_frame") is Status.OUT_OF_FRAME
+    ('tracked', True)
     """
 
     MANUAL = 0

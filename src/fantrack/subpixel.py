@@ -21,6 +21,11 @@ def parabola_offset(f_minus, f_0, f_plus):
     Returns
     -------
     ndarray, shape (K,)
+
+    Examples
+    --------
+    >>> (parabola_offset([0.5, 0.8], [1.0, 1.0], [0.5, 0.4]) + 0.0).round(6).tolist()   # towards the higher side
+    [0.0, -0.25]
     """
     fm = np.asarray(f_minus, dtype=np.float64)
     f0 = np.asarray(f_0, dtype=np.float64)

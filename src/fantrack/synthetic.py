@@ -70,6 +70,11 @@ class RunnerConfig:
         Cluttered textured background; False gives a smooth plain one.
     markers : bool
         Light discs on the visible joints, as taped markers in a lab.
+
+    Examples
+    --------
+    >>> RunnerConfig(noise=12.0).noise, RunnerConfig().size
+    (12.0, (512, 512))
     """
 
     length: int = 120
@@ -120,6 +125,12 @@ class SyntheticSequence:
     fps : float
         Nominal frame rate (the paper's high-speed camera: 100).
     config : RunnerConfig
+
+    Examples
+    --------
+    >>> seq = runner(length=5, seed=1)
+    >>> seq.frames.shape, seq.points.shape, seq.names[3], seq.fps
+    ((5, 512, 512), (5, 7, 2), 'wrist', 100.0)
     """
 
     frames: np.ndarray
@@ -130,7 +141,14 @@ class SyntheticSequence:
 
 
 def runner(**options) -> SyntheticSequence:
-    """Generate a whole sequence in memory; keyword options as :class:`RunnerConfig`."""
+    """Generate a whole sequence in memory; keyword options as :class:`RunnerConfig`.
+
+    Examples
+    --------
+    >>> seq = runner(length=3, seed=4, noise=0.0, clutter=False)
+    >>> seq.frames.dtype, seq.points.shape
+    (dtype('uint8'), (3, 7, 2))
+    """
     cfg = RunnerConfig(**options)
     frames, points = [], []
     for frame, pts in iter_runner(cfg):
@@ -152,6 +170,12 @@ def iter_runner(config: RunnerConfig | None = None, **options):
     frame : ndarray of uint8, shape (H, W)
     points : ndarray of float64, shape (7, 2)
         True (x, y) of the visible-side joints in that frame.
+
+    Examples
+    --------
+    >>> frame, points = next(iter_runner(length=3, seed=1))
+    >>> frame.shape, points.shape
+    ((512, 512), (7, 2))
     """
     cfg = config if config is not None else RunnerConfig(**options)
     scene = _Scene(cfg)
