@@ -245,11 +245,10 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
     Examples
     --------
     >>> import os, tempfile
-    >>> from fantrack import synthetic, track
-    >>> seq = synthetic.runner(length=6, seed=1)
-    >>> out = tempfile.mkdtemp()
-    >>> paths = write_outputs(out, track(seq.frames, seq.points[:3]), None, source="synthetic",
-    ...                       pictures=False)
+    >>> from fantrack import Params, Result
+    >>> r = Result(np.zeros((3, 1, 2)), np.zeros((3, 1), np.int8), np.ones((3, 1)),
+    ...            np.ones((3, 1)), ("p0",), Params())
+    >>> paths = write_outputs(tempfile.mkdtemp(), r, None, source="by hand", pictures=False)
     >>> sorted(os.path.basename(p) for p in paths)
     ['kinematics.csv', 'points.csv', 'points_dlc.csv', 'result.json', 'result.npz']
     """

@@ -133,6 +133,10 @@ class History:
         self.n_points = n_points
         self._keep = keep_nsets
         self._frames: list[FrameRecord] = []
+        # What frames past smoothing's reach hold instead of N-sets: shared, so
+        # that a long run stores only its result arrays per frame.
+        self._pruned = ((None,) * n_points, np.full(n_points, -1, dtype=np.intp))
+        self._pruned[1].flags.writeable = False
 
     def __len__(self):
         return len(self._frames)
@@ -141,8 +145,9 @@ class History:
         """Add the next frame."""
         self._frames.append(record)
         old = len(self._frames) - 1 - self._keep
-        if old >= 0 and any(ns is not None for ns in self._frames[old].nsets):
-            self._frames[old] = self._frames[old]._replace(nsets=[None] * self.n_points)
+        if old >= 0:
+            nsets, chosen = self._pruned
+            self._frames[old] = self._frames[old]._replace(nsets=nsets, chosen=chosen)
 
     def last(self) -> FrameRecord:
         """The latest frame (read it; revise it only through :meth:`take_row`)."""

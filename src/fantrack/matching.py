@@ -189,14 +189,15 @@ class ReferenceMatcher(Matcher):
 
     Examples
     --------
-    >>> from fantrack import Params
-    >>> f = np.zeros((30, 30)); f[13:18, 16:21] = np.arange(25.0).reshape(5, 5) % 7
-    >>> m = ReferenceMatcher(Params(u=2, v=2))
-    >>> window, _ = m.cut(f, (18, 15))
-    >>> out = m.step(window[None], window[None], np.zeros((1, 2)), f,
-    ...              np.array([[(16.0, 15.0), (18.0, 15.0)]]))
-    >>> out.nset(0)[out.best[0], :2].tolist()
-    [18.0, 15.0]
+    It gives what the kernel gives, by other code:
+
+    >>> from fantrack import Params, synthetic
+    >>> seq, p = synthetic.runner(length=2, seed=0), Params()
+    >>> window, offset = ReferenceMatcher(p).cut(seq.frames[0], seq.points[0, 0])
+    >>> args = (window[None], window[None], offset[None], seq.frames[1], seq.points[None, :1, 0])
+    >>> ours, kernel = ReferenceMatcher(p).step(*args), CompiledMatcher(p).step(*args)
+    >>> bool(np.allclose(ours.nset(0), kernel.nset(0))), bool(ours.best[0] == kernel.best[0])
+    (True, True)
     """
 
     def step(self, templates, anchors, anchor_offsets, frame, history) -> StepOutcome:
