@@ -30,7 +30,10 @@ CONDITIONS = {
 TUNE_SEEDS = (0, 1, 2)
 REPORT_SEEDS = (10, 11, 12)
 
-FLIES = pathlib.Path(__file__).resolve().parents[2] / "shared" / "data" / "sleap_flies"
+DATA = pathlib.Path(__file__).resolve().parents[2] / "shared" / "data"
+FLIES = DATA / "sleap_flies"
+#: The second, harder clip: a model's predictions as pseudo ground truth.
+PAIR = DATA / "sleap_centered_pair"
 
 REACH = 12            # box trackers: the same reach as fantrack's V_max
 USER_FB_TOLERANCE = 3.0
@@ -49,11 +52,21 @@ def flies_case(max_frames=None):
     Points are those labelled in each of frames 0-2 (the hand-placed ones).
     Returns None when the shared data is missing.
     """
-    if not (FLIES / "clip.mp4").exists():
+    return _clip_case(FLIES / "clip.mp4", FLIES / "gt_13node.csv", "track_name", max_frames)
+
+
+def pair_case(max_frames=None):
+    """The second fly clip (two flies touching and turning), the same way; its
+    'truth' is a pose model's predictions."""
+    return _clip_case(PAIR / "clip.mp4", PAIR / "predictions_24node.csv", "track_id", max_frames)
+
+
+def _clip_case(video, labels, track_column, max_frames):
+    if not video.exists():
         return None
-    rows = list(csv.DictReader(open(FLIES / "gt_13node.csv")))
-    names = sorted({f"{r['track_name']}_{r['node']}" for r in rows})
-    cap = cv2.VideoCapture(str(FLIES / "clip.mp4"))
+    rows = list(csv.DictReader(open(labels)))
+    names = sorted({f"{r[track_column]}_{r['node']}" for r in rows})
+    cap = cv2.VideoCapture(str(video))
     frames = []
     while max_frames is None or len(frames) < max_frames:
         ok, f = cap.read()
@@ -65,7 +78,7 @@ def flies_case(max_frames=None):
     for r in rows:
         t = int(r["frame"])
         if t < len(frames) and r["x"]:
-            truth[t, index[f"{r['track_name']}_{r['node']}"]] = (float(r["x"]), float(r["y"]))
+            truth[t, index[f"{r[track_column]}_{r['node']}"]] = (float(r["x"]), float(r["y"]))
     keep = np.all(np.isfinite(truth[:3]).all(axis=-1), axis=0)
     return frames, truth[:, keep], tuple(n for n, k in zip(names, keep) if k)
 

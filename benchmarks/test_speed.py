@@ -47,7 +47,7 @@ def _step_case(half, n):
     templates = np.ascontiguousarray(np.repeat(template[None], n, axis=0))
     history = np.ascontiguousarray(np.tile([(248.0, 256.0), (252.0, 256.0), (256.0, 256.0)],
                                            (n, 1, 1)))
-    args = (templates, templates, np.zeros((n, 2)), frame, history)
+    args = (templates, templates, np.zeros((n, 2)), templates[:, None], frame, history)
     return matcher, args
 
 

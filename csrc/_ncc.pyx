@@ -219,6 +219,30 @@ cdef double _ncc_one(const double[:, ::1] tmpl, double ssq_a, const double[:, ::
     return t
 
 
+cdef double _window_ncc(const double[:, ::1] a, const double[:, ::1] b) noexcept nogil:
+    """Zero-mean NCC of two windows of one size, directly; 0 where either is flat."""
+    cdef Py_ssize_t wv = a.shape[0], wu = a.shape[1], i, j
+    cdef double n = <double>(wu * wv), mean_a = 0.0, mean_b = 0.0, saa = 0.0, sbb = 0.0
+    cdef double sab = 0.0, da, db, t
+    for j in range(wv):
+        for i in range(wu):
+            mean_a += a[j, i]
+            mean_b += b[j, i]
+    mean_a /= n
+    mean_b /= n
+    for j in range(wv):
+        for i in range(wu):
+            da = a[j, i] - mean_a
+            db = b[j, i] - mean_b
+            saa += da * da
+            sbb += db * db
+            sab += da * db
+    if _flat_template(saa, mean_a, n) or _flat_template(sbb, mean_b, n):
+        return 0.0
+    t = sab / sqrt(saa * sbb)
+    return 1.0 if t > 1.0 else (-1.0 if t < -1.0 else t)
+
+
 def ncc_patch(const double[:, ::1] template, const pixel_t[:, ::1] frame,
               const Py_ssize_t[:, ::1] candidates, double[::1] out):
     """Zero-mean NCC of a (2v+1) x (2u+1) template against the same-sized
@@ -560,9 +584,10 @@ cdef Fan _predicted_fan(const double[:, ::1] history, const StepSettings* s, Py_
 
 def step_points(StepConfig config, const double[:, :, ::1] templates,
                 const double[:, :, ::1] anchors, const double[:, ::1] anchor_offsets,
-                const pixel_t[:, ::1] frame, const double[:, :, ::1] history,
-                double[:, :, ::1] rows, Py_ssize_t[::1] n_keep, Py_ssize_t[::1] best,
-                double[:, :, ::1] fresh, Py_ssize_t[::1] n_region, double[::1] phi_max):
+                const double[:, :, :, ::1] references, const pixel_t[:, ::1] frame,
+                const double[:, :, ::1] history, double[:, :, ::1] rows, Py_ssize_t[::1] n_keep,
+                Py_ssize_t[::1] best, double[:, :, ::1] fresh, Py_ssize_t[::1] n_region,
+                double[::1] phi_max, double[::1] reference_phi):
     """One frame's step for A points in one call, as ``fantrack._reference``
     spells it out: prediction, fan, search, adaptive N, sub-pixel refinement,
     evaluation F, choice, anchor pull, the next window.
@@ -575,6 +600,8 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
         a person last placed it.
     anchor_offsets : (A, 2)
         The placed point less its anchor's centre (x, y).
+    references : (A, K, 2v+1, 2u+1) float64, K >= 1
+        Each point's reference windows (the placed window, rotated copies).
     frame : (H, W)
         The frame searched, at least one window in size.
     history : (A, m, 2), m = 1..3
@@ -587,6 +614,9 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
         The window at the chosen point's tracking position (where n_keep > 0).
     n_region, phi_max : (A,), written
         Pixels in each fan; highest Phi in it (-inf when empty).
+    reference_phi : (A,), written
+        The highest NCC of a reference window against ``fresh`` (NaN where
+        n_keep is 0): how much the point still looks as where it was placed.
 
     Raises
     ------
@@ -614,6 +644,12 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
     _check_length("best", best.shape[0], n_points)
     _check_length("n_region", n_region.shape[0], n_points)
     _check_length("phi_max", phi_max.shape[0], n_points)
+    _check_length("reference_phi", reference_phi.shape[0], n_points)
+    _check_length("references", references.shape[0], n_points)
+    if references.shape[1] < 1 or references.shape[2] != wv or references.shape[3] != wu:
+        raise ValueError(f"references must have shape ({n_points}, K >= 1, {wv}, {wu}), got "
+                         f"({references.shape[0]}, {references.shape[1]}, {references.shape[2]}, "
+                         f"{references.shape[3]})")
     if frame.shape[0] < wv or frame.shape[1] < wu:
         raise ValueError(f"the {frame.shape[1]}x{frame.shape[0]} frame is smaller than the "
                          f"{wu}x{wv} window")
@@ -651,9 +687,9 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
         top_phi = np.empty(s.n_max)
         neigh = _alloc2(s.n_max, 4)
         with nogil:
-            _step_all(s, templates, anchors, anchor_offsets, frame, history, fans, previous,
-                      rows, n_keep, best, fresh, n_region, phi_max, tmpl, isum, isq, vals, grid,
-                      top_xy, top_phi, neigh)
+            _step_all(s, templates, anchors, anchor_offsets, references, frame, history, fans,
+                      previous, rows, n_keep, best, fresh, n_region, phi_max, reference_phi,
+                      tmpl, isum, isq, vals, grid, top_xy, top_phi, neigh)
     finally:
         free(fans)
         free(previous)
@@ -661,10 +697,11 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
 
 cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
                     const double[:, :, ::1] anchors, const double[:, ::1] anchor_offsets,
-                    const pixel_t[:, ::1] frame, const double[:, :, ::1] history,
-                    const Fan* fans, const double* previous, double[:, :, ::1] rows,
-                    Py_ssize_t[::1] n_keep, Py_ssize_t[::1] best, double[:, :, ::1] fresh,
-                    Py_ssize_t[::1] n_region, double[::1] phi_max, double[:, ::1] tmpl,
+                    const double[:, :, :, ::1] references, const pixel_t[:, ::1] frame,
+                    const double[:, :, ::1] history, const Fan* fans, const double* previous,
+                    double[:, :, ::1] rows, Py_ssize_t[::1] n_keep, Py_ssize_t[::1] best,
+                    double[:, :, ::1] fresh, Py_ssize_t[::1] n_region, double[::1] phi_max,
+                    double[::1] reference_phi, double[:, ::1] tmpl,
                     double[:, ::1] isum, double[:, ::1] isq, double[:, ::1] vals,
                     double[:, ::1] grid, Py_ssize_t[:, ::1] top_xy, double[::1] top_phi,
                     double[:, ::1] neigh) noexcept nogil:
@@ -673,7 +710,7 @@ cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
     cdef Py_ssize_t a, k, chosen, depth = history.shape[1]
     cdef Py_ssize_t u = templates.shape[2] // 2, v = templates.shape[1] // 2
     cdef Py_ssize_t width = frame.shape[1], height = frame.shape[0]
-    cdef double q4, n_adaptive, top_f, ox, oy, qx, qy, pkx, pky
+    cdef double q4, n_adaptive, top_f, ox, oy, qx, qy, pkx, pky, likeness
     cdef double[2] spot
     cdef double[2] fine
     cdef Search found
@@ -688,6 +725,7 @@ cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
             else <double>s.n_max
         n_keep[a] = min(<Py_ssize_t>n_adaptive, found.n_above) if found.n_above > 0 else 0
         best[a] = -1
+        reference_phi[a] = NAN
         top_f = -INFINITY
         pkx = history[a, depth - 1, 0]
         pky = history[a, depth - 1, 1]
@@ -734,3 +772,8 @@ cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
         qx = min(max(qx, <double>u), <double>(width - 1 - u))
         qy = min(max(qy, <double>v), <double>(height - 1 - v))
         _cut_one(frame, qx, qy, fresh[a])
+        reference_phi[a] = -INFINITY
+        for k in range(references.shape[1]):
+            likeness = _window_ncc(references[a, k], fresh[a])
+            if likeness > reference_phi[a]:
+                reference_phi[a] = likeness

@@ -182,13 +182,15 @@ def _config(**changes):
     return _ncc.StepConfig(**fields)
 
 
-def _step(config, templates, anchors, offsets, frame, history, n_max):
+def _step(config, templates, anchors, offsets, frame, history, n_max, references=None):
     from fantrack import _ncc
     n = len(templates)
+    references = np.ascontiguousarray(templates[:, None] if references is None else references)
     out = dict(rows=np.full((n, n_max, 6), np.nan), n_keep=np.empty(n, np.intp),
                best=np.empty(n, np.intp), fresh=np.empty_like(templates),
-               n_region=np.empty(n, np.intp), phi_max=np.empty(n))
-    _ncc.step_points(config, templates, anchors, offsets, frame, history, *out.values())
+               n_region=np.empty(n, np.intp), phi_max=np.empty(n), reference_phi=np.empty(n))
+    _ncc.step_points(config, templates, anchors, offsets, references, frame, history,
+                     *out.values())
     return out
 
 
@@ -267,19 +269,24 @@ def test_frame_step_matches_the_numpy_reference_step():
                          beta_min=params.beta_min, r_min=params.r_min, w1=w1, w2=w2,
                          w3=params.w3, v0=params.v0, anchor_threshold=params.anchor_threshold,
                          n_max=n_max, anchor_radius=r_anchor, subpixel=mode)
-        out = _step(config, templates, anchors, offsets, f, history, n_max)
+        references = np.stack([anchors, templates, rng.uniform(0, 255, templates.shape)], axis=1)
+        out = _step(config, templates, anchors, offsets, f, history, n_max, references)
         for a in range(n_points):
-            ref = step_point_reference(params, templates[a], anchors[a], offsets[a], f,
-                                       history[a])
+            ref = step_point_reference(params, templates[a], anchors[a], offsets[a],
+                                       references[a], f, history[a])
             k = len(ref.rows)
             assert out["n_keep"][a] == k and out["best"][a] == ref.best, case
             assert out["n_region"][a] == ref.n_region, case
             assert out["phi_max"][a] == pytest.approx(ref.phi_max, abs=1e-9)
             assert np.allclose(out["rows"][a, :k], ref.rows, atol=1e-9), case
+            assert np.allclose(out["reference_phi"][a], ref.reference_phi, atol=1e-9,
+                               equal_nan=True), case
+            assert np.isnan(ref.reference_phi) == (k == 0)
             if k:
                 assert np.allclose(out["fresh"][a], ref.fresh, atol=1e-9), case
                 plain = step_point_reference(params.replace(anchor_threshold=1.0), templates[a],
-                                             anchors[a], offsets[a], f, history[a])
+                                             anchors[a], offsets[a], references[a], f,
+                                             history[a])
                 anchored += not np.allclose(plain.rows[ref.best], ref.rows[ref.best])
     assert anchored > 40, anchored     # the anchor moved the chosen point in that many cases
 
@@ -320,11 +327,12 @@ def _good_step_arrays(n=2, half=2, depth=3, n_max=5):
     rng = np.random.default_rng(0)
     side = 2 * half + 1
     return dict(templates=rng.random((n, side, side)), anchors=rng.random((n, side, side)),
-                anchor_offsets=np.zeros((n, 2)), frame=rng.random((30, 30)),
+                anchor_offsets=np.zeros((n, 2)), references=rng.random((n, 3, side, side)),
+                frame=rng.random((30, 30)),
                 history=np.tile([(10.0, 10.0), (11.0, 10.0), (12.0, 10.0)][-depth:], (n, 1, 1)),
                 rows=np.empty((n, n_max, 6)), n_keep=np.empty(n, np.intp),
                 best=np.empty(n, np.intp), fresh=np.empty((n, side, side)),
-                n_region=np.empty(n, np.intp), phi_max=np.empty(n))
+                n_region=np.empty(n, np.intp), phi_max=np.empty(n), reference_phi=np.empty(n))
 
 
 @pytest.mark.parametrize("name, bad, match", [
@@ -341,6 +349,10 @@ def _good_step_arrays(n=2, half=2, depth=3, n_max=5):
     ("phi_max", np.zeros(3), "phi_max"),
     ("anchor_offsets", np.zeros((2, 3)), "anchor_offsets"),
     ("frame", np.zeros((3, 30)), "smaller than"),
+    ("references", np.zeros((2, 0, 5, 5)), "references"),
+    ("references", np.zeros((2, 3, 5, 3)), "references"),
+    ("references", np.zeros((1, 3, 5, 5)), "references"),
+    ("reference_phi", np.zeros(1), "reference_phi"),
 ])
 def test_step_points_checks_what_it_indexes(name, bad, match):
     from fantrack import _ncc
@@ -348,6 +360,7 @@ def test_step_points_checks_what_it_indexes(name, bad, match):
     arrays[name] = bad
     if name == "templates":
         arrays["anchors"] = arrays["fresh"] = np.zeros_like(bad)
+        arrays["references"] = np.zeros((2, 1) + bad.shape[1:])
     with pytest.raises(ValueError, match=match):
         _ncc.step_points(_config(), **arrays)
     _ncc.step_points(_config(), **_good_step_arrays())      # and the good case runs

@@ -178,13 +178,14 @@ def test_default_names_and_to_csv(tmp_path, backend):
     path = tmp_path / "points.csv"
     r.to_csv(path)
     rows = list(csv.DictReader(open(path)))
-    assert list(rows[0]) == ["frame", "point", "x", "y", "status", "phi", "score"]
+    assert list(rows[0]) == ["frame", "point", "x", "y", "status", "phi", "score", "confidence"]
     assert len(rows) == 8 * 7
     assert [int(row["frame"]) for row in rows[::7]] == list(range(8))
-    assert rows[0]["status"] == "manual" and rows[0]["phi"] == ""
+    assert rows[0]["status"] == "manual" and rows[0]["phi"] == "" and rows[0]["confidence"] == "1.0"
     assert rows[7]["status"] == "tracked" and float(rows[7]["x"]) == pytest.approx(r.points[1, 0, 0])
     last = rows[-1]
     assert last["status"] == "lost" and last["x"] == "" and last["y"] == ""
+    assert last["confidence"] == "0.0"
     assert r.counts()["lost"] == 14
     assert [p.name for p in tmp_path.iterdir()] == ["points.csv"]   # no temporary left
 

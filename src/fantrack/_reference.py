@@ -25,7 +25,7 @@ FLAT_RELATIVE = 1e-10
 NEIGHBOURS = np.array([(-1, 0), (1, 0), (0, -1), (0, 1)], dtype=np.intp)
 
 __all__ = ["ncc_reference", "ncc_patch_reference", "cut_patch_reference", "neighbour_phi",
-           "anchor_pull_reference", "PointStep", "step_point_reference"]
+           "anchor_pull_reference", "window_ncc_reference", "PointStep", "step_point_reference"]
 
 
 def ncc_reference(frame_a, frame_b, p, candidates, u, v):
@@ -103,6 +103,25 @@ def cut_patch_reference(frame, x, y, u, v):
             + (1 - fx) * fy * win(1, 0) + fx * fy * win(1, 1))
 
 
+def window_ncc_reference(a, b):
+    """Zero-mean NCC of two windows of one size; 0 where either is flat.
+
+    Examples
+    --------
+    >>> w = np.arange(9.0).reshape(3, 3) ** 2
+    >>> window_ncc_reference(w, 2 * w + 5), window_ncc_reference(w, np.ones((3, 3)))
+    (1.0, 0.0)
+    """
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    da, db = a - a.mean(), b - b.mean()
+    saa, sbb = float(np.sum(da * da)), float(np.sum(db * db))
+    flat = lambda ssq, mean: ssq <= FLAT_RELATIVE * a.size * (mean * mean + 1e-300)
+    if flat(saa, a.mean()) or flat(sbb, b.mean()):
+        return 0.0
+    return float(np.clip(np.sum(da * db) / np.sqrt(saa * sbb), -1.0, 1.0))
+
+
 def _fits(x, y, u, v, shape):
     height, width = shape
     return u <= x <= width - 1 - u and v <= y <= height - 1 - v
@@ -175,15 +194,17 @@ def anchor_pull_reference(anchor, frame, point, radius, threshold, refine):
 class PointStep(NamedTuple):
     """One point's step: its N-set ``rows`` (n, 6: tracking x, y; reported x, y;
     Phi; F), the chosen row ``best`` (-1 when n = 0), the window ``fresh`` cut
-    at the chosen tracking position (None when n = 0), the fan's size and its
-    highest Phi (-inf when empty).
+    at the chosen tracking position (None when n = 0), the fan's size, its
+    highest Phi (-inf when empty) and the best NCC of a reference window
+    against ``fresh`` (NaN when n = 0).
 
     Examples
     --------
     >>> from fantrack import Params
     >>> f = np.zeros((20, 20)); f[8:11, 8:11] = [[1, 2, 1], [2, 5, 2], [1, 2, 1]]
-    >>> step = step_point_reference(Params(u=1, v=1), f[8:11, 8:11], f[8:11, 8:11], np.zeros(2),
-    ...                             f, np.array([(9.0, 9.0)]))
+    >>> w = f[8:11, 8:11]
+    >>> step = step_point_reference(Params(u=1, v=1), w, w, np.zeros(2), w[None], f,
+    ...                             np.array([(9.0, 9.0)]))
     >>> step.best, step.n_region > 0, step.fresh.shape
     (0, True, (3, 3))
     """
@@ -193,9 +214,10 @@ class PointStep(NamedTuple):
     fresh: object
     n_region: int
     phi_max: float
+    reference_phi: float
 
 
-def step_point_reference(params, template, anchor, anchor_offset, frame, history):
+def step_point_reference(params, template, anchor, anchor_offset, references, frame, history):
     """One point's frame step, stage by stage (what ``_ncc.step_points`` does for many).
 
     Parameters
@@ -204,6 +226,8 @@ def step_point_reference(params, template, anchor, anchor_offset, frame, history
     template, anchor : ndarray, shape (2v+1, 2u+1)
     anchor_offset : ndarray, shape (2,)
         The placed point less the anchor's centre (x, y).
+    references : ndarray, shape (K, 2v+1, 2u+1)
+        Reference windows (the placed window, rotated copies).
     frame : ndarray, shape (H, W)
     history : ndarray, shape (m, 2), m = 1..3
         Last tracking positions (x, y), oldest first.
@@ -216,10 +240,11 @@ def step_point_reference(params, template, anchor, anchor_offset, frame, history
     --------
     >>> from fantrack import Params
     >>> f = np.zeros((30, 30)); f[13:18, 16:21] = np.arange(25.0).reshape(5, 5) % 7
-    >>> step = step_point_reference(Params(u=2, v=2), f[13:18, 16:21], f[13:18, 16:21],
-    ...                             np.zeros(2), f, np.array([(16.0, 15.0), (18.0, 15.0)]))
-    >>> step.rows[step.best, :2].tolist(), round(step.phi_max, 6)
-    ([18.0, 15.0], 1.0)
+    >>> w = f[13:18, 16:21]
+    >>> step = step_point_reference(Params(u=2, v=2), w, w, np.zeros(2), w[None], f,
+    ...                             np.array([(16.0, 15.0), (18.0, 15.0)]))
+    >>> step.rows[step.best, :2].tolist(), round(step.phi_max, 6), round(step.reference_phi, 6)
+    ([18.0, 15.0], 1.0, 1.0)
     """
     p = params
     v, u = template.shape[0] // 2, template.shape[1] // 2
@@ -229,7 +254,7 @@ def step_point_reference(params, template, anchor, anchor_offset, frame, history
     phi_max = float(phi.max()) if len(phi) else -np.inf
     cands, cphi = select_candidates(region, phi, p.threshold, p.theta, p.n_max)
     if len(cands) == 0:
-        return PointStep(np.empty((0, 6)), -1, None, len(region), phi_max)
+        return PointStep(np.empty((0, 6)), -1, None, len(region), phi_max, np.nan)
     refined = cands.astype(np.float64)
     if p.subpixel != "off":
         neigh = neighbour_phi(template, frame, cands)
@@ -251,4 +276,5 @@ def step_point_reference(params, template, anchor, anchor_offset, frame, history
             rows[best, 2:4] = fine + (anchor_offset if p.subpixel == "report" else 0.0)
     where = rows[best, 0:2] if p.subpixel == "track" else np.rint(rows[best, 0:2])
     fresh = cut_patch_reference(frame, float(where[0]), float(where[1]), u, v)
-    return PointStep(rows, best, fresh, len(region), phi_max)
+    likeness = max(window_ncc_reference(r, fresh) for r in references)
+    return PointStep(rows, best, fresh, len(region), phi_max, likeness)

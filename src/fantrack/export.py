@@ -144,22 +144,21 @@ def write_kinematics_csv(path, table):
 
 
 def dlc_likelihood(result):
-    """(T, J) likelihood for DeepLabCut-style files: Phi clipped to [0, 1] where
-    matched, 1 where placed by hand, 0 where predicted or without position.
+    """(T, J) likelihood for DeepLabCut-style files: the result's confidence,
+    so 1 where placed by hand and 0 where there is no position.
 
     Examples
     --------
     >>> from fantrack import Params, Result, Status
-    >>> status = np.array([[Status.MANUAL, Status.TRACKED, Status.PREDICTED]], np.int8)
+    >>> status = np.array([[Status.MANUAL, Status.TRACKED, Status.LOST]], np.int8)
     >>> r = Result(np.zeros((1, 3, 2)), status, np.array([[np.nan, 0.8, np.nan]]),
-    ...            np.zeros((1, 3)), ("a", "b", "c"), Params())
-    >>> dlc_likelihood(r).tolist()
-    [[1.0, 0.8, 0.0]]
+    ...            np.zeros((1, 3)), ("a", "b", "c"), Params(), np.array([[np.nan, 0.95, np.nan]]))
+    >>> like = dlc_likelihood(r)
+    >>> float(like[0, 0]), bool(0 < like[0, 1] < 1), float(like[0, 2])
+    (1.0, True, 0.0)
     """
-    like = np.clip(np.nan_to_num(result.phi, nan=0.0), 0.0, 1.0)
-    like = np.where(result.status == Status.MANUAL, 1.0, like)
-    matched = np.isin(result.status, [Status.TRACKED, Status.CORRECTED, Status.MANUAL])
-    return np.where(matched, like, 0.0)
+    no_position = np.isnan(result.points).any(axis=-1)
+    return np.where(no_position, 0.0, result.confidence)
 
 
 def write_dlc_csv(path, result, scorer="fantrack"):

@@ -34,6 +34,9 @@ class FrameRecord(NamedTuple):
     nsets : list of (ndarray of shape (n, 6) or None), length J
     chosen : ndarray of intp, shape (J,)
         The N-set row each point took, -1 where it has no N-set.
+    reference_phi : ndarray, shape (J,)
+        How much the matched window looks like the point's references
+        (``StepOutcome.reference_phi``); NaN where not measured.
 
     Examples
     --------
@@ -50,6 +53,7 @@ class FrameRecord(NamedTuple):
     score: np.ndarray
     nsets: list
     chosen: np.ndarray
+    reference_phi: np.ndarray
 
     @classmethod
     def empty(cls, n_points):
@@ -63,7 +67,7 @@ class FrameRecord(NamedTuple):
         nan2 = np.full((n_points, 2), np.nan)
         return cls(nan2, nan2.copy(), np.zeros(n_points, dtype=np.int8),
                    np.full(n_points, np.nan), np.full(n_points, np.nan), [None] * n_points,
-                   np.full(n_points, -1, dtype=np.intp))
+                   np.full(n_points, -1, dtype=np.intp), np.full(n_points, np.nan))
 
     @classmethod
     def placed(cls, points):
@@ -86,7 +90,7 @@ class FrameRecord(NamedTuple):
             self.tracked[j] = position
             self.reported[j] = position
 
-    def take_rows(self, points, rows, chosen, nsets, status=None):
+    def take_rows(self, points, rows, chosen, nsets, status=None, reference_phi=np.nan):
         """Points that took a member of their N-set.
 
         Parameters
@@ -99,6 +103,9 @@ class FrameRecord(NamedTuple):
         nsets : sequence of ndarray, length K
         status : Status, optional
             The points' new status; None keeps it.
+        reference_phi : float or ndarray, shape (K,)
+            The members' likeness to the references; NaN (the default) where
+            it was not measured for them.
         """
         if status is not None:
             self.status[points] = status
@@ -107,6 +114,7 @@ class FrameRecord(NamedTuple):
         self.phi[points] = rows[:, PHI]
         self.score[points] = rows[:, SCORE]
         self.chosen[points] = chosen
+        self.reference_phi[points] = reference_phi
         for j, nset in zip(np.asarray(points).tolist(), nsets):
             self.nsets[j] = nset
 
@@ -186,4 +194,5 @@ class History:
                       status=np.array([f.status for f in self._frames], dtype=np.int8),
                       phi=np.array([f.phi for f in self._frames]),
                       score=np.array([f.score for f in self._frames]),
-                      names=tuple(names), params=params)
+                      names=tuple(names), params=params,
+                      reference_phi=np.array([f.reference_phi for f in self._frames]))

@@ -18,6 +18,7 @@ import numpy as np
 from . import _ncc, motion
 from ._reference import cut_patch_reference, ncc_patch_reference, step_point_reference
 from .params import Params
+from .references import reference_bank
 from .similarity import cut_template, phi_patch
 
 __all__ = ["StepOutcome", "Matcher", "CompiledMatcher", "ReferenceMatcher", "make_matcher"]
@@ -41,13 +42,17 @@ class StepOutcome(NamedTuple):
         Pixels in each point's fan.
     phi_max : ndarray, shape (A,)
         Highest Phi in each fan, -inf when it is empty.
+    reference_phi : ndarray, shape (A,)
+        Best NCC of a point's reference windows against ``fresh`` (NaN where
+        n_keep is 0).
 
     Examples
     --------
     >>> from fantrack import Params
     >>> f = np.zeros((20, 20)); f[8:11, 8:11] = [[1, 2, 1], [2, 5, 2], [1, 2, 1]]
-    >>> out = make_matcher(Params(u=1, v=1)).step(f[None, 8:11, 8:11], f[None, 8:11, 8:11],
-    ...                                           np.zeros((1, 2)), f, np.array([[(9.0, 9.0)]]))
+    >>> w = f[None, 8:11, 8:11]
+    >>> out = make_matcher(Params(u=1, v=1)).step(w, w, np.zeros((1, 2)), w[None], f,
+    ...                                           np.array([[(9.0, 9.0)]]))
     >>> out.n_keep.tolist(), out.nset(0).shape
     ([1], (1, 6))
     """
@@ -58,6 +63,7 @@ class StepOutcome(NamedTuple):
     fresh: np.ndarray
     n_region: np.ndarray
     phi_max: np.ndarray
+    reference_phi: np.ndarray
 
     def nset(self, a):
         """Point a's N-set, shape (n_keep[a], 6)."""
@@ -85,13 +91,16 @@ class Matcher:
     def __init__(self, params: Params):
         self.params = params
 
-    def step(self, templates, anchors, anchor_offsets, frame, history) -> StepOutcome:
+    def step(self, templates, anchors, anchor_offsets, references, frame,
+             history) -> StepOutcome:
         """Predict, search, choose, anchor and re-cut the window of A points.
 
         Parameters
         ----------
         templates, anchors : ndarray, shape (A, 2v+1, 2u+1)
         anchor_offsets : ndarray, shape (A, 2)
+        references : ndarray, shape (A, K, 2v+1, 2u+1)
+            Each point's reference windows (``fantrack.references``).
         frame : ndarray, shape (H, W)
             A frame in the kernel's layout (``similarity.kernel_frame``).
         history : ndarray, shape (A, m, 2), m = 1..3
@@ -122,6 +131,21 @@ class Matcher:
         where = point if self.params.subpixel == "track" else np.rint(point)
         return self._cut_at(frame, float(where[0]), float(where[1])), point - where
 
+    def placed_windows(self, frame, point):
+        """What a point placed by hand at (x, y) is matched and judged with.
+
+        Returns
+        -------
+        window : ndarray, shape (2v+1, 2u+1)
+            Its first template and anchor (:meth:`cut`).
+        offset : ndarray, shape (2,)
+            The point less the window's centre.
+        references : ndarray, shape (K, 2v+1, 2u+1)
+            ``window`` and its rotated copies (``fantrack.references``).
+        """
+        window, offset = self.cut(frame, point)
+        return window, offset, reference_bank(frame, window, np.asarray(point) - offset)
+
     def consistent(self, fresh, previous_frame, previous_point):
         """Forward-backward check: ``fresh`` (the new frame's window at the chosen
         point), searched for in the previous frame within ``fb_tolerance`` + 1 px
@@ -149,7 +173,7 @@ class CompiledMatcher(Matcher):
     >>> f = np.zeros((30, 30)); f[13:18, 16:21] = np.arange(25.0).reshape(5, 5) % 7
     >>> m = CompiledMatcher(Params(u=2, v=2))
     >>> window, _ = m.cut(f, (18, 15))
-    >>> out = m.step(window[None], window[None], np.zeros((1, 2)), f,
+    >>> out = m.step(window[None], window[None], np.zeros((1, 2)), window[None, None], f,
     ...              np.array([[(16.0, 15.0), (18.0, 15.0)]]))
     >>> out.nset(0)[out.best[0], :2].tolist()
     [18.0, 15.0]
@@ -164,17 +188,18 @@ class CompiledMatcher(Matcher):
             anchor_threshold=p.anchor_threshold, n_max=p.n_max, anchor_radius=p.anchor_radius,
             subpixel=p.subpixel)
 
-    def step(self, templates, anchors, anchor_offsets, frame, history) -> StepOutcome:
+    def step(self, templates, anchors, anchor_offsets, references, frame,
+             history) -> StepOutcome:
         n = len(templates)
-        templates, anchors, anchor_offsets, history = (
+        templates, anchors, anchor_offsets, references, history = (
             np.ascontiguousarray(a, dtype=np.float64)
-            for a in (templates, anchors, anchor_offsets, history))
+            for a in (templates, anchors, anchor_offsets, references, history))
         out = StepOutcome(np.empty((n, self.params.n_max, 6)), np.empty(n, np.intp),
                           np.empty(n, np.intp), np.empty_like(templates),
-                          np.empty(n, np.intp), np.empty(n))
-        _ncc.step_points(self._config, templates, anchors, anchor_offsets,
+                          np.empty(n, np.intp), np.empty(n), np.empty(n))
+        _ncc.step_points(self._config, templates, anchors, anchor_offsets, references,
                          np.ascontiguousarray(frame), history, out.rows, out.n_keep, out.best,
-                         out.fresh, out.n_region, out.phi_max)
+                         out.fresh, out.n_region, out.phi_max, out.reference_phi)
         return out
 
     def phi(self, template, frame, pixels):
@@ -194,24 +219,28 @@ class ReferenceMatcher(Matcher):
     >>> from fantrack import Params, synthetic
     >>> seq, p = synthetic.runner(length=2, seed=0), Params()
     >>> window, offset = ReferenceMatcher(p).cut(seq.frames[0], seq.points[0, 0])
-    >>> args = (window[None], window[None], offset[None], seq.frames[1], seq.points[None, :1, 0])
+    >>> args = (window[None], window[None], offset[None], window[None, None], seq.frames[1],
+    ...         seq.points[None, :1, 0])
     >>> ours, kernel = ReferenceMatcher(p).step(*args), CompiledMatcher(p).step(*args)
     >>> bool(np.allclose(ours.nset(0), kernel.nset(0))), bool(ours.best[0] == kernel.best[0])
     (True, True)
     """
 
-    def step(self, templates, anchors, anchor_offsets, frame, history) -> StepOutcome:
+    def step(self, templates, anchors, anchor_offsets, references, frame,
+             history) -> StepOutcome:
         n = len(templates)
         out = StepOutcome(np.full((n, self.params.n_max, 6), np.nan), np.zeros(n, np.intp),
                           np.full(n, -1, np.intp), np.zeros_like(templates),
-                          np.zeros(n, np.intp), np.full(n, -np.inf))
+                          np.zeros(n, np.intp), np.full(n, -np.inf), np.full(n, np.nan))
         for a in range(n):
             found = step_point_reference(self.params, templates[a], anchors[a],
-                                         anchor_offsets[a], frame, np.asarray(history[a]))
+                                         anchor_offsets[a], references[a], frame,
+                                         np.asarray(history[a]))
             k = len(found.rows)
             out.rows[a, :k] = found.rows
             out.n_keep[a], out.best[a] = k, found.best
             out.n_region[a], out.phi_max[a] = found.n_region, found.phi_max
+            out.reference_phi[a] = found.reference_phi
             if found.fresh is not None:
                 out.fresh[a] = found.fresh
         return out

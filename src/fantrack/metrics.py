@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["point_errors", "within", "accuracy_table", "summary", "THRESHOLDS",
-           "SURVIVAL_PX"]
+__all__ = ["point_errors", "within", "accuracy_table", "summary", "auroc", "reliability",
+           "THRESHOLDS", "SURVIVAL_PX"]
 
 #: Pixel thresholds of the TAP-Vid style "fraction within" metrics (in image pixels).
 THRESHOLDS = (1, 2, 4, 8, 16)
@@ -106,3 +106,66 @@ def accuracy_table(errors, names):
     e = errors[~np.isnan(errors)]
     rows.append(("all", float(np.mean(e <= 2)), float(np.mean(e <= 4)), float(np.median(e))))
     return rows
+
+
+def auroc(score, positive):
+    """Area under the ROC curve: the chance that a random positive scores above
+    a random negative (ties count half).
+
+    Parameters
+    ----------
+    score : array_like
+        Any real values; NaN entries are left out.
+    positive : array_like of bool, same shape
+
+    Returns
+    -------
+    float
+        NaN when either class is empty.
+
+    Examples
+    --------
+    >>> auroc([0.1, 0.4, 0.35, 0.8], [False, False, True, True])
+    0.75
+    """
+    s = np.asarray(score, dtype=np.float64).ravel()
+    y = np.asarray(positive, dtype=bool).ravel()
+    keep = np.isfinite(s)
+    s, y = s[keep], y[keep]
+    n_pos, n_neg = int(y.sum()), int((~y).sum())
+    if n_pos == 0 or n_neg == 0:
+        return float("nan")
+    _, inverse, counts = np.unique(s, return_inverse=True, return_counts=True)
+    # Mid-ranks of tied values: each distinct value's mean rank.
+    mid = np.cumsum(counts) - (counts - 1) / 2.0
+    ranks = mid[inverse]
+    return float((ranks[y].sum() - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))
+
+
+def reliability(confidence, correct, bins=10):
+    """Reliability curve: per confidence bin, the mean confidence, the fraction
+    actually correct, and the count.
+
+    Parameters
+    ----------
+    confidence : array_like, values in [0, 1]
+    correct : array_like of bool, same shape
+    bins : int
+
+    Returns
+    -------
+    list of (float, float, int)
+        One row per non-empty bin, lowest first.
+
+    Examples
+    --------
+    >>> reliability([0.0, 0.25, 0.75, 1.0], [False, False, True, False], bins=2)
+    [(0.125, 0.0, 2), (0.875, 0.5, 2)]
+    """
+    c = np.asarray(confidence, dtype=np.float64).ravel()
+    y = np.asarray(correct, dtype=bool).ravel()
+    keep = np.isfinite(c)
+    c, y = c[keep], y[keep]
+    which = np.minimum((c * bins).astype(int), bins - 1)
+    return [(float(c[which == b].mean()), float(y[which == b].mean()), int((which == b).sum()))
+            for b in range(bins) if np.any(which == b)]

@@ -20,6 +20,9 @@ class PointStates:
         Each point's window where it was placed; the first template and anchor.
     offsets : ndarray, shape (J, 2)
         Each placed point less its window's centre (x, y).
+    references : ndarray, shape (J, K, 2v+1, 2u+1)
+        Each point's reference windows where it was placed
+        (``fantrack.references.reference_bank``).
 
     Attributes
     ----------
@@ -31,6 +34,8 @@ class PointStates:
     anchor_offsets : ndarray, shape (J, 2)
         That placed point less the anchor's centre (x, y): non-zero when the
         anchor was cut on the nearest whole pixel.
+    references : ndarray, shape (J, K, 2v+1, 2u+1)
+        The windows a match is compared against to judge it.
     active : ndarray of bool, shape (J,)
         False once a point is lost or out of frame: it is not searched again.
     n_predicted : ndarray of int, shape (J,)
@@ -38,15 +43,16 @@ class PointStates:
 
     Examples
     --------
-    >>> s = PointStates(np.zeros((2, 3, 3)), np.zeros((2, 2)))
+    >>> s = PointStates(np.zeros((2, 3, 3)), np.zeros((2, 2)), np.zeros((2, 1, 3, 3)))
     >>> s.active.tolist(), s.templates is s.anchors
     ([True, True], False)
     """
 
-    def __init__(self, windows, offsets):
+    def __init__(self, windows, offsets, references):
         self.templates = np.array(windows, dtype=np.float64)
         self.anchors = self.templates.copy()
         self.anchor_offsets = np.array(offsets, dtype=np.float64)
+        self.references = np.array(references, dtype=np.float64)
         n = len(self.templates)
         self.active = np.ones(n, dtype=bool)
         self.n_predicted = np.zeros(n, dtype=np.intp)
@@ -62,9 +68,11 @@ class PointStates:
             (1.0 - blend) * self.templates[points] + blend * fresh)
         self.n_predicted[points] = 0
 
-    def placed(self, j, window, offset):
-        """Point j placed by a person: its template and anchor become ``window``."""
+    def placed(self, j, window, offset, references):
+        """Point j placed by a person: its template and anchor become ``window``,
+        its references ``references``."""
         self.templates[j] = window
         self.anchors[j] = window
         self.anchor_offsets[j] = offset
+        self.references[j] = references
         self.n_predicted[j] = 0

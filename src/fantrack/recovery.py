@@ -187,8 +187,8 @@ class Recovery:
             alt_hist[-1] = nset[r, TX:TY + 1]
             template, _ = self._matcher.cut(frames.previous, alt_hist[-1])
             outcome = self._matcher.step(template[None], pts.anchors[j:j + 1],
-                                         pts.anchor_offsets[j:j + 1], frames.current,
-                                         alt_hist[None])
+                                         pts.anchor_offsets[j:j + 1], pts.references[j:j + 1],
+                                         frames.current, alt_hist[None])
             best_phi = max(best_phi, float(outcome.phi_max[0]))
             if outcome.n_keep[0] > 0:
                 self._history.take_row(len(self._history) - 1, j, r, Status.CORRECTED)
@@ -227,7 +227,7 @@ class Recovery:
         answer = self.on_lost(event) if self.on_lost is not None else None
         if answer is not None:
             point = self._check_answer(answer, event, frames.current.shape)
-            self._points.placed(j, *self._matcher.cut(frames.current, point))
+            self._points.placed(j, *self._matcher.placed_windows(frames.current, point))
             self._schedule.add(j, frames.index)
             record.set_point(j, Status.MANUAL, point)
             return

@@ -9,12 +9,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._atomic import atomic_open
+from .confidence import confidence
 from .params import Params
 from .status import Status
 
 __all__ = ["Result", "CSV_COLUMNS"]
 
-CSV_COLUMNS = ("frame", "point", "x", "y", "status", "phi", "score")
+CSV_COLUMNS = ("frame", "point", "x", "y", "status", "phi", "score", "confidence")
 
 
 @dataclass(frozen=True)
@@ -34,6 +35,14 @@ class Result:
         Evaluation value F of the chosen point; NaN where none was computed.
     names : tuple of str, length J
     params : Params
+    reference_phi : ndarray of float64, shape (T, J)
+        NCC of the matched window against the point's reference windows (cut
+        where it was placed, and rotated copies); NaN where not measured.
+        Optional: None gives all NaN.
+    confidence : ndarray of float64, shape (T, J)
+        The tracker's estimate (``fantrack.confidence``) that the point lies
+        within 4 px of the truth: 1 where placed by hand, 0 without a
+        position. Optional: None computes it from the other fields.
 
     Examples
     --------
@@ -50,6 +59,15 @@ class Result:
     score: np.ndarray
     names: tuple
     params: Params
+    reference_phi: np.ndarray = None
+    confidence: np.ndarray = None
+
+    def __post_init__(self):
+        if self.reference_phi is None:
+            object.__setattr__(self, "reference_phi", np.full(self.status.shape, np.nan))
+        if self.confidence is None:
+            object.__setattr__(self, "confidence",
+                               confidence(self.status, self.phi, self.reference_phi))
 
     @property
     def n_frames(self) -> int:
@@ -68,7 +86,7 @@ class Result:
         return self.points[:, j]
 
     def to_csv(self, path):
-        """Write the long format ``frame,point,x,y,status,phi,score``.
+        """Write the long format ``frame,point,x,y,status,phi,score,confidence``.
 
         One row per frame and point, frame-major, never a frame skipped;
         empty fields where a value is NaN. The file is written to a temporary
@@ -83,7 +101,8 @@ class Result:
                     x, y = self.points[t, j]
                     writer.writerow((t, name, csv_number(x), csv_number(y),
                                      Status(int(self.status[t, j])).label,
-                                     csv_number(self.phi[t, j]), csv_number(self.score[t, j])))
+                                     csv_number(self.phi[t, j]), csv_number(self.score[t, j]),
+                                     csv_number(self.confidence[t, j])))
 
     def save(self, path, **metadata):
         """Write every array and the parameters to an ``.npz`` file (atomically).
@@ -94,6 +113,7 @@ class Result:
         with atomic_open(path, "wb") as fh:
             np.savez_compressed(
                 fh, points=self.points, status=self.status, phi=self.phi, score=self.score,
+                reference_phi=self.reference_phi, confidence=self.confidence,
                 names=np.array(self.names, dtype=str),
                 params=np.array(json.dumps(self.params.to_dict())),
                 metadata=np.array(json.dumps(metadata)))
@@ -103,9 +123,11 @@ class Result:
         """Read a file written by :meth:`save`; returns ``(result, metadata dict)``."""
         try:
             with np.load(os.fspath(path), allow_pickle=False) as data:
+                # Files written before confidence existed get it computed afresh.
+                extra = {k: data[k] for k in ("reference_phi", "confidence") if k in data.files}
                 result = cls(points=data["points"], status=data["status"], phi=data["phi"],
                              score=data["score"], names=tuple(str(n) for n in data["names"]),
-                             params=Params(**json.loads(str(data["params"]))))
+                             params=Params(**json.loads(str(data["params"]))), **extra)
                 metadata = json.loads(str(data["metadata"]))
         except (KeyError, ValueError, OSError) as exc:
             raise ValueError(f"{os.fspath(path)} is not a fantrack result file: {exc}") from None

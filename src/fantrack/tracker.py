@@ -110,8 +110,8 @@ class Tracker:
         for points in placed:
             self._history.append(FrameRecord.placed(points))
         self._matcher = make_matcher(p)
-        cuts = [self._matcher.cut(self._frame, point) for point in placed[-1]]
-        self._points = PointStates([c[0] for c in cuts], [c[1] for c in cuts])
+        self._points = PointStates(*zip(*(self._matcher.placed_windows(self._frame, point)
+                                          for point in placed[-1])))
         self._schedule = SmoothingSchedule(p)
         self._recovery = Recovery(p, self.names, self.on_lost, self._matcher, self._points,
                                   self._history, self._schedule)
@@ -165,7 +165,8 @@ class Tracker:
         pts = self._points
         hist = self._history.recent(active)
         outcome = self._matcher.step(pts.templates[active], pts.anchors[active],
-                                     pts.anchor_offsets[active], frames.current, hist)
+                                     pts.anchor_offsets[active], pts.references[active],
+                                     frames.current, hist)
         ok = outcome.n_keep > 0
         if self.params.fb_tolerance > 0:
             for a in np.flatnonzero(ok):
@@ -181,7 +182,8 @@ class Tracker:
         self._points.matched(points, outcome.fresh[rows], self.params.template_blend)
         best = outcome.best[rows]
         record.take_rows(points, outcome.rows[rows, best], best,
-                         [outcome.nset(a) for a in rows.tolist()], Status.TRACKED)
+                         [outcome.nset(a) for a in rows.tolist()], Status.TRACKED,
+                         outcome.reference_phi[rows])
 
     def _recover(self, j, hist, outcome, a, frames, record):
         """Point j's match failed: correction where it found no candidate, then

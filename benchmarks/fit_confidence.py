@@ -1,0 +1,101 @@
+"""Fit the confidence model on the tuning seeds; report it where it was not fitted.
+
+    python benchmarks/fit_confidence.py            # fit, print coefficients, report
+    python benchmarks/fit_confidence.py --report   # only report the model in the code
+
+The model (fantrack.confidence): for matched points, a logistic regression of
+"within 4 px of the truth" on the likeness to the references and Phi; constants
+for predicted positions and for matched ones whose likeness was not measured.
+Fitted on seeds 0-2 of every synthetic condition (the tuning seeds); reported
+as AUROC (confidence against "more than 4 px off") and a reliability curve on
+the report seeds 10-12 and on both fly clips, none of which it saw.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import fantrack  # noqa: E402
+from fantrack import Status, confidence  # noqa: E402
+from fantrack.metrics import auroc, point_errors, reliability  # noqa: E402
+import suite  # noqa: E402
+
+
+def evidence(case, params=None):
+    """Per scored point-frame: status, phi, reference_phi, confidence, correct (<= 4 px)."""
+    frames, truth, names = case
+    r = fantrack.track(frames, truth[:3], params=params, names=names)
+    err = point_errors(r.points[3:], truth[3:])
+    keep = ~np.isnan(err)
+    cols = (r.status[3:], r.phi[3:], r.reference_phi[3:], r.confidence[3:], err <= 4)
+    return [c[keep] for c in cols]
+
+
+def gather(cases):
+    parts = [evidence(c) for c in cases]
+    return [np.concatenate([p[k] for p in parts]) for k in range(5)]
+
+
+def logistic(x, y, ridge=1e-4, steps=50):
+    """Newton's method for a logistic regression with an intercept; returns coefficients."""
+    z = np.column_stack([np.ones(len(x)), x])
+    w = np.zeros(z.shape[1])
+    for _ in range(steps):
+        p = 1.0 / (1.0 + np.exp(-z @ w))
+        grad = z.T @ (p - y) + ridge * np.r_[0.0, w[1:]]
+        hess = (z * (p * (1 - p))[:, None]).T @ z + ridge * np.eye(len(w))
+        w -= np.linalg.solve(hess, grad)
+    return w
+
+
+def fit(data):
+    status, phi, ref, _, correct = data
+    matched = np.isin(status, [Status.TRACKED, Status.CORRECTED])
+    measured = matched & np.isfinite(ref)
+    w = logistic(np.column_stack([ref[measured], phi[measured]]), correct[measured])
+    predicted = float(correct[status == Status.PREDICTED].mean())
+    unmeasured = float(correct[matched & ~measured].mean()) if np.any(matched & ~measured) else 0.5
+    return tuple(round(float(v), 3) for v in w), round(predicted, 3), round(unmeasured, 3)
+
+
+def report(label, data):
+    status, _, _, conf, correct = data
+    scored = status != Status.MANUAL
+    a = auroc(-conf[scored], ~correct[scored])
+    print(f"\n{label}: {scored.sum()} point-frames, {np.mean(~correct[scored]):.2f} more than "
+          f"4 px off; AUROC of 1 - confidence for that: {a:.3f}")
+    print("  confidence bin: mean confidence -> fraction within 4 px (count)")
+    for mean, frac, n in reliability(conf[scored], correct[scored]):
+        print(f"  {mean:5.2f} -> {frac:5.2f} ({n})")
+    return a
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--report", action="store_true", help="skip the fit")
+    ap.add_argument("--no-flies", action="store_true")
+    args = ap.parse_args(argv)
+    if not args.report:
+        tuning = gather([suite.runner_case(c, s) for c in suite.CONDITIONS for s in suite.TUNE_SEEDS])
+        coefficients, predicted, unmeasured = fit(tuning)
+        print("fitted on the tuning seeds; for src/fantrack/confidence.py:")
+        print(f"COEFFICIENTS = {coefficients}\nPREDICTED = {predicted}\nUNMEASURED = {unmeasured}")
+        confidence.COEFFICIENTS, confidence.PREDICTED, confidence.UNMEASURED = (
+            coefficients, predicted, unmeasured)
+    print(f"model: COEFFICIENTS = {confidence.COEFFICIENTS}, PREDICTED = {confidence.PREDICTED}, "
+          f"UNMEASURED = {confidence.UNMEASURED}")
+    report("synthetic suite, report seeds",
+           gather([suite.runner_case(c, s) for c in suite.CONDITIONS for s in suite.REPORT_SEEDS]))
+    if not args.no_flies:
+        for label, case in (("fly clip", suite.flies_case()), ("second fly clip", suite.pair_case())):
+            if case is not None:
+                report(label, gather([case]))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,74 @@
+"""How sure the tracker is of each position: the chance it lies within 4 px of the truth.
+
+Built from evidence that separates right from wrong. Frame-to-frame similarity
+Phi does not: a point that slipped onto other texture matches that texture
+frame after frame (on the runner suite the AUROC of 1 - Phi for "more than
+4 px off" is below chance). What does is how much the matched window still
+looks like the point's references, the windows cut where a person placed it
+and their rotated copies (``StepOutcome.reference_phi``). A logistic model
+maps the evidence to a probability; its coefficients below are fitted by
+``benchmarks/fit_confidence.py`` on the benchmark's tuning seeds only.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .status import Status
+
+__all__ = ["COEFFICIENTS", "PREDICTED", "UNMEASURED", "point_confidence", "confidence"]
+
+#: Logistic model for matched points: intercept, reference_phi, phi
+#: (``python benchmarks/fit_confidence.py``, tuning seeds 0-2, every condition).
+#: Phi's weight is negative: with the likeness held, a high Phi means the
+#: point matches what it has become, not what it was: other texture.
+COEFFICIENTS = (3.331, 7.377, -7.814)
+#: Fraction of predicted positions within 4 px on the same runs.
+PREDICTED = 0.024
+#: Matched points whose likeness to the references was not measured (revised
+#: afterwards by correction or smoothing): none on the tuning runs, so even odds.
+UNMEASURED = 0.5
+
+
+def point_confidence(reference_phi, phi):
+    """The model's probability for matched points (arrays of one shape).
+
+    Examples
+    --------
+    >>> bool(point_confidence(0.95, 0.9) > point_confidence(0.3, 0.9))
+    True
+    """
+    b0, b_ref, b_phi = COEFFICIENTS
+    z = b0 + b_ref * np.asarray(reference_phi, dtype=np.float64) + b_phi * np.asarray(phi)
+    return 1.0 / (1.0 + np.exp(-z))
+
+
+def confidence(status, phi, reference_phi):
+    """Confidence (T, J) in [0, 1] from a run's statuses and evidence.
+
+    1 where a person placed the point, 0 where it has no position, the
+    model's probability where it was matched, PREDICTED where it was only
+    predicted.
+
+    Parameters
+    ----------
+    status : ndarray of int8, shape (T, J)
+    phi, reference_phi : ndarray, shape (T, J)
+
+    Examples
+    --------
+    >>> status = np.array([[Status.MANUAL, Status.TRACKED, Status.LOST]], np.int8)
+    >>> c = confidence(status, np.array([[np.nan, 0.9, np.nan]]), np.array([[np.nan, 0.9, np.nan]]))
+    >>> float(c[0, 0]), bool(0 < c[0, 1] < 1), float(c[0, 2])
+    (1.0, True, 0.0)
+    """
+    status = np.asarray(status)
+    ref = np.asarray(reference_phi, dtype=np.float64)
+    matched = np.isin(status, [Status.TRACKED, Status.CORRECTED])
+    with np.errstate(invalid="ignore"):
+        model = np.where(np.isfinite(ref), point_confidence(np.nan_to_num(ref), np.nan_to_num(phi)),
+                         UNMEASURED)
+    out = np.zeros(status.shape)
+    out[matched] = model[matched]
+    out[status == Status.PREDICTED] = PREDICTED
+    out[status == Status.MANUAL] = 1.0
+    return out
