@@ -219,28 +219,42 @@ cdef double _ncc_one(const double[:, ::1] tmpl, double ssq_a, const double[:, ::
     return t
 
 
-cdef double _window_ncc(const double[:, ::1] a, const double[:, ::1] b) noexcept nogil:
-    """Zero-mean NCC of two windows of one size, directly; 0 where either is flat."""
-    cdef Py_ssize_t wv = a.shape[0], wu = a.shape[1], i, j
-    cdef double n = <double>(wu * wv), mean_a = 0.0, mean_b = 0.0, saa = 0.0, sbb = 0.0
-    cdef double sab = 0.0, da, db, t
+cdef double _best_window_ncc(const double[:, :, ::1] references,
+                             const double[:, ::1] window) noexcept nogil:
+    """The highest zero-mean NCC of any reference against ``window`` (same
+    size); a flat reference or window correlates 0. The window's mean and
+    spread are taken once; each reference then needs one pass."""
+    cdef Py_ssize_t wv = window.shape[0], wu = window.shape[1], i, j, k
+    cdef double n = <double>(wu * wv), mean_w = 0.0, ssq_w = 0.0, d, best = -INFINITY
+    cdef double s_r, s_rr, s_rw, mean_r, ssq_r, t
     for j in range(wv):
         for i in range(wu):
-            mean_a += a[j, i]
-            mean_b += b[j, i]
-    mean_a /= n
-    mean_b /= n
+            mean_w += window[j, i]
+    mean_w /= n
     for j in range(wv):
         for i in range(wu):
-            da = a[j, i] - mean_a
-            db = b[j, i] - mean_b
-            saa += da * da
-            sbb += db * db
-            sab += da * db
-    if _flat_template(saa, mean_a, n) or _flat_template(sbb, mean_b, n):
-        return 0.0
-    t = sab / sqrt(saa * sbb)
-    return 1.0 if t > 1.0 else (-1.0 if t < -1.0 else t)
+            d = window[j, i] - mean_w
+            ssq_w += d * d
+    for k in range(references.shape[0]):
+        s_r = 0.0
+        s_rr = 0.0
+        s_rw = 0.0
+        for j in range(wv):
+            for i in range(wu):
+                t = references[k, j, i]
+                s_r += t
+                s_rr += t * t
+                s_rw += t * (window[j, i] - mean_w)   # the centred window sums to 0
+        mean_r = s_r / n
+        ssq_r = s_rr - s_r * mean_r
+        if _flat_template(ssq_w, mean_w, n) or _flat_template(ssq_r, mean_r, n) or ssq_r <= 0.0:
+            t = 0.0
+        else:
+            t = s_rw / sqrt(ssq_r * ssq_w)
+            t = 1.0 if t > 1.0 else (-1.0 if t < -1.0 else t)
+        if t > best:
+            best = t
+    return best
 
 
 def ncc_patch(const double[:, ::1] template, const pixel_t[:, ::1] frame,
@@ -710,7 +724,7 @@ cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
     cdef Py_ssize_t a, k, chosen, depth = history.shape[1]
     cdef Py_ssize_t u = templates.shape[2] // 2, v = templates.shape[1] // 2
     cdef Py_ssize_t width = frame.shape[1], height = frame.shape[0]
-    cdef double q4, n_adaptive, top_f, ox, oy, qx, qy, pkx, pky, likeness
+    cdef double q4, n_adaptive, top_f, ox, oy, qx, qy, pkx, pky
     cdef double[2] spot
     cdef double[2] fine
     cdef Search found
@@ -772,8 +786,4 @@ cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
         qx = min(max(qx, <double>u), <double>(width - 1 - u))
         qy = min(max(qy, <double>v), <double>(height - 1 - v))
         _cut_one(frame, qx, qy, fresh[a])
-        reference_phi[a] = -INFINITY
-        for k in range(references.shape[1]):
-            likeness = _window_ncc(references[a, k], fresh[a])
-            if likeness > reference_phi[a]:
-                reference_phi[a] = likeness
+        reference_phi[a] = _best_window_ncc(references[a], fresh[a])

@@ -164,8 +164,10 @@ class Tracker:
         go to :meth:`_recover` one by one."""
         pts = self._points
         hist = self._history.recent(active)
-        outcome = self._matcher.step(pts.templates[active], pts.anchors[active],
-                                     pts.anchor_offsets[active], pts.references[active],
+        # All points active (the common case): the arrays as they are, not copies.
+        some = slice(None) if len(active) == len(pts.active) else active
+        outcome = self._matcher.step(pts.templates[some], pts.anchors[some],
+                                     pts.anchor_offsets[some], pts.references[some],
                                      frames.current, hist)
         ok = outcome.n_keep > 0
         if self.params.fb_tolerance > 0:
