@@ -36,7 +36,6 @@ FLIES = DATA / "sleap_flies"
 PAIR = DATA / "sleap_centered_pair"
 
 REACH = 12            # box trackers: the same reach as fantrack's V_max
-USER_FB_TOLERANCE = 3.0
 
 
 def runner_case(condition, seed):
@@ -119,9 +118,8 @@ def run_tracker(name, frames, truth, names, params=None):
         p = (params or fantrack.Params()).replace(w1=0.0, w2=0.0, w3=1.0)
         return fantrack.track(frames, init, params=p, names=names).points, 0
     if name == "fantrack+user":
-        # With a person at hand, doubtful matches are worth a question: the
-        # forward-backward check turns them into calls.
-        p = (params or fantrack.Params()).replace(fb_tolerance=USER_FB_TOLERANCE)
+        # The defaults: the tracker asks when a point is lost or doubtful.
+        p = params or fantrack.Params()
         user = SimulatedUser(truth, names)
         r = fantrack.track(frames, init, params=p, names=names, on_lost=user)
         return r.points, user.calls

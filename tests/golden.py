@@ -24,10 +24,12 @@ HERE = pathlib.Path(__file__).resolve().parent / "golden"
 PERSON = dict(fb_tolerance=3.0)
 
 #: name -> (runner options, Params, whether a simulated person answers on_lost).
-#: Between them: presmoothing on and off, correction, prediction, loss, asking
-#: and the smoothing around answers.
+#: Between them: presmoothing on and off, correction, prediction, loss,
+#: re-acquisition, asking (when lost and when doubtful), tracking back from
+#: answers and the smoothing around them.
 SCENARIOS = {
     "default": (dict(seed=21), Params(), False),
+    "default-person": (dict(seed=23, clutter=False), Params(), True),
     "literal": (dict(seed=24, illumination=0.3), Params.literal(), False),
     "person": (dict(seed=24, illumination=0.3), Params(**PERSON), True),
     "noise-person": (dict(seed=22, noise=12.0), Params(**PERSON), True),
@@ -62,7 +64,8 @@ def write():
     for name in SCENARIOS:
         r = run(name)
         np.savez_compressed(path(name), points=r.points, status=r.status, phi=r.phi,
-                            score=r.score)
+                            score=r.score, reference_phi=r.reference_phi,
+                            confidence=r.confidence)
         print(f"{path(name)}: {r.counts()}")
 
 

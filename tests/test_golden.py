@@ -12,7 +12,7 @@ def test_golden_result_is_reproduced(name, backend):
         expect = {key: stored[key] for key in stored.files}
     r = golden.run(name, backend)
     assert np.array_equal(r.status, expect["status"]), name
-    for key in ("points", "phi", "score"):
+    for key in ("points", "phi", "score", "reference_phi", "confidence"):
         got = getattr(r, key)
         assert got.shape == expect[key].shape, key
         assert np.array_equal(np.isnan(got), np.isnan(expect[key])), key
@@ -26,9 +26,10 @@ def test_the_scenarios_cover_every_path_they_are_meant_to():
     counts = {}
     for name in golden.SCENARIOS:
         with np.load(golden.path(name)) as stored:
-            counts[name] = np.bincount(stored["status"].ravel(), minlength=6)
-    manual, tracked, corrected, predicted, lost = range(5)
+            counts[name] = np.bincount(stored["status"].ravel(), minlength=7)
+    manual, tracked, corrected, predicted, lost, _, recovered = range(7)
     assert counts["default"][corrected] > 0 and counts["default"][predicted] > 0
     assert counts["literal"][corrected] > 0 and counts["literal"][lost] > 0
-    assert counts["person"][manual] > 21 and counts["person"][corrected] > 0
-    assert counts["noise-person"][manual] > 21
+    assert counts["person"][manual] > 21 and counts["person"][recovered] > 0
+    assert counts["noise-person"][manual] > 21 and counts["noise-person"][corrected] > 10
+    assert counts["default-person"][manual] > 21

@@ -321,7 +321,7 @@ def test_compiled_and_numpy_paths_agree_on_random_configurations():
         assert np.array_equal(a.status, b.status), case
         assert np.allclose(a.points, b.points, atol=1e-6, equal_nan=True), case
         placed = np.isin(a.status, [Status.MANUAL, Status.TRACKED, Status.CORRECTED,
-                                    Status.PREDICTED])
+                                    Status.PREDICTED, Status.RECOVERED])
         assert np.all(np.isfinite(a.points[placed])) and np.all(np.isnan(a.points[~placed]))
 
 

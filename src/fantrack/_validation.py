@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numbers
+import warnings
 
 import cv2
 import numpy as np
@@ -145,12 +146,33 @@ def check_window_fits(shape, u, v):
 
 
 def check_start_points(placed, shape, u, v, names):
-    """Raise ValueError for a placed point (S, J, 2) whose window leaves the (H, W) frame."""
+    """Which placed points (S, J, 2) can be tracked in the (H, W) frames.
+
+    A point outside the image is a mistake: ValueError. A point inside whose
+    (2u+1) x (2v+1) window does not fit (too close to the border) in some
+    start frame starts out of frame, with a warning naming it; when that is
+    every point, ValueError.
+
+    Returns
+    -------
+    ndarray of bool, shape (J,)
+        Points whose window fits in every start frame.
+    """
     height, width = shape
+    fits = np.ones(placed.shape[1], dtype=bool)
     for t, pts in enumerate(placed):
         for j, (x, y) in enumerate(pts):
-            if not (u <= x <= width - 1 - u and v <= y <= height - 1 - v):
-                raise ValueError(
-                    f"init point {names[j]!r} in frame {t} at ({x:g}, {y:g}) is too close "
-                    f"to the border or outside the {width}x{height} frame: its window needs "
-                    f"x in [{u}, {width - 1 - u}] and y in [{v}, {height - 1 - v}]")
+            if not (-0.5 <= x <= width - 0.5 and -0.5 <= y <= height - 0.5):
+                raise ValueError(f"init point {names[j]!r} in frame {t} at ({x:g}, {y:g}) is "
+                                 f"outside the {width}x{height} frame")
+            fits[j] &= bool(u <= x <= width - 1 - u and v <= y <= height - 1 - v)
+    need = (f"its {2 * u + 1}x{2 * v + 1} window needs x in [{u}, {width - 1 - u}] and y in "
+            f"[{v}, {height - 1 - v}]")
+    if not fits.any():
+        raise ValueError(f"no init point can be tracked: every one is too close to the border "
+                         f"of the {width}x{height} frame ({need})")
+    if not fits.all():
+        late = ", ".join(repr(names[j]) for j in np.flatnonzero(~fits))
+        warnings.warn(f"init point(s) {late} too close to the border to be tracked ({need}): "
+                      f"they start out of frame; the others are tracked", stacklevel=3)
+    return fits

@@ -63,7 +63,7 @@ def confidence(status, phi, reference_phi):
     """
     status = np.asarray(status)
     ref = np.asarray(reference_phi, dtype=np.float64)
-    matched = np.isin(status, [Status.TRACKED, Status.CORRECTED])
+    matched = np.isin(status, [Status.TRACKED, Status.CORRECTED, Status.RECOVERED])
     with np.errstate(invalid="ignore"):
         model = np.where(np.isfinite(ref), point_confidence(np.nan_to_num(ref), np.nan_to_num(phi)),
                          UNMEASURED)

@@ -16,6 +16,7 @@ STATUS_BGR = {
     Status.TRACKED: (60, 220, 60),
     Status.CORRECTED: (230, 200, 40),
     Status.PREDICTED: (0, 160, 255),
+    Status.RECOVERED: (255, 120, 255),
 }
 _TRAIL = 15  # frames of trail behind each point in the overlay
 _PAPER_FRAMES = (0, 3, 6, 10, 14)   # the paper's frames 1, 4, 7, 11 and 15

@@ -90,6 +90,15 @@ class FrameRecord(NamedTuple):
             self.tracked[j] = position
             self.reported[j] = position
 
+    def clear_point(self, j, status):
+        """Point(s) j with ``status`` and nothing else: no position, Phi, F or N-set."""
+        self.status[j] = status
+        for values in (self.tracked, self.reported, self.phi, self.score, self.reference_phi):
+            values[j] = np.nan
+        self.chosen[j] = -1
+        for k in np.arange(len(self.status))[j].ravel().tolist():
+            self.nsets[k] = None
+
     def take_rows(self, points, rows, chosen, nsets, status=None, reference_phi=np.nan):
         """Points that took a member of their N-set.
 
@@ -157,6 +166,10 @@ class History:
             nsets, chosen = self._pruned
             self._frames[old] = self._frames[old]._replace(nsets=nsets, chosen=chosen)
 
+    def frame(self, t) -> FrameRecord:
+        """Frame t (read it; revise it only through :meth:`take_row` and :meth:`revise`)."""
+        return self._frames[t]
+
     def last(self) -> FrameRecord:
         """The latest frame (read it; revise it only through :meth:`take_row`)."""
         return self._frames[-1]
@@ -170,6 +183,16 @@ class History:
         rec = self._frames[t]
         nset = rec.nsets[j]
         rec.take_rows([j], nset[row][None], [row], [nset], status)
+
+    def revise(self, t, j, status, position, phi, score, reference_phi):
+        """Point j in frame t moves to ``position`` (x, y), found otherwise than
+        through its N-set (which no longer applies and is dropped)."""
+        rec = self._frames[t]
+        rec.set_point(j, status, position)
+        rec.phi[j], rec.score[j], rec.reference_phi[j] = phi, score, reference_phi
+        if isinstance(rec.nsets, list):
+            rec.nsets[j] = None
+            rec.chosen[j] = -1
 
     def span(self, j, start, stop):
         """Point j over frames start..stop-1, as smoothing reads it.

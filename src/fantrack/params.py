@@ -74,6 +74,25 @@ class Params:
         for back in the previous frame, must land within this distance of the
         previous position, or the match counts as failed (correction, then
         ``on_lost`` or the policy). 0 turns it off.
+    doubt_below : float
+        A match whose confidence (``fantrack.confidence``) is below this is
+        doubtful: the point is searched for again (re-acquisition) and, with
+        ``on_lost`` given, a person is asked when that fails. 0 turns both off.
+    reacquire_radius : int
+        Half-size (px) of the square box re-acquisition searches, around the
+        point's position (doubtful matches) or its prediction (no match).
+        0 turns re-acquisition off.
+    reacquire_threshold : float
+        NCC a re-acquired match must reach against one of the point's
+        reference windows.
+    reacquire_margin : float
+        By how much that match must beat the best separate peak in the box:
+        a look-alike within the margin is not taken.
+    backtrack_window : int
+        After a person places a point, it is tracked backwards through up to
+        this many earlier frames, and the earlier trajectory takes the
+        backward one until the two agree (within 2 px): the frames where it
+        had already slipped are mended too. 0 turns it off.
     smooth_window : int
         Frames on each side of a manually placed point that the greedy
         exchange smoothing may revise.
@@ -121,6 +140,11 @@ class Params:
     anchor_radius: int = 4
     template_blend: float = 1.0
     fb_tolerance: float = 0.0
+    doubt_below: float = 0.5
+    reacquire_radius: int = 24
+    reacquire_threshold: float = 0.8
+    reacquire_margin: float = 0.1
+    backtrack_window: int = 30
     smooth_window: int = 10
     smooth_w1: float = 0.5
     smooth_w2: float = 0.5
@@ -146,6 +170,11 @@ class Params:
         "anchor_radius": _range(1, 16, integer=True),
         "template_blend": _range(0.0, 1.0, lo_open=True),
         "fb_tolerance": _range(0.0, 64.0),
+        "doubt_below": _range(0.0, 1.0),
+        "reacquire_radius": _range(0, 512, integer=True),
+        "reacquire_threshold": _range(-1.0, 1.0),
+        "reacquire_margin": _range(0.0, 2.0),
+        "backtrack_window": _range(0, 10**4, integer=True),
         "smooth_window": _range(0, 10**6, integer=True),
         "smooth_w1": _range(0.0, 1.0),
         "smooth_w2": _range(0.0, 1.0),
@@ -180,8 +209,10 @@ class Params:
         """The paper's method as SPEC.md reads it, with nothing added.
 
         15x15 windows, T = 0.7, weights 0.25/0.25/0.5, integer pixels
-        (``subpixel='off'``), no anchor against drift (``anchor_threshold=1``);
-        every other field at SPEC's value, which is also its default here.
+        (``subpixel='off'``), no anchor against drift (``anchor_threshold=1``),
+        no doubt, re-acquisition or backward tracking (``doubt_below=0``,
+        ``reacquire_radius=0``, ``backtrack_window=0``); every other field at SPEC's value, which is
+        also its default here.
         Keyword ``changes`` override fields of the preset.
 
         Examples
@@ -193,7 +224,8 @@ class Params:
         'track'
         """
         preset = dict(u=7, v=7, threshold=0.7, w1=0.25, w2=0.25, w3=0.5, subpixel="off",
-                      anchor_threshold=1.0)
+                      anchor_threshold=1.0, doubt_below=0.0, reacquire_radius=0,
+                      backtrack_window=0)
         preset.update(changes)
         return cls(**preset)
 

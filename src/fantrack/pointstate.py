@@ -40,6 +40,12 @@ class PointStates:
         False once a point is lost or out of frame: it is not searched again.
     n_predicted : ndarray of int, shape (J,)
         Predicted frames in a row.
+    history_from : ndarray of int, shape (J,)
+        The frame each point's motion history starts at: motion before a
+        re-acquisition is not the point's.
+    doubted : ndarray of bool, shape (J,)
+        The point's latest match was doubtful (a person is asked once per
+        stretch of doubt).
 
     Examples
     --------
@@ -56,6 +62,8 @@ class PointStates:
         n = len(self.templates)
         self.active = np.ones(n, dtype=bool)
         self.n_predicted = np.zeros(n, dtype=np.intp)
+        self.history_from = np.zeros(n, dtype=np.intp)
+        self.doubted = np.zeros(n, dtype=bool)
 
     def active_points(self):
         """Indices of the points still searched, ascending."""
@@ -76,3 +84,11 @@ class PointStates:
         self.anchor_offsets[j] = offset
         self.references[j] = references
         self.n_predicted[j] = 0
+        self.doubted[j] = False
+
+    def recovered(self, j, window, frame_index):
+        """Point j found again in frame ``frame_index``: matched next with
+        ``window``, its motion history starting there."""
+        self.templates[j] = window
+        self.n_predicted[j] = 0
+        self.history_from[j] = frame_index

@@ -13,7 +13,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import motion
+from . import motion, reacquire
+from .confidence import point_confidence
 from .history import TX, TY
 from .status import Status
 
@@ -45,6 +46,17 @@ class LostEvent:
     previous_frame, frame : ndarray, shape (H, W)
         Greyscale frames ``frame_index - 1`` and ``frame_index`` as given
         (before any ``presmooth``).
+    reason : {'lost', 'doubtful'}
+        'lost': no match and correction failed; 'doubtful': a match was made
+        but its confidence is below ``Params.doubt_below`` and re-acquisition
+        found nothing better.
+    position : ndarray, shape (2,)
+        Where the tracker has the point now (NaN when lost).
+    confidence : float
+        Its confidence there (0 when lost).
+    candidates : ndarray, shape (K, 2)
+        Positions worth offering: the frame's candidates (N-set) and the
+        best re-acquisition match, best first.
 
     Examples
     --------
@@ -67,6 +79,10 @@ class LostEvent:
     best_phi: float
     previous_frame: np.ndarray
     frame: np.ndarray
+    reason: str = "lost"
+    position: np.ndarray = None
+    confidence: float = 0.0
+    candidates: np.ndarray = None
 
 
 class TrackingLost(RuntimeError):
@@ -87,8 +103,8 @@ class TrackingLost(RuntimeError):
         self.event = event
         super().__init__(
             f"point {event.point_name!r} lost in frame {event.frame_index}: no pixel of the "
-            f"search region has Phi above the threshold (best {event.best_phi:.3f}) and "
-            f"correction failed")
+            f"search region has Phi above the threshold (best {event.best_phi:.3f}), "
+            f"correction and re-acquisition failed")
 
 
 class FramePair(NamedTuple):
@@ -196,6 +212,81 @@ class Recovery:
                 return Retry(alt_hist, template, outcome), best_phi
         return None, best_phi
 
+    def reacquire(self, j, centre, frames, record):
+        """Search point j's references within ``reacquire_radius`` of ``centre``;
+        where a strong, unique match lies more than a pixel from where the
+        record has the point, take it (status RECOVERED).
+
+        Returns
+        -------
+        taken : bool
+        match : fantrack.reacquire.Match or None
+            The search's best match (None when nothing was searched).
+        """
+        p = self.params
+        if p.reacquire_radius <= 0:
+            return False, None
+        pts = self._points
+        match = reacquire.search(frames.current, pts.references[j], centre, p.reacquire_radius)
+        if match is None or match.phi < p.reacquire_threshold \
+                or match.phi - match.second < p.reacquire_margin:
+            return False, match
+        here = record.tracked[j]
+        if np.all(np.isfinite(here)) and np.hypot(*(match.point - here)) <= 1.0:
+            return False, match           # the same place: the match stands
+        point = match.point.astype(np.float64)
+        record.set_point(j, Status.RECOVERED, point)
+        record.phi[j] = record.score[j] = np.nan
+        record.nsets[j], record.chosen[j] = None, -1
+        record.reference_phi[j] = match.phi
+        pts.recovered(j, self._matcher.cut(frames.current, point)[0], frames.index)
+        pts.doubted[j] = False
+        return True, match
+
+    def doubt(self, j, hist, outcome, a, frames, record):
+        """Point j was matched with low confidence: search for it again, then
+        (once per stretch of doubt, with ``on_lost`` given) ask a person."""
+        taken, match = self.reacquire(j, record.tracked[j], frames, record)
+        pts = self._points
+        if taken:
+            return
+        asked_already, pts.doubted[j] = pts.doubted[j], True
+        if self.on_lost is None or asked_already:
+            return
+        here = record.tracked[j].copy()
+        offered = [outcome.nset(a)[:, 0:2]]
+        if match is not None:
+            offered.append(match.point[None].astype(np.float64))
+        event = self._event(j, hist, frames, float(outcome.phi_max[a]), "doubtful", here,
+                            float(point_confidence(record.reference_phi[j], record.phi[j])),
+                            np.concatenate(offered))
+        self._answer(j, event, frames, record)
+
+    def _event(self, j, hist, frames, best_phi, reason, position, confidence, candidates):
+        p = self.params
+        p_vel, p_acc, m = motion.predict(hist)
+        geometry = motion.fan_geometry(hist, p.v_max, p.beta_min, p.beta_max, p.r_min)
+        return LostEvent(frame_index=frames.index, point_name=self.names[j], point_index=j,
+                         p_velocity=p_vel, p_acceleration=p_acc, prediction=m,
+                         region=motion.fan_region(*geometry, frames.current.shape, p.u, p.v),
+                         best_phi=float(best_phi) if np.isfinite(best_phi) else np.nan,
+                         previous_frame=frames.previous_grey, frame=frames.grey, reason=reason,
+                         position=position, confidence=confidence, candidates=candidates)
+
+    def _answer(self, j, event, frames, record):
+        """Ask ``on_lost``; a point it returns is placed (status MANUAL). Returns
+        whether it answered."""
+        answer = self.on_lost(event) if self.on_lost is not None else None
+        if answer is None:
+            return False
+        point = self._check_answer(answer, event, frames.current.shape)
+        self._points.placed(j, *self._matcher.placed_windows(frames.current, point))
+        self._schedule.add(j, frames.index)
+        record.set_point(j, Status.MANUAL, point)
+        record.phi[j] = record.score[j] = record.reference_phi[j] = np.nan
+        record.nsets[j], record.chosen[j] = None, -1
+        return True
+
     def give_up(self, j, hist, n_region, best_phi, frames, record):
         """Point j has no match in ``frames.index``: out of frame, a person's
         answer, a prediction, or lost; written into ``record``.
@@ -211,25 +302,19 @@ class Recovery:
         record : fantrack.history.FrameRecord
         """
         p = self.params
-        p_vel, p_acc, m = motion.predict(hist)
+        _, _, m = motion.predict(hist)
         height, width = frames.current.shape
         if n_region == 0 or not (p.u <= m[0] <= width - 1 - p.u
                                  and p.v <= m[1] <= height - 1 - p.v):
             self._points.active[j] = False
             record.set_point(j, Status.OUT_OF_FRAME)
             return
-        geometry = motion.fan_geometry(hist, p.v_max, p.beta_min, p.beta_max, p.r_min)
-        event = LostEvent(frame_index=frames.index, point_name=self.names[j], point_index=j,
-                          p_velocity=p_vel, p_acceleration=p_acc, prediction=m,
-                          region=motion.fan_region(*geometry, frames.current.shape, p.u, p.v),
-                          best_phi=float(best_phi) if np.isfinite(best_phi) else np.nan,
-                          previous_frame=frames.previous_grey, frame=frames.grey)
-        answer = self.on_lost(event) if self.on_lost is not None else None
-        if answer is not None:
-            point = self._check_answer(answer, event, frames.current.shape)
-            self._points.placed(j, *self._matcher.placed_windows(frames.current, point))
-            self._schedule.add(j, frames.index)
-            record.set_point(j, Status.MANUAL, point)
+        taken, match = self.reacquire(j, m, frames, record)
+        if taken:
+            return
+        offered = np.empty((0, 2)) if match is None else match.point[None].astype(np.float64)
+        event = self._event(j, hist, frames, best_phi, "lost", np.full(2, np.nan), 0.0, offered)
+        if self._answer(j, event, frames, record):
             return
         if p.policy == "raise":
             raise TrackingLost(event)

@@ -14,7 +14,8 @@ import numpy as np
 from .evaluation import ZERO_MOTION
 from .history import TX, TY
 
-__all__ = ["triple_deviation", "path_deviation", "smooth_trajectory", "SmoothingSchedule"]
+__all__ = ["triple_deviation", "path_deviation", "smooth_trajectory", "SmoothingSchedule",
+           "join_backwards", "JOIN_PX"]
 
 
 def triple_deviation(a, b, c, w1, w2, v0):
@@ -203,3 +204,66 @@ class SmoothingSchedule:
                 if start + i == last:
                     moved.append(j)
         return moved
+
+
+#: Backward and forward trajectories within this many px agree: they join there.
+JOIN_PX = 2.0
+
+
+def join_backwards(history, j, placed_at, backward):
+    """Mend point j before the frame a person placed it in, from a backward run.
+
+    Going back from frame ``placed_at``, each earlier frame takes the backward
+    run's position until the two trajectories agree (within JOIN_PX), the
+    backward run has no match, or a frame holds a point placed by hand.
+
+    Parameters
+    ----------
+    history : fantrack.history.History
+    j : int
+    placed_at : int
+    backward : fantrack.Result
+        One point tracked from ``placed_at`` back: its frame k is frame
+        ``placed_at - k``.
+
+    Returns
+    -------
+    int
+        Frames mended (status CORRECTED).
+
+    Examples
+    --------
+    Tracking had the point drift 3 px a frame from frame 1 on; a person
+    placed it in frame 5 (at x = 22), and tracking back from there found it
+    at x = 10 in every earlier frame, where the forward run had it from frame
+    1 back:
+
+    >>> from fantrack import Params, Result, Status
+    >>> from fantrack.history import FrameRecord, History
+    >>> h = History(1, keep_nsets=2)
+    >>> for t in range(6):
+    ...     h.append(FrameRecord.placed([(10.0 + 3 * max(t - 1, 0), 5.0)]))
+    >>> back = Result(np.array([[[10.0, 5.0]]] * 6), np.full((6, 1), Status.TRACKED, np.int8),
+    ...               np.ones((6, 1)), np.ones((6, 1)), ("p0",), Params())
+    >>> for t in range(1, 5):                   # they were tracked, not placed
+    ...     h.frame(t).status[0] = Status.TRACKED
+    >>> join_backwards(h, 0, 5, back), [float(h.frame(t).reported[0, 0]) for t in range(6)]
+    (3, [10.0, 10.0, 10.0, 10.0, 10.0, 22.0])
+    """
+    from .status import Status
+    mended = 0
+    for k in range(1, backward.n_frames):
+        t = placed_at - k
+        if backward.status[k, 0] not in (Status.TRACKED, Status.CORRECTED):
+            break
+        forward = history.frame(t)
+        if forward.status[j] == Status.MANUAL:
+            break
+        b = backward.points[k, 0]
+        f = forward.reported[j]
+        if np.all(np.isfinite(f)) and math.hypot(*(b - f)) <= JOIN_PX:
+            break
+        history.revise(t, j, Status.CORRECTED, b, backward.phi[k, 0], backward.score[k, 0],
+                       backward.reference_phi[k, 0])
+        mended += 1
+    return mended

@@ -18,6 +18,8 @@ class Status(enum.IntEnum):
     policy); no position from here on.
     OUT_OF_FRAME: the point left the image (its window no longer fits); no
     position from here on.
+    RECOVERED: found again by re-acquisition (its reference windows searched
+    over a wide box) after a doubtful match or none.
 
     Examples
     --------
@@ -31,6 +33,7 @@ class Status(enum.IntEnum):
     PREDICTED = 3
     LOST = 4
     OUT_OF_FRAME = 5
+    RECOVERED = 6
 
     @property
     def label(self) -> str:

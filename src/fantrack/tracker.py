@@ -8,18 +8,22 @@ person placed (``fantrack.smoothing``). This module only orchestrates.
 """
 from __future__ import annotations
 
+import collections
 from typing import Callable, Optional
 
 import numpy as np
 
-from .history import PHI, FrameRecord, History
+from .confidence import point_confidence
+from . import motion
+from .history import PHI, TX, TY, FrameRecord, History
 from .matching import make_matcher
 from .params import Params
 from .pointstate import PointStates
 from .preparation import FramePreparation
 from .recovery import FramePair, LostEvent, Recovery, TrackingLost
+from .references import ROTATIONS
 from .result import Result
-from .smoothing import SmoothingSchedule
+from .smoothing import SmoothingSchedule, join_backwards
 from .status import Status
 from ._validation import (as_gray_frame, as_points, check_names, check_start_points,
                           check_window_fits, start_frames)
@@ -102,21 +106,34 @@ class Tracker:
         check_window_fits(self._prep.shape, p.u, p.v)
         for i, g in enumerate(grey):
             self._prep.check(g, i)
-        check_start_points(placed, self._prep.shape, p.u, p.v, self.names)
+        fits = check_start_points(placed, self._prep.shape, p.u, p.v, self.names)
         last_grey = grey[-1].astype(self._prep.dtype, copy=False)
-        self._prep.choose_sigma(last_grey, placed[-1], p)
+        self._prep.choose_sigma(last_grey, placed[-1][fits], p)
         self._grey, self._frame = self._prep.prepare_grey(last_grey)
         self._history = History(placed.shape[1], keep_nsets=2 * p.smooth_window + 1)
         for points in placed:
-            self._history.append(FrameRecord.placed(points))
+            record = FrameRecord.placed(points)
+            record.clear_point(~fits, Status.OUT_OF_FRAME)
+            self._history.append(record)
         self._matcher = make_matcher(p)
-        self._points = PointStates(*zip(*(self._matcher.placed_windows(self._frame, point)
-                                          for point in placed[-1])))
+        self._points = self._start_states(placed[-1], fits)
         self._schedule = SmoothingSchedule(p)
+        # Frames as given, newest last, for tracking back from a placed point.
+        self._recent = collections.deque(grey, maxlen=p.backtrack_window + 1)
         self._recovery = Recovery(p, self.names, self.on_lost, self._matcher, self._points,
                                   self._history, self._schedule)
         self._started = True
         return self._latest()
+
+    def _start_states(self, points, fits):
+        """Point states from the (J, 2) placed ``points``; those that do not
+        ``fit`` get empty windows and are not searched."""
+        side = (2 * self.params.v + 1, 2 * self.params.u + 1)
+        empty = (np.zeros(side), np.zeros(2), np.zeros((1 + len(ROTATIONS),) + side))
+        states = PointStates(*zip(*(self._matcher.placed_windows(self._frame, point) if ok
+                                    else empty for point, ok in zip(points, fits))))
+        states.active[~fits] = False
+        return states
 
     def update(self, frame):
         """Track every active point into the next frame.
@@ -143,6 +160,9 @@ class Tracker:
             self._step(active, frames, record)
         self._history.append(record)
         self._grey, self._frame = grey, current
+        self._recent.append(grey)
+        for j in np.flatnonzero(record.status == Status.MANUAL):
+            self._backtrack(int(j), index)
         self._smooth(final=False)
         return self._latest()
 
@@ -159,13 +179,20 @@ class Tracker:
         return last.reported.copy(), last.status.copy()
 
     def _step(self, active, frames, record):
-        """Step the ``active`` points into ``frames.current`` together; matches
-        that fail (no candidate, or refused by the forward-backward check)
-        go to :meth:`_recover` one by one."""
+        """Step the ``active`` points into ``frames.current``, those with the same
+        depth of motion history together (after a re-acquisition it restarts)."""
+        depth = np.minimum(3, frames.index - self._points.history_from[active])
+        for d in np.unique(depth):
+            self._step_group(active[depth == d], int(d), frames, record)
+
+    def _step_group(self, points, depth, frames, record):
+        """Step ``points`` in one matcher call; matches that fail (no candidate,
+        or refused by the forward-backward check) go to :meth:`_recover` one by
+        one."""
         pts = self._points
-        hist = self._history.recent(active)
-        # All points active (the common case): the arrays as they are, not copies.
-        some = slice(None) if len(active) == len(pts.active) else active
+        hist = self._history.recent(points, depth)
+        # All points at once (the common case): the arrays as they are, not copies.
+        some = slice(None) if len(points) == len(pts.active) else points
         outcome = self._matcher.step(pts.templates[some], pts.anchors[some],
                                      pts.anchor_offsets[some], pts.references[some],
                                      frames.current, hist)
@@ -174,18 +201,46 @@ class Tracker:
             for a in np.flatnonzero(ok):
                 ok[a] = self._matcher.consistent(outcome.fresh[a], frames.previous, hist[a, -1])
         matched = np.flatnonzero(ok)
-        self._accept(active[matched], outcome, matched, record)
-        if len(matched) < len(active):
+        self._accept(points[matched], outcome, matched, hist[matched], frames, record)
+        if len(matched) < len(points):
             for a in np.flatnonzero(~ok):
-                self._recover(int(active[a]), hist[a], outcome, a, frames, record)
+                self._recover(int(points[a]), hist[a], outcome, a, frames, record)
 
-    def _accept(self, points, outcome, rows, record):
-        """``points`` take their chosen candidates (outcome rows ``rows``)."""
+    def _accept(self, points, outcome, rows, hist, frames, record):
+        """``points`` take their chosen candidates (outcome rows ``rows``); those
+        whose confidence is below ``doubt_below`` are doubted (re-acquisition,
+        then a person)."""
         self._points.matched(points, outcome.fresh[rows], self.params.template_blend)
         best = outcome.best[rows]
-        record.take_rows(points, outcome.rows[rows, best], best,
-                         [outcome.nset(a) for a in rows.tolist()], Status.TRACKED,
-                         outcome.reference_phi[rows])
+        chosen = outcome.rows[rows, best]
+        record.take_rows(points, chosen, best, [outcome.nset(a) for a in rows.tolist()],
+                         Status.TRACKED, outcome.reference_phi[rows])
+        gone = self._pinned_at_border(hist, chosen[:, TX:TY + 1])
+        for j in points[gone]:
+            self._points.active[j] = False
+            record.clear_point(j, Status.OUT_OF_FRAME)
+        if self.params.doubt_below <= 0:
+            return
+        doubtful = ~gone & (point_confidence(outcome.reference_phi[rows], chosen[:, PHI])
+                            < self.params.doubt_below)
+        self._points.doubted[points[~doubtful]] = False
+        for k in np.flatnonzero(doubtful):
+            self._recovery.doubt(int(points[k]), hist[k], outcome, int(rows[k]), frames, record)
+
+    def _pinned_at_border(self, hist, positions):
+        """Which matched points (x, y) ``positions`` sit on the border of where
+        windows fit while their prediction's window leaves the frame: the point
+        is leaving, and the clipped search only pins a look-alike to the edge."""
+        p = self.params
+        height, width = self._prep.shape
+        x, y = positions[:, 0], positions[:, 1]
+        edge = (x <= p.u + 1) | (x >= width - 2 - p.u) | (y <= p.v + 1) | (y >= height - 2 - p.v)
+        gone = np.zeros(len(positions), dtype=bool)
+        if edge.any():
+            _, _, m = motion.predict(hist[edge])
+            gone[edge] = ~((m[:, 0] >= p.u) & (m[:, 0] <= width - 1 - p.u)
+                           & (m[:, 1] >= p.v) & (m[:, 1] <= height - 1 - p.v))
+        return gone
 
     def _recover(self, j, hist, outcome, a, frames, record):
         """Point j's match failed: correction where it found no candidate, then
@@ -198,11 +253,27 @@ class Tracker:
                 hist, outcome, a = retry.history, retry.outcome, 0
         if outcome.n_keep[a] > 0:
             if self._matcher.consistent(outcome.fresh[a], frames.previous, hist[-1]):
-                self._accept(np.array([j]), outcome, np.array([a]), record)
+                self._accept(np.array([j]), outcome, np.array([a]), hist[None], frames, record)
                 return
             # Matched forward but not back: treat as no match at all.
             best_phi = min(best_phi, float(outcome.rows[a, outcome.best[a], PHI]))
         self._recovery.give_up(j, hist, int(outcome.n_region[a]), best_phi, frames, record)
+
+    def _backtrack(self, j, index):
+        """Point j was placed by hand in frame ``index``: track it back through
+        the recent frames and mend the earlier trajectory (``smoothing.join_backwards``)."""
+        p = self.params
+        if p.backtrack_window <= 0 or len(self._recent) < 2:
+            return
+        back = Tracker(p.replace(policy="stop", doubt_below=0.0, reacquire_radius=0,
+                                 backtrack_window=0, smooth_window=0,
+                                 presmooth=self._prep.sigma), names=[self.names[j]])
+        back.start(self._recent[-1], self._history.last().reported[j:j + 1])
+        for g in reversed(list(self._recent)[:-1]):
+            _, status = back.update(g)
+            if status[0] not in (Status.TRACKED, Status.CORRECTED):
+                break
+        join_backwards(self._history, j, index, back.result())
 
     def _smooth(self, final):
         """Run due smoothing; a point whose latest frame moved gets the template there."""

@@ -1,0 +1,112 @@
+"""Knowing when a point is wrong and getting it back: scenarios with known answers,
+on both backends."""
+
+import numpy as np
+import pytest
+
+import fantrack
+from fantrack import Params, Status, track
+from fantrack.metrics import auroc, point_errors
+from scenes import frame_with, moving_patch, patch
+
+
+def test_a_start_point_too_near_the_border_starts_out_of_frame_and_the_others_go_on(backend):
+    truth = [(30 + 3 * t, 40) for t in range(8)]
+    frames = moving_patch(truth)
+    with pytest.warns(UserWarning, match=r"'edge'.*too close to the border"):
+        r = track(frames, [truth[0], (2.0, 40.0)], names=["moving", "edge"],
+                  params=Params(backend=backend))
+    assert np.all(r.status[:, 1] == Status.OUT_OF_FRAME) and np.all(np.isnan(r.points[:, 1]))
+    assert np.all(r.confidence[:, 1] == 0.0)
+    assert np.all(r.status[1:, 0] == Status.TRACKED)
+    assert np.max(np.abs(r.points[:, 0] - np.array(truth))) < 0.5
+
+
+def test_a_point_leaving_slowly_is_never_tracked_pinned_to_the_border(backend):
+    # The texture leaves at 1.5 px/frame; the search is clipped to where
+    # windows fit, so the best match there is a part of the texture on the edge.
+    rng = np.random.default_rng(8)
+    import cv2
+    tex = cv2.GaussianBlur(rng.uniform(0, 255, (80, 400)), (0, 0), 1.5)
+    xs = [30.0 - 1.5 * t for t in range(40)]
+    frames = np.stack([cv2.warpAffine(tex, np.float32([[1, 0, x - 30.0], [0, 1, 0]]), (140, 80),
+                                      flags=cv2.INTER_CUBIC) for x in xs])
+    r = track(frames, [(xs[0], 40.0)], params=Params(backend=backend))
+    tracked = np.isin(r.status[:, 0], [Status.TRACKED, Status.CORRECTED, Status.RECOVERED])
+    err = np.abs(r.points[:, 0, 0] - np.array(xs))
+    assert np.all(err[tracked] < 2.0), err[tracked]
+    assert r.status[-1, 0] == Status.OUT_OF_FRAME
+
+
+def test_a_point_that_jumps_beyond_its_fan_is_found_again(backend):
+    # 3 px/frame, then in frame 6 a jump of 20 px up: outside any fan, inside
+    # the re-acquisition box; the texture is unique in the frame.
+    truth = [(30 + 3 * t, 50) for t in range(6)] + [(48 + 3 * t, 30) for t in range(6)]
+    frames = moving_patch(truth)
+    r = track(frames, [truth[0]], params=Params(presmooth=0.0, backend=backend))
+    assert r.status[6, 0] == Status.RECOVERED
+    assert np.max(np.abs(r.points[6:, 0] - np.array(truth[6:]))) < 0.6
+    assert np.all(r.status[7:, 0] == Status.TRACKED)
+    # and without re-acquisition it is not found
+    off = track(frames, [truth[0]], params=Params(presmooth=0.0, reacquire_radius=0,
+                                                     backend=backend))
+    assert not np.any(np.abs(off.points[6:, 0, 1] - 30) < 2)
+
+
+def test_a_look_alike_in_the_box_is_not_taken():
+    # Two copies of the texture after the jump: re-acquisition must not pick one.
+    truth = [(30 + 3 * t, 50) for t in range(6)]
+    rng = np.random.default_rng(1)
+    frames = [frame_with(rng, [p]) for p in truth]
+    frames += [frame_with(rng, [(50, 28), (70, 28)]) for _ in range(3)]
+    r = track(np.stack(frames), [truth[0]], params=Params(presmooth=0.0))
+    assert not np.any(r.status[6:, 0] == Status.RECOVERED)
+
+
+def _morphing(n=14, seed=3):
+    """A patch moving 3 px/frame whose texture turns into another one from frame
+    4 to 10: frame to frame it matches well, but it stops looking as placed."""
+    rng = np.random.default_rng(seed)
+    a, b = patch(0), patch(99)
+    truth = [(30 + 3 * t, 40) for t in range(n)]
+    frames = []
+    for t, (x, y) in enumerate(truth):
+        w = float(np.clip((t - 4) / 6.0, 0.0, 1.0))
+        frames.append(frame_with(rng, [(x, y)], noise=5.0, tex=(1 - w) * a + w * b))
+    return np.stack(frames), truth
+
+
+def test_a_doubtful_match_is_asked_about_once_with_candidates(backend):
+    frames, truth = _morphing()
+    events = []
+
+    def person(event):
+        events.append(event)
+        return truth[event.frame_index]
+    r = track(frames, [truth[0]], params=Params(presmooth=0.0, backend=backend),
+              on_lost=person)
+    doubtful = [e for e in events if e.reason == "doubtful"]
+    assert len(doubtful) == 1, [(e.frame_index, e.reason) for e in events]
+    e = doubtful[0]
+    assert 0.0 < e.confidence < fantrack.Params().doubt_below
+    assert e.candidates.ndim == 2 and e.candidates.shape[1] == 2 and len(e.candidates) >= 1
+    assert np.allclose(e.position, r.points[e.frame_index - 1, 0], atol=8)  # near the point
+    assert r.status[e.frame_index, 0] == Status.MANUAL
+    assert r.confidence[e.frame_index, 0] == 1.0
+    # without a person nobody is asked, and the match's confidence says it is doubtful
+    alone = track(frames, [truth[0]], params=Params(presmooth=0.0, backend=backend))
+    assert np.min(alone.confidence[4:, 0]) < fantrack.Params().doubt_below
+
+
+def test_confidence_separates_right_from_wrong_on_an_untuned_runner():
+    """Fitted on seeds 0-2; seed 10 of the cluttered runner was never seen."""
+    from fantrack import synthetic
+    seq = synthetic.runner(length=120, seed=10)
+    r = track(seq.frames, seq.points[:3], names=seq.names)
+    err = point_errors(r.points[3:], seq.points[3:])
+    matched = np.isin(r.status[3:], [Status.TRACKED, Status.CORRECTED, Status.RECOVERED])
+    wrong = err > 4
+    assert 0.05 < wrong[matched].mean() < 0.5           # both kinds are there to separate
+    assert auroc(-r.confidence[3:][matched], wrong[matched]) > 0.85
+    assert np.all((r.confidence >= 0) & (r.confidence <= 1))
+    assert np.all(r.confidence[:3] == 1.0)
