@@ -83,12 +83,15 @@ def main(argv=None):
         s["calls_per_1000"] = 1000.0 * calls[t][0] / max(calls[t][1], 1)
         print(fmt_row(t, s))
     if not args.no_flies:
-        case = suite.flies_case(args.fly_frames)
-        if case is None:
-            print(f"\nreal footage: {suite.FLIES} not found; skipped")
-        else:
+        for title, load, where in (("two flies", suite.flies_case, suite.FLIES),
+                                   ("two flies touching (a model's predictions as truth)",
+                                    suite.pair_case, suite.PAIR)):
+            case = load(args.fly_frames)
+            if case is None:
+                print(f"\nreal footage: {where} not found; skipped")
+                continue
             frames, truth, names = case
-            header(f"real footage: two flies, {len(frames)} frames, {len(names)} points "
+            header(f"real footage: {title}, {len(frames)} frames, {len(names)} points "
                    f"labelled in frames 0-2")
             for t in trackers:
                 s, _ = suite.evaluate(t, frames, truth, names, params)

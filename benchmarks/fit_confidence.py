@@ -5,7 +5,8 @@
 
 The model (fantrack.confidence): for matched points, a logistic regression of
 "within 4 px of the truth" on the likeness to the references and Phi; constants
-for predicted positions and for matched ones whose likeness was not measured.
+for predicted, re-acquired, and matched points whose likeness was not measured.
+Each constant is the fraction of such point-frames within 4 px.
 Fitted on seeds 0-2 of every synthetic condition (the tuning seeds); reported
 as AUROC (confidence against "more than 4 px off") and a reliability curve on
 the report seeds 10-12 and on both fly clips, none of which it saw.
@@ -55,11 +56,11 @@ def logistic(x, y, ridge=1e-4, steps=50):
 def fit(data):
     status, phi, ref, _, correct = data
     matched = np.isin(status, [Status.TRACKED, Status.CORRECTED])
-    measured = matched & np.isfinite(ref)
+    measured = matched & np.isfinite(ref) & np.isfinite(phi)
     w = logistic(np.column_stack([ref[measured], phi[measured]]), correct[measured])
-    predicted = float(correct[status == Status.PREDICTED].mean())
-    unmeasured = float(correct[matched & ~measured].mean()) if np.any(matched & ~measured) else 0.5
-    return tuple(round(float(v), 3) for v in w), round(predicted, 3), round(unmeasured, 3)
+    rate = lambda where: round(float(correct[where].mean()), 3) if np.any(where) else 0.5
+    return (tuple(round(float(v), 3) for v in w), rate(status == Status.PREDICTED),
+            rate(matched & ~measured), rate(status == Status.RECOVERED))
 
 
 def report(label, data):
@@ -82,13 +83,13 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if not args.report:
         tuning = gather([suite.runner_case(c, s) for c in suite.CONDITIONS for s in suite.TUNE_SEEDS])
-        coefficients, predicted, unmeasured = fit(tuning)
+        fitted = fit(tuning)
         print("fitted on the tuning seeds; for src/fantrack/confidence.py:")
-        print(f"COEFFICIENTS = {coefficients}\nPREDICTED = {predicted}\nUNMEASURED = {unmeasured}")
-        confidence.COEFFICIENTS, confidence.PREDICTED, confidence.UNMEASURED = (
-            coefficients, predicted, unmeasured)
+        for name, value in zip(("COEFFICIENTS", "PREDICTED", "UNMEASURED", "RECOVERED"), fitted):
+            print(f"{name} = {value}")
+            setattr(confidence, name, value)
     print(f"model: COEFFICIENTS = {confidence.COEFFICIENTS}, PREDICTED = {confidence.PREDICTED}, "
-          f"UNMEASURED = {confidence.UNMEASURED}")
+          f"UNMEASURED = {confidence.UNMEASURED}, RECOVERED = {confidence.RECOVERED}")
     report("synthetic suite, report seeds",
            gather([suite.runner_case(c, s) for c in suite.CONDITIONS for s in suite.REPORT_SEEDS]))
     if not args.no_flies:

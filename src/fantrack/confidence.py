@@ -15,18 +15,22 @@ import numpy as np
 
 from .status import Status
 
-__all__ = ["COEFFICIENTS", "PREDICTED", "UNMEASURED", "point_confidence", "confidence"]
+__all__ = ["COEFFICIENTS", "PREDICTED", "UNMEASURED", "RECOVERED", "point_confidence",
+           "confidence"]
 
 #: Logistic model for matched points: intercept, reference_phi, phi
 #: (``python benchmarks/fit_confidence.py``, tuning seeds 0-2, every condition).
 #: Phi's weight is negative: with the likeness held, a high Phi means the
 #: point matches what it has become, not what it was: other texture.
-COEFFICIENTS = (3.331, 7.377, -7.814)
+COEFFICIENTS = (1.668, 7.588, -6.328)
 #: Fraction of predicted positions within 4 px on the same runs.
-PREDICTED = 0.024
+PREDICTED = 0.059
 #: Matched points whose likeness to the references was not measured (revised
-#: afterwards by correction or smoothing): none on the tuning runs, so even odds.
+#: afterwards by correction or smoothing): too few on the tuning runs to
+#: count, so even odds.
 UNMEASURED = 0.5
+#: Fraction of re-acquired positions within 4 px on the same runs.
+RECOVERED = 0.698
 
 
 def point_confidence(reference_phi, phi):
@@ -47,7 +51,7 @@ def confidence(status, phi, reference_phi):
 
     1 where a person placed the point, 0 where it has no position, the
     model's probability where it was matched, PREDICTED where it was only
-    predicted.
+    predicted, RECOVERED where re-acquisition found it.
 
     Parameters
     ----------
@@ -63,12 +67,13 @@ def confidence(status, phi, reference_phi):
     """
     status = np.asarray(status)
     ref = np.asarray(reference_phi, dtype=np.float64)
-    matched = np.isin(status, [Status.TRACKED, Status.CORRECTED, Status.RECOVERED])
+    matched = np.isin(status, [Status.TRACKED, Status.CORRECTED])
     with np.errstate(invalid="ignore"):
         model = np.where(np.isfinite(ref), point_confidence(np.nan_to_num(ref), np.nan_to_num(phi)),
                          UNMEASURED)
     out = np.zeros(status.shape)
     out[matched] = model[matched]
     out[status == Status.PREDICTED] = PREDICTED
+    out[status == Status.RECOVERED] = RECOVERED
     out[status == Status.MANUAL] = 1.0
     return out
