@@ -46,6 +46,9 @@ class PointStates:
     doubted : ndarray of bool, shape (J,)
         The point's latest match was doubtful (a person is asked once per
         stretch of doubt).
+    searched_at, search_gap : ndarray of int, shape (J,)
+        The frame a doubtful point was last searched for (re-acquisition), and
+        the frames until the next search.
 
     Examples
     --------
@@ -64,6 +67,8 @@ class PointStates:
         self.n_predicted = np.zeros(n, dtype=np.intp)
         self.history_from = np.zeros(n, dtype=np.intp)
         self.doubted = np.zeros(n, dtype=bool)
+        self.searched_at = np.zeros(n, dtype=np.intp)
+        self.search_gap = np.ones(n, dtype=np.intp)
 
     def active_points(self):
         """Indices of the points still searched, ascending."""

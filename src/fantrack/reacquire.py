@@ -73,7 +73,9 @@ def search(frame, references, centre, radius) -> Optional[Match]:
     scores = np.where(np.isfinite(scores) & (np.abs(scores) <= 1.0 + 1e-6), scores, -1.0)
     iy, ix = np.unravel_index(int(np.argmax(scores)), scores.shape)
     best = float(scores[iy, ix])
-    gy, gx = np.mgrid[0:scores.shape[0], 0:scores.shape[1]]
-    separate = np.maximum(np.abs(gx - ix), np.abs(gy - iy)) >= SAME_PEAK
-    second = float(scores[separate].max()) if np.any(separate) else -1.0
+    # The best separate peak: the best outside the square around the best one.
+    s = SAME_PEAK - 1
+    scores[max(iy - s, 0):iy + s + 1, max(ix - s, 0):ix + s + 1] = -np.inf
+    second = float(scores.max())
+    second = second if np.isfinite(second) else -1.0
     return Match(np.array([x0 + ix, y0 + iy]), best, second)

@@ -15,10 +15,14 @@ import numpy as np
 
 from . import motion, reacquire
 from .confidence import point_confidence
-from .history import TX, TY
+from .history import RX, RY, TX, TY
 from .status import Status
 
-__all__ = ["LostEvent", "TrackingLost", "FramePair", "Retry", "Recovery"]
+__all__ = ["LostEvent", "TrackingLost", "FramePair", "Retry", "Recovery", "REACQUIRE_EVERY"]
+
+#: While a point stays doubtful it is searched for again after this many
+#: frames, then after twice as many each time nothing was found.
+REACQUIRE_EVERY = 8
 
 
 @dataclass(frozen=True)
@@ -235,9 +239,8 @@ class Recovery:
         if np.all(np.isfinite(here)) and np.hypot(*(match.point - here)) <= 1.0:
             return False, match           # the same place: the match stands
         point = match.point.astype(np.float64)
+        record.clear_point(j, Status.RECOVERED)
         record.set_point(j, Status.RECOVERED, point)
-        record.phi[j] = record.score[j] = np.nan
-        record.nsets[j], record.chosen[j] = None, -1
         record.reference_phi[j] = match.phi
         pts.recovered(j, self._matcher.cut(frames.current, point)[0], frames.index)
         pts.doubted[j] = False
@@ -245,16 +248,28 @@ class Recovery:
 
     def doubt(self, j, hist, outcome, a, frames, record):
         """Point j was matched with low confidence: search for it again, then
-        (once per stretch of doubt, with ``on_lost`` given) ask a person."""
-        taken, match = self.reacquire(j, record.tracked[j], frames, record)
+        (once per stretch of doubt, with ``on_lost`` given) ask a person.
+
+        The search is the costly part of a step: within a stretch of doubt it
+        runs at its start, then REACQUIRE_EVERY frames later, and at twice
+        the gap after each search that found nothing."""
         pts = self._points
+        taken, match = False, None
+        if not pts.doubted[j]:
+            pts.search_gap[j] = REACQUIRE_EVERY
+            pts.searched_at[j] = frames.index - REACQUIRE_EVERY
+        if frames.index - pts.searched_at[j] >= pts.search_gap[j]:
+            if pts.doubted[j]:
+                pts.search_gap[j] *= 2
+            pts.searched_at[j] = frames.index
+            taken, match = self.reacquire(j, record.tracked[j], frames, record)
         if taken:
             return
         asked_already, pts.doubted[j] = pts.doubted[j], True
         if self.on_lost is None or asked_already:
             return
         here = record.tracked[j].copy()
-        offered = [outcome.nset(a)[:, 0:2]]
+        offered = [outcome.nset(a)[:, RX:RY + 1]]
         if match is not None:
             offered.append(match.point[None].astype(np.float64))
         event = self._event(j, hist, frames, float(outcome.phi_max[a]), "doubtful", here,
@@ -282,9 +297,8 @@ class Recovery:
         point = self._check_answer(answer, event, frames.current.shape)
         self._points.placed(j, *self._matcher.placed_windows(frames.current, point))
         self._schedule.add(j, frames.index)
+        record.clear_point(j, Status.MANUAL)
         record.set_point(j, Status.MANUAL, point)
-        record.phi[j] = record.score[j] = record.reference_phi[j] = np.nan
-        record.nsets[j], record.chosen[j] = None, -1
         return True
 
     def give_up(self, j, hist, n_region, best_phi, frames, record):

@@ -118,8 +118,10 @@ class Tracker:
         self._matcher = make_matcher(p)
         self._points = self._start_states(placed[-1], fits)
         self._schedule = SmoothingSchedule(p)
-        # Frames as given, newest last, for tracking back from a placed point.
-        self._recent = collections.deque(grey, maxlen=p.backtrack_window + 1)
+        # Frames as given, newest last, for tracking back from a point a person
+        # placed: kept only when a person can be asked.
+        keep = p.backtrack_window + 1 if self.on_lost is not None else 1
+        self._recent = collections.deque(grey, maxlen=keep)
         self._recovery = Recovery(p, self.names, self.on_lost, self._matcher, self._points,
                                   self._history, self._schedule)
         self._started = True
@@ -182,6 +184,9 @@ class Tracker:
         """Step the ``active`` points into ``frames.current``, those with the same
         depth of motion history together (after a re-acquisition it restarts)."""
         depth = np.minimum(3, frames.index - self._points.history_from[active])
+        if depth.min() == depth.max():             # the common case: one group
+            self._step_group(active, int(depth[0]), frames, record)
+            return
         for d in np.unique(depth):
             self._step_group(active[depth == d], int(d), frames, record)
 
