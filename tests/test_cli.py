@@ -208,6 +208,8 @@ def test_plot_redraws_from_a_saved_result(tmp_path, capsys, small_run):
     (["track", "{npy}", "--init", "{init}", "--fps", "100", "--cutoff", "80"], "Nyquist"),
     (["track", "{npy}", "--init", "{init}", "--max-frames", "1"], "1 frame"),
     (["track", "{npy}", "--init", "{init}", "--policy", "raise", "--threshold", "0.999"], "lost in frame"),
+    (["track", "{npy}", "--init", "{init}", "--groups", "head,knee;elbw,wrist"], "'elbw'"),
+    (["track", "{npy}", "--init", "{init}", "--groups", "head"], "two or more"),
     (["plot", "{tmp}"], "no result.npz"),
 ])
 def test_bad_input_exits_2_with_one_line(tmp_path, capsys, small_run, argv, message):
@@ -304,3 +306,17 @@ def test_track_the_fly_clip_from_its_ground_truth(tmp_path, capsys):
     # the flies barely move in the first second: nearly every point stays within 4 px
     assert np.mean(err_px <= 4) > 0.9
     assert (out / "overlay.mp4").stat().st_size > 10000
+
+
+def test_groups_from_the_command_line_reach_the_tracker(tmp_path, capsys, small_run):
+    seq, _ = small_run
+    np.save(tmp_path / "frames.npy", seq.frames)
+    out = tmp_path / "o"
+    code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init",
+                        _init_json(tmp_path, seq), "--out", out, "--quiet", "--no-pictures",
+                        "--groups", "head, shoulder,hip ; knee,ankle")
+    assert code == 0, err
+    info = json.loads((out / "result.json").read_text())
+    assert info["params"]["groups"] == [["head", "shoulder", "hip"], ["knee", "ankle"]]
+    result, _ = Result.load(out / "result.npz")
+    assert result.params.groups == (("head", "shoulder", "hip"), ("knee", "ankle"))

@@ -110,3 +110,44 @@ def test_confidence_separates_right_from_wrong_on_an_untuned_runner():
     assert auroc(-r.confidence[3:][matched], wrong[matched]) > 0.85
     assert np.all((r.confidence >= 0) & (r.confidence <= 1))
     assert np.all(r.confidence[:3] == 1.0)
+
+
+def _body(n=16, shape=(100, 400), seed=2):
+    """Three textures moving as one body, 2 px/frame, then 8 px/frame from frame 5;
+    the third is hidden in frames 5-11, so its own motion model falls far behind."""
+    rng = np.random.default_rng(seed)
+    textures = [patch(10), patch(11), patch(12)]
+    x = [30 + 2 * t if t < 5 else 40 + 8 * (t - 5) for t in range(n)]
+    offsets = [(0, 20), (0, 70), (30, 45)]
+    truth = np.array([[(xt + dx, dy) for dx, dy in offsets] for xt in x], dtype=float)
+    frames = []
+    for t in range(n):
+        img = rng.uniform(0, 255, shape)
+        for k, tex in enumerate(textures):
+            if k == 2 and 5 <= t <= 11:
+                continue
+            cx, cy = truth[t, k].astype(int)
+            img[cy - 10:cy + 11, cx - 10:cx + 11] = tex + rng.normal(0, 10, tex.shape)
+        frames.append(np.clip(img, 0, 255))
+    return np.stack(frames), truth
+
+
+def test_a_group_finds_a_point_its_own_motion_lost(backend):
+    frames, truth = _body()
+    names = ("a", "b", "c")
+    base = Params(presmooth=0.0, v_max=20.0, backend=backend)
+    grouped = track(frames, truth[0], names=names, params=base.replace(groups=(names,)))
+    alone = track(frames, truth[0], names=names, params=base)
+    err_grouped = np.hypot(*(grouped.points[12:, 2] - truth[12:, 2]).T)
+    err_alone = np.hypot(*(alone.points[12:, 2] - truth[12:, 2]).T)
+    assert Status.RECOVERED in grouped.status[12:, 2]
+    assert np.all(err_grouped[-2:] < 1.0), err_grouped
+    assert not np.any(err_alone < 4.0), err_alone
+    # the two visible points are tracked all along either way
+    assert np.max(np.hypot(*(grouped.points[:, :2] - truth[:, :2]).T)) < 1.0
+
+
+def test_groups_that_name_unknown_points_are_refused():
+    frames, truth = _body(n=4)
+    with pytest.raises(ValueError, match="'d'"):
+        track(frames, truth[0], names=("a", "b", "c"), params=Params(groups=(("a", "d"),)))

@@ -91,6 +91,11 @@ def _parser():
         if f.name in Params._CHOICES:
             params.add_argument(flag, dest=f.name, choices=Params._CHOICES[f.name],
                                 default=f.default, help=help_text)
+        elif f.name == "groups":
+            params.add_argument(flag, dest=f.name, type=parse_groups, default=(),
+                                metavar="A,B;C,D",
+                                help="points that belong together: names separated by commas, "
+                                     "groups by semicolons (default: none)")
         else:
             kind = int if isinstance(f.default, int) and not isinstance(f.default, bool) else float
             if f.name == "v0":
@@ -152,6 +157,12 @@ def _demo(args) -> int:
         print(f"tracking took {elapsed:.2f} s, {elapsed / n_pf * 1e6:.0f} us per point-frame")
         print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {args.out}")
     return 0
+
+
+def parse_groups(text):
+    """``--groups`` as Params takes it: 'a,b;c,d' -> (('a', 'b'), ('c', 'd'))."""
+    return tuple(tuple(n.strip() for n in group.split(",") if n.strip())
+                 for group in text.split(";") if group.strip())
 
 
 def _track(args) -> int:

@@ -88,6 +88,11 @@ class Params:
     reacquire_margin : float
         By how much that match must beat the best separate peak in the box:
         a look-alike within the margin is not taken.
+    groups : tuple of tuple of str
+        Points that belong together (one body, one animal), by name: a
+        doubtful or lost point is searched for where its group's confident
+        points put it (``fantrack.groups``). Each group holds two or more
+        names; a point belongs to one group at most. Empty: no groups.
     backtrack_window : int
         After a person places a point, it is tracked backwards through up to
         this many earlier frames, and the earlier trajectory takes the
@@ -144,6 +149,7 @@ class Params:
     reacquire_radius: int = 24
     reacquire_threshold: float = 0.8
     reacquire_margin: float = 0.1
+    groups: tuple = ()
     backtrack_window: int = 30
     smooth_window: int = 10
     smooth_w1: float = 0.5
@@ -189,6 +195,8 @@ class Params:
                 _check_choice(f.name, value, self._CHOICES[f.name])
             elif f.name in ("v0", "presmooth") and value is None:
                 continue
+            elif f.name == "groups":
+                object.__setattr__(self, "groups", _check_groups(value))
             else:
                 _check_number(f.name, value, self._RANGES[f.name])
         if self.beta_min > self.beta_max:
@@ -239,8 +247,10 @@ class Params:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict:
-        """The fields as a plain dict (for JSON and CSV metadata)."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        """The fields as a plain dict (for JSON and CSV metadata; groups as lists)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["groups"] = [list(g) for g in self.groups]
+        return out
 
     @classmethod
     def describe(cls) -> dict:
@@ -249,6 +259,8 @@ class Params:
         for f in fields(cls):
             if f.name in cls._CHOICES:
                 out[f.name] = "one of " + ", ".join(cls._CHOICES[f.name])
+            elif f.name == "groups":
+                out[f.name] = "groups of two or more point names, each point in one group at most"
             else:
                 out[f.name] = _range_text(cls._RANGES[f.name])
         return out
@@ -283,3 +295,23 @@ def _check_number(name, value, r):
     hi_bad = value >= r["hi"] if r["hi_open"] else value > r["hi"]
     if lo_bad or hi_bad:
         raise ValueError(f"{name}={value!r} is out of range: must be {_range_text(r)}")
+
+
+def _check_groups(value):
+    """``groups`` as a tuple of tuples of names, checked."""
+    if isinstance(value, str) or not isinstance(value, (tuple, list)):
+        raise TypeError(f"groups={value!r} must be a sequence of groups of point names")
+    out, seen = [], set()
+    for group in value:
+        if isinstance(group, str) or not isinstance(group, (tuple, list)):
+            raise TypeError(f"groups: {group!r} must be a sequence of point names")
+        if not all(isinstance(n, str) and n for n in group):
+            raise TypeError(f"groups: {group!r} must hold non-empty point names")
+        if len(set(group)) < 2 or len(set(group)) != len(group):
+            raise ValueError(f"groups: {tuple(group)!r} must name two or more different points")
+        again = seen.intersection(group)
+        if again:
+            raise ValueError(f"groups: {', '.join(map(repr, sorted(again)))} in more than one group")
+        seen.update(group)
+        out.append(tuple(group))
+    return tuple(out)

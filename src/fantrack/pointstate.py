@@ -46,6 +46,8 @@ class PointStates:
     doubted : ndarray of bool, shape (J,)
         The point's latest match was doubtful (a person is asked once per
         stretch of doubt).
+    placed_at : ndarray of int, shape (J,)
+        The frame each point was last placed in (by hand, or at the start).
     searched_at, search_gap : ndarray of int, shape (J,)
         The frame a doubtful point was last searched for (re-acquisition), and
         the frames until the next search.
@@ -69,6 +71,7 @@ class PointStates:
         self.doubted = np.zeros(n, dtype=bool)
         self.searched_at = np.zeros(n, dtype=np.intp)
         self.search_gap = np.ones(n, dtype=np.intp)
+        self.placed_at = np.zeros(n, dtype=np.intp)
 
     def active_points(self):
         """Indices of the points still searched, ascending."""
@@ -81,9 +84,10 @@ class PointStates:
             (1.0 - blend) * self.templates[points] + blend * fresh)
         self.n_predicted[points] = 0
 
-    def placed(self, j, window, offset, references):
-        """Point j placed by a person: its template and anchor become ``window``,
-        its references ``references``."""
+    def placed(self, j, window, offset, references, frame_index):
+        """Point j placed by a person in frame ``frame_index``: its template and
+        anchor become ``window``, its references ``references``."""
+        self.placed_at[j] = frame_index
         self.templates[j] = window
         self.anchors[j] = window
         self.anchor_offsets[j] = offset

@@ -14,12 +14,18 @@ from typing import NamedTuple
 import numpy as np
 
 from . import motion, reacquire
-from .confidence import point_confidence
+from .confidence import confidence as confidence_of, point_confidence
+from .groups import check_groups, predict_member
 from .history import RX, RY, TX, TY
 from .status import Status
 
-__all__ = ["LostEvent", "TrackingLost", "FramePair", "Retry", "Recovery", "REACQUIRE_EVERY"]
+__all__ = ["LostEvent", "TrackingLost", "FramePair", "Retry", "Recovery", "REACQUIRE_EVERY",
+           "GROUP_CONFIDENT"]
 
+#: Group members at least this confident place a doubtful or lost point.
+GROUP_CONFIDENT = 0.8
+#: A matched point further than this (px) from where its group puts it is doubtful.
+GROUP_TOLERANCE = 12.0
 #: While a point stays doubtful it is searched for again after this many
 #: frames, then after twice as many each time nothing was found.
 REACQUIRE_EVERY = 8
@@ -173,6 +179,7 @@ class Recovery:
     def __init__(self, params, names, on_lost, matcher, points, history, schedule):
         self.params = params
         self.names = names
+        self._group_of = check_groups(params.groups, names)
         self.on_lost = on_lost
         self._matcher = matcher
         self._points = points
@@ -246,6 +253,44 @@ class Recovery:
         pts.doubted[j] = False
         return True, match
 
+    def group_prediction(self, j, record):
+        """Where point j's group puts it now (None without a group, or with
+        fewer than two confident members placed where j was placed)."""
+        members = self._group_of[j]
+        if len(members) == 0:
+            return None
+        then = self._history.frame(self._points.placed_at[j]).reported
+        sure = confidence_of(record.status[members], record.phi[members],
+                             record.reference_phi[members]) >= GROUP_CONFIDENT
+        # Members not yet stepped this frame have no position in the record.
+        sure &= np.isfinite(record.reported[members]).all(axis=1)
+        sure &= np.isfinite(then[members]).all(axis=1) & np.isfinite(then[j]).all()
+        if np.count_nonzero(sure) < 2:
+            return None
+        helpers = members[sure]
+        return predict_member(then[helpers], record.reported[helpers], then[j])
+
+    def off_group(self, points, record):
+        """Which of the matched ``points`` lie further than GROUP_TOLERANCE px
+        from where their group puts them: doubtful however well they match."""
+        off = np.zeros(len(points), dtype=bool)
+        for k, j in enumerate(np.asarray(points).tolist()):
+            predicted = self.group_prediction(j, record)
+            if predicted is not None:
+                off[k] = np.hypot(*(record.reported[j] - predicted)) > GROUP_TOLERANCE
+        return off
+
+    @property
+    def grouped(self):
+        """Whether any point has a group."""
+        return any(len(m) for m in self._group_of)
+
+    def _reacquire_near(self, j, fallback, frames, record):
+        """Re-acquisition around j's group prediction where it has one, else
+        around ``fallback``."""
+        predicted = self.group_prediction(j, record)
+        return self.reacquire(j, fallback if predicted is None else predicted, frames, record)
+
     def doubt(self, j, hist, outcome, a, frames, record):
         """Point j was matched with low confidence: search for it again, then
         (once per stretch of doubt, with ``on_lost`` given) ask a person.
@@ -262,7 +307,7 @@ class Recovery:
             if pts.doubted[j]:
                 pts.search_gap[j] *= 2
             pts.searched_at[j] = frames.index
-            taken, match = self.reacquire(j, record.tracked[j], frames, record)
+            taken, match = self._reacquire_near(j, record.tracked[j], frames, record)
         if taken:
             return
         asked_already, pts.doubted[j] = pts.doubted[j], True
@@ -295,7 +340,7 @@ class Recovery:
         if answer is None:
             return False
         point = self._check_answer(answer, event, frames.current.shape)
-        self._points.placed(j, *self._matcher.placed_windows(frames.current, point))
+        self._points.placed(j, *self._matcher.placed_windows(frames.current, point), frames.index)
         self._schedule.add(j, frames.index)
         record.clear_point(j, Status.MANUAL)
         record.set_point(j, Status.MANUAL, point)
@@ -323,7 +368,7 @@ class Recovery:
             self._points.active[j] = False
             record.set_point(j, Status.OUT_OF_FRAME)
             return
-        taken, match = self.reacquire(j, m, frames, record)
+        taken, match = self._reacquire_near(j, m, frames, record)
         if taken:
             return
         offered = np.empty((0, 2)) if match is None else match.point[None].astype(np.float64)

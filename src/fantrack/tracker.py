@@ -135,6 +135,7 @@ class Tracker:
         states = PointStates(*zip(*(self._matcher.placed_windows(self._frame, point) if ok
                                     else empty for point, ok in zip(points, fits))))
         states.active[~fits] = False
+        states.placed_at[:] = len(self._history) - 1
         return states
 
     def update(self, frame):
@@ -228,6 +229,8 @@ class Tracker:
             return
         doubtful = ~gone & (point_confidence(outcome.reference_phi[rows], chosen[:, PHI])
                             < self.params.doubt_below)
+        if self._recovery.grouped:
+            doubtful |= ~gone & self._recovery.off_group(points, record)
         self._points.doubted[points[~doubtful]] = False
         for k in np.flatnonzero(doubtful):
             self._recovery.doubt(int(points[k]), hist[k], outcome, int(rows[k]), frames, record)
@@ -271,7 +274,7 @@ class Tracker:
         if p.backtrack_window <= 0 or len(self._recent) < 2:
             return
         back = Tracker(p.replace(policy="stop", doubt_below=0.0, reacquire_radius=0,
-                                 backtrack_window=0, smooth_window=0,
+                                 backtrack_window=0, smooth_window=0, groups=(),
                                  presmooth=self._prep.sigma), names=[self.names[j]])
         back.start(self._recent[-1], self._history.last().reported[j:j + 1])
         for g in reversed(list(self._recent)[:-1]):
