@@ -15,13 +15,18 @@ import math
 import cv2
 import numpy as np
 
-__all__ = ["estimate_noise", "contrast_to_noise", "auto_sigma", "smooth_frame",
-           "AUTO_SIGMA", "AUTO_BELOW", "NOISE_PATCH"]
+__all__ = ["estimate_noise", "contrast_to_noise", "window_spread", "auto_sigma",
+           "smooth_frame", "AUTO_SIGMA", "AUTO_BELOW", "AUTO_SPREAD_BELOW", "NOISE_PATCH"]
 
 #: Gaussian sigma (px) applied when the automatic rule decides to smooth.
 AUTO_SIGMA = 0.7
 #: Smooth when the median window contrast at the points is below this many noise sigmas.
 AUTO_BELOW = 5.0
+#: ... or below this many grey levels of an 8-bit scale: compressed video has
+#: had its sensor noise removed by the codec, so the ratio above no longer
+#: shows how faint the texture is (runner suite, tuning seeds, mp4v: low
+#: contrast 6.3-10.3 grey levels, every other condition 12.4 or more).
+AUTO_SPREAD_BELOW = 11.0
 
 # Second-difference mask: flat and linear ramps give 0, white noise of
 # standard deviation s gives a response of standard deviation 6 s.
@@ -104,9 +109,31 @@ def contrast_to_noise(frame, points, u, v):
     return math.inf if noise <= 0.0 else contrast / noise
 
 
+def window_spread(frame, points, u, v):
+    """Median, over the points, of their window's standard deviation, in grey
+    levels of an 8-bit scale (uint16 divided by 257; float frames scaled so
+    that their range spans 255).
+
+    Examples
+    --------
+    >>> f = np.zeros((20, 20), np.uint8); f[:, 10:] = 20
+    >>> float(window_spread(f, [(10, 10)], 2, 2))
+    9.797958971132712
+    """
+    f = np.asarray(frame, dtype=np.float64)
+    if frame.dtype == np.uint16:
+        f = f / 257.0
+    elif frame.dtype != np.uint8:
+        span = float(f.max() - f.min())
+        f = f * (255.0 / span) if span > 0 else f
+    return float(np.median([f[y - v:y + v + 1, x - u:x + u + 1].std()
+                            for x, y in np.rint(np.asarray(points, dtype=np.float64)).astype(int)]))
+
+
 def auto_sigma(frame, points, u, v):
     """The presmoothing sigma the default ``presmooth=None`` picks: AUTO_SIGMA
-    when :func:`contrast_to_noise` is below AUTO_BELOW, else 0.
+    when :func:`contrast_to_noise` is below AUTO_BELOW or :func:`window_spread`
+    below AUTO_SPREAD_BELOW, else 0.
 
     Examples
     --------
@@ -115,7 +142,9 @@ def auto_sigma(frame, points, u, v):
     >>> auto_sigma(blobs, [(50, 50)], 4, 4), auto_sigma(blobs + rng.normal(0, 40, blobs.shape), [(50, 50)], 4, 4)
     (0.0, 0.7)
     """
-    return AUTO_SIGMA if contrast_to_noise(frame, points, u, v) < AUTO_BELOW else 0.0
+    faint = (contrast_to_noise(frame, points, u, v) < AUTO_BELOW
+             or window_spread(frame, points, u, v) < AUTO_SPREAD_BELOW)
+    return AUTO_SIGMA if faint else 0.0
 
 
 def smooth_frame(frame, sigma):
