@@ -16,8 +16,8 @@ from fantrack.metrics import point_errors, within
 
 # Measured fraction of frames 3-119 within 2 px and 4 px, per joint:
 #              head  shoulder elbow  wrist  hip    knee   ankle
-DEFAULT_2PX = [1.000, 1.000, 0.957, 0.564, 0.667, 0.462, 0.761]
-DEFAULT_4PX = [1.000, 1.000, 1.000, 0.650, 1.000, 0.821, 1.000]
+DEFAULT_2PX = [1.000, 1.000, 0.957, 0.573, 0.667, 0.462, 0.915]
+DEFAULT_4PX = [1.000, 1.000, 1.000, 0.658, 1.000, 0.821, 1.000]
 # The paper's literal method (Params.literal()): all joints, within 4 px.
 LITERAL_4PX = 0.261
 
