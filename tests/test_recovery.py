@@ -151,3 +151,18 @@ def test_groups_that_name_unknown_points_are_refused():
     frames, truth = _body(n=4)
     with pytest.raises(ValueError, match="'d'"):
         track(frames, truth[0], names=("a", "b", "c"), params=Params(groups=(("a", "d"),)))
+
+
+def test_a_point_that_left_the_image_is_found_when_it_comes_back(backend):
+    # Out over the left edge at 6 px/frame, back in from frame 9 on.
+    xs = [40 - 6 * t for t in range(8)] + [-20 + 8 * t for t in range(1, 12)]
+    truth = [(x, 40) if x >= 10 else None for x in xs]
+    frames = moving_patch(truth, shape=(80, 160))
+    r = track(frames, [truth[0]], params=Params(presmooth=0.0, backend=backend))
+    status = r.status[:, 0]
+    out = np.flatnonzero(status == Status.OUT_OF_FRAME)
+    back = np.flatnonzero(status == Status.RECOVERED)
+    assert len(out) and len(back) and back[0] > out[0]
+    later = np.arange(back[0], len(xs))
+    err = np.abs(r.points[later, 0, 0] - np.array(xs)[later])
+    assert np.all(err < 1.0), err

@@ -48,6 +48,8 @@ class PointStates:
         stretch of doubt).
     placed_at : ndarray of int, shape (J,)
         The frame each point was last placed in (by hand, or at the start).
+    last_seen : ndarray, shape (J, 2)
+        Each point's latest (x, y) position: where a lost point is looked for.
     searched_at, search_gap : ndarray of int, shape (J,)
         The frame a doubtful point was last searched for (re-acquisition), and
         the frames until the next search.
@@ -72,6 +74,7 @@ class PointStates:
         self.searched_at = np.zeros(n, dtype=np.intp)
         self.search_gap = np.ones(n, dtype=np.intp)
         self.placed_at = np.zeros(n, dtype=np.intp)
+        self.last_seen = np.full((n, 2), np.nan)
 
     def active_points(self):
         """Indices of the points still searched, ascending."""
@@ -98,6 +101,7 @@ class PointStates:
     def recovered(self, j, window, frame_index):
         """Point j found again in frame ``frame_index``: matched next with
         ``window``, its motion history starting there."""
+        self.active[j] = True
         self.templates[j] = window
         self.n_predicted[j] = 0
         self.history_from[j] = frame_index

@@ -26,6 +26,9 @@ __all__ = ["LostEvent", "TrackingLost", "FramePair", "Retry", "Recovery", "REACQ
 GROUP_CONFIDENT = 0.8
 #: A matched point further than this (px) from where its group puts it is doubtful.
 GROUP_TOLERANCE = 12.0
+#: A lost point without a group is searched for in a box this many times as
+#: wide as a doubtful one's.
+LOST_BOX = 3
 #: While a point stays doubtful it is searched for again after this many
 #: frames, then after twice as many each time nothing was found.
 REACQUIRE_EVERY = 8
@@ -223,8 +226,9 @@ class Recovery:
                 return Retry(alt_hist, template, outcome), best_phi
         return None, best_phi
 
-    def reacquire(self, j, centre, frames, record):
-        """Search point j's references within ``reacquire_radius`` of ``centre``;
+    def reacquire(self, j, centre, frames, record, radius=None):
+        """Search point j's references within ``reacquire_radius`` (or ``radius``)
+        px of ``centre``;
         where a strong, unique match lies more than a pixel from where the
         record has the point, take it (status RECOVERED).
 
@@ -238,7 +242,8 @@ class Recovery:
         if p.reacquire_radius <= 0:
             return False, None
         pts = self._points
-        match = reacquire.search(frames.current, pts.references[j], centre, p.reacquire_radius)
+        radius = p.reacquire_radius if radius is None else radius
+        match = reacquire.search(frames.current, pts.references[j], centre, radius)
         if match is None or match.phi < p.reacquire_threshold \
                 or match.phi - match.second < p.reacquire_margin:
             return False, match
@@ -284,6 +289,32 @@ class Recovery:
     def grouped(self):
         """Whether any point has a group."""
         return any(len(m) for m in self._group_of)
+
+    def look_for_lost(self, lost, frames, record):
+        """Points ``lost`` (lost or out of frame) are searched for again, each
+        REACQUIRE_EVERY frames after it went, then at doubling gaps: around its
+        group's prediction, else a box LOST_BOX times as wide around where it
+        was last seen. One found is ``recovered`` and tracked on."""
+        p = self.params
+        pts = self._points
+        for j in np.asarray(lost).tolist():
+            if frames.index - pts.searched_at[j] < pts.search_gap[j]:
+                continue
+            pts.searched_at[j] = frames.index
+            pts.search_gap[j] *= 2
+            predicted = self.group_prediction(j, record)
+            if predicted is not None:
+                self.reacquire(j, predicted, frames, record)
+            elif np.all(np.isfinite(pts.last_seen[j])):
+                self.reacquire(j, pts.last_seen[j], frames, record, LOST_BOX * p.reacquire_radius)
+
+    def went(self, j, frame_index):
+        """Point j is lost or out of frame from ``frame_index``: not searched by
+        the frame step; :meth:`look_for_lost` looks for it from time to time."""
+        pts = self._points
+        pts.active[j] = False
+        pts.searched_at[j] = frame_index
+        pts.search_gap[j] = REACQUIRE_EVERY
 
     def _reacquire_near(self, j, fallback, frames, record):
         """Re-acquisition around j's group prediction where it has one, else
@@ -365,7 +396,7 @@ class Recovery:
         height, width = frames.current.shape
         if n_region == 0 or not (p.u <= m[0] <= width - 1 - p.u
                                  and p.v <= m[1] <= height - 1 - p.v):
-            self._points.active[j] = False
+            self.went(j, frames.index)
             record.set_point(j, Status.OUT_OF_FRAME)
             return
         taken, match = self._reacquire_near(j, m, frames, record)
@@ -381,7 +412,7 @@ class Recovery:
             self._points.n_predicted[j] += 1
             record.set_point(j, Status.PREDICTED, m)
             return
-        self._points.active[j] = False
+        self.went(j, frames.index)
         record.set_point(j, Status.LOST)
 
     def _check_answer(self, answer, event, shape):

@@ -15,9 +15,9 @@ class Status(enum.IntEnum):
     first choice led to no candidate in the next frame.
     PREDICTED: no match; the position is the motion prediction M.
     LOST: given up (after ``lost_after`` predictions, or by the 'stop'
-    policy); no position from here on.
+    policy); no position until re-acquisition finds it again.
     OUT_OF_FRAME: the point left the image (its window no longer fits); no
-    position from here on.
+    position until re-acquisition finds it again.
     RECOVERED: found again by re-acquisition (its reference windows searched
     over a wide box) after a doubtful match or none.
 

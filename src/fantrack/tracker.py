@@ -136,6 +136,7 @@ class Tracker:
                                     else empty for point, ok in zip(points, fits))))
         states.active[~fits] = False
         states.placed_at[:] = len(self._history) - 1
+        states.last_seen[:] = np.where(fits[:, None], points, np.nan)
         return states
 
     def update(self, frame):
@@ -161,6 +162,13 @@ class Tracker:
         active = self._points.active_points()
         if len(active):
             self._step(active, frames, record)
+        pts = self._points
+        lost = np.flatnonzero(~pts.active & np.isin(record.status, (Status.LOST,
+                                                                    Status.OUT_OF_FRAME)))
+        if len(lost) and self.params.reacquire_radius > 0:
+            self._recovery.look_for_lost(lost[~np.isin(lost, active)], frames, record)
+        seen = np.isfinite(record.reported).all(axis=1)
+        pts.last_seen[seen] = record.reported[seen]
         self._history.append(record)
         self._grey, self._frame = grey, current
         self._recent.append(grey)
@@ -223,7 +231,7 @@ class Tracker:
                          Status.TRACKED, outcome.reference_phi[rows])
         gone = self._pinned_at_border(hist, chosen[:, TX:TY + 1])
         for j in points[gone]:
-            self._points.active[j] = False
+            self._recovery.went(int(j), frames.index)
             record.clear_point(j, Status.OUT_OF_FRAME)
         if self.params.doubt_below <= 0:
             return
