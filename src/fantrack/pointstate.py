@@ -49,7 +49,7 @@ class PointStates:
     placed_at : ndarray of int, shape (J,)
         The frame each point was last placed in (by hand, or at the start).
     last_seen : ndarray, shape (J, 2)
-        Each point's latest (x, y) position: where a lost point is looked for.
+        Where each lost point was last seen (x, y): where it is looked for.
     searched_at, search_gap : ndarray of int, shape (J,)
         The frame a doubtful point was last searched for (re-acquisition), and
         the frames until the next search.

@@ -183,6 +183,8 @@ class Recovery:
         self.params = params
         self.names = names
         self._group_of = check_groups(params.groups, names)
+        #: Whether any point has a group.
+        self.grouped = any(len(m) for m in self._group_of)
         self.on_lost = on_lost
         self._matcher = matcher
         self._points = points
@@ -285,13 +287,9 @@ class Recovery:
                 off[k] = np.hypot(*(record.reported[j] - predicted)) > GROUP_TOLERANCE
         return off
 
-    @property
-    def grouped(self):
-        """Whether any point has a group."""
-        return any(len(m) for m in self._group_of)
 
     def look_for_lost(self, lost, frames, record):
-        """Points ``lost`` (lost or out of frame) are searched for again, each
+        """Points ``lost`` (lost or out of frame, not active) are searched for again, each
         REACQUIRE_EVERY frames after it went, then at doubling gaps: around its
         group's prediction, else a box LOST_BOX times as wide around where it
         was last seen. One found is ``recovered`` and tracked on."""
@@ -315,6 +313,9 @@ class Recovery:
         pts.active[j] = False
         pts.searched_at[j] = frame_index
         pts.search_gap[j] = REACQUIRE_EVERY
+        # Where it was last seen: the frame before, as the record of this one
+        # has no position for it.
+        pts.last_seen[j] = self._history.last().reported[j]
 
     def _reacquire_near(self, j, fallback, frames, record):
         """Re-acquisition around j's group prediction where it has one, else

@@ -136,7 +136,7 @@ class Tracker:
                                     else empty for point, ok in zip(points, fits))))
         states.active[~fits] = False
         states.placed_at[:] = len(self._history) - 1
-        states.last_seen[:] = np.where(fits[:, None], points, np.nan)
+        states.last_seen[:] = np.where(fits[:, None], points, np.nan)   # the start's misfits: NaN
         return states
 
     def update(self, frame):
@@ -162,13 +162,10 @@ class Tracker:
         active = self._points.active_points()
         if len(active):
             self._step(active, frames, record)
-        pts = self._points
-        lost = np.flatnonzero(~pts.active & np.isin(record.status, (Status.LOST,
-                                                                    Status.OUT_OF_FRAME)))
-        if len(lost) and self.params.reacquire_radius > 0:
-            self._recovery.look_for_lost(lost[~np.isin(lost, active)], frames, record)
-        seen = np.isfinite(record.reported).all(axis=1)
-        pts.last_seen[seen] = record.reported[seen]
+        if len(active) < len(self._points.active) and self.params.reacquire_radius > 0:
+            # Points lost before this frame (not those that went in it).
+            earlier = np.setdiff1d(np.flatnonzero(~self._points.active), active)
+            self._recovery.look_for_lost(earlier, frames, record)
         self._history.append(record)
         self._grey, self._frame = grey, current
         self._recent.append(grey)
@@ -230,7 +227,7 @@ class Tracker:
         record.take_rows(points, chosen, best, [outcome.nset(a) for a in rows.tolist()],
                          Status.TRACKED, outcome.reference_phi[rows])
         gone = self._pinned_at_border(hist, chosen[:, TX:TY + 1])
-        for j in points[gone]:
+        for j in points[gone].tolist():
             self._recovery.went(int(j), frames.index)
             record.clear_point(j, Status.OUT_OF_FRAME)
         if self.params.doubt_below <= 0:
@@ -239,7 +236,10 @@ class Tracker:
                             < self.params.doubt_below)
         if self._recovery.grouped:
             doubtful |= ~gone & self._recovery.off_group(points, record)
-        self._points.doubted[points[~doubtful]] = False
+        if self._points.doubted.any():
+            self._points.doubted[points[~doubtful]] = False
+        if not doubtful.any():
+            return
         for k in np.flatnonzero(doubtful):
             self._recovery.doubt(int(points[k]), hist[k], outcome, int(rows[k]), frames, record)
 
@@ -249,9 +249,16 @@ class Tracker:
         is leaving, and the clipped search only pins a look-alike to the edge."""
         p = self.params
         height, width = self._prep.shape
+        gone = np.zeros(len(positions), dtype=bool)
+        if len(positions) == 0:
+            return gone
+        lo = positions.min(axis=0)
+        hi = positions.max(axis=0)
+        if lo[0] > p.u + 1 and lo[1] > p.v + 1 and hi[0] < width - 2 - p.u \
+                and hi[1] < height - 2 - p.v:
+            return gone                        # the common case: no point near the border
         x, y = positions[:, 0], positions[:, 1]
         edge = (x <= p.u + 1) | (x >= width - 2 - p.u) | (y <= p.v + 1) | (y >= height - 2 - p.v)
-        gone = np.zeros(len(positions), dtype=bool)
         if edge.any():
             _, _, m = motion.predict(hist[edge])
             gone[edge] = ~((m[:, 0] >= p.u) & (m[:, 0] <= width - 1 - p.u)
