@@ -161,11 +161,15 @@ def test_parameters_are_flags(tmp_path, capsys, small_run):
     code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init",
                         _init_json(tmp_path, seq), "--out", out, "--quiet", "--no-pictures",
                         "--u", 5, "--v", 6, "--lost-after", 3, "--policy", "stop",
-                        "--subpixel", "off", "--w1", 0.2, "--w2", 0.2, "--w3", 0.6)
+                        "--subpixel", "off", "--w1", 0.2, "--w2", 0.2, "--w3", 0.6,
+                        "--groups", "head, shoulder,hip ; knee,ankle")
     assert code == 0, err
     params = json.loads((out / "result.json").read_text())["params"]
     assert (params["u"], params["v"], params["lost_after"], params["policy"]) == (5, 6, 3, "stop")
     assert (params["subpixel"], params["w3"]) == ("off", 0.6)
+    assert params["groups"] == [["head", "shoulder", "hip"], ["knee", "ankle"]]
+    result, _ = Result.load(out / "result.npz")
+    assert result.params.groups == (("head", "shoulder", "hip"), ("knee", "ankle"))
 
 
 def test_help_lists_every_parameter_with_its_default(capsys):
@@ -307,16 +311,3 @@ def test_track_the_fly_clip_from_its_ground_truth(tmp_path, capsys):
     assert np.mean(err_px <= 4) > 0.9
     assert (out / "overlay.mp4").stat().st_size > 10000
 
-
-def test_groups_from_the_command_line_reach_the_tracker(tmp_path, capsys, small_run):
-    seq, _ = small_run
-    np.save(tmp_path / "frames.npy", seq.frames)
-    out = tmp_path / "o"
-    code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init",
-                        _init_json(tmp_path, seq), "--out", out, "--quiet", "--no-pictures",
-                        "--groups", "head, shoulder,hip ; knee,ankle")
-    assert code == 0, err
-    info = json.loads((out / "result.json").read_text())
-    assert info["params"]["groups"] == [["head", "shoulder", "hip"], ["knee", "ankle"]]
-    result, _ = Result.load(out / "result.npz")
-    assert result.params.groups == (("head", "shoulder", "hip"), ("knee", "ankle"))

@@ -9,7 +9,15 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["similarity_transform", "predict_member", "check_groups"]
+from .confidence import confidence
+
+__all__ = ["similarity_transform", "predict_member", "check_groups", "Groups",
+           "GROUP_CONFIDENT", "GROUP_TOLERANCE"]
+
+#: Group members at least this confident place a doubtful or lost point.
+GROUP_CONFIDENT = 0.8
+#: A matched point further than this (px) from where its group puts it is doubtful.
+GROUP_TOLERANCE = 12.0
 
 
 def similarity_transform(src, dst):
@@ -86,3 +94,65 @@ def check_groups(groups, names):
         for j in members:
             others[j] = members[members != j]
     return others
+
+
+class Groups:
+    """The groups of one tracking run and what they say about their members.
+
+    Parameters
+    ----------
+    groups : tuple of tuple of str
+        ``Params.groups``.
+    names : tuple of str
+    points : fantrack.pointstate.PointStates
+        For the frame each point was last placed in.
+    history : fantrack.history.History
+        For the positions in that frame.
+
+    Examples
+    --------
+    >>> from fantrack.history import FrameRecord, History
+    >>> from fantrack.pointstate import PointStates
+    >>> h = History(3, keep_nsets=1)
+    >>> h.append(FrameRecord.placed([(0.0, 0.0), (10.0, 0.0), (5.0, 5.0)]))
+    >>> pts = PointStates(np.zeros((3, 1, 1)), np.zeros((3, 2)), np.zeros((3, 1, 1, 1)))
+    >>> g = Groups((("a", "b", "c"),), ("a", "b", "c"), pts, h)
+    >>> now = FrameRecord.placed([(3.0, 4.0), (13.0, 4.0), (np.nan, np.nan)])
+    >>> g.prediction(2, now).tolist()       # a and b moved by (3, 4); so must c
+    [8.0, 9.0]
+    """
+
+    def __init__(self, groups, names, points, history):
+        self._others = check_groups(groups, names)
+        self._points = points
+        self._history = history
+        #: Whether any point has a group.
+        self.any = any(len(m) for m in self._others)
+
+    def prediction(self, j, record):
+        """Where point j's group puts it in the frame of ``record`` (None
+        without a group, or with fewer than two confident members that had a
+        position where j was last placed)."""
+        members = self._others[j]
+        if len(members) == 0:
+            return None
+        then = self._history.frame(self._points.placed_at[j]).reported
+        sure = confidence(record.status[members], record.phi[members],
+                          record.reference_phi[members]) >= GROUP_CONFIDENT
+        # Members not yet stepped this frame have no position in the record.
+        sure &= np.isfinite(record.reported[members]).all(axis=1)
+        sure &= np.isfinite(then[members]).all(axis=1) & np.isfinite(then[j]).all()
+        if np.count_nonzero(sure) < 2:
+            return None
+        helpers = members[sure]
+        return predict_member(then[helpers], record.reported[helpers], then[j])
+
+    def off(self, points, record):
+        """Which of the matched ``points`` lie further than GROUP_TOLERANCE px
+        from where their group puts them: doubtful however well they match."""
+        off = np.zeros(len(points), dtype=bool)
+        for k, j in enumerate(np.asarray(points).tolist()):
+            predicted = self.prediction(j, record)
+            if predicted is not None:
+                off[k] = np.hypot(*(record.reported[j] - predicted)) > GROUP_TOLERANCE
+        return off

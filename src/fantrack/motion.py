@@ -8,7 +8,8 @@ import math
 
 import numpy as np
 
-__all__ = ["predict", "vertex_angle", "search_radius", "fan_geometry", "fan_region"]
+__all__ = ["predict", "vertex_angle", "search_radius", "fan_geometry", "fan_region",
+           "leaving_frame"]
 
 
 def predict(history):
@@ -173,3 +174,37 @@ def fan_region(p_k, m, beta, radius, shape, u, v):
         # The vertex has no direction; it always belongs to the region.
         pts = np.concatenate([np.array([(vx, vy)], dtype=np.intp), pts])
     return pts
+
+
+def leaving_frame(history, positions, shape, u, v):
+    """Which matched points are leaving the image: their (x, y) ``positions``
+    sit on the border of where windows fit while the prediction from their
+    ``history`` (A, m, 2) lies beyond it. The search is clipped to where
+    windows fit, so such a match only pins a look-alike to the edge.
+
+    Returns
+    -------
+    ndarray of bool, shape (A,)
+
+    Examples
+    --------
+    >>> hist = np.array([[(8.0, 20.0), (6.0, 20.0), (4.0, 20.0)]])      # moving left
+    >>> leaving_frame(hist, np.array([(4.0, 20.0)]), (40, 40), 4, 4).tolist()
+    [True]
+    >>> leaving_frame(hist[:, ::-1], np.array([(8.0, 20.0)]), (40, 40), 4, 4).tolist()
+    [False]
+    """
+    height, width = shape
+    gone = np.zeros(len(positions), dtype=bool)
+    if len(positions) == 0:
+        return gone
+    lo, hi = positions.min(axis=0), positions.max(axis=0)
+    if lo[0] > u + 1 and lo[1] > v + 1 and hi[0] < width - 2 - u and hi[1] < height - 2 - v:
+        return gone                        # the common case: no point near the border
+    x, y = positions[:, 0], positions[:, 1]
+    edge = (x <= u + 1) | (x >= width - 2 - u) | (y <= v + 1) | (y >= height - 2 - v)
+    if edge.any():
+        _, _, m = predict(history[edge])
+        gone[edge] = ~((m[:, 0] >= u) & (m[:, 0] <= width - 1 - u)
+                       & (m[:, 1] >= v) & (m[:, 1] <= height - 1 - v))
+    return gone

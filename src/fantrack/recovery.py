@@ -14,18 +14,13 @@ from typing import NamedTuple
 import numpy as np
 
 from . import motion, reacquire
-from .confidence import confidence as confidence_of, point_confidence
-from .groups import check_groups, predict_member
+from .confidence import point_confidence
+from .groups import Groups
 from .history import RX, RY, TX, TY
 from .status import Status
 
-__all__ = ["LostEvent", "TrackingLost", "FramePair", "Retry", "Recovery", "REACQUIRE_EVERY",
-           "GROUP_CONFIDENT"]
+__all__ = ["LostEvent", "TrackingLost", "FramePair", "Retry", "Recovery", "REACQUIRE_EVERY"]
 
-#: Group members at least this confident place a doubtful or lost point.
-GROUP_CONFIDENT = 0.8
-#: A matched point further than this (px) from where its group puts it is doubtful.
-GROUP_TOLERANCE = 12.0
 #: A lost point without a group is searched for in a box this many times as
 #: wide as a doubtful one's.
 LOST_BOX = 3
@@ -182,9 +177,8 @@ class Recovery:
     def __init__(self, params, names, on_lost, matcher, points, history, schedule):
         self.params = params
         self.names = names
-        self._group_of = check_groups(params.groups, names)
-        #: Whether any point has a group.
-        self.grouped = any(len(m) for m in self._group_of)
+        #: Points that belong together (``fantrack.groups``).
+        self.groups = Groups(params.groups, names, points, history)
         self.on_lost = on_lost
         self._matcher = matcher
         self._points = points
@@ -260,34 +254,6 @@ class Recovery:
         pts.doubted[j] = False
         return True, match
 
-    def group_prediction(self, j, record):
-        """Where point j's group puts it now (None without a group, or with
-        fewer than two confident members placed where j was placed)."""
-        members = self._group_of[j]
-        if len(members) == 0:
-            return None
-        then = self._history.frame(self._points.placed_at[j]).reported
-        sure = confidence_of(record.status[members], record.phi[members],
-                             record.reference_phi[members]) >= GROUP_CONFIDENT
-        # Members not yet stepped this frame have no position in the record.
-        sure &= np.isfinite(record.reported[members]).all(axis=1)
-        sure &= np.isfinite(then[members]).all(axis=1) & np.isfinite(then[j]).all()
-        if np.count_nonzero(sure) < 2:
-            return None
-        helpers = members[sure]
-        return predict_member(then[helpers], record.reported[helpers], then[j])
-
-    def off_group(self, points, record):
-        """Which of the matched ``points`` lie further than GROUP_TOLERANCE px
-        from where their group puts them: doubtful however well they match."""
-        off = np.zeros(len(points), dtype=bool)
-        for k, j in enumerate(np.asarray(points).tolist()):
-            predicted = self.group_prediction(j, record)
-            if predicted is not None:
-                off[k] = np.hypot(*(record.reported[j] - predicted)) > GROUP_TOLERANCE
-        return off
-
-
     def look_for_lost(self, lost, frames, record):
         """Points ``lost`` (lost or out of frame, not active) are searched for again, each
         REACQUIRE_EVERY frames after it went, then at doubling gaps: around its
@@ -300,7 +266,7 @@ class Recovery:
                 continue
             pts.searched_at[j] = frames.index
             pts.search_gap[j] *= 2
-            predicted = self.group_prediction(j, record)
+            predicted = self.groups.prediction(j, record)
             if predicted is not None:
                 self.reacquire(j, predicted, frames, record)
             elif np.all(np.isfinite(pts.last_seen[j])):
@@ -320,7 +286,7 @@ class Recovery:
     def _reacquire_near(self, j, fallback, frames, record):
         """Re-acquisition around j's group prediction where it has one, else
         around ``fallback``."""
-        predicted = self.group_prediction(j, record)
+        predicted = self.groups.prediction(j, record)
         return self.reacquire(j, fallback if predicted is None else predicted, frames, record)
 
     def doubt(self, j, hist, outcome, a, frames, record):

@@ -226,7 +226,8 @@ class Tracker:
         chosen = outcome.rows[rows, best]
         record.take_rows(points, chosen, best, [outcome.nset(a) for a in rows.tolist()],
                          Status.TRACKED, outcome.reference_phi[rows])
-        gone = self._pinned_at_border(hist, chosen[:, TX:TY + 1])
+        gone = motion.leaving_frame(hist, chosen[:, TX:TY + 1], self._prep.shape, self.params.u,
+                                    self.params.v)
         for j in points[gone].tolist():
             self._recovery.went(int(j), frames.index)
             record.clear_point(j, Status.OUT_OF_FRAME)
@@ -234,36 +235,14 @@ class Tracker:
             return
         doubtful = ~gone & (point_confidence(outcome.reference_phi[rows], chosen[:, PHI])
                             < self.params.doubt_below)
-        if self._recovery.grouped:
-            doubtful |= ~gone & self._recovery.off_group(points, record)
+        if self._recovery.groups.any:
+            doubtful |= ~gone & self._recovery.groups.off(points, record)
         if self._points.doubted.any():
             self._points.doubted[points[~doubtful]] = False
         if not doubtful.any():
             return
         for k in np.flatnonzero(doubtful):
             self._recovery.doubt(int(points[k]), hist[k], outcome, int(rows[k]), frames, record)
-
-    def _pinned_at_border(self, hist, positions):
-        """Which matched points (x, y) ``positions`` sit on the border of where
-        windows fit while their prediction's window leaves the frame: the point
-        is leaving, and the clipped search only pins a look-alike to the edge."""
-        p = self.params
-        height, width = self._prep.shape
-        gone = np.zeros(len(positions), dtype=bool)
-        if len(positions) == 0:
-            return gone
-        lo = positions.min(axis=0)
-        hi = positions.max(axis=0)
-        if lo[0] > p.u + 1 and lo[1] > p.v + 1 and hi[0] < width - 2 - p.u \
-                and hi[1] < height - 2 - p.v:
-            return gone                        # the common case: no point near the border
-        x, y = positions[:, 0], positions[:, 1]
-        edge = (x <= p.u + 1) | (x >= width - 2 - p.u) | (y <= p.v + 1) | (y >= height - 2 - p.v)
-        if edge.any():
-            _, _, m = motion.predict(hist[edge])
-            gone[edge] = ~((m[:, 0] >= p.u) & (m[:, 0] <= width - 1 - p.u)
-                           & (m[:, 1] >= p.v) & (m[:, 1] <= height - 1 - p.v))
-        return gone
 
     def _recover(self, j, hist, outcome, a, frames, record):
         """Point j's match failed: correction where it found no candidate, then
