@@ -8,7 +8,7 @@ from ._atomic import atomic_path
 from .status import Status
 
 __all__ = ["figure_frames", "save_trajectories_png", "save_kinematics_png", "write_overlay",
-           "STATUS_BGR"]
+           "confidence_bgr", "STATUS_BGR"]
 
 # Status colours of the overlay video (BGR, as OpenCV draws).
 STATUS_BGR = {
@@ -260,11 +260,26 @@ def _draw_points(img, result, t, colours):
             centre = _px(trail[-1])
             cv2.circle(img, centre, 4 * scale * 16, STATUS_BGR[status], -1, cv2.LINE_AA, 4)
             cv2.circle(img, centre, 4 * scale * 16, colours[j], scale, cv2.LINE_AA, 4)
+            cv2.circle(img, centre, 7 * scale * 16, confidence_bgr(result.confidence[t, j]),
+                       scale, cv2.LINE_AA, 4)
             x, y = trail[-1]
             cv2.putText(img, name, (int(x) + 6 * scale, int(y) - 6 * scale),
                         cv2.FONT_HERSHEY_SIMPLEX, 0.4 * scale, colours[j], scale, cv2.LINE_AA)
     cv2.putText(img, f"frame {t}", (8, 18 * scale), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale,
                 (255, 255, 255), scale, cv2.LINE_AA)
+
+
+def confidence_bgr(confidence):
+    """The overlay's ring colour for a confidence in [0, 1]: red (0) through
+    yellow (0.5) to green (1), as BGR.
+
+    Examples
+    --------
+    >>> confidence_bgr(0.0), confidence_bgr(0.5), confidence_bgr(1.0)
+    ((0, 0, 255), (0, 255, 255), (0, 255, 0))
+    """
+    c = float(np.clip(confidence, 0.0, 1.0))
+    return (0, int(round(255 * min(1.0, 2 * c))), int(round(255 * min(1.0, 2 * (1 - c)))))
 
 
 def _px(p):
