@@ -10,7 +10,7 @@ candidates, ask a person (or a policy) when that fails.
 Coordinates are (x, y) pixels, x right, y down, origin at the centre of the
 top-left pixel.
 """
-from . import confidence
+from . import confidence  # noqa: F401  (the model, fantrack.confidence, for its fit script)
 from .candidates import adaptive_count, select_candidates
 from .evaluation import evaluate
 from .motion import fan_region, predict, search_radius, vertex_angle
