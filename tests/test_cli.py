@@ -170,6 +170,15 @@ def test_parameters_are_flags(tmp_path, capsys, small_run):
     assert params["groups"] == [["head", "shoulder", "hip"], ["knee", "ankle"]]
     result, _ = Result.load(out / "result.npz")
     assert result.params.groups == (("head", "shoulder", "hip"), ("knee", "ankle"))
+    # Without --groups, a points CSV's group column gives them.
+    init = tmp_path / "init.csv"
+    init.write_text("frame,point,x,y,group\n" + "".join(
+        f"{t},{n},{float(x)!r},{float(y)!r},{'arm' if n in ('shoulder', 'elbow', 'wrist') else ''}\n"
+        for t in range(3) for n, (x, y) in zip(seq.names, seq.points[t])))
+    assert _run(capsys, "track", tmp_path / "frames.npy", "--init", init, "--out", out,
+                "--quiet", "--no-pictures")[0] == 0
+    params = json.loads((out / "result.json").read_text())["params"]
+    assert params["groups"] == [["shoulder", "elbow", "wrist"]]
 
 
 def test_help_lists_every_parameter_with_its_default(capsys):

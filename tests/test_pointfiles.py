@@ -64,3 +64,19 @@ def test_bad_points_files(tmp_path, name, text, match):
 def test_missing_points_file(tmp_path):
     with pytest.raises(ValueError, match="does not exist"):
         read_points(tmp_path / "nope.csv")
+
+
+def test_groups_come_from_a_group_column(tmp_path):
+    from fantrack.pointfiles import read_groups
+    path = tmp_path / "points.csv"
+    path.write_text("frame,point,x,y,group\n0,head,10,20,fly1\n0,thorax,12,30,fly1\n"
+                    "0,leg,15,35,fly2\n0,leg2,18,38,fly2\n0,wing,40,40,\n"
+                    "1,head,11,20,fly1\n")
+    assert read_groups(path) == (("head", "thorax"), ("leg", "leg2"))
+    plain = tmp_path / "plain.csv"
+    plain.write_text("frame,point,x,y\n0,head,10,20\n")
+    assert read_groups(plain) == ()
+    bad = tmp_path / "bad.csv"
+    bad.write_text("frame,point,x,y,group\n0,head,10,20,fly1\n1,head,11,20,fly2\n")
+    with pytest.raises(ValueError, match=r"line 3: point 'head' is in group 'fly1' and 'fly2'"):
+        read_groups(bad)

@@ -13,7 +13,7 @@ from .export import (kinematics_table, write_frame_pictures, write_kinematics_cs
 from .figures import save_kinematics_png
 from .metrics import accuracy_table, point_errors
 from .params import Params
-from .pointfiles import read_points
+from .pointfiles import read_groups, read_points
 from .result import Result
 from .sources import open_frames
 from .tracker import TrackingLost, track
@@ -169,6 +169,8 @@ def _track(args) -> int:
     source = open_frames(args.input, max_frames=args.max_frames)
     init, names = read_points(args.init)
     param_values = {f.name: getattr(args, f.name) for f in dataclasses.fields(Params)}
+    if not param_values["groups"]:
+        param_values["groups"] = read_groups(args.init)     # a `group` column of the file
     params = Params(**param_values)
     fps = args.fps if args.fps is not None else source.fps
     if args.fps is not None and not args.fps > 0:

@@ -4,6 +4,9 @@ CSV: columns ``frame,point,x,y`` (more columns, such as a result's
 ``status,phi,score``, are ignored), so a run's ``points.csv`` starts another
 run. JSON: ``{"point name": [[x, y], ...]}`` with one pair (frame 0) or three
 (frames 0-2) per point, or ``{"point name": [x, y]}``.
+
+A CSV may name each point's group in a ``group`` column (points that belong
+together, ``Params.groups``); :func:`read_groups` reads it.
 """
 from __future__ import annotations
 
@@ -16,7 +19,7 @@ import numpy as np
 
 from ._atomic import atomic_open
 
-__all__ = ["read_points", "write_points_json"]
+__all__ = ["read_points", "read_groups", "write_points_json"]
 
 
 def read_points(path):
@@ -62,6 +65,47 @@ def read_points(path):
             raise ValueError(f"{path}: point(s) {', '.join(missing)} have no position in frame 0")
         init = np.array([per_point[n][0] for n in names], dtype=np.float64)
     return init, names
+
+
+def read_groups(path):
+    """Groups of points named in a points CSV's ``group`` column.
+
+    Rows with an empty group belong to none; a point given two different
+    groups is an error. A JSON file or a CSV without the column has none.
+
+    Returns
+    -------
+    tuple of tuple of str
+        As ``Params.groups`` takes them, in file order.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> path = os.path.join(tempfile.mkdtemp(), "points.csv")
+    >>> _ = open(path, "w").write("frame,point,x,y,group\\n0,head,10,20,fly1\\n"
+    ...                           "0,thorax,12,30,fly1\\n0,wing,40,40,\\n")
+    >>> read_groups(path)
+    (('head', 'thorax'),)
+    """
+    path = os.fspath(path)
+    if path.lower().endswith(".json"):
+        return ()
+    group_of = {}
+    with open(path, newline="") as fh:
+        reader = csv.DictReader(fh)
+        if reader.fieldnames is None or "group" not in reader.fieldnames:
+            return ()
+        for line, row in enumerate(reader, start=2):
+            name, group = (row["point"] or "").strip(), (row["group"] or "").strip()
+            if not group:
+                continue
+            if group_of.setdefault(name, group) != group:
+                raise ValueError(f"{path}, line {line}: point {name!r} is in group "
+                                 f"{group_of[name]!r} and {group!r}")
+    groups = {}
+    for name, group in group_of.items():
+        groups.setdefault(group, []).append(name)
+    return tuple(tuple(members) for members in groups.values())
 
 
 def _read_csv(path):
