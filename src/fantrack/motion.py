@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 
+from .similarity import window_inside
+
 __all__ = ["predict", "vertex_angle", "search_radius", "fan_geometry", "fan_region",
            "leaving_frame"]
 
@@ -205,6 +207,5 @@ def leaving_frame(history, positions, shape, u, v):
     edge = (x <= u + 1) | (x >= width - 2 - u) | (y <= v + 1) | (y >= height - 2 - v)
     if edge.any():
         _, _, m = predict(history[edge])
-        gone[edge] = ~((m[:, 0] >= u) & (m[:, 0] <= width - 1 - u)
-                       & (m[:, 1] >= v) & (m[:, 1] <= height - 1 - v))
+        gone[edge] = ~window_inside(m, shape, u, v)
     return gone

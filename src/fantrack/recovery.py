@@ -14,8 +14,8 @@ from typing import NamedTuple
 import numpy as np
 
 from . import motion, reacquire
-from .confidence import point_confidence
 from .groups import Groups
+from .similarity import window_inside
 from .history import RX, RY, TX, TY
 from .status import Status
 
@@ -289,8 +289,8 @@ class Recovery:
         predicted = self.groups.prediction(j, record)
         return self.reacquire(j, fallback if predicted is None else predicted, frames, record)
 
-    def doubt(self, j, hist, outcome, a, frames, record):
-        """Point j was matched with low confidence: search for it again, then
+    def doubt(self, j, hist, outcome, a, frames, record, sure):
+        """Point j was matched with low confidence ``sure``: search for it again, then
         (once per stretch of doubt, with ``on_lost`` given) ask a person.
 
         The search is the costly part of a step: within a stretch of doubt it
@@ -316,7 +316,7 @@ class Recovery:
         if match is not None:
             offered.append(match.point[None].astype(np.float64))
         event = self._event(j, hist, frames, float(outcome.phi_max[a]), "doubtful", here,
-                            float(point_confidence(record.reference_phi[j], record.phi[j])),
+                            sure,
                             np.concatenate(offered))
         self._answer(j, event, frames, record)
 
@@ -360,9 +360,7 @@ class Recovery:
         """
         p = self.params
         _, _, m = motion.predict(hist)
-        height, width = frames.current.shape
-        if n_region == 0 or not (p.u <= m[0] <= width - 1 - p.u
-                                 and p.v <= m[1] <= height - 1 - p.v):
+        if n_region == 0 or not window_inside(m[None], frames.current.shape, p.u, p.v)[0]:
             self.went(j, frames.index)
             record.set_point(j, Status.OUT_OF_FRAME)
             return

@@ -21,7 +21,7 @@ def window_inside(points, shape, u, v):
     Parameters
     ----------
     points : ndarray, shape (K, 2)
-        Integer (x, y) window centres.
+        (x, y) window centres, whole pixels or not.
     shape : tuple of int
         (H, W) of the frame.
 

@@ -233,8 +233,8 @@ class Tracker:
             record.clear_point(j, Status.OUT_OF_FRAME)
         if self.params.doubt_below <= 0:
             return
-        doubtful = ~gone & (point_confidence(outcome.reference_phi[rows], chosen[:, PHI])
-                            < self.params.doubt_below)
+        sure = point_confidence(outcome.reference_phi[rows], chosen[:, PHI])
+        doubtful = ~gone & (sure < self.params.doubt_below)
         if self._recovery.groups.any:
             doubtful |= ~gone & self._recovery.groups.off(points, record)
         if self._points.doubted.any():
@@ -242,7 +242,8 @@ class Tracker:
         if not doubtful.any():
             return
         for k in np.flatnonzero(doubtful):
-            self._recovery.doubt(int(points[k]), hist[k], outcome, int(rows[k]), frames, record)
+            self._recovery.doubt(int(points[k]), hist[k], outcome, int(rows[k]), frames, record,
+                                 float(sure[k]))
 
     def _recover(self, j, hist, outcome, a, frames, record):
         """Point j's match failed: correction where it found no candidate, then
