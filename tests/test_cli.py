@@ -162,7 +162,7 @@ def test_parameters_are_flags(tmp_path, capsys, small_run):
                         _init_json(tmp_path, seq), "--out", out, "--quiet", "--no-pictures",
                         "--u", 5, "--v", 6, "--lost-after", 3, "--policy", "stop",
                         "--subpixel", "off", "--w1", 0.2, "--w2", 0.2, "--w3", 0.6,
-                        "--groups", "head, shoulder,hip ; knee,ankle")
+                        "--groups", "head, shoulder,hip ; knee,ankle", "--links", "knee-ankle, hip-knee")
     assert code == 0, err
     params = json.loads((out / "result.json").read_text())["params"]
     assert (params["u"], params["v"], params["lost_after"], params["policy"]) == (5, 6, 3, "stop")
@@ -170,15 +170,20 @@ def test_parameters_are_flags(tmp_path, capsys, small_run):
     assert params["groups"] == [["head", "shoulder", "hip"], ["knee", "ankle"]]
     result, _ = Result.load(out / "result.npz")
     assert result.params.groups == (("head", "shoulder", "hip"), ("knee", "ankle"))
+    assert params["links"] == [["knee", "ankle"], ["hip", "knee"]]
+    assert result.params.links == (("knee", "ankle"), ("hip", "knee"))
     # Without --groups, a points CSV's group column gives them.
     init = tmp_path / "init.csv"
-    init.write_text("frame,point,x,y,group\n" + "".join(
-        f"{t},{n},{float(x)!r},{float(y)!r},{'arm' if n in ('shoulder', 'elbow', 'wrist') else ''}\n"
+    arm = ("shoulder", "elbow", "wrist")
+    init.write_text("frame,point,x,y,group,link\n" + "".join(
+        f"{t},{n},{float(x)!r},{float(y)!r},{'arm' if n in arm else ''},"
+        f"{'shoulder' if n == 'elbow' else ''}\n"
         for t in range(3) for n, (x, y) in zip(seq.names, seq.points[t])))
     assert _run(capsys, "track", tmp_path / "frames.npy", "--init", init, "--out", out,
                 "--quiet", "--no-pictures")[0] == 0
     params = json.loads((out / "result.json").read_text())["params"]
     assert params["groups"] == [["shoulder", "elbow", "wrist"]]
+    assert params["links"] == [["elbow", "shoulder"]]
 
 
 def test_help_lists_every_parameter_with_its_default(capsys):
@@ -223,6 +228,9 @@ def test_plot_redraws_from_a_saved_result(tmp_path, capsys, small_run):
     (["track", "{npy}", "--init", "{init}", "--policy", "raise", "--threshold", "0.999"], "lost in frame"),
     (["track", "{npy}", "--init", "{init}", "--groups", "head,knee;elbw,wrist"], "'elbw'"),
     (["track", "{npy}", "--init", "{init}", "--groups", "head"], "two or more"),
+    (["track", "{npy}", "--init", "{init}", "--links", "head-nose"], "'nose'"),
+    (["track", "{npy}", "--init", "{init}", "--links", "head-head"], "itself"),
+    (["track", "{npy}", "--init", "{init}", "--links", "head"], "pair of non-empty point names"),
     (["plot", "{tmp}"], "no result.npz"),
 ])
 def test_bad_input_exits_2_with_one_line(tmp_path, capsys, small_run, argv, message):

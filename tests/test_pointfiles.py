@@ -80,3 +80,38 @@ def test_groups_come_from_a_group_column(tmp_path):
     bad.write_text("frame,point,x,y,group\n0,head,10,20,fly1\n1,head,11,20,fly2\n")
     with pytest.raises(ValueError, match=r"line 3: point 'head' is in group 'fly1' and 'fly2'"):
         read_groups(bad)
+
+
+def test_links_come_from_a_link_column(tmp_path):
+    from fantrack.pointfiles import read_links
+    path = tmp_path / "p.csv"
+    path.write_text("frame,point,x,y,link\n0,hip,10,20,knee\n0,knee,12,30,hip; ankle\n"
+                    "0,ankle,40,40,\n1,knee,13,30,ankle\n")
+    assert read_links(path) == (("hip", "knee"), ("knee", "ankle"))
+    plain = tmp_path / "q.csv"
+    plain.write_text("frame,point,x,y\n0,head,10,20\n")
+    assert read_links(plain) == ()
+
+
+def test_a_json_points_file_may_carry_groups_and_links(tmp_path):
+    import json
+    from fantrack.pointfiles import read_groups, read_links
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps({"points": {"hip": [10, 20], "knee": [[12, 30]], "ankle": [40, 40]},
+                                "groups": [["hip", "knee", "ankle"]],
+                                "links": [["hip", "knee"], ["knee", "ankle"]]}))
+    init, names = read_points(path)
+    assert names == ("hip", "knee", "ankle") and init.tolist() == [[10, 20], [12, 30], [40, 40]]
+    assert read_groups(path) == (("hip", "knee", "ankle"),)
+    assert read_links(path) == (("hip", "knee"), ("knee", "ankle"))
+    # the plain form has neither
+    plain = tmp_path / "q.json"
+    plain.write_text(json.dumps({"hip": [10, 20]}))
+    assert read_groups(plain) == () and read_links(plain) == ()
+    bad = tmp_path / "r.json"
+    bad.write_text(json.dumps({"points": {"hip": [10, 20]}, "skeleton": []}))
+    with pytest.raises(ValueError, match="unknown key.*'skeleton'"):
+        read_points(bad)
+    bad.write_text(json.dumps({"points": {"hip": [10, 20]}, "links": [["hip"]]}))
+    with pytest.raises(ValueError, match="links must be"):
+        read_links(bad)

@@ -113,11 +113,12 @@ def test_confidence_separates_right_from_wrong_on_an_untuned_runner():
 
 
 def _body(n=16, shape=(100, 400), seed=2):
-    """Three textures moving as one body, 2 px/frame, then 8 px/frame from frame 5;
-    the third is hidden in frames 5-11, so its own motion model falls far behind."""
+    """Three textures moving as one body, 2 px/frame, then 18 px/frame from frame 5;
+    the third is hidden in frames 5-11, so its own motion model falls far behind,
+    and where it was last seen is beyond any search box when it is back."""
     rng = np.random.default_rng(seed)
     textures = [patch(10), patch(11), patch(12)]
-    x = [30 + 2 * t if t < 5 else 40 + 8 * (t - 5) for t in range(n)]
+    x = [30 + 2 * t if t < 5 else 40 + 18 * (t - 5) for t in range(n)]
     offsets = [(0, 20), (0, 70), (30, 45)]
     truth = np.array([[(xt + dx, dy) for dx, dy in offsets] for xt in x], dtype=float)
     frames = []
@@ -147,6 +148,47 @@ def test_a_group_finds_a_point_its_own_motion_lost(backend):
     assert np.max(np.hypot(*(grouped.points[:, :2] - truth[:, :2]).T)) < 1.0
 
 
+def test_a_link_finds_a_point_its_own_motion_lost(backend):
+    # The same body, the hidden point joined to one visible point only: it is
+    # looked for at the segment's length from it.
+    frames, truth = _body()
+    names = ("a", "b", "c")
+    base = Params(presmooth=0.0, v_max=20.0, backend=backend)
+    linked = track(frames, truth[0], names=names, params=base.replace(links=(("a", "c"),)))
+    err = np.hypot(*(linked.points[12:, 2] - truth[12:, 2]).T)
+    assert Status.RECOVERED in linked.status[12:, 2]
+    assert np.all(err[-2:] < 1.0), err
+
+
+def test_a_match_off_its_segment_length_is_doubtful():
+    from fantrack.history import FrameRecord, History
+    from fantrack.pointstate import PointStates
+    from fantrack.groups import Groups
+    h = History(2, keep_nsets=1)
+    h.append(FrameRecord.placed([(0.0, 0.0), (30.0, 0.0)]))
+    pts = PointStates(np.zeros((2, 1, 1)), np.zeros((2, 2)), np.zeros((2, 1, 1, 1)),
+                      np.zeros((2, 1, 1, 1)))
+    g = Groups((), ("knee", "ankle"), pts, h, links=(("knee", "ankle"),))
+    assert g.any
+    near = FrameRecord.placed([(5.0, 5.0), (5.0, 36.0)])     # 31 px: the segment holds
+    far = FrameRecord.placed([(5.0, 5.0), (5.0, 60.0)])      # 55 px: it does not
+    assert g.off(np.array([1]), near).tolist() == [False]
+    assert g.off(np.array([1]), far).tolist() == [True]
+    assert np.allclose(g.prediction(1, far), (5.0, 35.0))
+
+
+def test_links_that_name_unknown_points_or_join_a_point_to_itself_are_refused():
+    frames, truth = _body(n=4)
+    with pytest.raises(ValueError, match="'d'"):
+        track(frames, truth[0], names=("a", "b", "c"), params=Params(links=(("a", "d"),)))
+    with pytest.raises(ValueError, match="itself"):
+        Params(links=(("a", "a"),))
+    with pytest.raises(ValueError, match="twice"):
+        Params(links=(("a", "b"), ("b", "a")))
+    with pytest.raises(TypeError, match="pair"):
+        Params(links=(("a", "b", "c"),))
+
+
 def test_groups_that_name_unknown_points_are_refused():
     frames, truth = _body(n=4)
     with pytest.raises(ValueError, match="'d'"):
@@ -166,3 +208,58 @@ def test_a_point_that_left_the_image_is_found_when_it_comes_back(backend):
     later = np.arange(back[0], len(xs))
     err = np.abs(r.points[later, 0, 0] - np.array(xs)[later])
     assert np.all(err < 1.0), err
+
+
+@pytest.mark.parametrize("speed", [30, 55, 80])
+def test_a_limb_that_starts_suddenly_is_found_by_the_coarse_level(backend, speed):
+    # Still for six frames, then speed px/frame: far outside any fan (v_max
+    # 12); only the wide search of a lost point, coarse to fine, reaches it.
+    truth = [(30, 40)] * 6 + [(30 + speed * t, 40) for t in range(1, 6)]
+    frames = moving_patch(truth, shape=(80, 30 + 5 * speed + 30))
+    p = Params(presmooth=0.0, backend=backend)
+    from fantrack.recovery import LOST_BOX
+    assert LOST_BOX * p.reacquire_radius > fantrack.reacquire.COARSE_RADIUS
+    r = track(frames, [truth[0]], params=p)
+    assert np.all(r.status[6:, 0] == Status.RECOVERED), r.status[:, 0]
+    assert np.max(np.abs(r.points[:, 0] - np.array(truth))) < 0.6
+
+
+def _texture(seed, shape=(300, 300), sigma=1.0):
+    import cv2
+    rng = np.random.default_rng(seed)
+    return cv2.GaussianBlur(rng.uniform(0, 255, shape), (0, 0), sigma).astype(np.float32)
+
+
+def _banks(frame, x, y):
+    from fantrack.references import context_bank, reference_bank
+    return (reference_bank(frame, frame[y - 4:y + 5, x - 4:x + 5], (x, y)),
+            context_bank(frame, (x, y), 4, 4))
+
+
+@pytest.mark.parametrize("sigma", [0.5, 1.0, 1.5])
+def test_the_coarse_search_finds_what_the_full_search_finds_and_never_takes_a_miss(sigma):
+    from fantrack import reacquire
+    rng = np.random.default_rng(5)
+    found = {"coarse": 0, "full": 0}
+    for trial in range(50):
+        frame = _texture(trial, sigma=sigma)
+        x, y = (int(c) for c in rng.integers(110, 190, 2))
+        refs, contexts = _banks(frame, x, y)
+        centre = (x + rng.integers(-80, 81), y + rng.integers(-80, 81))
+        noisy = frame + rng.normal(0, 3, frame.shape).astype(np.float32)
+        for how, ctx in (("coarse", contexts), ("full", None)):
+            m = reacquire.search(noisy, refs, centre, 96, ctx)
+            taken = m.phi >= 0.8 and m.phi - m.second >= 0.1
+            right = m.point.tolist() == [x, y]
+            assert right or not taken, (trial, how, m)
+            found[how] += right and taken
+    assert found["coarse"] >= found["full"] and found["coarse"] >= 35, found
+
+
+def test_two_copies_far_apart_in_a_wide_box_are_not_unique():
+    from fantrack import reacquire
+    frame = _texture(1)
+    frame[196:213, 36:53] = frame[96:113, 96:113]      # a copy 60 px left, 100 px down
+    refs, contexts = _banks(frame, 104, 104)
+    m = reacquire.search(frame, refs, (100, 150), 96, contexts)
+    assert m.phi > 0.99 and m.second > 0.99 and m.point.tolist() in ([104, 104], [44, 204])

@@ -13,7 +13,7 @@ from .export import (kinematics_table, write_frame_pictures, write_kinematics_cs
 from .figures import save_kinematics_png
 from .metrics import accuracy_table, point_errors
 from .params import Params
-from .pointfiles import read_groups, read_points
+from .pointfiles import read_groups, read_links, read_points
 from .result import Result
 from .sources import open_frames
 from .tracker import TrackingLost, track
@@ -96,6 +96,11 @@ def _parser():
                                 metavar="A,B;C,D",
                                 help="points that belong together: names separated by commas, "
                                      "groups by semicolons (default: none)")
+        elif f.name == "links":
+            params.add_argument(flag, dest=f.name, type=parse_links, default=(),
+                                metavar="A-B,B-C",
+                                help="points joined by a segment: pairs of names joined by '-', "
+                                     "separated by commas (default: none)")
         else:
             kind = int if isinstance(f.default, int) and not isinstance(f.default, bool) else float
             if f.name == "v0":
@@ -165,12 +170,22 @@ def parse_groups(text):
                  for group in text.split(";") if group.strip())
 
 
+def parse_links(text):
+    """``--links`` as Params takes it: 'hip-knee,knee-ankle' ->
+    (('hip', 'knee'), ('knee', 'ankle'))."""
+    # Anything but two names is left for Params to refuse with the others' errors.
+    return tuple(tuple(n.strip() for n in item.split("-"))
+                 for item in text.split(",") if item.strip())
+
+
 def _track(args) -> int:
     source = open_frames(args.input, max_frames=args.max_frames)
     init, names = read_points(args.init)
     param_values = {f.name: getattr(args, f.name) for f in dataclasses.fields(Params)}
     if not param_values["groups"]:
         param_values["groups"] = read_groups(args.init)     # a `group` column of the file
+    if not param_values["links"]:
+        param_values["links"] = read_links(args.init)       # a `link` column of the file
     params = Params(**param_values)
     fps = args.fps if args.fps is not None else source.fps
     if args.fps is not None and not args.fps > 0:

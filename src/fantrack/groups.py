@@ -1,9 +1,12 @@
-"""Points that belong together: one body, one animal.
+"""Points that belong together: one body, one animal, one limb.
 
 A point whose match is doubtful, or that has none, is looked for where the
 confident points of its group put it: the similarity transform (rotation,
 uniform scale, shift) that carries them from where they were when the point
 was last placed to where they are now, applied to the point's position then.
+Without such a group, a point linked to confident partners (joints joined by
+a segment) is looked for at the segment's length from each, in the direction
+its own estimate lies.
 """
 from __future__ import annotations
 
@@ -11,7 +14,8 @@ import numpy as np
 
 from .confidence import confidence
 
-__all__ = ["similarity_transform", "predict_member", "check_groups", "Groups",
+__all__ = ["similarity_transform", "predict_member", "on_segment", "check_groups", "check_links",
+           "Groups",
            "GROUP_CONFIDENT", "GROUP_TOLERANCE"]
 
 #: Group members at least this confident place a doubtful or lost point.
@@ -69,6 +73,60 @@ def predict_member(then, now, point_then):
     return scale * rotation @ np.asarray(point_then, dtype=np.float64) + shift
 
 
+def on_segment(partner, length, estimate, fallback):
+    """The point at ``length`` px from ``partner`` (x, y) nearest to ``estimate``:
+    the estimate moved along the line from the partner until the segment has
+    its length; ``fallback`` gives the direction where the estimate is the
+    partner itself.
+
+    Examples
+    --------
+    >>> on_segment((0.0, 0.0), 10.0, (3.0, 4.0), (1.0, 0.0)).tolist()
+    [6.0, 8.0]
+    >>> on_segment((0.0, 0.0), 10.0, (0.0, 0.0), (0.0, -1.0)).tolist()
+    [0.0, -10.0]
+    """
+    partner = np.asarray(partner, dtype=np.float64)
+    direction = np.asarray(estimate, dtype=np.float64) - partner
+    norm = float(np.hypot(*direction))
+    if not norm > 1e-9:
+        direction = np.asarray(fallback, dtype=np.float64)
+        norm = float(np.hypot(*direction)) or 1.0
+    return partner + length * direction / norm
+
+
+def _index(names, given, what):
+    index = {n: j for j, n in enumerate(names)}
+    unknown = [n for n in given if n not in index]
+    if unknown:
+        raise ValueError(f"{what} name unknown point(s) {', '.join(map(repr, unknown))}; "
+                         f"the points are {', '.join(names)}")
+    return index
+
+
+def check_links(links, names):
+    """Partner indices per point: for each of the J ``names``, the indices of
+    the points linked to it (an empty array where it has none).
+
+    Raises
+    ------
+    ValueError
+        When a link names an unknown point.
+
+    Examples
+    --------
+    >>> [m.tolist() for m in check_links((("hip", "knee"), ("knee", "ankle")),
+    ...                                  ("hip", "knee", "ankle"))]
+    [[1], [0, 2], [1]]
+    """
+    index = _index(names, [n for pair in links for n in pair], "links")
+    partners = [[] for _ in names]
+    for a, b in links:
+        partners[index[a]].append(index[b])
+        partners[index[b]].append(index[a])
+    return [np.array(sorted(p), dtype=np.intp) for p in partners]
+
+
 def check_groups(groups, names):
     """Member indices per point: for each of the J ``names``, the indices of the
     other points of its group (an empty array where it has none).
@@ -83,13 +141,9 @@ def check_groups(groups, names):
     >>> [m.tolist() for m in check_groups((("a", "b"),), ("a", "b", "c"))]
     [[1], [0], []]
     """
-    index = {n: j for j, n in enumerate(names)}
+    index = _index(names, [n for group in groups for n in group], "groups")
     others = [np.empty(0, dtype=np.intp) for _ in names]
     for group in groups:
-        unknown = [n for n in group if n not in index]
-        if unknown:
-            raise ValueError(f"groups name unknown point(s) {', '.join(map(repr, unknown))}; "
-                             f"the points are {', '.join(names)}")
         members = np.array([index[n] for n in group], dtype=np.intp)
         for j in members:
             others[j] = members[members != j]
@@ -97,7 +151,7 @@ def check_groups(groups, names):
 
 
 class Groups:
-    """The groups of one tracking run and what they say about their members.
+    """The groups and links of one tracking run and what they say about their members.
 
     Parameters
     ----------
@@ -108,6 +162,8 @@ class Groups:
         For the frame each point was last placed in.
     history : fantrack.history.History
         For the positions in that frame.
+    links : tuple of tuple of str
+        ``Params.links``.
 
     Examples
     --------
@@ -115,37 +171,61 @@ class Groups:
     >>> from fantrack.pointstate import PointStates
     >>> h = History(3, keep_nsets=1)
     >>> h.append(FrameRecord.placed([(0.0, 0.0), (10.0, 0.0), (5.0, 5.0)]))
-    >>> pts = PointStates(np.zeros((3, 1, 1)), np.zeros((3, 2)), np.zeros((3, 1, 1, 1)))
+    >>> pts = PointStates(np.zeros((3, 1, 1)), np.zeros((3, 2)), np.zeros((3, 1, 1, 1)),
+    ...                   np.zeros((3, 1, 1, 1)))
     >>> g = Groups((("a", "b", "c"),), ("a", "b", "c"), pts, h)
     >>> now = FrameRecord.placed([(3.0, 4.0), (13.0, 4.0), (np.nan, np.nan)])
     >>> g.prediction(2, now).tolist()       # a and b moved by (3, 4); so must c
     [8.0, 9.0]
+    >>> g = Groups((), ("a", "b", "c"), pts, h, links=(("a", "c"),))
+    >>> g.prediction(2, now).round(3).tolist()  # 7.07 px from a, where c's shift puts it
+    [8.0, 9.0]
     """
 
-    def __init__(self, groups, names, points, history):
+    def __init__(self, groups, names, points, history, links=()):
         self._others = check_groups(groups, names)
+        self._partners = check_links(links, names)
         self._points = points
         self._history = history
-        #: Whether any point has a group.
-        self.any = any(len(m) for m in self._others)
+        #: Whether any point has a group or a link.
+        self.any = any(len(m) for m in self._others + self._partners)
 
-    def prediction(self, j, record):
-        """Where point j's group puts it in the frame of ``record`` (None
-        without a group, or with fewer than two confident members that had a
-        position where j was last placed)."""
-        members = self._others[j]
-        if len(members) == 0:
-            return None
-        then = self._history.frame(self._points.placed_at[j]).reported
+    def _sure(self, members, record, then):
+        """Which ``members`` are confident in ``record`` and had a position
+        in ``then``."""
         sure = confidence(record.status[members], record.phi[members],
                           record.reference_phi[members]) >= GROUP_CONFIDENT
         # Members not yet stepped this frame have no position in the record.
         sure &= np.isfinite(record.reported[members]).all(axis=1)
-        sure &= np.isfinite(then[members]).all(axis=1) & np.isfinite(then[j]).all()
-        if np.count_nonzero(sure) < 2:
+        return sure & np.isfinite(then[members]).all(axis=1)
+
+    def prediction(self, j, record):
+        """Where point j's group puts it in the frame of ``record``, or else
+        its links (None without either, or without confident members and
+        partners that had a position where j was last placed)."""
+        then = self._history.frame(self._points.placed_at[j]).reported
+        if not np.isfinite(then[j]).all():
             return None
-        helpers = members[sure]
-        return predict_member(then[helpers], record.reported[helpers], then[j])
+        members = self._others[j]
+        if len(members):
+            sure = self._sure(members, record, then)
+            if np.count_nonzero(sure) >= 2:
+                helpers = members[sure]
+                return predict_member(then[helpers], record.reported[helpers], then[j])
+        partners = self._partners[j]
+        if len(partners) == 0:
+            return None
+        partners = partners[self._sure(partners, record, then)]
+        if len(partners) == 0:
+            return None
+        here = record.reported[j]
+        found = []
+        for k in partners.tolist():
+            now_k, segment = record.reported[k], then[j] - then[k]
+            # Where the point is thought to be: its own match, else carried with the partner.
+            estimate = here if np.isfinite(here).all() else now_k + segment
+            found.append(on_segment(now_k, float(np.hypot(*segment)), estimate, segment))
+        return np.mean(found, axis=0)
 
     def off(self, points, record):
         """Which of the matched ``points`` lie further than GROUP_TOLERANCE px

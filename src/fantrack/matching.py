@@ -18,7 +18,7 @@ import numpy as np
 from . import _ncc, motion
 from ._reference import cut_patch_reference, ncc_patch_reference, step_point_reference
 from .params import Params
-from .references import reference_bank
+from .references import context_bank, reference_bank
 from .similarity import cut_template, phi_patch
 
 __all__ = ["StepOutcome", "Matcher", "CompiledMatcher", "ReferenceMatcher", "make_matcher"]
@@ -142,9 +142,14 @@ class Matcher:
             The point less the window's centre.
         references : ndarray, shape (K, 2v+1, 2u+1)
             ``window`` and its rotated copies (``fantrack.references``).
+        contexts : ndarray, shape (K, 4v+1, 4u+1)
+            The wider neighbourhood alike, for coarse searches.
         """
         window, offset = self.cut(frame, point)
-        return window, offset, reference_bank(frame, window, np.asarray(point) - offset)
+        centre = np.asarray(point) - offset
+        p = self.params
+        return (window, offset, reference_bank(frame, window, centre),
+                context_bank(frame, centre, p.u, p.v))
 
     def consistent(self, fresh, previous_frame, previous_point):
         """Forward-backward check: ``fresh`` (the new frame's window at the chosen

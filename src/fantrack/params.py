@@ -93,6 +93,12 @@ class Params:
         doubtful or lost point is searched for where its group's confident
         points put it (``fantrack.groups``). Each group holds two or more
         names; a point belongs to one group at most. Empty: no groups.
+    links : tuple of tuple of str
+        Pairs of points joined by a segment (a limb: knee and ankle), by
+        name: the segment keeps the length it had where the two were last
+        placed, so a doubtful or lost point is searched for at that distance
+        from a confident partner, and a match much nearer or further is
+        doubtful (``fantrack.groups``). Empty: no links.
     backtrack_window : int
         After a person places a point, it is tracked backwards through up to
         this many earlier frames, and the earlier trajectory takes the
@@ -150,6 +156,7 @@ class Params:
     reacquire_threshold: float = 0.8
     reacquire_margin: float = 0.1
     groups: tuple = ()
+    links: tuple = ()
     backtrack_window: int = 30
     smooth_window: int = 10
     smooth_w1: float = 0.5
@@ -197,6 +204,8 @@ class Params:
                 continue
             elif f.name == "groups":
                 object.__setattr__(self, "groups", _check_groups(value))
+            elif f.name == "links":
+                object.__setattr__(self, "links", _check_links(value))
             else:
                 _check_number(f.name, value, self._RANGES[f.name])
         if self.beta_min > self.beta_max:
@@ -247,9 +256,10 @@ class Params:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict:
-        """The fields as a plain dict (for JSON and CSV metadata; groups as lists)."""
+        """The fields as a plain dict (for JSON and CSV metadata; groups and links as lists)."""
         out = {f.name: getattr(self, f.name) for f in fields(self)}
         out["groups"] = [list(g) for g in self.groups]
+        out["links"] = [list(pair) for pair in self.links]
         return out
 
     @classmethod
@@ -261,6 +271,8 @@ class Params:
                 out[f.name] = "one of " + ", ".join(cls._CHOICES[f.name])
             elif f.name == "groups":
                 out[f.name] = "groups of two or more point names, each point in one group at most"
+            elif f.name == "links":
+                out[f.name] = "pairs of two different point names, each pair once"
             else:
                 out[f.name] = _range_text(cls._RANGES[f.name])
         return out
@@ -314,4 +326,23 @@ def _check_groups(value):
             raise ValueError(f"groups: {', '.join(map(repr, sorted(again)))} in more than one group")
         seen.update(group)
         out.append(tuple(group))
+    return tuple(out)
+
+
+def _check_links(value):
+    """``links`` as a tuple of (name, name) pairs, checked."""
+    if isinstance(value, str) or not isinstance(value, (tuple, list)):
+        raise TypeError(f"links={value!r} must be a sequence of (name, name) pairs")
+    out, seen = [], set()
+    for pair in value:
+        if isinstance(pair, str) or not isinstance(pair, (tuple, list)) or len(pair) != 2 \
+                or not all(isinstance(n, str) and n for n in pair):
+            raise TypeError(f"links: {pair!r} must be a pair of non-empty point names")
+        if pair[0] == pair[1]:
+            raise ValueError(f"links: {tuple(pair)!r} joins a point to itself")
+        key = frozenset(pair)
+        if key in seen:
+            raise ValueError(f"links: {tuple(pair)!r} given twice")
+        seen.add(key)
+        out.append(tuple(pair))
     return tuple(out)

@@ -3,10 +3,13 @@
 CSV: columns ``frame,point,x,y`` (more columns, such as a result's
 ``status,phi,score``, are ignored), so a run's ``points.csv`` starts another
 run. JSON: ``{"point name": [[x, y], ...]}`` with one pair (frame 0) or three
-(frames 0-2) per point, or ``{"point name": [x, y]}``.
+(frames 0-2) per point, or ``{"point name": [x, y]}``; or that object as
+``"points"`` beside ``"groups"`` (lists of names) and ``"links"`` (pairs of names).
 
 A CSV may name each point's group in a ``group`` column (points that belong
-together, ``Params.groups``); :func:`read_groups` reads it.
+together, ``Params.groups``) and the points it is joined to in a ``link``
+column (names separated by ``;``, ``Params.links``); :func:`read_groups` and
+:func:`read_links` read them.
 """
 from __future__ import annotations
 
@@ -19,7 +22,7 @@ import numpy as np
 
 from ._atomic import atomic_open
 
-__all__ = ["read_points", "read_groups", "write_points_json"]
+__all__ = ["read_points", "read_groups", "read_links", "write_points_json"]
 
 
 def read_points(path):
@@ -68,10 +71,11 @@ def read_points(path):
 
 
 def read_groups(path):
-    """Groups of points named in a points CSV's ``group`` column.
+    """Groups of points named in a points file: a CSV's ``group`` column, or
+    a JSON file's ``"groups"``.
 
     Rows with an empty group belong to none; a point given two different
-    groups is an error. A JSON file or a CSV without the column has none.
+    groups is an error. A file without them has none.
 
     Returns
     -------
@@ -89,23 +93,86 @@ def read_groups(path):
     """
     path = os.fspath(path)
     if path.lower().endswith(".json"):
-        return ()
+        return tuple(tuple(g) for g in _json_structure(path, "groups"))
     group_of = {}
-    with open(path, newline="") as fh:
-        reader = csv.DictReader(fh)
-        if reader.fieldnames is None or "group" not in reader.fieldnames:
-            return ()
-        for line, row in enumerate(reader, start=2):
-            name, group = (row["point"] or "").strip(), (row["group"] or "").strip()
-            if not group:
-                continue
-            if group_of.setdefault(name, group) != group:
-                raise ValueError(f"{path}, line {line}: point {name!r} is in group "
-                                 f"{group_of[name]!r} and {group!r}")
+    for line, name, group in _column(path, "group"):
+        if group_of.setdefault(name, group) != group:
+            raise ValueError(f"{path}, line {line}: point {name!r} is in group "
+                             f"{group_of[name]!r} and {group!r}")
     groups = {}
     for name, group in group_of.items():
         groups.setdefault(group, []).append(name)
     return tuple(tuple(members) for members in groups.values())
+
+
+def read_links(path):
+    """Links (points joined by a segment) named in a points file: a CSV's
+    ``link`` column, the names a point is joined to separated by ``;``, or a
+    JSON file's ``"links"``. A pair named from both ends counts once.
+
+    Returns
+    -------
+    tuple of tuple of str
+        As ``Params.links`` takes them, in file order.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> path = os.path.join(tempfile.mkdtemp(), "points.csv")
+    >>> _ = open(path, "w").write("frame,point,x,y,link\\n0,hip,10,20,knee\\n"
+    ...                           "0,knee,12,30,hip;ankle\\n0,ankle,40,40,\\n")
+    >>> read_links(path)
+    (('hip', 'knee'), ('knee', 'ankle'))
+    """
+    path = os.fspath(path)
+    if path.lower().endswith(".json"):
+        pairs = _json_structure(path, "links")
+        for pair in pairs:
+            if not (isinstance(pair, list) and len(pair) == 2):
+                raise ValueError(f"{path}: links must be [name, name] pairs, got {pair!r}")
+        return tuple(tuple(pair) for pair in pairs)
+    seen, links = set(), []
+    for _, name, joined in _column(path, "link"):
+        for other in (n.strip() for n in joined.split(";")):
+            if other and frozenset((name, other)) not in seen:
+                seen.add(frozenset((name, other)))
+                links.append((name, other))
+    return tuple(links)
+
+
+def _column(path, column):
+    """(line, point, value) for every row of a points CSV with a non-empty ``column``."""
+    with open(path, newline="") as fh:
+        reader = csv.DictReader(fh)
+        if reader.fieldnames is None or column not in reader.fieldnames:
+            return
+        for line, row in enumerate(reader, start=2):
+            name, value = (row["point"] or "").strip(), (row[column] or "").strip()
+            if value:
+                yield line, name, value
+
+
+def _load_json(path):
+    try:
+        with open(path) as fh:
+            data = json.load(fh)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f'{path}: expected an object {{"point name": [[x, y], ...]}}')
+    return data
+
+
+def _json_structure(path, key):
+    """A JSON points file's ``"groups"`` or ``"links"``: a list of lists of names."""
+    data = _load_json(path)
+    if not isinstance(data.get("points"), dict):
+        return []
+    value = data.get(key, [])
+    if not isinstance(value, list) or not all(
+            isinstance(item, list) and all(isinstance(n, str) for n in item) for item in value):
+        raise ValueError(f"{path}: {key!r} must be a list of lists of point names")
+    return value
 
 
 def _read_csv(path):
@@ -133,13 +200,13 @@ def _read_csv(path):
 
 
 def _read_json(path):
-    try:
-        with open(path) as fh:
-            data = json.load(fh)
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not valid JSON ({exc})") from None
-    if not isinstance(data, dict):
-        raise ValueError(f'{path}: expected an object {{"point name": [[x, y], ...]}}')
+    data = _load_json(path)
+    if isinstance(data.get("points"), dict):
+        unknown = sorted(set(data) - {"points", "groups", "links"})
+        if unknown:
+            raise ValueError(f"{path}: unknown key(s) {', '.join(map(repr, unknown))} beside "
+                             f"'points'; allowed: 'groups', 'links'")
+        data = data["points"]
     per_point = {}
     for name, value in data.items():
         where = f"{path}, point {name!r}"

@@ -23,6 +23,9 @@ class PointStates:
     references : ndarray, shape (J, K, 2v+1, 2u+1)
         Each point's reference windows where it was placed
         (``fantrack.references.reference_bank``).
+    contexts : ndarray, shape (J, K, 4v+1, 4u+1)
+        The wider neighbourhoods alike (``fantrack.references.context_bank``),
+        which a wide search matches at its coarse level.
 
     Attributes
     ----------
@@ -36,6 +39,7 @@ class PointStates:
         anchor was cut on the nearest whole pixel.
     references : ndarray, shape (J, K, 2v+1, 2u+1)
         The windows a match is compared against to judge it.
+    contexts : ndarray, shape (J, K, 4v+1, 4u+1)
     active : ndarray of bool, shape (J,)
         False once a point is lost or out of frame: it is not searched again.
     n_predicted : ndarray of int, shape (J,)
@@ -56,16 +60,18 @@ class PointStates:
 
     Examples
     --------
-    >>> s = PointStates(np.zeros((2, 3, 3)), np.zeros((2, 2)), np.zeros((2, 1, 3, 3)))
+    >>> s = PointStates(np.zeros((2, 3, 3)), np.zeros((2, 2)), np.zeros((2, 1, 3, 3)),
+    ...                 np.zeros((2, 1, 5, 5)))
     >>> s.active.tolist(), s.templates is s.anchors
     ([True, True], False)
     """
 
-    def __init__(self, windows, offsets, references):
+    def __init__(self, windows, offsets, references, contexts):
         self.templates = np.array(windows, dtype=np.float64)
         self.anchors = self.templates.copy()
         self.anchor_offsets = np.array(offsets, dtype=np.float64)
         self.references = np.array(references, dtype=np.float64)
+        self.contexts = np.array(contexts, dtype=np.float64)
         n = len(self.templates)
         self.active = np.ones(n, dtype=bool)
         self.n_predicted = np.zeros(n, dtype=np.intp)
@@ -87,14 +93,15 @@ class PointStates:
             (1.0 - blend) * self.templates[points] + blend * fresh)
         self.n_predicted[points] = 0
 
-    def placed(self, j, window, offset, references, frame_index):
+    def placed(self, j, window, offset, references, contexts, frame_index):
         """Point j placed by a person in frame ``frame_index``: its template and
-        anchor become ``window``, its references ``references``."""
+        anchor become ``window``, its references and contexts the ones given."""
         self.placed_at[j] = frame_index
         self.templates[j] = window
         self.anchors[j] = window
         self.anchor_offsets[j] = offset
         self.references[j] = references
+        self.contexts[j] = contexts
         self.n_predicted[j] = 0
         self.doubted[j] = False
 

@@ -1,9 +1,11 @@
 """Finding a point again: its reference windows searched over a wide box.
 
-Used when a match looks doubtful (low confidence) or a point is lost. The
-box is searched with OpenCV's normalised correlation for every reference
-window; a match is taken only when it is strong and unique, so that a
-look-alike elsewhere in the box never wins.
+Used when a match looks doubtful (low confidence) or a point is lost. A wide
+box is searched coarse to fine: over a Gaussian pyramid of the box, with the
+reference windows reduced alike, the few best separate peaks of the coarsest
+level are kept, and each is refined at full resolution. A match is taken
+only when it is strong and unique, so that a look-alike elsewhere in the box
+never wins. OpenCV's normalised correlation does the matching.
 """
 from __future__ import annotations
 
@@ -12,10 +14,14 @@ from typing import NamedTuple, Optional
 import cv2
 import numpy as np
 
-__all__ = ["Match", "search"]
+__all__ = ["Match", "search", "SAME_PEAK", "COARSE_PEAKS", "COARSE_RADIUS"]
 
 #: A second peak closer than this (px) to the best is the same peak.
 SAME_PEAK = 3
+#: Separate peaks of the coarse level refined at full resolution.
+COARSE_PEAKS = 5
+#: Boxes of a larger half-size (px) than this are searched coarse to fine.
+COARSE_RADIUS = 24
 
 
 class Match(NamedTuple):
@@ -34,8 +40,61 @@ class Match(NamedTuple):
     second: float
 
 
-def search(frame, references, centre, radius) -> Optional[Match]:
+def _scores(box, references):
+    """Best NCC over the references at every window position of ``box``; flat
+    windows (NaN or out-of-range values in OpenCV) score -1."""
+    scores = np.max([cv2.matchTemplate(box, r, cv2.TM_CCOEFF_NORMED) for r in references], axis=0)
+    return np.where(np.isfinite(scores) & (np.abs(scores) <= 1.0 + 1e-6), scores, -1.0)
+
+
+def _peaks(scores, count, apart):
+    """Up to ``count`` (row, col) maxima of ``scores``, each at least ``apart``
+    cells from the ones before it, best first."""
+    scores = scores.copy()
+    found = []
+    s = apart - 1
+    for _ in range(count):
+        iy, ix = np.unravel_index(int(np.argmax(scores)), scores.shape)
+        if not scores[iy, ix] > -1.0:
+            break
+        found.append((iy, ix))
+        scores[max(iy - s, 0):iy + s + 1, max(ix - s, 0):ix + s + 1] = -np.inf
+    return found
+
+
+def _crop(frame, x0, x1, y0, y1):
+    """frame[y0:y1+1, x0:x1+1] as float32, mirrored where it leaves the frame."""
+    height, width = frame.shape
+    inner = frame[max(y0, 0):min(y1, height - 1) + 1, max(x0, 0):min(x1, width - 1) + 1]
+    inner = np.ascontiguousarray(inner, dtype=np.float32)
+    return cv2.copyMakeBorder(inner, max(-y0, 0), max(y1 - height + 1, 0), max(-x0, 0),
+                              max(x1 - width + 1, 0), cv2.BORDER_REFLECT_101)
+
+
+def _coarse_guesses(frame, contexts, x0, x1, y0, y1):
+    """Where, at half resolution, the ``contexts`` (K, 4v+1, 4u+1) match best
+    for a point in [x0, x1] x [y0, y1]: up to COARSE_PEAKS separate (x, y)
+    guesses at full resolution, best first."""
+    rows, cols = contexts.shape[1:]
+    cv_, cu = rows // 2, cols // 2
+    coarse = cv2.pyrDown(_crop(frame, x0 - cu, x1 + cu, y0 - cv_, y1 + cv_))
+    refs = [cv2.pyrDown(np.ascontiguousarray(c, dtype=np.float32)) for c in contexts]
+    if coarse.shape[0] < refs[0].shape[0] or coarse.shape[1] < refs[0].shape[1]:
+        return []
+    # Coarse pixel i is full pixel 2i, and a context's centre 2u its coarse
+    # pixel u: a coarse window at (ix, iy) puts the point at (x0 + 2 ix, y0 + 2 iy).
+    return [(x0 + 2 * ix, y0 + 2 * iy)
+            for iy, ix in _peaks(_scores(coarse, refs), COARSE_PEAKS, 2)]
+
+
+def search(frame, references, centre, radius, contexts=None) -> Optional[Match]:
     """The references' best match within ``radius`` px (a square) of ``centre``.
+
+    With ``contexts`` given, a box wider than COARSE_RADIUS is searched coarse
+    to fine: the contexts, halved to the windows' size, are matched over the
+    halved box; its COARSE_PEAKS best separate peaks are refined with the
+    references at full resolution, and the best separate peak among them is
+    the ``second`` of the result.
 
     Parameters
     ----------
@@ -44,6 +103,8 @@ def search(frame, references, centre, radius) -> Optional[Match]:
     centre : array_like, shape (2,)
         (x, y) the box is centred on.
     radius : int
+    contexts : ndarray, shape (K, 4v+1, 4u+1), optional
+        ``fantrack.references.context_bank``.
 
     Returns
     -------
@@ -67,15 +128,25 @@ def search(frame, references, centre, radius) -> Optional[Match]:
     if x0 > x1 or y0 > y1:
         return None
     box = np.ascontiguousarray(frame[y0 - v:y1 + v + 1, x0 - u:x1 + u + 1], dtype=np.float32)
-    scores = np.max([cv2.matchTemplate(box, r.astype(np.float32), cv2.TM_CCOEFF_NORMED)
-                     for r in references], axis=0)
-    # Flat windows give NaN or huge values in OpenCV: nothing to match there.
-    scores = np.where(np.isfinite(scores) & (np.abs(scores) <= 1.0 + 1e-6), scores, -1.0)
-    iy, ix = np.unravel_index(int(np.argmax(scores)), scores.shape)
-    best = float(scores[iy, ix])
-    # The best separate peak: the best outside the square around the best one.
-    s = SAME_PEAK - 1
-    scores[max(iy - s, 0):iy + s + 1, max(ix - s, 0):ix + s + 1] = -np.inf
-    second = float(scores.max())
-    second = second if np.isfinite(second) else -1.0
-    return Match(np.array([x0 + ix, y0 + iy]), best, second)
+    refs = np.ascontiguousarray(references, dtype=np.float32)
+    if contexts is None or radius <= COARSE_RADIUS:
+        scores = _scores(box, refs)
+        peaks = _peaks(scores, 2, SAME_PEAK)
+        iy, ix = peaks[0] if peaks else (cy - y0, cx - x0)
+        return Match(np.array([x0 + ix, y0 + iy]), float(scores[iy, ix]) if peaks else -1.0,
+                     float(scores[peaks[1]]) if len(peaks) > 1 else -1.0)
+    reach = 2 + SAME_PEAK
+    refined = []
+    for gx, gy in _coarse_guesses(frame, contexts, x0, x1, y0, y1):
+        # Full-resolution scores around the guess: its own peak and any nearby.
+        rx0, rx1 = max(gx - reach, x0), min(gx + reach, x1)
+        ry0, ry1 = max(gy - reach, y0), min(gy + reach, y1)
+        scores = _scores(box[ry0 - y0:ry1 - y0 + wv, rx0 - x0:rx1 - x0 + wu], refs)
+        refined += [(float(scores[iy, ix]), rx0 + ix, ry0 + iy)
+                    for iy, ix in _peaks(scores, 2, SAME_PEAK)]
+    if not refined:
+        return Match(np.array([cx, cy]), -1.0, -1.0)
+    best, bx, by = max(refined)
+    second = max((s for s, x, y in refined if max(abs(x - bx), abs(y - by)) >= SAME_PEAK),
+                 default=-1.0)
+    return Match(np.array([bx, by]), best, second)

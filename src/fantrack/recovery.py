@@ -23,7 +23,7 @@ __all__ = ["LostEvent", "TrackingLost", "FramePair", "Retry", "Recovery", "REACQ
 
 #: A lost point without a group is searched for in a box this many times as
 #: wide as a doubtful one's.
-LOST_BOX = 3
+LOST_BOX = 4
 #: While a point stays doubtful it is searched for again after this many
 #: frames, then after twice as many each time nothing was found.
 REACQUIRE_EVERY = 8
@@ -178,7 +178,7 @@ class Recovery:
         self.params = params
         self.names = names
         #: Points that belong together (``fantrack.groups``).
-        self.groups = Groups(params.groups, names, points, history)
+        self.groups = Groups(params.groups, names, points, history, params.links)
         self.on_lost = on_lost
         self._matcher = matcher
         self._points = points
@@ -239,7 +239,8 @@ class Recovery:
             return False, None
         pts = self._points
         radius = p.reacquire_radius if radius is None else radius
-        match = reacquire.search(frames.current, pts.references[j], centre, radius)
+        match = reacquire.search(frames.current, pts.references[j], centre, radius,
+                                 pts.contexts[j])
         if match is None or match.phi < p.reacquire_threshold \
                 or match.phi - match.second < p.reacquire_margin:
             return False, match
@@ -283,11 +284,13 @@ class Recovery:
         # has no position for it.
         pts.last_seen[j] = self._history.last().reported[j]
 
-    def _reacquire_near(self, j, fallback, frames, record):
+    def _reacquire_near(self, j, fallback, frames, record, radius=None):
         """Re-acquisition around j's group prediction where it has one, else
-        around ``fallback``."""
+        around ``fallback`` within ``radius`` (default ``reacquire_radius``)."""
         predicted = self.groups.prediction(j, record)
-        return self.reacquire(j, fallback if predicted is None else predicted, frames, record)
+        if predicted is not None:
+            return self.reacquire(j, predicted, frames, record)
+        return self.reacquire(j, fallback, frames, record, radius)
 
     def doubt(self, j, hist, outcome, a, frames, record, sure):
         """Point j was matched with low confidence ``sure``: search for it again, then
@@ -364,7 +367,8 @@ class Recovery:
             self.went(j, frames.index)
             record.set_point(j, Status.OUT_OF_FRAME)
             return
-        taken, match = self._reacquire_near(j, m, frames, record)
+        taken, match = self._reacquire_near(j, m, frames, record,
+                                            LOST_BOX * p.reacquire_radius)
         if taken:
             return
         offered = np.empty((0, 2)) if match is None else match.point[None].astype(np.float64)

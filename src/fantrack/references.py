@@ -10,7 +10,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["ROTATIONS", "reference_bank"]
+__all__ = ["ROTATIONS", "reference_bank", "context_bank", "context_shape"]
 
 #: Rotations (degrees) of the placed window kept besides the window itself.
 ROTATIONS = (-40.0, -20.0, 20.0, 40.0)
@@ -52,5 +52,53 @@ def reference_bank(frame, window, centre, rotations=ROTATIONS):
         m = cv2.getRotationMatrix2D((cx, cy), float(angle), 1.0)
         m[:, 2] += (u - cx, v - cy)         # the centre lands on the window's centre
         out.append(cv2.warpAffine(src, m, (wu, wv), flags=cv2.INTER_LINEAR,
+                                  borderMode=cv2.BORDER_REFLECT_101).astype(np.float64))
+    return np.stack(out)
+
+
+def context_shape(u, v):
+    """Shape (rows, columns) of a point's context windows: twice the NCC
+    window's side less one, so that halved it is the window's size again.
+
+    Examples
+    --------
+    >>> context_shape(4, 4), context_shape(7, 3)
+    ((17, 17), (13, 29))
+    """
+    return 4 * v + 1, 4 * u + 1
+
+
+def context_bank(frame, centre, u, v, rotations=ROTATIONS):
+    """The wider neighbourhood of a placed point, unrotated and rotated alike:
+    what a coarse (halved) search level matches, where the NCC window itself
+    would be too small to tell places apart.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W)
+    centre : array_like, shape (2,)
+        (x, y), whole pixels or not; pixels beyond the frame are mirrored in.
+    u, v : int
+        The NCC window's half-sizes.
+
+    Returns
+    -------
+    ndarray, shape (1 + len(rotations), 4v+1, 4u+1)
+
+    Examples
+    --------
+    >>> f = np.arange(1600.0).reshape(40, 40)
+    >>> bank = context_bank(f, (20, 20), 2, 2, rotations=(90.0,))
+    >>> bank.shape, bool(bank[0, 4, 4] == f[20, 20]), bool(bank[0, 0, 0] == f[16, 16])
+    ((2, 9, 9), True, True)
+    """
+    rows, cols = context_shape(u, v)
+    cx, cy = float(centre[0]), float(centre[1])
+    src = frame if frame.dtype in (np.uint8, np.float32) else frame.astype(np.float32)
+    out = []
+    for angle in (0.0,) + tuple(rotations):
+        m = cv2.getRotationMatrix2D((cx, cy), float(angle), 1.0)
+        m[:, 2] += (cols // 2 - cx, rows // 2 - cy)
+        out.append(cv2.warpAffine(src, m, (cols, rows), flags=cv2.INTER_LINEAR,
                                   borderMode=cv2.BORDER_REFLECT_101).astype(np.float64))
     return np.stack(out)

@@ -21,7 +21,7 @@ from .params import Params
 from .pointstate import PointStates
 from .preparation import FramePreparation
 from .recovery import FramePair, LostEvent, Recovery, TrackingLost
-from .references import ROTATIONS
+from .references import ROTATIONS, context_shape
 from .result import Result
 from .smoothing import SmoothingSchedule, join_backwards
 from .status import Status
@@ -131,7 +131,9 @@ class Tracker:
         """Point states from the (J, 2) placed ``points``; those that do not
         ``fit`` get empty windows and are not searched."""
         side = (2 * self.params.v + 1, 2 * self.params.u + 1)
-        empty = (np.zeros(side), np.zeros(2), np.zeros((1 + len(ROTATIONS),) + side))
+        k = 1 + len(ROTATIONS)
+        empty = (np.zeros(side), np.zeros(2), np.zeros((k,) + side),
+                 np.zeros((k,) + context_shape(self.params.u, self.params.v)))
         states = PointStates(*zip(*(self._matcher.placed_windows(self._frame, point) if ok
                                     else empty for point, ok in zip(points, fits))))
         states.active[~fits] = False
@@ -269,7 +271,7 @@ class Tracker:
         if p.backtrack_window <= 0 or len(self._recent) < 2:
             return
         back = Tracker(p.replace(policy="stop", doubt_below=0.0, reacquire_radius=0,
-                                 backtrack_window=0, smooth_window=0, groups=(),
+                                 backtrack_window=0, smooth_window=0, groups=(), links=(),
                                  presmooth=self._prep.sigma), names=[self.names[j]])
         back.start(self._recent[-1], self._history.last().reported[j:j + 1])
         for g in reversed(list(self._recent)[:-1]):
