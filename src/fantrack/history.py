@@ -176,7 +176,8 @@ class History:
 
     def recent(self, points, depth=3):
         """The last ``depth`` tracking positions of ``points``: (A, m, 2), oldest first."""
-        return np.stack([f.tracked[points] for f in self._frames[-depth:]], axis=1)
+        stacked = np.stack([f.tracked for f in self._frames[-depth:]], axis=1)
+        return stacked if len(points) == self.n_points else stacked[points]
 
     def take_row(self, t, j, row, status=None):
         """Point j in frame t takes row ``row`` of that frame's N-set (and ``status``)."""

@@ -28,6 +28,9 @@ from .status import Status
 from ._validation import (as_gray_frame, as_points, check_names, check_start_points,
                           check_window_fits, start_frames)
 
+#: Status.MANUAL as a plain int: quicker to compare with the status array every frame.
+_MANUAL = int(Status.MANUAL)
+
 __all__ = ["Tracker", "track", "LostEvent", "TrackingLost", "JOINT_NAMES"]
 
 #: The paper's seven joints of the visible side, the default point names.
@@ -165,14 +168,18 @@ class Tracker:
         if len(active):
             self._step(active, frames, record)
         if len(active) < len(self._points.active) and self.params.reacquire_radius > 0:
-            # Points lost before this frame (not those that went in it).
-            earlier = np.setdiff1d(np.flatnonzero(~self._points.active), active)
-            self._recovery.look_for_lost(earlier, frames, record)
+            pts = self._points
+            # Points lost before this frame whose next search is due (those that
+            # went in this frame were searched for in it).
+            due = ~pts.active & (index - pts.searched_at >= pts.search_gap)
+            if due.any():
+                self._recovery.look_for_lost(np.flatnonzero(due), frames, record)
         self._history.append(record)
         self._grey, self._frame = grey, current
         self._recent.append(grey)
-        for j in np.flatnonzero(record.status == Status.MANUAL):
-            self._backtrack(int(j), index)
+        if _MANUAL in record.status:
+            for j in np.flatnonzero(record.status == _MANUAL).tolist():
+                self._backtrack(j, index)
         self._smooth(final=False)
         return self._latest()
 
