@@ -8,6 +8,7 @@ given pixels), :func:`cut_patch` (a bilinear window cut) and
 in a :class:`StepConfig`). Everything below them is ``cdef`` and trusts them.
 The plain NumPy reading of the same steps is ``fantrack._reference``.
 """
+from libc.float cimport DBL_EPSILON
 from libc.math cimport INFINITY, M_PI, NAN, ceil, cos, fabs, floor, hypot, isfinite, nearbyint, pow, sqrt
 from libc.stdlib cimport free, malloc
 
@@ -19,9 +20,15 @@ ctypedef fused pixel_t:
     float
     double
 
-# Relative size below which a window's variance counts as zero (flat window):
-# Phi is then 0, never NaN or a value blown up by rounding.
-cdef double FLAT_RELATIVE = 1e-10
+# A window whose values spread less than this fraction of their mean level
+# (centred standard deviation against |mean|) is flat: Phi is then 0, never
+# NaN or a value blown up by rounding. Relative to the level only as far as
+# float64 itself is: a texture of 0.5 grey levels at 60,000 is far from flat.
+cdef double FLAT_DEVIATION = 1e-12
+# Window variances from the integral images are used only where their
+# rounding error (bounded per box) is below 1 / TRUST of them; others are
+# summed again around the window's own mean.
+cdef double TRUST = 1e8
 # Positions further out than this are refused: fan boxes are cast to integers.
 cdef double MAX_COORDINATE = 1e9
 # Displacements shorter than this count as "no motion" (fantrack.evaluation).
@@ -127,34 +134,49 @@ cdef bint _window_fits(double x, double y, Py_ssize_t u, Py_ssize_t v, Py_ssize_
 
 
 # --------------------------------------------------------------------- NCC
-cdef double _zero_mean(const double[:, ::1] template, double[:, ::1] tmpl,
-                       double* mean_out) noexcept nogil:
-    """Copy the template minus its mean into ``tmpl``; returns its sum of squares."""
+cdef struct Template:
+    # A template after _zero_mean: the centred sum of squares, the mean, and
+    # the sum of the centred copy (0 but for rounding; cross sums are
+    # corrected by it).
+    double ssq, mean, residue
+
+
+cdef Template _zero_mean(const double[:, ::1] template, double[:, ::1] tmpl) noexcept nogil:
+    """Copy the template minus its mean into ``tmpl``; its sums."""
     cdef Py_ssize_t wv = template.shape[0], wu = template.shape[1], i, j
-    cdef double mean_a = 0.0, ssq_a = 0.0, t
+    cdef double t
+    cdef Template out
+    out.mean = 0.0
+    out.ssq = 0.0
+    out.residue = 0.0
     for j in range(wv):
         for i in range(wu):
-            mean_a += template[j, i]
-    mean_a /= <double>(wu * wv)
+            out.mean += template[j, i]
+    out.mean /= <double>(wu * wv)
     for j in range(wv):
         for i in range(wu):
-            t = template[j, i] - mean_a
+            t = template[j, i] - out.mean
             tmpl[j, i] = t
-            ssq_a += t * t
-    mean_out[0] = mean_a
-    return ssq_a
+            out.ssq += t * t
+            out.residue += t
+    return out
 
 
-cdef bint _flat_template(double ssq_a, double mean_a, double n) noexcept nogil:
-    return ssq_a <= FLAT_RELATIVE * n * (mean_a * mean_a + 1e-300)
+cdef inline bint _flat(double ssq, double mean, double n) noexcept nogil:
+    """Whether a window of n values with centred sum of squares ``ssq`` about
+    ``mean`` is flat (FLAT_DEVIATION)."""
+    cdef double floor_sd = FLAT_DEVIATION * fabs(mean)
+    return ssq <= n * floor_sd * floor_sd
 
 
-cdef void _integrals(const pixel_t[:, ::1] frame, double shift, Py_ssize_t x0, Py_ssize_t y0,
-                     Py_ssize_t bw, Py_ssize_t bh, double[:, ::1] isum, double[:, ::1] isq,
-                     double[:, ::1] vals) noexcept nogil:
+cdef double _integrals(const pixel_t[:, ::1] frame, double shift, Py_ssize_t x0, Py_ssize_t y0,
+                       Py_ssize_t bw, Py_ssize_t bh, double n, double[:, ::1] isum,
+                       double[:, ::1] isq, double[:, ::1] vals) noexcept nogil:
     """Over the box of bw x bh pixels from (x0, y0): ``vals`` = frame - shift
     as float64, and the integral images (zero first row and column) of it and
-    of its square."""
+    of its square. Returns the least window variance (windows of n pixels)
+    that the integral images give to TRUST relative accuracy: their rounding
+    is bounded by the box's size and total square sum."""
     cdef Py_ssize_t i, j
     cdef double s, s2, t
     for i in range(bw + 1):
@@ -172,13 +194,37 @@ cdef void _integrals(const pixel_t[:, ::1] frame, double shift, Py_ssize_t x0, P
             s2 += t * t
             isum[j + 1, i + 1] = isum[j, i + 1] + s
             isq[j + 1, i + 1] = isq[j, i + 1] + s2
+    # Each integral entry adds at most bw + bh rounded terms; the window sum's
+    # square term by Cauchy-Schwarz is bounded by the same total.
+    return TRUST * (4.0 + 2.0 * sqrt(<double>(bw * bh) / n)) * <double>(bw + bh + 2) \
+        * DBL_EPSILON * isq[bh, bw]
 
 
-cdef double _ncc_one(const double[:, ::1] tmpl, double ssq_a, const double[:, ::1] vals,
-                     const double[:, ::1] isum, const double[:, ::1] isq,
+cdef void _window_moments(const double[:, ::1] vals, Py_ssize_t x, Py_ssize_t y,
+                          Py_ssize_t wu, Py_ssize_t wv, double* total,
+                          double* ssq) noexcept nogil:
+    """The sum of the window of ``vals`` at corner (x, y) and its sum of
+    squares about its own mean, in two passes (no cancellation)."""
+    cdef Py_ssize_t i, j
+    cdef double s = 0.0, q = 0.0, mean, d
+    for j in range(wv):
+        for i in range(wu):
+            s += vals[y + j, x + i]
+    mean = s / <double>(wu * wv)
+    for j in range(wv):
+        for i in range(wu):
+            d = vals[y + j, x + i] - mean
+            q += d * d
+    total[0] = s
+    ssq[0] = q
+
+
+cdef double _ncc_one(const double[:, ::1] tmpl, const Template* a, const double[:, ::1] vals,
+                     const double[:, ::1] isum, const double[:, ::1] isq, double trust,
                      Py_ssize_t x0, Py_ssize_t y0, Py_ssize_t cx, Py_ssize_t cy) noexcept nogil:
     """NCC of the zero-mean template against the window centred at (cx, cy)
-    of the box from (x0, y0) that :func:`_integrals` filled."""
+    of the box from (x0, y0) that :func:`_integrals` filled (with shift
+    ``a.mean``, returning ``trust``)."""
     cdef Py_ssize_t wv = tmpl.shape[0], wu = tmpl.shape[1]
     cdef Py_ssize_t v = wv // 2, u = wu // 2, i, j
     cdef Py_ssize_t x = cx - u - x0, y = cy - v - y0   # window's corner in the box
@@ -188,11 +234,16 @@ cdef double _ncc_one(const double[:, ::1] tmpl, double ssq_a, const double[:, ::
     s = isum[y + wv, x + wu] - isum[y, x + wu] - isum[y + wv, x] + isum[y, x]
     s2 = isq[y + wv, x + wu] - isq[y, x + wu] - isq[y + wv, x] + isq[y, x]
     var_b = s2 - s * s / n
-    if var_b <= FLAT_RELATIVE * s2 or var_b <= 0.0:
+    if not var_b > trust:
+        # Too near the rounding of the box's sums (a faint window, or a bright
+        # one elsewhere in the box): summed again around its own mean.
+        _window_moments(vals, x, y, wu, wv, &s, &var_b)
+    if _flat(var_b, s / n + a.mean, n):
         return 0.0
-    # The template is zero-mean, so sum(a0 * b) needs no mean term (and the
-    # box's shift drops out). Four running sums over consecutive columns:
-    # their additions need not wait on one another, and pair into vector ones.
+    # The template is zero-mean, so sum(a0 * b) needs no mean term but for
+    # the rounding residue of a0's sum, corrected for (the box's shift drops
+    # out). Four running sums over consecutive columns: their additions need
+    # not wait on one another, and pair into vector ones.
     acc0 = 0.0
     acc1 = 0.0
     acc2 = 0.0
@@ -210,8 +261,8 @@ cdef double _ncc_one(const double[:, ::1] tmpl, double ssq_a, const double[:, ::
         while i < wu:
             acc0 = acc0 + trow[i] * brow[i]
             i += 1
-    cross = (acc0 + acc1) + (acc2 + acc3)
-    t = cross / sqrt(ssq_a * var_b)
+    cross = (acc0 + acc1) + (acc2 + acc3) - (s / n) * a.residue
+    t = cross / sqrt(a.ssq * var_b)
     if t > 1.0:
         return 1.0
     if t < -1.0:
@@ -222,11 +273,11 @@ cdef double _ncc_one(const double[:, ::1] tmpl, double ssq_a, const double[:, ::
 cdef double _best_window_ncc(const double[:, :, ::1] references,
                              const double[:, ::1] window) noexcept nogil:
     """The highest zero-mean NCC of any reference against ``window`` (same
-    size); a flat reference or window correlates 0. The window's mean and
-    spread are taken once; each reference then needs one pass."""
+    size); a flat reference or window correlates 0. Each is centred on its
+    own mean before its sums (two passes: no cancellation however bright)."""
     cdef Py_ssize_t wv = window.shape[0], wu = window.shape[1], i, j, k
     cdef double n = <double>(wu * wv), mean_w = 0.0, ssq_w = 0.0, d, best = -INFINITY
-    cdef double s_r, s_rr, s_rw, mean_r, ssq_r, t
+    cdef double mean_r, ssq_r, cross, t
     for j in range(wv):
         for i in range(wu):
             mean_w += window[j, i]
@@ -236,21 +287,22 @@ cdef double _best_window_ncc(const double[:, :, ::1] references,
             d = window[j, i] - mean_w
             ssq_w += d * d
     for k in range(references.shape[0]):
-        s_r = 0.0
-        s_rr = 0.0
-        s_rw = 0.0
+        mean_r = 0.0
         for j in range(wv):
             for i in range(wu):
-                t = references[k, j, i]
-                s_r += t
-                s_rr += t * t
-                s_rw += t * (window[j, i] - mean_w)   # the centred window sums to 0
-        mean_r = s_r / n
-        ssq_r = s_rr - s_r * mean_r
-        if _flat_template(ssq_w, mean_w, n) or _flat_template(ssq_r, mean_r, n) or ssq_r <= 0.0:
+                mean_r += references[k, j, i]
+        mean_r /= n
+        ssq_r = 0.0
+        cross = 0.0
+        for j in range(wv):
+            for i in range(wu):
+                d = references[k, j, i] - mean_r
+                ssq_r += d * d
+                cross += d * (window[j, i] - mean_w)
+        if _flat(ssq_w, mean_w, n) or _flat(ssq_r, mean_r, n):
             t = 0.0
         else:
-            t = s_rw / sqrt(ssq_r * ssq_w)
+            t = cross / sqrt(ssq_r * ssq_w)
             t = 1.0 if t > 1.0 else (-1.0 if t < -1.0 else t)
         if t > best:
             best = t
@@ -266,13 +318,14 @@ def ncc_patch(const double[:, ::1] template, const pixel_t[:, ::1] frame,
 
     Window means and variances of the frame come from integral images of the
     pixel values and their squares over the candidates' bounding box grown by
-    the window. Values are shifted by the template's mean before they are
-    summed, which keeps the float64 sums far from cancellation.
+    the window, values shifted by the template's mean; a window whose
+    variance is too near their rounding is summed again around its own mean.
     """
     cdef Py_ssize_t wv = template.shape[0], wu = template.shape[1], k, x, y
     cdef Py_ssize_t u = wu // 2, v = wv // 2, n = candidates.shape[0]
     cdef Py_ssize_t xa, xb, ya, yb, x0, y0, bw, bh
-    cdef double mean_a, ssq_a
+    cdef double trust
+    cdef Template a
     _check_window_shape("template", wv, wu)
     _check_length("candidates' second axis", candidates.shape[1], 2)
     _check_length("out", out.shape[0], n)
@@ -291,15 +344,15 @@ def ncc_patch(const double[:, ::1] template, const pixel_t[:, ::1] frame,
     cdef double[:, ::1] tmpl, isum, isq, vals
     tmpl, isum, isq, vals = _buffers(wv, wu, bh + 1, bw + 1)
     with nogil:
-        ssq_a = _zero_mean(template, tmpl, &mean_a)
-        if _flat_template(ssq_a, mean_a, <double>(wu * wv)):
+        a = _zero_mean(template, tmpl)
+        if _flat(a.ssq, a.mean, <double>(wu * wv)):
             # A flat template correlates with nothing.
             for k in range(n):
                 out[k] = 0.0
         else:
-            _integrals(frame, mean_a, x0, y0, bw, bh, isum, isq, vals)
+            trust = _integrals(frame, a.mean, x0, y0, bw, bh, <double>(wu * wv), isum, isq, vals)
             for k in range(n):
-                out[k] = _ncc_one(tmpl, ssq_a, vals, isum, isq, x0, y0,
+                out[k] = _ncc_one(tmpl, &a, vals, isum, isq, trust, x0, y0,
                                   candidates[k, 0], candidates[k, 1])
 
 
@@ -401,7 +454,8 @@ cdef Search _search_fan(const double[:, ::1] template, const pixel_t[:, ::1] fra
     cdef Py_ssize_t v = wv // 2, u = wu // 2
     cdef Py_ssize_t height = frame.shape[0], width = frame.shape[1]
     cdef Py_ssize_t x, y, k, x0, y0, bw, bh, nx, ny, side
-    cdef double mean_a, ssq_a, phi
+    cdef double phi, trust = 0.0
+    cdef Template a
     cdef bint flat
     cdef Search found
     cdef Py_ssize_t[4] ox
@@ -413,21 +467,22 @@ cdef Search _search_fan(const double[:, ::1] template, const pixel_t[:, ::1] fra
     found.phi_max = -INFINITY
     if not _search_box(fan, u, v, width, height, &x0, &y0, &bw, &bh):
         return found
-    ssq_a = _zero_mean(template, tmpl, &mean_a)
-    flat = _flat_template(ssq_a, mean_a, <double>(wu * wv))
+    a = _zero_mean(template, tmpl)
+    flat = _flat(a.ssq, a.mean, <double>(wu * wv))
     if not flat:
-        _integrals(frame, mean_a, x0, y0, bw, bh, isum, isq, vals)
+        trust = _integrals(frame, a.mean, x0, y0, bw, bh, <double>(wu * wv), isum, isq, vals)
     if fan.vertex_ok and not (fan.x_lo <= fan.vx <= fan.x_hi and fan.y_lo <= fan.vy <= fan.y_hi
                               and _in_fan(fan, fan.vx - fan.px, fan.vy - fan.py)):
         found.n_region += 1
-        phi = 0.0 if flat else _ncc_one(tmpl, ssq_a, vals, isum, isq, x0, y0, fan.vx, fan.vy)
+        phi = 0.0 if flat else _ncc_one(tmpl, &a, vals, isum, isq, trust, x0, y0, fan.vx,
+                                        fan.vy)
         _keep(phi, fan.vx, fan.vy, threshold, top_xy, top_phi, &found)
     for y in range(fan.y_lo, fan.y_hi + 1):
         for x in range(fan.x_lo, fan.x_hi + 1):
             if not _in_fan(fan, x - fan.px, y - fan.py):
                 continue
             found.n_region += 1
-            phi = 0.0 if flat else _ncc_one(tmpl, ssq_a, vals, isum, isq, x0, y0, x, y)
+            phi = 0.0 if flat else _ncc_one(tmpl, &a, vals, isum, isq, trust, x0, y0, x, y)
             _keep(phi, x, y, threshold, top_xy, top_phi, &found)
     for k in range(found.n_kept):
         for side in range(4):
@@ -438,7 +493,8 @@ cdef Search _search_fan(const double[:, ::1] template, const pixel_t[:, ::1] fra
             elif flat:
                 top_neighbours[k, side] = 0.0
             else:
-                top_neighbours[k, side] = _ncc_one(tmpl, ssq_a, vals, isum, isq, x0, y0, nx, ny)
+                top_neighbours[k, side] = _ncc_one(tmpl, &a, vals, isum, isq, trust, x0, y0,
+                                                   nx, ny)
     return found
 
 
@@ -499,18 +555,19 @@ cdef bint _anchor_one(const double[:, ::1] anchor, const pixel_t[:, ::1] frame, 
     cdef Py_ssize_t u = anchor.shape[1] // 2, v = anchor.shape[0] // 2
     cdef Py_ssize_t i, j, bi = 0, bj = 0
     cdef Py_ssize_t cx = <Py_ssize_t>nearbyint(px), cy = <Py_ssize_t>nearbyint(py)
-    cdef double mean_a, ssq_a, best = -INFINITY, fx = 0.0, fy = 0.0
+    cdef double trust, best = -INFINITY, fx = 0.0, fy = 0.0
+    cdef Template a
     if not (u + radius <= cx <= frame.shape[1] - 1 - u - radius
             and v + radius <= cy <= frame.shape[0] - 1 - v - radius):
         return False
-    ssq_a = _zero_mean(anchor, tmpl, &mean_a)
-    if _flat_template(ssq_a, mean_a, <double>((2 * u + 1) * (2 * v + 1))):
+    a = _zero_mean(anchor, tmpl)
+    if _flat(a.ssq, a.mean, <double>((2 * u + 1) * (2 * v + 1))):
         return False
-    _integrals(frame, mean_a, cx - radius - u, cy - radius - v, side + 2 * u, side + 2 * v,
-               isum, isq, vals)
+    trust = _integrals(frame, a.mean, cx - radius - u, cy - radius - v, side + 2 * u,
+                       side + 2 * v, <double>((2 * u + 1) * (2 * v + 1)), isum, isq, vals)
     for j in range(side):
         for i in range(side):
-            g[j, i] = _ncc_one(tmpl, ssq_a, vals, isum, isq, cx - radius - u,
+            g[j, i] = _ncc_one(tmpl, &a, vals, isum, isq, trust, cx - radius - u,
                                cy - radius - v, cx - radius + i, cy - radius + j)
             if g[j, i] > best:
                 best = g[j, i]

@@ -17,15 +17,30 @@ from .candidates import select_candidates
 from .evaluation import evaluate
 from .subpixel import parabola_offset
 
-# Same flatness rule as the kernel: a window whose variance is below this
-# fraction of its sum of squares (values shifted by the template's mean) is flat.
-FLAT_RELATIVE = 1e-10
+# Same flatness rule as the kernel: a window whose values spread (centred
+# standard deviation) less than this fraction of their mean level is flat.
+FLAT_DEVIATION = 1e-12
 
 # Left, right, up, down: the neighbours a parabola is fitted through.
 NEIGHBOURS = np.array([(-1, 0), (1, 0), (0, -1), (0, 1)], dtype=np.intp)
 
-__all__ = ["ncc_reference", "ncc_patch_reference", "cut_patch_reference", "neighbour_phi",
+__all__ = ["is_flat", "ncc_reference", "ncc_patch_reference", "cut_patch_reference", "neighbour_phi",
            "anchor_pull_reference", "window_ncc_reference", "PointStep", "step_point_reference"]
+
+
+def is_flat(window):
+    """Whether a window is flat: its centred spread is below FLAT_DEVIATION of
+    its mean level (all values equal, or equal but for float64 rounding).
+
+    Examples
+    --------
+    >>> is_flat(np.full((3, 3), 7.0)), is_flat(60000.0 + np.eye(3) * 0.5)
+    (True, False)
+    """
+    w = np.asarray(window, dtype=np.float64)
+    mean = float(w.mean())
+    d = w - mean
+    return float(np.sum(d * d)) <= w.size * (FLAT_DEVIATION * abs(mean)) ** 2
 
 
 def ncc_reference(frame_a, frame_b, p, candidates, u, v):
@@ -68,20 +83,11 @@ def ncc_patch_reference(template, frame, candidates):
     tmpl = np.asarray(template, dtype=np.float64)
     b = np.asarray(frame, dtype=np.float64)
     v, u = tmpl.shape[0] // 2, tmpl.shape[1] // 2
-    mean_a = tmpl.mean()
-    t0 = tmpl - mean_a
-    ssq_a = float(np.sum(t0 * t0))
-    n = tmpl.size
     out = np.zeros(len(candidates), dtype=np.float64)
-    if ssq_a <= FLAT_RELATIVE * n * (mean_a * mean_a + 1e-300):
+    if is_flat(tmpl):
         return out
     for k, (cx, cy) in enumerate(np.asarray(candidates)):
-        win = b[cy - v:cy + v + 1, cx - u:cx + u + 1] - mean_a
-        w0 = win - win.mean()
-        var_b = float(np.sum(w0 * w0))
-        if var_b <= FLAT_RELATIVE * float(np.sum(win * win)) or var_b <= 0.0:
-            continue
-        out[k] = np.clip(np.sum(t0 * w0) / np.sqrt(ssq_a * var_b), -1.0, 1.0)
+        out[k] = window_ncc_reference(tmpl, b[cy - v:cy + v + 1, cx - u:cx + u + 1])
     return out
 
 
@@ -114,11 +120,10 @@ def window_ncc_reference(a, b):
     """
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
+    if is_flat(a) or is_flat(b):
+        return 0.0
     da, db = a - a.mean(), b - b.mean()
     saa, sbb = float(np.sum(da * da)), float(np.sum(db * db))
-    flat = lambda ssq, mean: ssq <= FLAT_RELATIVE * a.size * (mean * mean + 1e-300)
-    if flat(saa, a.mean()) or flat(sbb, b.mean()):
-        return 0.0
     return float(np.clip(np.sum(da * db) / np.sqrt(saa * sbb), -1.0, 1.0))
 
 
