@@ -328,3 +328,79 @@ def test_track_the_fly_clip_from_its_ground_truth(tmp_path, capsys):
     assert np.mean(err_px <= 4) > 0.9
     assert (out / "overlay.mp4").stat().st_size > 10000
 
+
+
+# -------------------------------------------------- options checked before tracking
+@pytest.mark.parametrize("extra, message", [
+    (["--fps", "inf"], "--fps inf: fps=inf must be a finite positive number"),
+    (["--fps", "0"], "--fps 0.0"),
+    (["--fps", "-5"], "finite positive"),
+    (["--fps", "1e9"], "more than"),
+    (["--fps", "100", "--cutoff", "50"], "Nyquist"),
+    (["--cutoff", "5"], "needs the frame rate"),
+    (["--scale", "0.01"], "give fps too"),
+    (["--fps", "100", "--scale", "0"], "--scale 0.0"),
+    (["--fps", "100", "--scale", "-1"], "finite positive"),
+    (["--fps", "100", "--cutoff", "nan"], "finite positive"),
+])
+def test_a_bad_option_exits_2_before_any_frame_is_tracked_and_writes_nothing(
+        tmp_path, capsys, small_run, monkeypatch, extra, message):
+    seq, _ = small_run
+    np.save(tmp_path / "frames.npy", seq.frames)       # a .npy has no frame rate of its own
+    init = _init_json(tmp_path, seq)
+    monkeypatch.setattr("fantrack.cli.track", lambda *a, **k: pytest.fail("tracking started"))
+    out = tmp_path / "o"
+    code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init", init, "--out", out,
+                        "--quiet", *extra)
+    assert code == 2 and message in err, err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("where", ["a file", "under a file"])
+def test_an_out_folder_that_cannot_be_written_exits_2_before_tracking(
+        tmp_path, capsys, small_run, monkeypatch, where):
+    seq, _ = small_run
+    np.save(tmp_path / "frames.npy", seq.frames)
+    blocker = tmp_path / "taken"
+    blocker.write_text("not a folder")
+    out = blocker if where == "a file" else blocker / "run"
+    monkeypatch.setattr("fantrack.cli.track", lambda *a, **k: pytest.fail("tracking started"))
+    code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init",
+                        _init_json(tmp_path, seq), "--out", out, "--quiet")
+    assert code == 2 and "--out" in err, err
+    assert blocker.read_text() == "not a folder"
+
+
+def test_high_speed_footage_plays_slowed_and_keeps_its_rate_for_kinematics(tmp_path, capsys,
+                                                                            small_run):
+    seq, _ = small_run
+    np.save(tmp_path / "frames.npy", seq.frames)
+    out = tmp_path / "o"
+    code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init",
+                        _init_json(tmp_path, seq), "--out", out, "--quiet", "--fps", "1e6")
+    assert code == 0, err
+    assert json.loads((out / "result.json").read_text())["fps"] == 1e6
+    cap = cv2.VideoCapture(str(out / "overlay.mp4"))
+    assert cap.get(cv2.CAP_PROP_FPS) == pytest.approx(fantrack.export.OVERLAY_MAX_FPS)
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == len(seq.frames)
+
+
+def test_a_run_into_an_earlier_runs_folder_leaves_none_of_its_files_behind(tmp_path, capsys,
+                                                                          small_run):
+    seq, _ = small_run
+    np.save(tmp_path / "frames.npy", seq.frames)
+    init = _init_json(tmp_path, seq)
+    out = tmp_path / "o"
+    assert _run(capsys, "track", tmp_path / "frames.npy", "--init", init, "--out", out,
+                "--quiet")[0] == 0
+    assert (out / "overlay.mp4").exists()
+    # what a killed run leaves: a hidden part file of an output
+    (out / ".overlay-abc123.part.mp4").write_bytes(b"half a video")
+    (out / "notes.txt").write_text("the user's own file")
+    assert _run(capsys, "track", tmp_path / "frames.npy", "--init", init, "--out", out,
+                "--quiet", "--no-pictures")[0] == 0
+    left = sorted(p.name for p in out.iterdir())
+    assert left == ["kinematics.csv", "notes.txt", "points.csv", "points_dlc.csv",
+                    "result.json", "result.npz"], left
+    assert json.loads((out / "result.json").read_text())["files"] == [
+        "points.csv", "result.npz", "points_dlc.csv", "kinematics.csv", "result.json"]

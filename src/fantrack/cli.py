@@ -8,8 +8,8 @@ import sys
 import time
 
 from . import __version__, synthetic
-from .export import (kinematics_table, write_frame_pictures, write_kinematics_csv,
-                     write_outputs)
+from .export import (OVERLAY_MAX_FPS, check_output_options, kinematics_table,
+                     prepare_out_dir, write_frame_pictures, write_kinematics_csv, write_outputs)
 from .figures import save_kinematics_png
 from .metrics import accuracy_table, point_errors
 from .params import Params
@@ -140,6 +140,8 @@ def _common_outputs(p, with_quiet=True):
 def _demo(args) -> int:
     if args.frames < 4:
         raise UserError(f"--frames {args.frames}: need at least 4 frames")
+    _check_outputs(synthetic.FPS, args, rate_from="the runner")
+    prepare_out_dir(args.out)
     seq = synthetic.runner(length=args.frames, seed=args.seed)
     progress = Progress(len(seq.frames), enabled=not args.quiet)
     start = time.perf_counter()
@@ -187,9 +189,11 @@ def _track(args) -> int:
     if not param_values["links"]:
         param_values["links"] = read_links(args.init)       # a `link` column of the file
     params = Params(**param_values)
+    if args.fps is not None:
+        _check_option("--fps", args.fps, check_output_options, fps=args.fps)
     fps = args.fps if args.fps is not None else source.fps
-    if args.fps is not None and not args.fps > 0:
-        raise UserError(f"--fps {args.fps}: must be a positive number")
+    _check_outputs(fps, args, rate_from="--fps" if args.fps is not None else "the video")
+    prepare_out_dir(args.out)
     progress = Progress(source.expected_frames, enabled=not args.quiet)
     start = time.perf_counter()
     result = track(source.grey_frames(), init, params=params, names=names, progress=progress)
@@ -207,6 +211,26 @@ def _track(args) -> int:
     return 0
 
 
+def _check_option(flag, value, check, **kwargs):
+    """``check(**kwargs)``, its ValueError reported against the flag."""
+    try:
+        check(**kwargs)
+    except ValueError as exc:
+        raise UserError(f"{flag} {value!r}: {exc}") from None
+
+
+def _check_outputs(fps, args, rate_from):
+    """--scale and --cutoff against the frame rate, before any frame is tracked."""
+    for flag, name in (("--scale", "scale"), ("--cutoff", "cutoff")):
+        value = getattr(args, name)
+        if value is not None:
+            try:
+                check_output_options(fps=fps, **{name: value})
+            except ValueError as exc:
+                where = f" (frame rate from {rate_from}: {fps:g})" if fps is not None else ""
+                raise UserError(f"{flag} {value!r}: {exc}{where}") from None
+
+
 def _plot(args) -> int:
     path = args.result
     if os.path.isdir(path):
@@ -215,8 +239,9 @@ def _plot(args) -> int:
         raise UserError(f"{args.result}: no result.npz there")
     result, meta = Result.load(path)
     out = args.out or os.path.dirname(os.path.abspath(path))
-    os.makedirs(out, exist_ok=True)
     fps = meta.get("fps")
+    _check_outputs(fps, args, rate_from="the saved result")
+    out = prepare_out_dir(out)
     scale = args.scale if args.scale is not None else meta.get("scale_m_per_px")
     cutoff = args.cutoff if args.cutoff is not None else meta.get("cutoff_hz")
     table = kinematics_table(result, fps=fps, scale=scale, cutoff=cutoff)
@@ -227,7 +252,7 @@ def _plot(args) -> int:
         written.append("kinematics.png")
         if args.video:
             source = open_frames(args.video, max_frames=result.n_frames)
-            write_frame_pictures(out, result, source, fps or 25.0)
+            write_frame_pictures(out, result, source, min(fps or 25.0, OVERLAY_MAX_FPS))
             written += ["overlay.mp4", "trajectories.png"]
     print(f"wrote {', '.join(written)} to {out}")
     return 0

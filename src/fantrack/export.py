@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import csv
+import glob
 import json
+import math
 import os
 from dataclasses import dataclass, field
 
@@ -15,7 +17,82 @@ from .result import csv_number
 from .status import Status
 
 __all__ = ["KinematicsTable", "kinematics_table", "write_dlc_csv", "write_kinematics_csv",
-           "write_frame_pictures", "write_outputs", "dlc_likelihood"]
+           "write_frame_pictures", "write_outputs", "dlc_likelihood", "check_output_options",
+           "prepare_out_dir", "OUTPUT_FILES", "OVERLAY_MAX_FPS"]
+
+#: Every file a run may write into its output folder.
+OUTPUT_FILES = ("points.csv", "result.npz", "points_dlc.csv", "kinematics.csv", "kinematics.png",
+                "overlay.mp4", "trajectories.png", "result.json")
+#: The overlay video plays at the footage's frame rate up to this; faster
+#: (high-speed) footage is shown slowed down to it. Kinematics use the true rate.
+OVERLAY_MAX_FPS = 240.0
+#: Frame rates above this are taken for a typing error (the fastest cameras
+#: record a few million frames per second).
+MAX_FPS = 1e7
+
+
+def check_output_options(fps=None, scale=None, cutoff=None):
+    """Raise ValueError, naming the option, unless the frame rate (Hz), scale
+    (m/px) and low-pass cut-off (Hz) can be used for kinematics; called
+    before anything is tracked or written.
+
+    Examples
+    --------
+    >>> check_output_options(fps=100.0, scale=0.002, cutoff=12.0)
+    >>> check_output_options(fps=100.0, cutoff=50.0)
+    Traceback (most recent call last):
+    ...
+    ValueError: cutoff=50 Hz is too high for 100 frames/s: it must be below the Nyquist frequency, 50 Hz
+    """
+    for name, value in (("fps", fps), ("scale", scale), ("cutoff", cutoff)):
+        if value is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                not (math.isfinite(value) and value > 0):
+            raise ValueError(f"{name}={value!r} must be a finite positive number")
+    if fps is not None and fps > MAX_FPS:
+        raise ValueError(f"fps={fps:g} is more than {MAX_FPS:g} frames per second")
+    if cutoff is not None:
+        if fps is None:
+            raise ValueError("a low-pass cutoff in Hz needs the frame rate: give fps")
+        if cutoff >= fps / 2:
+            raise ValueError(f"cutoff={cutoff:g} Hz is too high for {fps:g} frames/s: it must "
+                             f"be below the Nyquist frequency, {fps / 2:g} Hz")
+    if scale is not None and fps is None:
+        raise ValueError("a scale in m/px gives m/s only with the frame rate: give fps too")
+
+
+def prepare_out_dir(out_dir):
+    """Make ``out_dir`` ready for a run's files before the run starts: create
+    it, prove it writable, and remove what killed runs left there (hidden
+    ``.part`` files of fantrack's outputs). Raises OSError naming the folder.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> out = os.path.join(tempfile.mkdtemp(), "run")
+    >>> prepare_out_dir(out) == os.path.abspath(out), os.path.isdir(out)
+    (True, True)
+    """
+    out_dir = os.path.abspath(os.fspath(out_dir))
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        raise OSError(f"--out {out_dir}: exists and is not a folder")
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+        probe = os.path.join(out_dir, f".fantrack-write-test-{os.getpid()}")
+        with open(probe, "w"):
+            pass
+        os.unlink(probe)
+    except OSError as exc:
+        raise OSError(f"--out {out_dir}: cannot write there ({exc.strerror or exc})") from None
+    for name in OUTPUT_FILES:
+        base, ext = os.path.splitext(name)
+        for stale in glob.glob(os.path.join(glob.escape(out_dir), f".{base}-*.part{ext}")):
+            try:
+                os.unlink(stale)
+            except OSError:
+                pass        # another run's file in use, or gone already
+    return out_dir
 
 
 @dataclass
@@ -52,7 +129,8 @@ class KinematicsTable:
 
 def measured_positions(result):
     """Positions a person or the matcher placed; predictions and losses become NaN."""
-    measured = np.isin(result.status, [Status.MANUAL, Status.TRACKED, Status.CORRECTED])
+    measured = np.isin(result.status, [Status.MANUAL, Status.TRACKED, Status.CORRECTED,
+                                       Status.RECOVERED])
     return np.where(measured[..., None], result.points, np.nan)
 
 
@@ -237,9 +315,16 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
     source : str
         Description of the input, for result.json.
     fps, scale, cutoff : float, optional
-        Frame rate (Hz), metres per pixel and low-pass cut-off (Hz) for kinematics.
+        Frame rate (Hz), metres per pixel and low-pass cut-off (Hz) for
+        kinematics, checked (:func:`check_output_options`) before anything
+        is written.
     video_fps : float, optional
-        Frame rate of the overlay video; defaults to ``fps``, else 25.
+        Frame rate of the overlay video; defaults to ``fps`` up to
+        OVERLAY_MAX_FPS, else 25.
+
+    Files an earlier run wrote into ``out_dir`` (listed in its result.json)
+    that this run does not write are removed, so that the folder never mixes
+    two runs.
 
     Examples
     --------
@@ -251,8 +336,10 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
     >>> sorted(os.path.basename(p) for p in paths)
     ['kinematics.csv', 'points.csv', 'points_dlc.csv', 'result.json', 'result.npz']
     """
-    os.makedirs(out_dir, exist_ok=True)
+    check_output_options(fps, scale, cutoff)
+    out_dir = prepare_out_dir(out_dir)
     path = lambda name: os.path.join(out_dir, name)
+    earlier = _files_of_earlier_run(path("result.json"))
     written = []
     result.to_csv(path("points.csv"))
     written.append(path("points.csv"))
@@ -268,7 +355,8 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
         save_kinematics_png(path("kinematics.png"), table)
         written.append(path("kinematics.png"))
         if frames is not None:
-            written += write_frame_pictures(out_dir, result, frames, video_fps or fps or 25.0)
+            written += write_frame_pictures(out_dir, result, frames,
+                                            video_fps or min(fps or 25.0, OVERLAY_MAX_FPS))
     from . import __version__
     info = dict(meta, fantrack_version=__version__, frames=int(result.n_frames),
                 points=list(result.names), params=result.params.to_dict(),
@@ -282,5 +370,20 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
     with atomic_open(path("result.json"), "w") as fh:
         json.dump(info, fh, indent=2)
     written.append(path("result.json"))
+    for name in earlier - {os.path.basename(p) for p in written}:
+        try:
+            os.unlink(path(name))
+        except FileNotFoundError:
+            pass
     return written
+
+
+def _files_of_earlier_run(result_json):
+    """fantrack's own outputs that an earlier run's result.json lists."""
+    try:
+        with open(result_json) as fh:
+            files = json.load(fh).get("files", [])
+    except (OSError, ValueError, AttributeError):
+        return set()
+    return {f for f in files if isinstance(f, str) and f in OUTPUT_FILES}
 

@@ -25,6 +25,9 @@ import numpy as np
 
 __all__ = ["RunnerConfig", "SyntheticSequence", "runner", "iter_runner", "JOINTS"]
 
+#: Nominal frame rate of the synthetic sequences (the paper's high-speed camera).
+FPS = 100.0
+
 JOINTS = ("head", "shoulder", "elbow", "wrist", "hip", "knee", "ankle")
 
 # Segment lengths as fractions of the figure's height (a standing adult).
@@ -154,7 +157,7 @@ def runner(**options) -> SyntheticSequence:
     for frame, pts in iter_runner(cfg):
         frames.append(frame)
         points.append(pts)
-    return SyntheticSequence(np.stack(frames), np.stack(points), JOINTS, 100.0, cfg)
+    return SyntheticSequence(np.stack(frames), np.stack(points), JOINTS, FPS, cfg)
 
 
 def iter_runner(config: RunnerConfig | None = None, **options):
