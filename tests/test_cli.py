@@ -404,3 +404,42 @@ def test_a_run_into_an_earlier_runs_folder_leaves_none_of_its_files_behind(tmp_p
                     "result.json", "result.npz"], left
     assert json.loads((out / "result.json").read_text())["files"] == [
         "points.csv", "result.npz", "points_dlc.csv", "kinematics.csv", "result.json"]
+
+
+def test_ctrl_c_during_tracking_keeps_the_frames_done_and_exits_130(tmp_path, capsys, small_run,
+                                                                    monkeypatch):
+    seq, expected = small_run
+    np.save(tmp_path / "frames.npy", seq.frames)
+    original = fantrack.cli.Progress.__call__
+
+    def interrupted(self, frames_done):
+        if frames_done == 8:
+            raise KeyboardInterrupt          # what SIGINT raises in the main thread
+        original(self, frames_done)
+    monkeypatch.setattr(fantrack.cli.Progress, "__call__", interrupted)
+    out = tmp_path / "o"
+    code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init",
+                        _init_json(tmp_path, seq), "--out", out, "--quiet")
+    assert code == 130 and "kept the 8 frames" in err, err
+    info = json.loads((out / "result.json").read_text())
+    assert info["complete"] is False and info["frames_done"] == 8
+    assert info["stopped_by"] == "interrupted"
+    rows = _read_points_csv(out / "points.csv")
+    assert sorted({int(r["frame"]) for r in rows}) == list(range(8))
+    saved, _ = Result.load(out / "result.npz")
+    # the frames done are those of an uninterrupted run, but for the smoothing
+    # a later frame could still have brought
+    assert np.allclose(saved.points[:3], expected.points[:3])
+    assert not (out / "overlay.mp4").exists()
+
+
+def test_a_tracking_lost_run_keeps_its_frames_in_one_error_line(tmp_path, capsys, small_run):
+    seq, _ = small_run
+    np.save(tmp_path / "frames.npy", seq.frames)
+    out = tmp_path / "o"
+    code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init",
+                        _init_json(tmp_path, seq), "--out", out, "--quiet", "--policy", "raise",
+                        "--threshold", "0.999")
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "kept the" in err, err
+    info = json.loads((out / "result.json").read_text())
+    assert info["complete"] is False and info["stopped_by"].startswith("TrackingLost")

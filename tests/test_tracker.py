@@ -392,3 +392,66 @@ def test_the_numpy_backend_calls_nothing_compiled(monkeypatch):
     assert np.allclose(got.points, expected.points, atol=1e-9, equal_nan=True)
     with pytest.raises(AssertionError, match="compiled kernel"):
         golden.run("person", "compiled")
+
+
+# ------------------------------------------------------- stopped midway, nothing lost
+def _two_points(n=12, vanish_at=5):
+    """Two textures; the first disappears from frame ``vanish_at`` on."""
+    from scenes import PATCH, patch
+    rng = np.random.default_rng(3)
+    a = [(30 + 3 * t, 25) for t in range(n)]
+    b = [(60 + 2 * t, 55) for t in range(n)]
+    h, tex_a = PATCH // 2, patch(7)
+    frames = []
+    for t in range(n):
+        img = frame_with(rng, [b[t]])
+        if t < vanish_at:
+            x, y = a[t]
+            img[y - h:y + h + 1, x - h:x + h + 1] = tex_a
+        frames.append(img)
+    return np.stack(frames), np.array([a[0], b[0]], dtype=float), b
+
+
+@pytest.mark.parametrize("how", ["raise policy", "on_lost fails"])
+def test_a_tracker_keeps_one_row_per_frame_fed_when_a_frame_fails(backend, how):
+    frames, init, b = _two_points()
+
+    def broken(event):
+        raise RuntimeError("the person's callback broke")
+    params = Params(backend=backend, presmooth=0.0,
+                    policy="raise" if how == "raise policy" else "predict")
+    tracker = Tracker(params=params, on_lost=None if how == "raise policy" else broken)
+    tracker.start(frames[0], init)
+    failed = []
+    for t, frame in enumerate(frames[1:], start=1):
+        try:
+            tracker.update(frame)
+        except (TrackingLost, RuntimeError):
+            failed.append(t)
+    assert failed and failed[0] == 5
+    r = tracker.result()
+    assert r.n_frames == len(frames)                 # the failing frames have their rows
+    assert r.status[5, 0] == Status.LOST and np.isnan(r.points[5, 0]).all()
+    # the other point is tracked in every frame, the failing ones included
+    assert np.max(np.abs(r.points[:, 1] - np.array(b))) < 0.6
+
+
+@pytest.mark.parametrize("stop", [KeyboardInterrupt, OSError])
+def test_track_stopped_midway_raises_with_the_frames_done(stop):
+    frames, init, b = _two_points(vanish_at=99)
+
+    def source():
+        for t, f in enumerate(frames):
+            if t == 9:
+                raise stop("stopped while reading frame 9")
+            yield f
+    with pytest.raises(stop) as info:
+        track(source(), init, params=Params(presmooth=0.0))
+    partial = info.value.partial_result
+    assert partial.n_frames == 9 and partial.points.shape == (9, 2, 2)
+    assert np.max(np.abs(partial.points[:, 1] - np.array(b[:9]))) < 0.6
+    # TrackingLost carries it too, the failing frame included
+    frames, init, b = _two_points()
+    with pytest.raises(TrackingLost) as info:
+        track(frames, init, params=Params(policy="raise", presmooth=0.0))
+    assert info.value.partial_result.n_frames == 6

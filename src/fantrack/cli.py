@@ -25,6 +25,10 @@ class UserError(Exception):
     """Bad input from the command line: reported in one line, exit code 2."""
 
 
+#: Errors reported in one line with exit code 2.
+_REPORTED = (UserError, ValueError, TypeError, OSError, TrackingLost)
+
+
 def main(argv=None) -> int:
     """Entry point of the ``fantrack`` console script; returns the exit code.
 
@@ -40,12 +44,12 @@ def main(argv=None) -> int:
         return 2
     try:
         return args.func(args)
-    except (UserError, ValueError, TypeError, OSError, TrackingLost) as exc:
+    except _REPORTED as exc:
         print(f"fantrack: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("fantrack: interrupted; files already written are complete, others were not "
-              "written", file=sys.stderr)
+        print("fantrack: interrupted; every file written is complete (atomic writes)",
+              file=sys.stderr)
         return 130
 
 
@@ -196,19 +200,45 @@ def _track(args) -> int:
     prepare_out_dir(args.out)
     progress = Progress(source.expected_frames, enabled=not args.quiet)
     start = time.perf_counter()
-    result = track(source.grey_frames(), init, params=params, names=names, progress=progress)
+    extra = {"init_file": os.path.abspath(args.init)}
+    try:
+        result = track(source.grey_frames(), init, params=params, names=names, progress=progress)
+    except BaseException as exc:
+        progress.close()
+        kept = _keep_partial(args, exc, source, fps, time.perf_counter() - start, extra)
+        if kept and isinstance(exc, _REPORTED):
+            raise UserError(f"{exc}; {kept}") from None     # still one line
+        if kept:
+            print(f"fantrack: {kept}", file=sys.stderr)
+        raise
     elapsed = time.perf_counter() - start
     progress.close()
     written = write_outputs(args.out, result, source, source=source.description, fps=fps,
                             scale=args.scale, cutoff=args.cutoff, elapsed=elapsed,
-                            pictures=not args.no_pictures,
-                            extra={"init_file": os.path.abspath(args.init)})
+                            pictures=not args.no_pictures, extra=dict(extra, complete=True))
     if not args.quiet:
         counts = ", ".join(f"{k} {v}" for k, v in result.counts().items() if v)
         print(f"tracked {len(names)} points through {result.n_frames} frames in {elapsed:.1f} s "
               f"({counts})")
         print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {args.out}")
     return 0
+
+
+def _keep_partial(args, exc, source, fps, elapsed, extra):
+    """A run stopped midway (Ctrl-C, TrackingLost, a damaged frame): write the
+    frames it tracked (no pictures), marked ``"complete": false``; returns the
+    sentence that says so (None when there was nothing to keep)."""
+    partial = getattr(exc, "partial_result", None)
+    if partial is None:
+        return None
+    reason = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"{type(exc).__name__}: {exc}"
+    written = write_outputs(args.out, partial, None, source=source.description, fps=fps,
+                            scale=args.scale, cutoff=args.cutoff, elapsed=elapsed, pictures=False,
+                            extra=dict(extra, complete=False, frames_done=partial.n_frames,
+                                       stopped_by=reason))
+    return (f"kept the {partial.n_frames} frames tracked before it stopped: "
+            f"{', '.join(os.path.basename(p) for p in written)} in {args.out} "
+            f"(result.json: complete false)")
 
 
 def _check_option(flag, value, check, **kwargs):

@@ -160,20 +160,27 @@ class Tracker:
         if not self._started:
             raise RuntimeError("call start(frames, init) before update(frame)")
         index = len(self._history)
-        grey, current = self._prep.prepare(frame, index)
+        grey, current = self._prep.prepare(frame, index)     # a bad frame is refused whole
         frames = FramePair(index, self._grey, self._frame, grey, current)
         record = FrameRecord.empty(self._history.n_points)
         record.status[:] = self._history.last().status    # LOST, OUT_OF_FRAME persist
         active = self._points.active_points()
-        if len(active):
-            self._step(active, frames, record)
-        if len(active) < len(self._points.active) and self.params.reacquire_radius > 0:
-            pts = self._points
-            # Points lost before this frame whose next search is due (those that
-            # went in this frame were searched for in it).
-            due = ~pts.active & (index - pts.searched_at >= pts.search_gap)
-            if due.any():
-                self._recovery.look_for_lost(np.flatnonzero(due), frames, record)
+        try:
+            if len(active):
+                self._step(active, frames, record)
+            if len(active) < len(self._points.active) and self.params.reacquire_radius > 0:
+                pts = self._points
+                # Points lost before this frame whose next search is due (those
+                # that went in this frame were searched for in it).
+                due = ~pts.active & (index - pts.searched_at >= pts.search_gap)
+                if due.any():
+                    self._recovery.look_for_lost(np.flatnonzero(due), frames, record)
+        except BaseException:
+            # TrackingLost, an error in on_lost, Ctrl-C: the frame still gets its
+            # row, so that rows keep matching the frames fed; the points it
+            # left without a position are lost (and looked for again later).
+            self._close_frame(active, frames, record)
+            raise
         self._history.append(record)
         self._grey, self._frame = grey, current
         self._recent.append(grey)
@@ -191,6 +198,18 @@ class Tracker:
         return self._history.result(self.names, self.params.replace(presmooth=self._prep.sigma))
 
     # -------------------------------------------------------------- internals
+    def _close_frame(self, active, frames, record):
+        """Append ``record`` for a frame whose step was cut short: its active
+        points without a position become LOST."""
+        unplaced = [int(j) for j in active
+                    if self._points.active[j] and not np.all(np.isfinite(record.tracked[j]))]
+        for j in unplaced:
+            self._recovery.went(j, frames.index)
+            record.clear_point(j, Status.LOST)
+        self._history.append(record)
+        self._grey, self._frame = frames.grey, frames.current
+        self._recent.append(frames.grey)
+
     def _latest(self):
         last = self._history.last()
         return last.reported.copy(), last.status.copy()
@@ -316,6 +335,13 @@ def track(frames, init, *, params=None, names=None, on_lost=None, progress=None)
     -------
     Result
 
+    Raises
+    ------
+    Exception
+        Whatever stops the run midway (``TrackingLost``, an error in
+        ``on_lost`` or in reading a frame, ``KeyboardInterrupt``) carries the
+        frames tracked until then as its ``partial_result`` attribute.
+
     Examples
     --------
     >>> from fantrack import synthetic
@@ -333,15 +359,31 @@ def track(frames, init, *, params=None, names=None, on_lost=None, progress=None)
     tracker.start(first, init_arr)
     del first
     done = n_start
-    for frame in iterator:
-        tracker.update(frame)
-        done += 1
-        if progress is not None:
-            progress(done)
+    try:
+        for frame in iterator:
+            tracker.update(frame)
+            done += 1
+            if progress is not None:
+                progress(done)
+    except BaseException as exc:
+        _attach_partial(exc, tracker)
+        raise
     if done == n_start:
         raise ValueError(f"frames holds {n_start} frame(s); tracking from {n_start} initial "
                          f"frame(s) needs at least {n_start + 1}")
     return tracker.result()
+
+
+def _attach_partial(exc, tracker):
+    """Give ``exc`` the frames tracked so far as ``exc.partial_result`` (a
+    :class:`Result`), so that an error or Ctrl-C midway loses no work."""
+    try:
+        exc.partial_result = tracker.result()
+    except Exception:            # never hide the original error behind a second one
+        return
+    if hasattr(exc, "add_note"):
+        exc.add_note(f"fantrack: the {exc.partial_result.n_frames} frames tracked before this "
+                     f"are in the exception's .partial_result")
 
 
 def _split_start(frames, n_start):
