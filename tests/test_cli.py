@@ -443,3 +443,36 @@ def test_a_tracking_lost_run_keeps_its_frames_in_one_error_line(tmp_path, capsys
     assert code == 2 and len(err.strip().splitlines()) == 1 and "kept the" in err, err
     info = json.loads((out / "result.json").read_text())
     assert info["complete"] is False and info["stopped_by"].startswith("TrackingLost")
+
+
+def test_a_bug_while_tracking_is_reported_as_internal_with_its_traceback_and_the_work_kept(
+        tmp_path, capsys, small_run, monkeypatch):
+    seq, _ = small_run
+    np.save(tmp_path / "frames.npy", seq.frames)
+    original = fantrack.Tracker.update
+
+    def buggy(self, frame):
+        if len(self._history) == 6:
+            raise ValueError("operands could not be broadcast")   # not the input's fault
+        return original(self, frame)
+    monkeypatch.setattr(fantrack.Tracker, "update", buggy)
+    out = tmp_path / "o"
+    code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init",
+                        _init_json(tmp_path, seq), "--out", out, "--quiet")
+    assert code == 1, err
+    assert "Traceback" in err and "internal error: ValueError: operands" in err
+    assert "Kept the 6 frames" in err
+    assert json.loads((out / "result.json").read_text())["frames_done"] == 6
+
+
+def test_a_frame_of_another_size_midway_is_bad_input_in_one_line(tmp_path, capsys, small_run):
+    seq, _ = small_run
+    folder = tmp_path / "imgs"
+    folder.mkdir()
+    for t, f in enumerate(seq.frames):
+        cv2.imwrite(str(folder / f"f{t:03d}.png"), f if t != 9 else f[:-2])
+    out = tmp_path / "o"
+    code, _, err = _run(capsys, "track", folder, "--init", _init_json(tmp_path, seq), "--out",
+                        out, "--quiet")
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "frame 9 has shape" in err and "kept the 9 frames" in err

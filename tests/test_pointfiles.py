@@ -115,3 +115,18 @@ def test_a_json_points_file_may_carry_groups_and_links(tmp_path):
     bad.write_text(json.dumps({"points": {"hip": [10, 20]}, "links": [["hip"]]}))
     with pytest.raises(ValueError, match="links must be"):
         read_links(bad)
+
+
+def test_a_point_given_twice_in_one_frame_is_refused_with_both_lines(tmp_path):
+    path = tmp_path / "p.csv"
+    path.write_text("frame,point,x,y\n0,head,10,20\n0,knee,30,40\n0,head,11,20\n")
+    with pytest.raises(ValueError, match=r"line 4: point 'head' in frame 0 again \(first on line 2\)"):
+        read_points(path)
+
+
+@pytest.mark.parametrize("value", ["[true, 20]", "[[10, false]]", "[[1, 2], [true, 3], [4, 5]]"])
+def test_json_booleans_are_not_coordinates(tmp_path, value):
+    path = tmp_path / "p.json"
+    path.write_text('{"head": %s}' % value)
+    with pytest.raises(ValueError, match="not a pair of numbers"):
+        read_points(path)

@@ -455,3 +455,10 @@ def test_track_stopped_midway_raises_with_the_frames_done(stop):
     with pytest.raises(TrackingLost) as info:
         track(frames, init, params=Params(policy="raise", presmooth=0.0))
     assert info.value.partial_result.n_frames == 6
+
+
+@pytest.mark.parametrize("init", [np.array([[30 + 1j, 40]]), np.array([[True, False]])])
+def test_complex_or_boolean_start_points_are_refused(init):
+    frames = moving_patch([(30, 40)] * 4)
+    with pytest.raises(TypeError, match="init must hold real"):
+        track(frames, init)

@@ -7,8 +7,35 @@ import warnings
 import cv2
 import numpy as np
 
-__all__ = ["as_gray_frame", "check_window", "as_points", "start_frames", "check_names",
+__all__ = ["InputError", "InputTypeError", "as_gray_frame", "check_window", "as_points", "start_frames", "check_names",
            "check_window_fits", "check_start_points"]
+
+
+class InputError(ValueError):
+    """A ValueError about what the caller gave (a frame, a point, a file, an
+    answer of ``on_lost``), as opposed to one from inside the library: the
+    command line reports these in one line and anything else as an internal
+    error.
+
+    Examples
+    --------
+    >>> issubclass(InputError, ValueError)
+    True
+    """
+
+    __module__ = "fantrack"      # raised to users as fantrack.InputError
+
+
+class InputTypeError(TypeError):
+    """A TypeError about what the caller gave (see :class:`InputError`).
+
+    Examples
+    --------
+    >>> issubclass(InputTypeError, TypeError)
+    True
+    """
+
+    __module__ = "fantrack"
 
 
 def check_window(u, v):
@@ -16,9 +43,9 @@ def check_window(u, v):
     out = []
     for name, value in (("u", u), ("v", v)):
         if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-            raise TypeError(f"{name}={value!r} must be an integer window half-size >= 1")
+            raise InputTypeError(f"{name}={value!r} must be an integer window half-size >= 1")
         if value < 1:
-            raise ValueError(f"{name}={value!r} must be an integer window half-size >= 1")
+            raise InputError(f"{name}={value!r} must be an integer window half-size >= 1")
         out.append(int(value))
     return tuple(out)
 
@@ -44,21 +71,21 @@ def as_gray_frame(frame, name="frame", allow_colour=True):
     arr = np.asarray(frame)
     if arr.dtype == bool or arr.dtype == object or not np.issubdtype(arr.dtype, np.number) \
             or np.issubdtype(arr.dtype, np.complexfloating):
-        raise TypeError(f"{name} must be a real-valued image, got dtype {arr.dtype}")
+        raise InputTypeError(f"{name} must be a real-valued image, got dtype {arr.dtype}")
     if arr.ndim == 3 and allow_colour and arr.shape[2] in (3, 4):
         arr = _to_gray(arr)
     elif arr.ndim == 3 and allow_colour and arr.shape[2] == 1:
         arr = arr[:, :, 0]
     if arr.ndim != 2:
         allowed = "(H, W) or (H, W, 3)" if allow_colour else "(H, W)"
-        raise ValueError(f"{name} must have shape {allowed}, got shape {arr.shape}")
+        raise InputError(f"{name} must have shape {allowed}, got shape {arr.shape}")
     if arr.shape[0] < 3 or arr.shape[1] < 3:
-        raise ValueError(f"{name} is too small: shape {arr.shape}, need at least 3x3 pixels")
+        raise InputError(f"{name} is too small: shape {arr.shape}, need at least 3x3 pixels")
     if np.issubdtype(arr.dtype, np.floating):
         if arr.dtype not in (np.float32, np.float64):
             arr = arr.astype(np.float64)
         if not np.all(np.isfinite(arr)):
-            raise ValueError(f"{name} contains NaN or infinite values")
+            raise InputError(f"{name} contains NaN or infinite values")
     elif arr.dtype not in (np.uint8, np.uint16):
         arr = arr.astype(np.float64)
     return arr
@@ -75,18 +102,21 @@ def _to_gray(arr):
 
 
 def as_points(value, name, shape=None):
-    """Validate an array of (x, y) points: numeric, finite, last axis 2."""
+    """Validate an array of (x, y) points: real, finite, last axis 2."""
+    raw = np.asarray(value) if not isinstance(value, np.ndarray) else value
+    if raw.dtype == bool or np.issubdtype(raw.dtype, np.complexfloating):
+        raise InputTypeError(f"{name} must hold real (x, y) coordinates, got dtype {raw.dtype}")
     try:
-        arr = np.asarray(value, dtype=np.float64)
+        arr = np.asarray(raw, dtype=np.float64)
     except (TypeError, ValueError):
-        raise TypeError(f"{name} must be an array of numeric (x, y) pairs") from None
+        raise InputTypeError(f"{name} must be an array of numeric (x, y) pairs") from None
     if arr.ndim == 0 or arr.shape[-1] != 2:
-        raise ValueError(f"{name} must have (x, y) pairs along its last axis, got shape {arr.shape}")
+        raise InputError(f"{name} must have (x, y) pairs along its last axis, got shape {arr.shape}")
     if shape is not None and arr.shape != shape:
-        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+        raise InputError(f"{name} must have shape {shape}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr).all(axis=-1))
-        raise ValueError(f"{name} contains NaN or infinite coordinates at index {tuple(bad[0])}")
+        raise InputError(f"{name} contains NaN or infinite coordinates at index {tuple(bad[0])}")
     return arr
 
 
@@ -100,9 +130,9 @@ def start_frames(frames, init):
     if placed.ndim == 2:
         placed = placed[None]
     elif not (placed.ndim == 3 and placed.shape[0] == 3):
-        raise ValueError(f"init must have shape (J, 2) or (3, J, 2), got {placed.shape}")
+        raise InputError(f"init must have shape (J, 2) or (3, J, 2), got {placed.shape}")
     if placed.shape[1] == 0:
-        raise ValueError("init holds no points; give at least one (x, y)")
+        raise InputError("init holds no points; give at least one (x, y)")
     count = len(placed)
     if isinstance(frames, np.ndarray):
         if count == 1 and (frames.ndim == 2 or (frames.ndim == 3 and frames.shape[-1] in (3, 4)
@@ -112,9 +142,9 @@ def start_frames(frames, init):
     elif isinstance(frames, (list, tuple)):
         out = list(frames)
     else:
-        raise TypeError(f"frames must be an array or a list of frames, got {type(frames).__name__}")
+        raise InputTypeError(f"frames must be an array or a list of frames, got {type(frames).__name__}")
     if len(out) != count:
-        raise ValueError(f"init asks for {count} start frame(s) but {len(out)} were given")
+        raise InputError(f"init asks for {count} start frame(s) but {len(out)} were given")
     return placed, out
 
 
@@ -125,22 +155,22 @@ def check_names(names, n_points, default_seven):
         return default_seven if n_points == len(default_seven) else tuple(
             f"p{j}" for j in range(n_points))
     if isinstance(names, str):
-        raise TypeError("names must be a sequence of strings, not one string")
+        raise InputTypeError("names must be a sequence of strings, not one string")
     names = tuple(names)
     if len(names) != n_points:
-        raise ValueError(f"names has {len(names)} entries but init has {n_points} points")
+        raise InputError(f"names has {len(names)} entries but init has {n_points} points")
     for n in names:
         if not isinstance(n, str) or not n.strip():
-            raise TypeError(f"every name must be a non-empty string, got {n!r}")
+            raise InputTypeError(f"every name must be a non-empty string, got {n!r}")
     if len(set(names)) != len(names):
-        raise ValueError(f"names must be unique, got {names!r}")
+        raise InputError(f"names must be unique, got {names!r}")
     return names
 
 
 def check_window_fits(shape, u, v):
     """Raise ValueError when the (2u+1) x (2v+1) window is larger than (H, W) frames."""
     if 2 * u + 1 > shape[1] or 2 * v + 1 > shape[0]:
-        raise ValueError(
+        raise InputError(
             f"the {2 * u + 1}x{2 * v + 1} window (u={u}, v={v}) is larger than "
             f"the {shape[1]}x{shape[0]} frames")
 
@@ -163,13 +193,13 @@ def check_start_points(placed, shape, u, v, names):
     for t, pts in enumerate(placed):
         for j, (x, y) in enumerate(pts):
             if not (-0.5 <= x <= width - 0.5 and -0.5 <= y <= height - 0.5):
-                raise ValueError(f"init point {names[j]!r} in frame {t} at ({x:g}, {y:g}) is "
+                raise InputError(f"init point {names[j]!r} in frame {t} at ({x:g}, {y:g}) is "
                                  f"outside the {width}x{height} frame")
             fits[j] &= bool(u <= x <= width - 1 - u and v <= y <= height - 1 - v)
     need = (f"its {2 * u + 1}x{2 * v + 1} window needs x in [{u}, {width - 1 - u}] and y in "
             f"[{v}, {height - 1 - v}]")
     if not fits.any():
-        raise ValueError(f"no init point can be tracked: every one is too close to the border "
+        raise InputError(f"no init point can be tracked: every one is too close to the border "
                          f"of the {width}x{height} frame ({need})")
     if not fits.all():
         late = ", ".join(repr(names[j]) for j in np.flatnonzero(~fits))

@@ -6,6 +6,7 @@ import dataclasses
 import os
 import sys
 import time
+import traceback
 
 from . import __version__, synthetic
 from .export import (OVERLAY_MAX_FPS, check_output_options, kinematics_table,
@@ -16,6 +17,7 @@ from .params import Params
 from .pointfiles import read_groups, read_links, read_points
 from .result import Result
 from .sources import open_frames
+from ._validation import InputError, InputTypeError
 from .tracker import TrackingLost, track
 
 __all__ = ["main"]
@@ -25,8 +27,16 @@ class UserError(Exception):
     """Bad input from the command line: reported in one line, exit code 2."""
 
 
-#: Errors reported in one line with exit code 2.
+class InternalError(Exception):
+    """An error from inside fantrack while tracking (a bug, not bad input):
+    reported with its traceback, exit code 1. Its message says what work was
+    kept."""
+
+
+#: Errors reported in one line with exit code 2. Before tracking starts any
+#: ValueError or TypeError is about the input; while it runs only these are.
 _REPORTED = (UserError, ValueError, TypeError, OSError, TrackingLost)
+_INPUT_ERRORS = (InputError, InputTypeError, OSError, TrackingLost)
 
 
 def main(argv=None) -> int:
@@ -47,6 +57,13 @@ def main(argv=None) -> int:
     except _REPORTED as exc:
         print(f"fantrack: error: {exc}", file=sys.stderr)
         return 2
+    except InternalError as exc:
+        cause = exc.__cause__
+        traceback.print_exception(type(cause), cause, cause.__traceback__, file=sys.stderr)
+        print(f"fantrack: internal error: {type(cause).__name__}: {cause}. This is a bug in "
+              f"fantrack, not in the input; please report it with the traceback above."
+              + (f" {str(exc)[0].upper()}{str(exc)[1:]}." if str(exc) else ""), file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("fantrack: interrupted; every file written is complete (atomic writes)",
               file=sys.stderr)
@@ -206,8 +223,10 @@ def _track(args) -> int:
     except BaseException as exc:
         progress.close()
         kept = _keep_partial(args, exc, source, fps, time.perf_counter() - start, extra)
-        if kept and isinstance(exc, _REPORTED):
-            raise UserError(f"{exc}; {kept}") from None     # still one line
+        if isinstance(exc, _INPUT_ERRORS):          # the input's fault: still one line
+            raise UserError(f"{exc}; {kept}" if kept else str(exc)) from None
+        if isinstance(exc, Exception):
+            raise InternalError(kept) from exc
         if kept:
             print(f"fantrack: {kept}", file=sys.stderr)
         raise

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .confidence import confidence
+from ._validation import InputError
 
 __all__ = ["similarity_transform", "predict_member", "on_segment", "check_groups", "check_links",
            "Groups",
@@ -99,7 +100,7 @@ def _index(names, given, what):
     index = {n: j for j, n in enumerate(names)}
     unknown = [n for n in given if n not in index]
     if unknown:
-        raise ValueError(f"{what} name unknown point(s) {', '.join(map(repr, unknown))}; "
+        raise InputError(f"{what} name unknown point(s) {', '.join(map(repr, unknown))}; "
                          f"the points are {', '.join(names)}")
     return index
 

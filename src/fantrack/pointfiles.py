@@ -176,7 +176,7 @@ def _json_structure(path, key):
 
 
 def _read_csv(path):
-    per_point = {}
+    per_point, seen = {}, {}
     with open(path, newline="") as fh:
         reader = csv.DictReader(fh)
         needed = {"frame", "point", "x", "y"}
@@ -193,6 +193,10 @@ def _read_csv(path):
             if not name:
                 raise ValueError(f"{path}, line {line}: empty point name")
             per_point.setdefault(name, {})
+            if (name, frame) in seen:
+                raise ValueError(f"{path}, line {line}: point {name!r} in frame {frame} again "
+                                 f"(first on line {seen[name, frame]}); give each once")
+            seen[name, frame] = line
             if frame > 2 or (row["x"] or "").strip() == "" or (row["y"] or "").strip() == "":
                 continue  # later frames, and frames without a position, do not start a run
             per_point[name][frame] = _pair(row["x"], row["y"], f"{path}, line {line}")
@@ -224,6 +228,8 @@ def _read_json(path):
 
 
 def _pair(x, y, where):
+    if isinstance(x, bool) or isinstance(y, bool):
+        raise ValueError(f"{where}: ({x!r}, {y!r}) is not a pair of numbers")
     try:
         xy = (float(x), float(y))
     except (TypeError, ValueError):

@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 
 from . import prefilter
-from ._validation import as_gray_frame
 from .similarity import kernel_frame
+from ._validation import InputError, as_gray_frame
 
 __all__ = ["FramePreparation", "pixel_type"]
 
@@ -45,7 +45,7 @@ class FramePreparation:
     >>> prep.prepare(np.zeros((20, 31)), 2)
     Traceback (most recent call last):
     ...
-    ValueError: frame 2 has shape (20, 31), but the sequence started with (20, 30); all frames must have one size
+    fantrack.InputError: frame 2 has shape (20, 31), but the sequence started with (20, 30); all frames must have one size
     """
 
     def __init__(self, first, sigma=0.0):
@@ -62,11 +62,11 @@ class FramePreparation:
     def check(self, grey, index):
         """Raise ValueError unless ``grey`` has the run's size and pixel type."""
         if grey.shape != self.shape:
-            raise ValueError(f"frame {index} has shape {grey.shape}, but the sequence started "
+            raise InputError(f"frame {index} has shape {grey.shape}, but the sequence started "
                              f"with {self.shape}; all frames must have one size")
         if pixel_type(grey) != self.dtype:
             # Converting would truncate (uint16 -> uint8) or silently rescale.
-            raise ValueError(f"frame {index} has dtype {grey.dtype}, but the sequence started "
+            raise InputError(f"frame {index} has dtype {grey.dtype}, but the sequence started "
                              f"with {self.dtype}; all frames must have one pixel type")
 
     def prepare(self, frame, index):

@@ -14,6 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import motion, reacquire
+from ._validation import InputError, InputTypeError
 from .groups import Groups
 from .similarity import window_inside
 from .history import RX, RY, TX, TY
@@ -389,13 +390,13 @@ class Recovery:
         try:
             point = np.asarray(answer, dtype=np.float64).reshape(-1)
         except (TypeError, ValueError):
-            raise TypeError(f"on_lost must return an (x, y) pair or None, got {answer!r}") from None
+            raise InputTypeError(f"on_lost must return an (x, y) pair or None, got {answer!r}") from None
         if point.shape != (2,) or not np.all(np.isfinite(point)):
-            raise ValueError(f"on_lost must return a finite (x, y) pair or None, got {answer!r}")
+            raise InputError(f"on_lost must return a finite (x, y) pair or None, got {answer!r}")
         height, width = shape
         x, y = point
         if not (p.u <= x <= width - 1 - p.u and p.v <= y <= height - 1 - p.v):
-            raise ValueError(
+            raise InputError(
                 f"on_lost returned ({x:g}, {y:g}) for point {event.point_name!r} in frame "
                 f"{event.frame_index}: its window leaves the frame; x must be in "
                 f"[{p.u}, {width - 1 - p.u}] and y in [{p.v}, {height - 1 - p.v}]")

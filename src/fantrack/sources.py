@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ._validation import as_gray_frame
+from ._validation import InputError, as_gray_frame
 
 __all__ = ["FrameSource", "open_frames", "IMAGE_EXTENSIONS"]
 
@@ -108,25 +108,25 @@ def open_frames(path, max_frames=None) -> FrameSource:
     >>> open_frames("no/such/file.mp4")
     Traceback (most recent call last):
     ...
-    ValueError: input 'no/such/file.mp4' does not exist
+    fantrack.InputError: input 'no/such/file.mp4' does not exist
     """
     path = os.fspath(path)
     if max_frames is not None and max_frames < 1:
-        raise ValueError(f"max_frames={max_frames!r} must be at least 1")
+        raise InputError(f"max_frames={max_frames!r} must be at least 1")
     if any(c in path for c in "*?[") and not os.path.exists(path):
         files = sorted((f for f in glob.glob(path) if f.lower().endswith(IMAGE_EXTENSIONS)),
                        key=natural_key)
         if not files:
-            raise ValueError(f"no images ({', '.join(IMAGE_EXTENSIONS)}) match {path!r}")
+            raise InputError(f"no images ({', '.join(IMAGE_EXTENSIONS)}) match {path!r}")
         return _image_files(files, f"{len(files)} images matching {path}", max_frames)
     if os.path.isdir(path):
         files = sorted((os.path.join(path, f) for f in os.listdir(path)
                         if f.lower().endswith(IMAGE_EXTENSIONS)), key=natural_key)
         if not files:
-            raise ValueError(f"folder {path!r} holds no images ({', '.join(IMAGE_EXTENSIONS)})")
+            raise InputError(f"folder {path!r} holds no images ({', '.join(IMAGE_EXTENSIONS)})")
         return _image_files(files, f"{len(files)} images in {path}", max_frames)
     if not os.path.exists(path):
-        raise ValueError(f"input {path!r} does not exist")
+        raise InputError(f"input {path!r} does not exist")
     if path.lower().endswith(".npy"):
         return _npy(path, max_frames)
     return _video(path, max_frames)
@@ -137,7 +137,7 @@ def _image_files(files, description, max_frames):
         for f in files:
             img = cv2.imread(f, cv2.IMREAD_UNCHANGED)
             if img is None:
-                raise ValueError(f"cannot read image {f!r}")
+                raise InputError(f"cannot read image {f!r}")
             yield img
     return FrameSource(description, len(files), None, read, max_frames)
 
@@ -146,9 +146,9 @@ def _npy(path, max_frames):
     try:
         arr = np.load(path, mmap_mode="r", allow_pickle=False)
     except (ValueError, OSError) as exc:
-        raise ValueError(f"cannot read {path!r} as a NumPy array: {exc}") from None
+        raise InputError(f"cannot read {path!r} as a NumPy array: {exc}") from None
     if arr.ndim not in (3, 4):
-        raise ValueError(f"{path}: array of shape {arr.shape}; need (T, H, W) or (T, H, W, 3)")
+        raise InputError(f"{path}: array of shape {arr.shape}; need (T, H, W) or (T, H, W, 3)")
     return FrameSource(f"array {path} {arr.shape}", arr.shape[0], None,
                        lambda: (np.asarray(f) for f in arr), max_frames)
 
@@ -156,14 +156,14 @@ def _npy(path, max_frames):
 def _video(path, max_frames):
     cap = cv2.VideoCapture(path)
     if not cap.isOpened():
-        raise ValueError(f"cannot open {path!r}: not a video OpenCV can read, an image "
+        raise InputError(f"cannot open {path!r}: not a video OpenCV can read, an image "
                          f"folder, a glob of images or a .npy array")
     count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) or None
     fps = cap.get(cv2.CAP_PROP_FPS) or None
     ok, _ = cap.read()
     cap.release()
     if not ok:
-        raise ValueError(f"{path!r} opens as a video but no frame can be decoded")
+        raise InputError(f"{path!r} opens as a video but no frame can be decoded")
 
     def read():
         capture = cv2.VideoCapture(path)

@@ -27,6 +27,8 @@ __all__ = ["RunnerConfig", "SyntheticSequence", "runner", "iter_runner", "JOINTS
 
 #: Nominal frame rate of the synthetic sequences (the paper's high-speed camera).
 FPS = 100.0
+#: Widest background (px) a panning camera gets; longer pans wrap around it.
+MAX_BACKGROUND_WIDTH = 8192
 
 JOINTS = ("head", "shoulder", "elbow", "wrist", "hip", "knee", "ankle")
 
@@ -205,7 +207,11 @@ class _Scene:
         self.x0 = margin + rng.uniform(0, max(room - travel * (1 - self.pan), 0) * 0.5 + 1e-9)
         self.hip_y = 0.5 * self.height + rng.uniform(-0.05, 0.05) * self.height
         pan_extent = int(math.ceil(self.camera_speed * cfg.length)) + 4
-        self.background = _background(rng, self.height, self.width + pan_extent, cfg.clutter)
+        # A camera panning further than the widest background wraps around it,
+        # so a long sequence's memory stays bounded.
+        self.background = _background(rng, self.height,
+                                      min(self.width + pan_extent, MAX_BACKGROUND_WIDTH),
+                                      cfg.clutter)
         self.noise_seed = int(rng.integers(0, 2**31))
         # Cloth folds and skin shading: spots fixed in each segment's own frame,
         # so they move and turn with the limb, as texture on a body does.
@@ -262,9 +268,14 @@ class _Scene:
     def _draw(self, t):
         cfg = self.cfg
         shift = self.camera_speed * t
+        tile = self.background.shape[1]
+        if shift + self.width + 2 <= tile:
+            border = cv2.BORDER_REFLECT
+        else:                       # past the end of the widest background: around it
+            shift, border = shift % tile, cv2.BORDER_WRAP
         m = np.float32([[1, 0, shift], [0, 1, 0]])
         img = cv2.warpAffine(self.background, m, (self.width, self.height),
-                             flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+                             flags=cv2.INTER_LINEAR, borderMode=border)
         near_pts, far, near = self.joints(t)
         h = cfg.figure_height
         shade = lambda g, dim=1.0: float(128.0 + cfg.contrast * (g * dim - 128.0))

@@ -25,8 +25,8 @@ from .references import ROTATIONS, context_shape
 from .result import Result
 from .smoothing import SmoothingSchedule, join_backwards
 from .status import Status
-from ._validation import (as_gray_frame, as_points, check_names, check_start_points,
-                          check_window_fits, start_frames)
+from ._validation import (InputError, InputTypeError, as_gray_frame, as_points, check_names,
+                          check_start_points, check_window_fits, start_frames)
 
 #: Status.MANUAL as a plain int: quicker to compare with the status array every frame.
 _MANUAL = int(Status.MANUAL)
@@ -76,9 +76,9 @@ class Tracker:
         if params is None:
             params = Params()
         if not isinstance(params, Params):
-            raise TypeError(f"params must be a fantrack.Params, got {type(params).__name__}")
+            raise InputTypeError(f"params must be a fantrack.Params, got {type(params).__name__}")
         if on_lost is not None and not callable(on_lost):
-            raise TypeError(f"on_lost must be callable or None, got {type(on_lost).__name__}")
+            raise InputTypeError(f"on_lost must be callable or None, got {type(on_lost).__name__}")
         self.params = params
         self.on_lost = on_lost
         self._names_arg = names
@@ -369,7 +369,7 @@ def track(frames, init, *, params=None, names=None, on_lost=None, progress=None)
         _attach_partial(exc, tracker)
         raise
     if done == n_start:
-        raise ValueError(f"frames holds {n_start} frame(s); tracking from {n_start} initial "
+        raise InputError(f"frames holds {n_start} frame(s); tracking from {n_start} initial "
                          f"frame(s) needs at least {n_start + 1}")
     return tracker.result()
 
@@ -391,16 +391,16 @@ def _split_start(frames, n_start):
     too_few = f"tracking from {n_start} initial frame(s) needs at least {n_start + 1}"
     if isinstance(frames, np.ndarray):
         if frames.ndim not in (3, 4):
-            raise ValueError(f"frames must be a (T, H, W) or (T, H, W, 3) array, got shape "
+            raise InputError(f"frames must be a (T, H, W) or (T, H, W, 3) array, got shape "
                              f"{frames.shape}")
         if not np.issubdtype(frames.dtype, np.number) or frames.dtype == bool:
-            raise TypeError(f"frames must be a real-valued image array, got dtype {frames.dtype}")
+            raise InputTypeError(f"frames must be a real-valued image array, got dtype {frames.dtype}")
         if len(frames) <= n_start:
-            raise ValueError(f"frames holds {len(frames)} frame(s); {too_few}")
+            raise InputError(f"frames holds {len(frames)} frame(s); {too_few}")
     try:
         iterator = iter(frames)
     except TypeError:
-        raise TypeError(f"frames must be an array or an iterable of frames, got "
+        raise InputTypeError(f"frames must be an array or an iterable of frames, got "
                         f"{type(frames).__name__}") from None
     first = []
     for frame in iterator:
@@ -408,5 +408,5 @@ def _split_start(frames, n_start):
         if len(first) == n_start:
             break
     if len(first) < n_start:
-        raise ValueError(f"frames holds {len(first)} frame(s); {too_few}")
+        raise InputError(f"frames holds {len(first)} frame(s); {too_few}")
     return iterator, first
