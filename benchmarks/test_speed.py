@@ -152,11 +152,30 @@ def _decode(path):
     return n
 
 
+def _decode_luma(path):
+    import av
+    with av.open(path) as container:
+        stream = container.streams.video[0]
+        stream.thread_type = "AUTO"
+        # the luma plane as an array, as fantrack takes it (no conversion)
+        return sum(1 for frame in container.decode(stream)
+                   if np.frombuffer(frame.planes[0], np.uint8).size)
+
+
 def test_video_decode_only(benchmark, runner_video):
     path, truth = runner_video
     benchmark.group = "video 512x512 x 300"
     benchmark.extra_info.update(role="peer")
     assert benchmark.pedantic(_decode, args=(path,), rounds=3, iterations=1) == 300
+
+
+def test_video_decode_luma_only_pyav(benchmark, runner_video):
+    """PyAV decoding the luma plane alone: what fantrack's own reading does
+    before tracking, the floor of decoding + tracking."""
+    path, truth = runner_video
+    benchmark.group = "video 512x512 x 300"
+    benchmark.extra_info.update(role="peer")
+    assert benchmark.pedantic(_decode_luma, args=(path,), rounds=3, iterations=1) == 300
 
 
 def test_video_decode_and_track(benchmark, runner_video):

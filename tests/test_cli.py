@@ -476,3 +476,28 @@ def test_a_frame_of_another_size_midway_is_bad_input_in_one_line(tmp_path, capsy
                         out, "--quiet")
     assert code == 2 and len(err.strip().splitlines()) == 1, err
     assert "frame 9 has shape" in err and "kept the 9 frames" in err
+
+
+def test_a_damaged_video_is_tracked_with_gaps_where_frames_are_missing(tmp_path, capsys):
+    import sys as _sys
+    _sys.path.insert(0, str(pathlib.Path(__file__).parent))
+    from scenes import moving_patch
+    from test_sources import damaged_video
+    truth = [(30 + 3 * t, 40) for t in range(24)]
+    frames = moving_patch(truth, noise=5.0)
+    path = damaged_video(tmp_path, list(frames), spoil=(10, 11, 12))
+    init = tmp_path / "init.csv"
+    init.write_text(f"frame,point,x,y\n0,patch,{truth[0][0]},{truth[0][1]}\n")
+    out = tmp_path / "o"
+    code, _, err = _run(capsys, "track", path, "--init", init, "--out", out, "--quiet")
+    assert code == 0, err
+    assert "fantrack: warning:" in err and "(10, 11, 12)" in err
+    info = json.loads((out / "result.json").read_text())
+    assert info["frames_missing"] == [10, 11, 12] and info["frames_expected"] == 24
+    rows = _read_points_csv(out / "points.csv")
+    assert [r["status"] for r in rows[10:13]] == ["no_frame"] * 3
+    assert all(r["x"] == "" for r in rows[10:13])
+    # after the gap, each row is the frame at its own index: the truth there
+    for r in rows[13:]:
+        t = int(r["frame"])
+        assert abs(float(r["x"]) - truth[t][0]) < 1.5 and r["status"] != "no_frame", r

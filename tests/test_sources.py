@@ -69,7 +69,9 @@ def test_sources_give_colour_as_stored_and_grey_on_request(tmp_path):
     assert len(colour) == len(grey) == 10
     assert colour[0].shape == (48, 64, 3) and grey[0].shape == (48, 64)
     for c, g in zip(colour, grey):
-        assert np.array_equal(cv2.cvtColor(c, cv2.COLOR_BGR2GRAY), g)
+        # grey is the decoded luma plane; converting the colour frame gives it
+        # back but for rounding
+        assert np.max(np.abs(cv2.cvtColor(c, cv2.COLOR_BGR2GRAY).astype(int) - g)) <= 2
     assert not _reader_threads()
     folder = tmp_path / "frames"
     folder.mkdir()
@@ -82,7 +84,7 @@ def test_a_source_left_early_is_closed_at_once():
     from fantrack.sources import FrameSource
     closed = threading.Event()
 
-    def frames():
+    def frames(grey):
         try:
             for i in range(100):
                 yield np.full((4, 4), i, dtype=np.uint8)
@@ -95,3 +97,69 @@ def test_a_source_left_early_is_closed_at_once():
     assert closed.is_set() and not _reader_threads()
     assert [int(f[0, 0]) for f in source] == list(range(50))
     assert closed.is_set()
+
+
+# ------------------------------------------------------------------ damaged video
+def _mjpeg(path, frames, fps=25.0):
+    """An MJPEG AVI of grey frames; returns the byte offset of each frame's JPEG."""
+    h, w = frames[0].shape
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, (w, h))
+    for f in frames:
+        writer.write(cv2.cvtColor(np.clip(f, 0, 255).astype(np.uint8), cv2.COLOR_GRAY2BGR))
+    writer.release()
+    data = path.read_bytes()
+    starts = [i for i in range(len(data) - 2) if data[i:i + 3] == b"\xff\xd8\xff"]
+    assert len(starts) == len(frames)
+    return starts
+
+
+def damaged_video(tmp_path, frames, spoil=(), cut_at=None):
+    """The frames as an MJPEG AVI with the JPEG data of frames ``spoil``
+    overwritten, or the file cut short in frame ``cut_at``."""
+    path = tmp_path / "clip.avi"
+    starts = _mjpeg(path, frames)
+    data = bytearray(path.read_bytes())
+    for t in spoil:
+        data[starts[t] + 200:starts[t] + 400] = bytes(200)
+    if cut_at is not None:
+        data = data[:starts[cut_at] + 100]
+    path.write_bytes(bytes(data))
+    return path
+
+
+def _numbered_frames(n=24):
+    """Textured frames (so that each JPEG is a few kB) whose mean level is 8 t."""
+    rng = np.random.default_rng(0)
+    noise = cv2.GaussianBlur(rng.normal(0, 20, (96, 128)), (0, 0), 1.0)
+    return [np.clip(40 + 6 * t + noise, 0, 255).astype(np.uint8) for t in range(n)]
+
+
+def test_a_frame_that_cannot_be_decoded_is_a_gap_at_its_own_index(tmp_path):
+    frames = _numbered_frames()
+    path = damaged_video(tmp_path, frames, spoil=(10, 11, 12))
+    source = open_frames(path)
+    with pytest.warns(UserWarning, match=r"3 frame\(s\) could not be decoded \(10, 11, 12\)"):
+        got = list(source.grey_frames())
+    assert len(got) == 24
+    assert [t for t, f in enumerate(got) if f is None] == [10, 11, 12]
+    # every later frame is the one at its index, not shifted by the gap
+    levels = [float(np.mean(f)) if f is not None else None for f in got]
+    assert all(abs(levels[t] - np.mean(frames[t])) < 1.5 for t in range(24)
+               if levels[t] is not None), levels
+    assert source.damage.as_dict() == {"frames_expected": 24, "frames_decoded": 21,
+                                       "frames_missing": [10, 11, 12], "decoding_ended_at": None}
+
+
+def test_a_video_cut_short_says_where_decoding_stopped(tmp_path):
+    frames = _numbered_frames()
+    path = damaged_video(tmp_path, frames, cut_at=15)
+    source = open_frames(path)
+    with pytest.warns(UserWarning, match="decoding stopped at frame 1[45] of the 24"):
+        got = list(source.grey_frames())
+    assert len(got) in (14, 15) and source.damage.ended_at == len(got)
+    # asked for no more than it holds, it has nothing to say
+    short = open_frames(path, max_frames=10)
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert len(list(short.grey_frames())) == 10

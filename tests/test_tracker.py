@@ -462,3 +462,17 @@ def test_complex_or_boolean_start_points_are_refused(init):
     frames = moving_patch([(30, 40)] * 4)
     with pytest.raises(TypeError, match="init must hold real"):
         track(frames, init)
+
+
+def test_a_missing_frame_is_a_gap_and_the_motion_carries_on(backend):
+    truth = [(30 + 3 * t, 40) for t in range(14)]
+    frames = list(moving_patch(truth))
+    frames[6] = frames[7] = None              # two frames that could not be decoded
+    r = track(frames, [truth[0]], params=Params(backend=backend, presmooth=0.0))
+    assert r.n_frames == 14
+    assert list(r.status[6:8, 0]) == [Status.NO_FRAME] * 2
+    assert np.all(np.isnan(r.points[6:8, 0])) and np.all(r.confidence[6:8, 0] == 0)
+    assert np.all(r.status[8:, 0] == Status.TRACKED)
+    assert np.max(np.abs(r.points[8:, 0] - np.array(truth[8:]))) < 0.6
+    with pytest.raises(ValueError, match="start frame 0 is missing"):
+        track([None] + frames[1:], [truth[0]])

@@ -145,6 +145,10 @@ def start_frames(frames, init):
         raise InputTypeError(f"frames must be an array or a list of frames, got {type(frames).__name__}")
     if len(out) != count:
         raise InputError(f"init asks for {count} start frame(s) but {len(out)} were given")
+    for k, frame in enumerate(out):
+        if frame is None:
+            raise InputError(f"start frame {k} is missing (it could not be decoded); the "
+                             f"points are placed in it, so tracking cannot start")
     return placed, out
 
 

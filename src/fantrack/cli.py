@@ -7,6 +7,7 @@ import os
 import sys
 import time
 import traceback
+import warnings
 
 from . import __version__, synthetic
 from .export import (OVERLAY_MAX_FPS, check_output_options, kinematics_table,
@@ -49,6 +50,17 @@ def main(argv=None) -> int:
     """
     parser = _parser()
     args = parser.parse_args(argv)
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        return _dispatch(parser, args)
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """Warnings (a start point too near the border, a damaged video) as one line each."""
+    print(f"fantrack: warning: {message}", file=sys.stderr)
+
+
+def _dispatch(parser, args):
     if args.command is None:
         parser.print_help(sys.stderr)
         return 2
@@ -232,6 +244,8 @@ def _track(args) -> int:
         raise
     elapsed = time.perf_counter() - start
     progress.close()
+    if source.damage is not None:
+        extra.update(source.damage.as_dict())
     written = write_outputs(args.out, result, source, source=source.description, fps=fps,
                             scale=args.scale, cutoff=args.cutoff, elapsed=elapsed,
                             pictures=not args.no_pictures, extra=dict(extra, complete=True))
@@ -251,6 +265,8 @@ def _keep_partial(args, exc, source, fps, elapsed, extra):
     if partial is None:
         return None
     reason = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"{type(exc).__name__}: {exc}"
+    if source.damage is not None:
+        extra = dict(extra, **source.damage.as_dict())
     written = write_outputs(args.out, partial, None, source=source.description, fps=fps,
                             scale=args.scale, cutoff=args.cutoff, elapsed=elapsed, pictures=False,
                             extra=dict(extra, complete=False, frames_done=partial.n_frames,

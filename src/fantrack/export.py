@@ -287,14 +287,22 @@ def write_frame_pictures(out_dir, result, frames, fps):
     wanted = set(figure_frames(result.n_frames))
     kept = {}
 
+    missing = set()
+
     def tap():
         for t, f in enumerate(frames):
             if t in wanted:
-                kept[t] = np.array(f)   # the reader may reuse its buffer
+                if f is None:
+                    missing.add(t)      # a frame the input lacks
+                else:
+                    kept[t] = np.array(f)   # the reader may reuse its buffer
             yield f
 
     overlay = os.path.join(out_dir, "overlay.mp4")
     write_overlay(overlay, result, tap(), fps=fps)
+    if missing and kept:
+        blank = np.zeros_like(next(iter(kept.values())))
+        kept.update((t, blank) for t in missing)     # shown black, its points have no position
     if len(kept) < len(wanted):
         raise ValueError(f"the frames end before frame {max(wanted)}, which the result has; "
                          f"is this the input of that run?")

@@ -18,6 +18,8 @@ STATUS_BGR = {
     Status.PREDICTED: (0, 160, 255),
     Status.RECOVERED: (255, 120, 255),
 }
+# A missing frame of the input is shown as a grey frame saying so.
+_MISSING_GREY = 64
 _TRAIL = 15  # frames of trail behind each point in the overlay
 _PAPER_FRAMES = (0, 3, 6, 10, 14)   # the paper's frames 1, 4, 7, 11 and 15
 
@@ -217,12 +219,19 @@ def write_overlay(path, result, frames, fps=25.0):
     """
     colours = [tuple(int(255 * c) for c in rgba[2::-1]) for rgba in _point_colours(len(result.names))]
     writer = None
+    shape = None
     with atomic_path(path) as tmp:
         try:
             for t, frame in enumerate(frames):
                 if t >= result.n_frames:
                     break
-                img = _to_bgr8(frame)
+                if frame is None:            # a frame the input lacks: say so, keep the timing
+                    if shape is None:
+                        continue
+                    img = _missing_frame(shape, t)
+                else:
+                    img = _to_bgr8(frame)
+                    shape = img.shape
                 if writer is None:
                     h, w = img.shape[:2]
                     writer = cv2.VideoWriter(tmp, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (w, h))
@@ -233,6 +242,14 @@ def write_overlay(path, result, frames, fps=25.0):
         finally:
             if writer is not None:
                 writer.release()
+
+
+def _missing_frame(shape, t):
+    """A grey BGR frame of ``shape`` that says frame t is missing from the input."""
+    img = np.full(shape, _MISSING_GREY, np.uint8)
+    cv2.putText(img, f"frame {t} missing (not decoded)", (10, shape[0] // 2),
+                cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
+    return img
 
 
 def _to_bgr8(frame):

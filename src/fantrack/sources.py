@@ -1,7 +1,10 @@
 """Frame sources for the command line: video files, image folders or globs, .npy arrays.
 
 Every source is read lazily, one frame at a time, so that long sequences
-stream through the tracker without being held in memory.
+stream through the tracker without being held in memory. Videos are decoded
+by FFmpeg through PyAV: each frame's index comes from its timestamp, so a
+frame that cannot be decoded is a gap (None) at its true index, never a shift
+of every later frame, and a file that ends before its header says is told.
 """
 from __future__ import annotations
 
@@ -11,16 +14,65 @@ import os
 import queue
 import re
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+import warnings
+
+import av
 import cv2
 import numpy as np
 
 from ._validation import InputError, as_gray_frame
 
-__all__ = ["FrameSource", "open_frames", "IMAGE_EXTENSIONS"]
+__all__ = ["FrameSource", "Damage", "open_frames", "IMAGE_EXTENSIONS"]
 
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".pgm", ".ppm")
+
+
+@dataclass
+class Damage:
+    """What a video's decoding met: filled in while it is read.
+
+    Attributes
+    ----------
+    expected : int or None
+        Frames the file's header announces.
+    decoded : int
+        Frames decoded so far.
+    missing : list of int
+        Indices of frames that could not be decoded (None in their place).
+    ended_at : int or None
+        Where decoding stopped before ``expected`` (the file is cut short or
+        damaged from there), else None.
+
+    Examples
+    --------
+    >>> d = Damage(expected=60)
+    >>> d.decoded, d.missing, d.ended_at
+    (0, [], None)
+    """
+
+    expected: int | None = None
+    decoded: int = 0
+    missing: list = field(default_factory=list)
+    ended_at: int | None = None
+
+    def messages(self, what, max_frames=None):
+        """One sentence per kind of damage, naming the frames (none when intact)."""
+        out = []
+        if self.missing:
+            shown = ", ".join(map(str, self.missing[:10])) + (" ..." if len(self.missing) > 10 else "")
+            out.append(f"{what}: {len(self.missing)} frame(s) could not be decoded ({shown}); "
+                       f"they are gaps at their own indices, later frames keep theirs")
+        if self.ended_at is not None and (max_frames is None or self.ended_at < max_frames):
+            out.append(f"{what}: decoding stopped at frame {self.ended_at} of the "
+                       f"{self.expected} the file announces: it is cut short or damaged there")
+        return out
+
+    def as_dict(self):
+        """For result.json."""
+        return {"frames_expected": self.expected, "frames_decoded": self.decoded,
+                "frames_missing": list(self.missing), "decoding_ended_at": self.ended_at}
 
 
 @dataclass
@@ -38,6 +90,8 @@ class FrameSource:
         Frame rate stored in a video file, else None.
     max_frames : int or None
         Stop after this many frames.
+    damage : Damage or None
+        For a video, what its last reading met (frames missing, an early end).
 
     Examples
     --------
@@ -54,22 +108,33 @@ class FrameSource:
     fps: float | None
     _open: object
     max_frames: int | None = None
+    damage: Damage | None = None
 
     def __iter__(self):
-        """The frames as stored (grey or BGR colour), read ahead in a second thread."""
+        """The frames as stored (grey or BGR colour), read ahead in a second thread;
+        None where a video's frame could not be decoded."""
         return read_ahead(self._read(grey=False))
 
     def grey_frames(self):
-        """The frames converted to grey, the conversion done by the reading thread too."""
-        return read_ahead(self._read(grey=True))
+        """The frames converted to grey, the conversion done by the reading thread too
+        (a video's luma plane as decoded); None where a frame could not be decoded.
+        Damage met on the way is warned about when the frames run out."""
+        return self._told(read_ahead(self._read(grey=True)))
+
+    def _told(self, frames):
+        yield from frames
+        if self.damage is not None:
+            for message in self.damage.messages(self.description, self.max_frames):
+                warnings.warn(message, stacklevel=2)
 
     def _read(self, grey):
-        frames = self._open()
+        frames = self._open(grey)
         try:
             for i, frame in enumerate(itertools.islice(frames, self.max_frames)):
-                yield as_gray_frame(frame, f"frame {i}") if grey else frame
+                yield None if frame is None else (
+                    as_gray_frame(frame, f"frame {i}") if grey else frame)
         finally:
-            frames.close()      # a video's capture is released now, not when collected
+            frames.close()      # a video's container is closed now, not when collected
 
     @property
     def expected_frames(self):
@@ -133,7 +198,7 @@ def open_frames(path, max_frames=None) -> FrameSource:
 
 
 def _image_files(files, description, max_frames):
-    def read():
+    def read(grey):
         for f in files:
             img = cv2.imread(f, cv2.IMREAD_UNCHANGED)
             if img is None:
@@ -150,32 +215,104 @@ def _npy(path, max_frames):
     if arr.ndim not in (3, 4):
         raise InputError(f"{path}: array of shape {arr.shape}; need (T, H, W) or (T, H, W, 3)")
     return FrameSource(f"array {path} {arr.shape}", arr.shape[0], None,
-                       lambda: (np.asarray(f) for f in arr), max_frames)
+                       lambda grey: (np.asarray(f) for f in arr), max_frames)
 
 
 def _video(path, max_frames):
-    cap = cv2.VideoCapture(path)
-    if not cap.isOpened():
-        raise InputError(f"cannot open {path!r}: not a video OpenCV can read, an image "
-                         f"folder, a glob of images or a .npy array")
-    count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) or None
-    fps = cap.get(cv2.CAP_PROP_FPS) or None
-    ok, _ = cap.read()
-    cap.release()
-    if not ok:
+    try:
+        with av.open(path) as container:
+            if not container.streams.video:
+                raise InputError(f"{path!r} holds no video stream")
+            stream = container.streams.video[0]
+            rate = stream.average_rate or stream.guessed_rate
+            fps = float(rate) if rate else None
+            count = stream.frames or None
+            if count is None and stream.duration and fps and stream.time_base:
+                count = int(round(float(stream.duration * stream.time_base) * fps)) or None
+            first = next(_decoded(container, stream, Damage(), grey=True), None)
+    except av.error.FFmpegError as exc:
+        raise InputError(f"cannot open {path!r}: not a video FFmpeg can read, an image "
+                         f"folder, a glob of images or a .npy array ({exc})") from None
+    if first is None:
         raise InputError(f"{path!r} opens as a video but no frame can be decoded")
+    source = FrameSource(f"video {path}", count, fps, None, max_frames, Damage(expected=count))
 
-    def read():
-        capture = cv2.VideoCapture(path)
+    def read(grey):
+        source.damage = Damage(expected=count)
+        container = av.open(path)
         try:
-            while True:
-                ok, frame = capture.read()
-                if not ok:
-                    return
-                yield frame
+            stream = container.streams.video[0]
+            stream.thread_type = "AUTO"       # FFmpeg's own threads, outside the GIL
+            yield from _decoded(container, stream, source.damage, grey)
         finally:
-            capture.release()
-    return FrameSource(f"video {path}", count, fps, read, max_frames)
+            container.close()
+    source._open = read
+    return source
+
+
+def _decoded(container, stream, damage, grey):
+    """The stream's frames in order, each at the index its timestamp gives; None
+    for each index a damaged packet left without a frame. Records in
+    ``damage`` what was missing and where decoding stopped early."""
+    rate = stream.average_rate or stream.guessed_rate
+    base = stream.time_base
+    start = stream.start_time or 0
+    position = 0
+    packets = container.demux(stream)
+    while True:
+        try:
+            packet = next(packets)
+        except StopIteration:
+            break
+        except av.error.FFmpegError:        # the container itself is damaged from here
+            break
+        try:
+            frames = packet.decode()
+        except av.error.FFmpegError:
+            continue                        # its frames are missing: the next timestamp says
+
+        for frame in frames:
+            index = position
+            if frame.pts is not None and rate and base:
+                index = int(round(float((frame.pts - start) * base) * float(rate)))
+            if index < position:            # a repeated or reordered timestamp: keep order
+                index = position
+            for gap in range(position, index):
+                damage.missing.append(gap)
+                yield None
+            damage.decoded += 1
+            position = index + 1
+            yield _pixels(frame, grey)
+    if damage.expected is not None and position < damage.expected:
+        damage.ended_at = position
+
+
+#: 8-bit formats whose first plane is the luma (Y) or grey image itself.
+_LUMA_FIRST = frozenset({"yuv420p", "yuvj420p", "yuv422p", "yuvj422p", "yuv444p", "yuvj444p",
+                         "yuv411p", "yuv410p", "yuv440p", "nv12", "nv21", "gray"})
+
+
+#: Limited-range ("TV", 16-235) luma to full range (0-255), as image files and
+#: OpenCV's conversions have it.
+_FULL_RANGE = np.clip(np.rint((np.arange(256) - 16) * (255.0 / 219.0)), 0, 255).astype(np.uint8)
+
+
+def _pixels(frame, grey):
+    """A decoded frame as an array: its luma plane (8 or 16 bits, full range) or
+    BGR colour."""
+    if grey and frame.format.name in _LUMA_FIRST:
+        # The luma plane as decoded, without a colour conversion: rows are
+        # line_size apart; limited-range luma is stretched to full range.
+        plane = frame.planes[0]
+        rows = np.frombuffer(plane, np.uint8).reshape(-1, plane.line_size)
+        luma = rows[:frame.height, :frame.width]
+        full = frame.format.name.startswith("yuvj") or frame.format.name == "gray" \
+            or frame.color_range == 2
+        return np.ascontiguousarray(luma) if full else cv2.LUT(luma, _FULL_RANGE)
+    deep = max(c.bits for c in frame.format.components) > 8
+    if grey:
+        return frame.to_ndarray(format="gray16le" if deep else "gray")
+    return frame.to_ndarray(format="bgr48le" if deep else "bgr24")
 
 
 #: Frames decoded ahead of the tracker (a few MB at most for 1080p colour).

@@ -20,6 +20,8 @@ class Status(enum.IntEnum):
     position until re-acquisition finds it again.
     RECOVERED: found again by re-acquisition (its reference windows searched
     over a wide box) after a doubtful match or none.
+    NO_FRAME: the frame itself is missing (a video frame that could not be
+    decoded); no position, and the motion carries on across the gap.
 
     Examples
     --------
@@ -34,6 +36,7 @@ class Status(enum.IntEnum):
     LOST = 4
     OUT_OF_FRAME = 5
     RECOVERED = 6
+    NO_FRAME = 7
 
     @property
     def label(self) -> str:

@@ -149,7 +149,11 @@ class Tracker:
 
         Parameters
         ----------
-        frame : ndarray, shape (H, W) or (H, W, 3)
+        frame : ndarray, shape (H, W) or (H, W, 3), or None
+            None for a frame that is missing (a video frame that could not be
+            decoded): it gets a row in which every point still searched has
+            status NO_FRAME and no position, and their motion carries on
+            across it.
 
         Returns
         -------
@@ -160,6 +164,9 @@ class Tracker:
         if not self._started:
             raise RuntimeError("call start(frames, init) before update(frame)")
         index = len(self._history)
+        if frame is None:
+            self._skip()
+            return self._latest()
         grey, current = self._prep.prepare(frame, index)     # a bad frame is refused whole
         frames = FramePair(index, self._grey, self._frame, grey, current)
         record = FrameRecord.empty(self._history.n_points)
@@ -198,6 +205,22 @@ class Tracker:
         return self._history.result(self.names, self.params.replace(presmooth=self._prep.sigma))
 
     # -------------------------------------------------------------- internals
+    def _skip(self):
+        """A missing frame: its row has no positions; points still searched are
+        NO_FRAME and carry on from their predictions (which the next frame's
+        motion history holds as their tracking positions)."""
+        record = FrameRecord.empty(self._history.n_points)
+        record.status[:] = self._history.last().status    # LOST, OUT_OF_FRAME persist
+        active = self._points.active_points()
+        if len(active):
+            depth = np.minimum(3, len(self._history) - self._points.history_from[active])
+            for j, d in zip(active.tolist(), depth.tolist()):
+                _, _, m = motion.predict(self._history.recent([j], max(int(d), 1))[0])
+                record.tracked[j] = m
+            record.status[active] = Status.NO_FRAME
+        self._history.append(record)
+        self._recent.clear()         # tracking back from a placed point stops at a gap
+
     def _close_frame(self, active, frames, record):
         """Append ``record`` for a frame whose step was cut short: its active
         points without a position become LOST."""
