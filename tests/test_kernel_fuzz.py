@@ -1,0 +1,155 @@
+"""Fuzzing the compiled kernel's entry points with hostile arguments: shapes that
+disagree, empty and one-pixel frames, even or zero window sizes, NaN, infinite
+and huge coordinates, every pixel type. Each call must either work or raise
+ValueError / TypeError: never crash, never read outside an array. CI runs these
+under AddressSanitizer and UndefinedBehaviorSanitizer with
+FANTRACK_FUZZ_EXAMPLES=10000 (``.ci/run``); the plain suite runs fewer."""
+import os
+
+import numpy as np
+from hypothesis import HealthCheck, event, given, settings, strategies as st
+
+from fantrack import _ncc
+
+EXAMPLES = int(os.environ.get("FANTRACK_FUZZ_EXAMPLES", "300"))
+SETTINGS = settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
+                    suppress_health_check=list(HealthCheck))
+REFUSED = (ValueError, TypeError, MemoryError)
+DTYPES = (np.uint8, np.uint16, np.float32, np.float64)
+# Coordinates as a user, a bug or a corrupted file might hand them over.
+HOSTILE = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from(
+    [0.0, -1.0, -0.5, 1e9, -1e9, 1e300, 2.0 ** 63, 4.5, np.nextafter(0.0, 1.0)]))
+
+
+@st.composite
+def frames(draw):
+    h, w = draw(st.integers(0, 24)), draw(st.integers(0, 24))
+    dtype = draw(st.sampled_from(DTYPES))
+    seed = draw(st.integers(0, 2 ** 16))
+    f = np.random.default_rng(seed).uniform(0, 255, (h, w))
+    if dtype in (np.float32, np.float64) and draw(st.booleans()):
+        f.flat[:draw(st.integers(0, f.size))] = draw(st.sampled_from([np.nan, np.inf, 1e300]))
+    with np.errstate(over="ignore", invalid="ignore"):
+        return np.ascontiguousarray(f.astype(dtype))
+
+
+def _config(draw):
+    return _ncc.StepConfig(
+        threshold=draw(st.floats(-1, 1)), theta=draw(st.floats(0.01, 1)),
+        v_max=draw(st.floats(0.1, 300)), beta_min=draw(st.floats(1, 360)),
+        beta_max=360.0, r_min=draw(st.floats(0, 50)), w1=0.15, w2=0.15, w3=0.7,
+        v0=draw(st.floats(0.1, 100)), anchor_threshold=draw(st.floats(0, 1)),
+        n_max=draw(st.integers(1, 6)), anchor_radius=draw(st.integers(0, 6)),
+        subpixel=draw(st.sampled_from(["off", "report", "track"])))
+
+
+def _spoil(data, choices):
+    """Which one argument to make hostile (None: all well-formed, most often)."""
+    return data.draw(st.one_of(st.just(None), st.just(None), st.sampled_from(choices)))
+
+
+@SETTINGS
+@given(frame=frames(), data=st.data())
+def test_ncc_patch_never_crashes(frame, data):
+    spoil = _spoil(data, ["window", "candidates", "axis", "out"])
+    h, w = frame.shape
+    wv = 2 * data.draw(st.integers(0, 4)) + 1 if spoil != "window" else data.draw(st.integers(0, 9))
+    wu = 2 * data.draw(st.integers(0, 4)) + 1 if spoil != "window" else data.draw(st.integers(0, 9))
+    k = data.draw(st.integers(0, 6))
+    inside = lambda side, half: data.draw(st.integers(half, max(half, side - 1 - half)))
+    cands = np.array([[inside(w, wu // 2), inside(h, wv // 2)] if spoil != "candidates" else
+                      [data.draw(st.integers(-30, 40)), data.draw(st.integers(-30, 40))]
+                      for _ in range(k)], dtype=np.intp).reshape(k, 2)
+    if spoil == "axis":
+        cands = np.ascontiguousarray(cands[:, :1])
+    out = np.empty(k if spoil != "out" else k + data.draw(st.sampled_from([-1, 1])) if k else 1)
+    template = np.random.default_rng(k).uniform(0, 255, (wv, wu))
+    try:
+        _ncc.ncc_patch(template, frame, cands, out)
+    except REFUSED:
+        event("refused")
+        return
+    event("ran")
+    if np.all(np.isfinite(frame)) and np.max(np.abs(frame.astype(np.float64)), initial=0) < 1e150:
+        assert np.all(np.isfinite(out)) and np.all(np.abs(out) <= 1.0)   # else NaN in, NaN out
+
+
+@SETTINGS
+@given(frame=frames(), data=st.data())
+def test_cut_patch_never_crashes(frame, data):
+    spoil = _spoil(data, ["window", "x", "y"])
+    h, w = frame.shape
+    v, u = data.draw(st.integers(0, 4)), data.draw(st.integers(0, 4))
+    out = np.empty((2 * v + 1, 2 * u + 1) if spoil != "window" else
+                   (data.draw(st.integers(0, 9)), data.draw(st.integers(0, 9))))
+    x = data.draw(HOSTILE) if spoil == "x" else data.draw(st.floats(u, max(u, w - 1 - u)))
+    y = data.draw(HOSTILE) if spoil == "y" else data.draw(st.floats(v, max(v, h - 1 - v)))
+    try:
+        _ncc.cut_patch(frame, x, y, out)
+    except REFUSED:
+        event("refused")
+        return
+    event("ran")
+
+
+@SETTINGS
+@given(frame=frames(), data=st.data())
+def test_step_points_never_crashes(frame, data):
+    config = _config(data.draw)
+    spoil = _spoil(data, ["count", "window", "history", "depth", "rows", "references"])
+    n = data.draw(st.integers(0, 3))
+    half = data.draw(st.integers(0, 3))
+    wv = wu = 2 * half + 1
+    if spoil == "window":
+        wv, wu = data.draw(st.sampled_from([(2, 2), (0, 3), (3, 4), (1, 0)]))
+    odd = data.draw(st.sampled_from(list(_ARRAYS)))
+    count = lambda name: n + data.draw(st.sampled_from([-1, 1])) if (
+        spoil == "count" and name == odd and n) else n
+    depth = data.draw(st.integers(1, 3)) if spoil != "depth" else data.draw(st.sampled_from([0, 4]))
+    h, w = frame.shape
+    history = np.zeros((n, depth, 2))
+    for a in range(n):
+        for k in range(depth):
+            history[a, k] = (data.draw(st.floats(0, max(w - 1, 0))),
+                             data.draw(st.floats(0, max(h - 1, 0))))
+    if spoil == "history" and n:
+        history[data.draw(st.integers(0, n - 1)), -1] = [data.draw(HOSTILE), data.draw(HOSTILE)]
+    rng = np.random.default_rng(data.draw(st.integers(0, 2 ** 16)))
+    k_refs = data.draw(st.integers(1, 2)) if spoil != "references" else 0
+    rows_width = 6 if spoil != "rows" else data.draw(st.sampled_from([5, 7]))
+    args = dict(
+        templates=rng.uniform(0, 255, (count("templates"), wv, wu)),
+        anchors=rng.uniform(0, 255, (count("anchors"), wv, wu)),
+        anchor_offsets=np.zeros((count("anchor_offsets"), 2)),
+        references=rng.uniform(0, 255, (count("references"), k_refs, wv, wu)), frame=frame,
+        history=np.ascontiguousarray(history),
+        rows=np.zeros((count("rows"), config.n_max, rows_width)),
+        n_keep=np.zeros(count("n_keep"), np.intp), best=np.zeros(count("best"), np.intp),
+        fresh=np.zeros((count("fresh"), wv, wu)), n_region=np.zeros(count("n_region"), np.intp),
+        phi_max=np.zeros(count("phi_max")), reference_phi=np.zeros(count("reference_phi")))
+    try:
+        _ncc.step_points(config, **args)
+    except REFUSED:
+        event("refused")
+        return
+    event("ran")
+    keep = args["n_keep"]
+    assert np.all((keep >= 0) & (keep <= config.n_max))
+    assert np.all((args["best"] >= -1) & (args["best"] < np.maximum(keep, 1)))
+
+
+_ARRAYS = ("templates", "anchors", "anchor_offsets", "references", "rows", "n_keep", "best",
+           "fresh", "n_region", "phi_max", "reference_phi")
+
+
+def test_step_config_refuses_what_it_cannot_use():
+    good = dict(threshold=0.5, theta=0.99, v_max=12.0, beta_min=40.0, beta_max=360.0,
+                r_min=3.0, w1=0.15, w2=0.15, w3=0.7, v0=12.0, anchor_threshold=0.6, n_max=5,
+                anchor_radius=4, subpixel="report")
+    for key, bad in [("v_max", np.nan), ("v_max", 0.0), ("n_max", 0), ("anchor_radius", -1),
+                     ("anchor_radius", 10 ** 6), ("subpixel", "sometimes"), ("theta", np.inf)]:
+        try:
+            _ncc.StepConfig(**dict(good, **{key: bad}))
+        except REFUSED:
+            continue
+        raise AssertionError(f"StepConfig took {key}={bad!r}")
