@@ -227,27 +227,37 @@ def test_scaling_window(benchmark, runner300, half, tracker):
 
 
 # ------------------------------------------------------------------- memory
-def test_memory_stays_flat_when_streaming_5000_frames():
-    """Not timed: traced memory after 1,000 and after 5,000 streamed frames."""
-    base = _texture_sequence(1, shift=0)[0]
-    init = np.array([(100.0 + 40 * j, 200.0) for j in range(7)])
-
-    def frames(n):
-        for t in range(n):
-            yield np.roll(base, t % 50, axis=1)   # content moves 1 px/frame, wraps each 50
-
-    tracker = fantrack.Tracker()
+def _traced_growth(tracker, base, n_frames, marks):
+    """Traced memory (bytes) at each of ``marks`` while ``n_frames`` stream
+    through ``tracker`` (content moving 1 px/frame, wrapping every 50)."""
     tracemalloc.start()
-    tracker.start(base, init)
-    marks = {}
-    for t, f in enumerate(frames(5000), start=1):
-        tracker.update(f)
-        if t in (1000, 5000):
-            marks[t] = tracemalloc.get_traced_memory()[0]
-    tracemalloc.stop()
-    per_frame = (marks[5000] - marks[1000]) / 4000
-    print(f"\ntraced memory: {marks[1000] / 1e6:.2f} MB after 1,000 frames, "
-          f"{marks[5000] / 1e6:.2f} MB after 5,000: {per_frame:.0f} bytes per frame for 7 points")
-    # What grows is the result itself: five small arrays per frame (~0.9 KB for
-    # 7 points); frames and N-sets are not kept.
-    assert per_frame < 2000
+    seen = {}
+    try:
+        for t in range(1, n_frames + 1):
+            tracker.update(np.roll(base, t % 50, axis=1))
+            if t in marks:
+                seen[t] = tracemalloc.get_traced_memory()[0]
+    finally:
+        tracemalloc.stop()
+    return seen
+
+
+def test_memory_stays_flat_when_streaming_100000_frames_to_disk(tmp_path):
+    """Not timed: traced memory growth while frames stream, kept in memory
+    (5,000 frames) and streamed to disk (100,000 frames, the target's run)."""
+    base = _texture_sequence(1, shift=0)[0][:200, :400]
+    init = np.array([(60.0 + 40 * j, 100.0) for j in range(7)])
+    kept = fantrack.Tracker()
+    kept.start(base, init)
+    m = _traced_growth(kept, base, 5_000, (1_000, 5_000))
+    in_memory = (m[5_000] - m[1_000]) / 4_000
+    streamed = fantrack.Tracker(store=tmp_path / "frames")
+    streamed.start(base, init)
+    marks = (2_000, 100_000)
+    m = _traced_growth(streamed, base, 100_000, marks)
+    growth = m[100_000] - m[2_000]
+    print(f"\ntraced memory, 7 points: kept in memory {in_memory:.0f} bytes per frame; streamed "
+          f"to disk {growth / 1e6:.2f} MB from frame 2,000 to 100,000 "
+          f"({growth / 98_000:.1f} bytes per frame)")
+    assert in_memory < 1_000
+    assert growth < 10e6

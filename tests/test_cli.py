@@ -501,3 +501,26 @@ def test_a_damaged_video_is_tracked_with_gaps_where_frames_are_missing(tmp_path,
     for r in rows[13:]:
         t = int(r["frame"])
         assert abs(float(r["x"]) - truth[t][0]) < 1.5 and r["status"] != "no_frame", r
+
+
+def test_a_run_streams_its_frames_to_out_and_leaves_no_trace_of_it(tmp_path, capsys, small_run,
+                                                                   monkeypatch):
+    seq, expected = small_run
+    np.save(tmp_path / "frames.npy", seq.frames)
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / ".frames-999999999").mkdir()            # what a killed run left
+    (out / ".frames-999999999" / "status.bin").write_bytes(b"\0" * 14)
+    seen = {}
+    original = fantrack.cli.track
+
+    def watching(*a, **k):
+        seen["store"] = k["store"]
+        return original(*a, **k)
+    monkeypatch.setattr("fantrack.cli.track", watching)
+    assert _run(capsys, "track", tmp_path / "frames.npy", "--init", _init_json(tmp_path, seq),
+                "--out", out, "--quiet", "--no-pictures")[0] == 0
+    assert pathlib.Path(seen["store"]).parent == out
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]
+    saved, _ = Result.load(out / "result.npz")
+    assert np.array_equal(saved.points, expected.points, equal_nan=True)

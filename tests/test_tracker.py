@@ -476,3 +476,43 @@ def test_a_missing_frame_is_a_gap_and_the_motion_carries_on(backend):
     assert np.max(np.abs(r.points[8:, 0] - np.array(truth[8:]))) < 0.6
     with pytest.raises(ValueError, match="start frame 0 is missing"):
         track([None] + frames[1:], [truth[0]])
+
+
+# --------------------------------------------------------------- streaming to disk
+def test_frames_streamed_to_disk_give_the_same_result(tmp_path):
+    from fantrack import synthetic
+    seq = synthetic.runner(length=90, seed=5)
+    truth = seq.points
+    answer = lambda e: truth[e.frame_index, seq.names.index(e.point_name)]   # smoothing, backtracking
+    kept = track(seq.frames, truth[:3], names=seq.names, on_lost=answer)
+    store = tmp_path / "frames"
+    streamed = track(seq.frames, truth[:3], names=seq.names, on_lost=answer, store=store)
+    for field in ("points", "status", "phi", "score", "reference_phi", "confidence"):
+        assert np.array_equal(getattr(kept, field), getattr(streamed, field), equal_nan=True), field
+    assert sorted(p.name for p in store.iterdir()) == [
+        "phi.bin", "reference_phi.bin", "reported.bin", "score.bin", "status.bin"]
+    # everything but the revisable frames went to disk as it settled
+    assert (store / "status.bin").stat().st_size >= (90 - 40) * len(seq.names)
+
+
+def test_memory_stays_flat_while_frames_stream_to_disk(tmp_path):
+    import tracemalloc
+    rng = np.random.default_rng(0)
+    import cv2
+    base = cv2.GaussianBlur(rng.uniform(0, 255, (96, 160)), (0, 0), 1.5).astype(np.uint8)
+    init = np.array([(40.0 + 20 * j, 48.0) for j in range(5)])
+    tracker = Tracker(store=tmp_path / "frames")
+    tracker.start(base, init)
+    tracemalloc.start()
+    try:
+        marks = {}
+        for t in range(1, 5_001):
+            tracker.update(np.roll(base, t % 40, axis=1))
+            if t in (2_000, 5_000):
+                marks[t] = tracemalloc.get_traced_memory()[0]
+    finally:
+        tracemalloc.stop()
+    per_frame = (marks[5_000] - marks[2_000]) / 3_000
+    # (after the first 2,000 frames, which fill NumPy's and Python's own caches)
+    assert per_frame < 20, per_frame           # in memory it would be ~200 bytes per frame
+    assert tracker.result().n_frames == 5_001

@@ -4,13 +4,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import shutil
 import sys
 import time
 import traceback
 import warnings
 
 from . import __version__, synthetic
-from .export import (OVERLAY_MAX_FPS, check_output_options, kinematics_table,
+from .export import (OVERLAY_MAX_FPS, STORE_PREFIX, check_output_options, kinematics_table,
                      prepare_out_dir, write_frame_pictures, write_kinematics_csv, write_outputs)
 from .figures import save_kinematics_png
 from .metrics import accuracy_table, point_errors
@@ -230,11 +231,15 @@ def _track(args) -> int:
     progress = Progress(source.expected_frames, enabled=not args.quiet)
     start = time.perf_counter()
     extra = {"init_file": os.path.abspath(args.init)}
+    # Frames stream to disk as they settle, so that memory stays flat.
+    store = os.path.join(os.path.abspath(args.out), f"{STORE_PREFIX}{os.getpid()}")
     try:
-        result = track(source.grey_frames(), init, params=params, names=names, progress=progress)
+        result = track(source.grey_frames(), init, params=params, names=names, progress=progress,
+                       store=store)
     except BaseException as exc:
         progress.close()
         kept = _keep_partial(args, exc, source, fps, time.perf_counter() - start, extra)
+        shutil.rmtree(store, ignore_errors=True)
         if isinstance(exc, _INPUT_ERRORS):          # the input's fault: still one line
             raise UserError(f"{exc}; {kept}" if kept else str(exc)) from None
         if isinstance(exc, Exception):
@@ -244,6 +249,7 @@ def _track(args) -> int:
         raise
     elapsed = time.perf_counter() - start
     progress.close()
+    shutil.rmtree(store, ignore_errors=True)        # the result holds its own arrays
     if source.damage is not None:
         extra.update(source.damage.as_dict())
     written = write_outputs(args.out, result, source, source=source.description, fps=fps,

@@ -6,6 +6,7 @@ import glob
 import json
 import math
 import os
+import shutil
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -18,7 +19,7 @@ from .status import Status
 
 __all__ = ["KinematicsTable", "kinematics_table", "write_dlc_csv", "write_kinematics_csv",
            "write_frame_pictures", "write_outputs", "dlc_likelihood", "check_output_options",
-           "prepare_out_dir", "OUTPUT_FILES", "OVERLAY_MAX_FPS"]
+           "prepare_out_dir", "OUTPUT_FILES", "OVERLAY_MAX_FPS", "STORE_PREFIX"]
 
 #: Every file a run may write into its output folder.
 OUTPUT_FILES = ("points.csv", "result.npz", "points_dlc.csv", "kinematics.csv", "kinematics.png",
@@ -26,6 +27,8 @@ OUTPUT_FILES = ("points.csv", "result.npz", "points_dlc.csv", "kinematics.csv", 
 #: The overlay video plays at the footage's frame rate up to this; faster
 #: (high-speed) footage is shown slowed down to it. Kinematics use the true rate.
 OVERLAY_MAX_FPS = 240.0
+#: Hidden folder in ``--out`` the frames of a running run stream to (its pid follows).
+STORE_PREFIX = ".frames-"
 #: Frame rates above this are taken for a typing error (the fastest cameras
 #: record a few million frames per second).
 MAX_FPS = 1e7
@@ -65,7 +68,8 @@ def check_output_options(fps=None, scale=None, cutoff=None):
 def prepare_out_dir(out_dir):
     """Make ``out_dir`` ready for a run's files before the run starts: create
     it, prove it writable, and remove what killed runs left there (hidden
-    ``.part`` files of fantrack's outputs). Raises OSError naming the folder.
+    ``.part`` files of fantrack's outputs, and the frames they streamed to a
+    hidden ``.frames-<pid>`` folder). Raises OSError naming the folder.
 
     Examples
     --------
@@ -92,7 +96,25 @@ def prepare_out_dir(out_dir):
                 os.unlink(stale)
             except OSError:
                 pass        # another run's file in use, or gone already
+    for stale in glob.glob(os.path.join(glob.escape(out_dir), f"{STORE_PREFIX}*")):
+        pid = os.path.basename(stale)[len(STORE_PREFIX):]
+        if pid.isdigit() and not _running(int(pid)):
+            shutil.rmtree(stale, ignore_errors=True)     # a killed run's streamed frames
     return out_dir
+
+
+def _running(pid):
+    """Whether another process ``pid`` runs (a run still streaming its frames);
+    this process's own folder is from a run that has ended."""
+    if pid == os.getpid():
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 @dataclass

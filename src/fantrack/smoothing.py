@@ -240,7 +240,7 @@ def join_backwards(history, j, placed_at, backward):
 
     >>> from fantrack import Params, Result, Status
     >>> from fantrack.history import FrameRecord, History
-    >>> h = History(1, keep_nsets=2)
+    >>> h = History(1, keep_nsets=2, horizon=6)
     >>> for t in range(6):
     ...     h.append(FrameRecord.placed([(10.0 + 3 * max(t - 1, 0), 5.0)]))
     >>> back = Result(np.array([[[10.0, 5.0]]] * 6), np.full((6, 1), Status.TRACKED, np.int8),

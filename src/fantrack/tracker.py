@@ -52,6 +52,11 @@ class Tracker:
         lost; a returned point is taken as placed by hand (status MANUAL) and
         the trajectory around it is smoothed. None falls back to
         ``params.policy``.
+    store : str or path-like, optional
+        A folder to stream the frames to as they settle (past the reach of
+        correction, smoothing and tracking back), so that memory stays flat
+        however long the recording; None keeps them in memory (about 40
+        bytes per point and frame). The folder is the caller's to remove.
 
     Notes
     -----
@@ -72,7 +77,7 @@ class Tracker:
     """
 
     def __init__(self, params: Optional[Params] = None, names=None,
-                 on_lost: Optional[Callable[[LostEvent], object]] = None):
+                 on_lost: Optional[Callable[[LostEvent], object]] = None, store=None):
         if params is None:
             params = Params()
         if not isinstance(params, Params):
@@ -82,6 +87,7 @@ class Tracker:
         self.params = params
         self.on_lost = on_lost
         self._names_arg = names
+        self._store = store
         self._started = False
 
     def start(self, frames, init):
@@ -113,7 +119,11 @@ class Tracker:
         last_grey = grey[-1].astype(self._prep.dtype, copy=False)
         self._prep.choose_sigma(last_grey, placed[-1][fits], p)
         self._grey, self._frame = self._prep.prepare_grey(last_grey)
-        self._history = History(placed.shape[1], keep_nsets=2 * p.smooth_window + 1)
+        # Revisable: the smoothing's span around a placed point, and how far
+        # tracking back from one mends.
+        self._history = History(placed.shape[1], keep_nsets=2 * p.smooth_window + 1,
+                                horizon=max(2 * p.smooth_window + 1, p.backtrack_window + 1) + 1,
+                                store=self._store)
         for points in placed:
             record = FrameRecord.placed(points)
             record.clear_point(~fits, Status.OUT_OF_FRAME)
@@ -196,6 +206,12 @@ class Tracker:
                 self._backtrack(j, index)
         self._smooth(final=False)
         return self._latest()
+
+    def close(self):
+        """Close the files of a ``store`` folder (the frames so far stay there);
+        further frames cannot be added."""
+        if self._started:
+            self._history.close()
 
     def result(self) -> Result:
         """All frames so far as a :class:`Result` (pending smoothing is applied)."""
@@ -337,7 +353,8 @@ class Tracker:
                 self._points.templates[j] = self._matcher.cut(self._frame, last.tracked[j])[0]
 
 
-def track(frames, init, *, params=None, names=None, on_lost=None, progress=None) -> Result:
+def track(frames, init, *, params=None, names=None, on_lost=None, progress=None,
+          store=None) -> Result:
     """Track hand-placed points through a whole sequence.
 
     Parameters
@@ -353,6 +370,8 @@ def track(frames, init, *, params=None, names=None, on_lost=None, progress=None)
         See :class:`Tracker`.
     progress : callable, optional
         Called as ``progress(frames_done)`` after each frame.
+    store : str or path-like, optional
+        Stream settled frames to this folder (see :class:`Tracker`).
 
     Returns
     -------
@@ -375,7 +394,7 @@ def track(frames, init, *, params=None, names=None, on_lost=None, progress=None)
     >>> bool(np.hypot(*(result.points[19, 0] - seq.points[19, 0])) < 2)
     True
     """
-    tracker = Tracker(params=params, names=names, on_lost=on_lost)
+    tracker = Tracker(params=params, names=names, on_lost=on_lost, store=store)
     init_arr = as_points(init, "init")
     n_start = 3 if init_arr.ndim == 3 else 1
     iterator, first = _split_start(frames, n_start)
@@ -388,13 +407,15 @@ def track(frames, init, *, params=None, names=None, on_lost=None, progress=None)
             done += 1
             if progress is not None:
                 progress(done)
+        if done == n_start:
+            raise InputError(f"frames holds {n_start} frame(s); tracking from {n_start} initial "
+                             f"frame(s) needs at least {n_start + 1}")
+        return tracker.result()
     except BaseException as exc:
         _attach_partial(exc, tracker)
         raise
-    if done == n_start:
-        raise InputError(f"frames holds {n_start} frame(s); tracking from {n_start} initial "
-                         f"frame(s) needs at least {n_start + 1}")
-    return tracker.result()
+    finally:
+        tracker.close()
 
 
 def _attach_partial(exc, tracker):
