@@ -379,7 +379,8 @@ def test_high_speed_footage_plays_slowed_and_keeps_its_rate_for_kinematics(tmp_p
     code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init",
                         _init_json(tmp_path, seq), "--out", out, "--quiet", "--fps", "1e6")
     assert code == 0, err
-    assert json.loads((out / "result.json").read_text())["fps"] == 1e6
+    info = json.loads((out / "result.json").read_text())
+    assert info["fps"] == 1e6 and info["complete"] is True
     cap = cv2.VideoCapture(str(out / "overlay.mp4"))
     assert cap.get(cv2.CAP_PROP_FPS) == pytest.approx(fantrack.export.OVERLAY_MAX_FPS)
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == len(seq.frames)

@@ -254,7 +254,7 @@ def _track(args) -> int:
         extra.update(source.damage.as_dict())
     written = write_outputs(args.out, result, source, source=source.description, fps=fps,
                             scale=args.scale, cutoff=args.cutoff, elapsed=elapsed,
-                            pictures=not args.no_pictures, extra=dict(extra, complete=True))
+                            pictures=not args.no_pictures, extra=extra)
     if not args.quiet:
         counts = ", ".join(f"{k} {v}" for k, v in result.counts().items() if v)
         print(f"tracked {len(names)} points through {result.n_frames} frames in {elapsed:.1f} s "

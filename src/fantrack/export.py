@@ -388,7 +388,7 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
             written += write_frame_pictures(out_dir, result, frames,
                                             video_fps or min(fps or 25.0, OVERLAY_MAX_FPS))
     from . import __version__
-    info = dict(meta, fantrack_version=__version__, frames=int(result.n_frames),
+    info = dict(meta, complete=True, fantrack_version=__version__, frames=int(result.n_frames),
                 points=list(result.names), params=result.params.to_dict(),
                 status_counts=result.counts(),
                 status_counts_per_point={

@@ -65,8 +65,11 @@ class Damage:
             out.append(f"{what}: {len(self.missing)} frame(s) could not be decoded ({shown}); "
                        f"they are gaps at their own indices, later frames keep theirs")
         if self.ended_at is not None and (max_frames is None or self.ended_at < max_frames):
+            short = self.expected - self.ended_at
             out.append(f"{what}: decoding stopped at frame {self.ended_at} of the "
-                       f"{self.expected} the file announces: it is cut short or damaged there")
+                       f"{self.expected} the file announces: it is cut short there, or damaged "
+                       f"where the container itself lost count, and then frames after the "
+                       f"damage may sit up to {short} frame(s) early")
         return out
 
     def as_dict(self):
