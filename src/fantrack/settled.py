@@ -3,7 +3,7 @@
 Correction, smoothing and tracking back from a placed point revise only the
 latest frames (``fantrack.history`` keeps those as records); everything older
 is settled: five small arrays per frame, appended here. In memory they take
-about 40 bytes per point and frame; given a folder, they go to disk as they
+about 50 bytes per point and frame; given a folder, they go to disk as they
 come, so that memory stays flat however long the recording.
 """
 from __future__ import annotations

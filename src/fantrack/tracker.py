@@ -55,7 +55,7 @@ class Tracker:
     store : str or path-like, optional
         A folder to stream the frames to as they settle (past the reach of
         correction, smoothing and tracking back), so that memory stays flat
-        however long the recording; None keeps them in memory (about 40
+        however long the recording; None keeps them in memory (about 50
         bytes per point and frame). The folder is the caller's to remove.
 
     Notes
