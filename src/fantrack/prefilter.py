@@ -68,6 +68,8 @@ def _residuals(image):
 
 #: Half-size (px) of the patch around each point the noise is measured on.
 NOISE_PATCH = 24
+#: Points whose patches the noise is measured on, at most.
+NOISE_POINTS = 64
 
 
 def contrast_to_noise(frame, points, u, v):
@@ -99,8 +101,15 @@ def contrast_to_noise(frame, points, u, v):
     f = np.asarray(frame, dtype=np.float64)
     height, width = f.shape
     spread, residuals = [], []
-    for x, y in np.rint(np.asarray(points, dtype=np.float64)).astype(int):
+    placed = np.rint(np.asarray(points, dtype=np.float64)).astype(int)
+    # The noise from at most NOISE_POINTS of them, spread over the list: enough
+    # for its median, and a start with hundreds of points stays quick.
+    sampled = set(np.linspace(0, len(placed) - 1, min(len(placed), NOISE_POINTS)).round()
+                  .astype(int).tolist())
+    for k, (x, y) in enumerate(placed):
         spread.append(f[y - v:y + v + 1, x - u:x + u + 1].std())
+        if k not in sampled:
+            continue
         patch = f[max(y - NOISE_PATCH, 0):min(y + NOISE_PATCH + 1, height),
                   max(x - NOISE_PATCH, 0):min(x + NOISE_PATCH + 1, width)]
         residuals.append(_residuals(patch))

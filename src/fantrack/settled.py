@@ -8,6 +8,7 @@ come, so that memory stays flat however long the recording.
 """
 from __future__ import annotations
 
+import bisect
 import os
 import shutil
 
@@ -18,7 +19,9 @@ __all__ = ["SettledFrames", "FIELDS"]
 #: What a settled frame keeps, per point: name, dtype, trailing shape.
 FIELDS = (("reported", np.float64, (2,)), ("status", np.int8, ()), ("phi", np.float64, ()),
           ("score", np.float64, ()), ("reference_phi", np.float64, ()))
-#: Frames per in-memory chunk.
+#: Frames in the first in-memory chunk; each next one is twice as long, up to CHUNK.
+FIRST_CHUNK = 64
+#: Frames per in-memory chunk, at most.
 CHUNK = 4096
 
 
@@ -48,7 +51,7 @@ class SettledFrames:
         self._shapes = {name: (n_points,) + tail for name, _, tail in FIELDS}
         self._dtypes = {name: np.dtype(dtype) for name, dtype, _ in FIELDS}
         if self.folder is None:
-            self._chunks = []
+            self._chunks, self._starts, self._filled = [], [], 0
         else:
             os.makedirs(self.folder, exist_ok=True)
             self._files = {name: open(self._path(name), "w+b", buffering=1 << 16)
@@ -63,13 +66,16 @@ class SettledFrames:
     def append(self, record):
         """Settle the next frame (a ``fantrack.history.FrameRecord``)."""
         if self.folder is None:
-            k = self._count % CHUNK
-            if k == 0:
-                self._chunks.append({name: np.empty((CHUNK,) + self._shapes[name], dtype)
+            if not self._chunks or self._filled == len(self._chunks[-1]["status"]):
+                size = min(FIRST_CHUNK << len(self._chunks), CHUNK)
+                self._chunks.append({name: np.empty((size,) + self._shapes[name], dtype)
                                      for name, dtype, _ in FIELDS})
+                self._starts.append(self._count)
+                self._filled = 0
             chunk = self._chunks[-1]
             for name, _, _ in FIELDS:
-                chunk[name][k] = getattr(record, name)
+                chunk[name][self._filled] = getattr(record, name)
+            self._filled += 1
         else:
             for name, _, _ in FIELDS:
                 self._files[name].write(np.ascontiguousarray(
@@ -85,7 +91,8 @@ class SettledFrames:
         values = {}
         for name, dtype, _ in FIELDS:
             if self.folder is None:
-                values[name] = self._chunks[t // CHUNK][name][t % CHUNK].copy()
+                c = bisect.bisect_right(self._starts, t) - 1
+                values[name] = self._chunks[c][name][t - self._starts[c]].copy()
             else:
                 fh = self._files[name]
                 fh.flush()
@@ -105,9 +112,10 @@ class SettledFrames:
         for name, dtype, _ in FIELDS:
             shape = (self._count,) + self._shapes[name]
             if self.folder is None:
-                parts = [c[name] for c in self._chunks]
-                whole = np.concatenate(parts) if parts else np.empty((0,) + shape[1:], dtype)
-                out[name] = whole[:self._count]
+                parts = [c[name] for c in self._chunks[:-1]]
+                if self._chunks:
+                    parts.append(self._chunks[-1][name][:self._filled])
+                out[name] = np.concatenate(parts) if parts else np.empty(shape, dtype)
             elif self._count == 0:
                 out[name] = np.empty(shape, dtype)
             else:
