@@ -113,14 +113,17 @@ def _mjpeg(path, frames, fps=25.0):
     return starts
 
 
-def damaged_video(tmp_path, frames, spoil=(), cut_at=None):
+def damaged_video(tmp_path, frames, spoil=(), cut_at=None, spoil_headers=()):
     """The frames as an MJPEG AVI with the JPEG data of frames ``spoil``
-    overwritten, or the file cut short in frame ``cut_at``."""
+    overwritten, the chunk headers of frames ``spoil_headers`` broken (the
+    demuxer then loses count), or the file cut short in frame ``cut_at``."""
     path = tmp_path / "clip.avi"
     starts = _mjpeg(path, frames)
     data = bytearray(path.read_bytes())
     for t in spoil:
         data[starts[t] + 200:starts[t] + 400] = bytes(200)
+    for t in spoil_headers:
+        data[starts[t] - 8:starts[t] - 4] = b"xxxx"
     if cut_at is not None:
         data = data[:starts[cut_at] + 100]
     path.write_bytes(bytes(data))
@@ -134,9 +137,12 @@ def _numbered_frames(n=24):
     return [np.clip(40 + 6 * t + noise, 0, 255).astype(np.uint8) for t in range(n)]
 
 
-def test_a_frame_that_cannot_be_decoded_is_a_gap_at_its_own_index(tmp_path):
+@pytest.mark.parametrize("damage", ["frame data", "chunk headers"])
+def test_a_frame_that_cannot_be_decoded_is_a_gap_at_its_own_index(tmp_path, damage):
     frames = _numbered_frames()
-    path = damaged_video(tmp_path, frames, spoil=(10, 11, 12))
+    spoilt = (10, 11, 12)
+    path = (damaged_video(tmp_path, frames, spoil=spoilt) if damage == "frame data" else
+            damaged_video(tmp_path, frames, spoil_headers=spoilt))
     source = open_frames(path)
     with pytest.warns(UserWarning, match=r"3 frame\(s\) could not be decoded \(10, 11, 12\)"):
         got = list(source.grey_frames())

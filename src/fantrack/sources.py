@@ -246,17 +246,62 @@ def _video(path, max_frames):
         try:
             stream = container.streams.video[0]
             stream.thread_type = "AUTO"       # FFmpeg's own threads, outside the GIL
-            yield from _decoded(container, stream, source.damage, grey)
+            yield from _decoded(container, stream, source.damage, grey, _avi_index(path, container,
+                                                                                   stream))
         finally:
             container.close()
     source._open = read
     return source
 
 
-def _decoded(container, stream, damage, grey):
-    """The stream's frames in order, each at the index its timestamp gives; None
-    for each index a damaged packet left without a frame. Records in
-    ``damage`` what was missing and where decoding stopped early."""
+def _avi_index(path, container, stream):
+    """For an AVI of intra-coded frames, frame index by byte position of each
+    frame's data, from the file's own index (``idx1``): where a damaged chunk
+    header makes FFmpeg's demuxer lose count, the positions still tell each
+    frame's index. None for other files (their timestamps are used)."""
+    if container.format.name != "avi" or stream.codec_context.has_b_frames:
+        return None
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(12)
+            if head[:4] != b"RIFF" or head[8:12] != b"AVI ":
+                return None
+            end = os.fstat(fh.fileno()).st_size
+            movi = idx1 = None
+            at = 12
+            while at + 12 <= end:                  # the top-level chunks, by their headers
+                fh.seek(at)
+                header = fh.read(12)
+                size = int.from_bytes(header[4:8], "little")
+                if header[:4] == b"LIST" and header[8:12] == b"movi":
+                    movi = at + 8
+                elif header[:4] == b"idx1":
+                    idx1 = (at + 8, size)
+                at += 8 + size + (size & 1)
+            if movi is None or idx1 is None:
+                return None
+            fh.seek(idx1[0])
+            entries = fh.read(idx1[1])
+    except OSError:
+        return None
+    ids = (f"{stream.index:02d}dc".encode(), f"{stream.index:02d}db".encode())
+    index, k = {}, 0
+    for start in range(0, len(entries) - 15, 16):
+        if entries[start:start + 4] in ids:
+            offset = int.from_bytes(entries[start + 8:start + 12], "little")
+            # An entry's offset is that of the chunk's header, from 'movi' (or
+            # from the file's start in some writers); the data follow 8 bytes on.
+            index[movi + offset + 8] = k
+            index.setdefault(offset + 8, k)
+            k += 1
+    return index or None
+
+
+def _decoded(container, stream, damage, grey, by_position=None):
+    """The stream's frames in order, each at the index its timestamp gives (or,
+    with ``by_position``, its packet's byte position); None for each index a
+    damaged packet left without a frame. Records in ``damage`` what was
+    missing and where decoding stopped early."""
     rate = stream.average_rate or stream.guessed_rate
     base = stream.time_base
     start = stream.start_time or 0
@@ -269,6 +314,7 @@ def _decoded(container, stream, damage, grey):
             break
         except av.error.FFmpegError:        # the container itself is damaged from here
             break
+        known = by_position.get(packet.pos) if by_position is not None else None
         try:
             frames = packet.decode()
         except av.error.FFmpegError:
@@ -276,7 +322,9 @@ def _decoded(container, stream, damage, grey):
 
         for frame in frames:
             index = position
-            if frame.pts is not None and rate and base:
+            if known is not None:
+                index = known
+            elif frame.pts is not None and rate and base:
                 index = int(round(float((frame.pts - start) * base) * float(rate)))
             if index < position:            # a repeated or reordered timestamp: keep order
                 index = position
