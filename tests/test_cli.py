@@ -525,3 +525,50 @@ def test_a_run_streams_its_frames_to_out_and_leaves_no_trace_of_it(tmp_path, cap
     assert not [p for p in out.iterdir() if p.name.startswith(".")]
     saved, _ = Result.load(out / "result.npz")
     assert np.array_equal(saved.points, expected.points, equal_nan=True)
+
+
+def test_capture_rate_auto_cutoff_and_gap_filling_from_the_command_line(tmp_path, capsys,
+                                                                        small_run):
+    seq, _ = small_run
+    path = tmp_path / "clip.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 25.0,
+                             seq.frames.shape[2:0:-1])
+    for f in seq.frames:
+        writer.write(cv2.cvtColor(f, cv2.COLOR_GRAY2BGR))
+    writer.release()
+    out = tmp_path / "o"
+    code, _, err = _run(capsys, "track", path, "--init", _init_json(tmp_path, seq), "--out", out,
+                        "--quiet", "--capture-fps", "1000", "--cutoff", "auto", "--max-gap", "4")
+    assert code == 0, err
+    info = json.loads((out / "result.json").read_text())
+    assert (info["fps"], info["video_fps"], info["capture_fps"]) == (1000.0, 25.0, 1000.0)
+    assert info["cutoff_chosen_by_residual_analysis"] is True and 0 < info["cutoff_hz"] < 500
+    assert info["max_gap"] == 4
+    rows = list(csv.DictReader(open(out / "kinematics.csv")))
+    assert float(rows[1]["time[s]"]) == pytest.approx(0.001)     # the capture rate's time base
+    assert "head_interpolated" in rows[0]
+    assert cv2.VideoCapture(str(out / "overlay.mp4")).get(cv2.CAP_PROP_FPS) == pytest.approx(25.0)
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--cutoff", "often"], "neither a frequency"),
+    (["--capture-fps", "0"], "--capture-fps 0.0"),
+    (["--fps", "100", "--max-gap", "-1"], "--max-gap -1"),
+    (["--cutoff", "auto"], "needs the frame rate"),
+])
+def test_bad_kinematics_options_exit_2_before_tracking(tmp_path, capsys, small_run, monkeypatch,
+                                                       extra, message):
+    seq, _ = small_run
+    np.save(tmp_path / "frames.npy", seq.frames)
+    monkeypatch.setattr("fantrack.cli.track", lambda *a, **k: pytest.fail("tracking started"))
+    with pytest.raises(SystemExit) if "often" in extra else _nothing():
+        code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init",
+                            _init_json(tmp_path, seq), "--out", tmp_path / "o", *extra)
+        assert code == 2 and message in err, err
+    if "often" in extra:
+        assert message in capsys.readouterr().err
+
+
+def _nothing():
+    import contextlib
+    return contextlib.nullcontext()

@@ -84,3 +84,45 @@ def test_joint_angle():
                       np.array([[2, 0], [2, 0]]))
     assert got[0] == pytest.approx(90.0) and np.isnan(got[1])
     assert np.isnan(joint_angle((1, 1), (1, 1), (2, 0)))
+
+
+# ---------------------------------------------------------------- residual analysis
+def _noisy_motion(noise, fs=200.0, seconds=3.0, seed=0):
+    t = np.arange(int(fs * seconds)) / fs
+    clean = 40 * np.sin(2 * np.pi * 1.5 * t) + 15 * np.sin(2 * np.pi * 4.0 * t + 1.0)
+    return clean, clean + np.random.default_rng(seed).normal(0, noise, t.size)
+
+
+def test_residual_analysis_chooses_a_cutoff_above_the_motion_and_below_the_noise():
+    from fantrack.kinematics import residual_cutoff
+    clean, noisy = _noisy_motion(noise=1.0)
+    cutoff, (candidates, residuals, noise_level) = residual_cutoff(noisy, 200.0)
+    assert 4.0 < cutoff < 25.0, cutoff                  # the motion reaches 4 Hz
+    assert len(candidates) == len(residuals) and 0.5 < noise_level < 1.5
+    # filtered there, the positions are nearer the clean motion than the raw ones
+    smooth = butterworth_lowpass(noisy, cutoff, 200.0)
+    assert np.std((smooth - clean)[20:-20]) < 0.6 * np.std((noisy - clean)[20:-20])
+    # more noise: a cut-off no higher
+    assert residual_cutoff(_noisy_motion(noise=4.0)[1], 200.0)[0] <= cutoff
+    with pytest.raises(ValueError, match="every sample is a gap"):
+        residual_cutoff(np.full(50, np.nan), 100.0)
+
+
+# --------------------------------------------------------------------- gap filling
+def test_short_gaps_are_filled_by_a_cubic_and_flagged_long_and_end_gaps_are_not():
+    from fantrack.kinematics import fill_gaps
+    t = np.arange(30, dtype=float)
+    cubic = 0.01 * t ** 3 - 0.2 * t ** 2 + t
+    pos = np.stack([cubic, 2 * cubic], axis=1)[:, None, :]      # (T, 1 point, x y)
+    holed = pos.copy()
+    holed[[0, 10, 11, 12, 20, 21, 22, 23, 24, 29]] = np.nan     # start, 3 frames, 5 frames, end
+    filled, where = fill_gaps(holed, max_gap=3)
+    assert where[:, 0].tolist() == [t in (10, 11, 12) for t in range(30)]
+    assert np.allclose(filled[10:13], pos[10:13])               # exact on a cubic
+    assert np.all(np.isnan(filled[[0, 20, 24, 29]]))            # never extrapolated, long kept
+    assert np.array_equal(filled[~where[:, 0]], holed[~where[:, 0]], equal_nan=True)
+    # a gap with one measured frame on a side is filled linearly from what there is
+    edge = pos.copy()
+    edge[[1, 2]] = np.nan
+    filled, where = fill_gaps(edge, max_gap=2)
+    assert where[1:3, 0].all() and np.all(np.isfinite(filled[1:3]))

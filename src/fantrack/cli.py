@@ -116,6 +116,10 @@ def _parser():
     tr.add_argument("--out", default="fantrack-out", help="output folder")
     tr.add_argument("--fps", type=float, default=None,
                     help="frame rate in Hz for kinematics (default: the video's own, if any)")
+    tr.add_argument("--capture-fps", type=float, default=None, metavar="HZ",
+                    help="the rate the footage was recorded at, for high-speed cameras whose "
+                         "files store the playback rate: kinematics use it, the overlay plays "
+                         "at the file's rate")
     tr.add_argument("--max-frames", type=int, default=None, help="track only the first N frames")
     params = tr.add_argument_group("tracker parameters (fantrack.Params)")
     described = Params.describe()
@@ -162,8 +166,13 @@ def _parser():
 def _common_outputs(p, with_quiet=True):
     p.add_argument("--scale", type=float, default=None, metavar="M_PER_PX",
                    help="metres per pixel: kinematics in m/s and m/s^2 (needs a frame rate)")
-    p.add_argument("--cutoff", type=float, default=None, metavar="HZ",
-                   help="zero-lag Butterworth low-pass cut-off for kinematics (needs a frame rate)")
+    p.add_argument("--cutoff", type=parse_cutoff, default=None, metavar="HZ|auto",
+                   help="zero-lag Butterworth low-pass cut-off for kinematics (needs a frame "
+                        "rate); 'auto' chooses it by Winter's residual analysis")
+    p.add_argument("--max-gap", type=int, default=0, metavar="N",
+                   help="kinematics fill gaps of up to N frames between measured positions "
+                        "(cubic through two frames each side; flagged as interpolated, never "
+                        "extrapolated; default 0: none)")
     p.add_argument("--no-pictures", action="store_true",
                    help="skip overlay.mp4, trajectories.png and kinematics.png")
     if with_quiet:
@@ -193,11 +202,21 @@ def _demo(args) -> int:
         print(f"{name:<10} {w2:>7.2f} {w4:>7.2f} {med:>10.2f}")
     written = write_outputs(args.out, result, seq.frames, source=f"synthetic runner seed {args.seed}",
                             fps=seq.fps, scale=args.scale, cutoff=args.cutoff, elapsed=elapsed,
-                            pictures=not args.no_pictures)
+                            pictures=not args.no_pictures, max_gap=args.max_gap)
     if not args.quiet:
         print(f"tracking took {elapsed:.2f} s, {elapsed / n_pf * 1e6:.0f} us per point-frame")
         print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {args.out}")
     return 0
+
+
+def parse_cutoff(text):
+    """``--cutoff``: a frequency in Hz, or 'auto'."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is neither a frequency in Hz nor 'auto'")
 
 
 def parse_groups(text):
@@ -225,12 +244,18 @@ def _track(args) -> int:
     params = Params(**param_values)
     if args.fps is not None:
         _check_option("--fps", args.fps, check_output_options, fps=args.fps)
-    fps = args.fps if args.fps is not None else source.fps
-    _check_outputs(fps, args, rate_from="--fps" if args.fps is not None else "the video")
+    if args.capture_fps is not None:
+        _check_option("--capture-fps", args.capture_fps, check_output_options,
+                      fps=args.capture_fps)
+    video_fps = args.fps if args.fps is not None else source.fps
+    fps = args.capture_fps if args.capture_fps is not None else video_fps   # for kinematics
+    _check_outputs(fps, args, rate_from="--capture-fps" if args.capture_fps is not None else
+                   "--fps" if args.fps is not None else "the video")
     prepare_out_dir(args.out)
+    extra_rates = {"video_fps": video_fps, "capture_fps": args.capture_fps}
     progress = Progress(source.expected_frames, enabled=not args.quiet)
     start = time.perf_counter()
-    extra = {"init_file": os.path.abspath(args.init)}
+    extra = {"init_file": os.path.abspath(args.init), **extra_rates}
     # Frames stream to disk as they settle, so that memory stays flat.
     store = os.path.join(os.path.abspath(args.out), f"{STORE_PREFIX}{os.getpid()}")
     try:
@@ -254,7 +279,8 @@ def _track(args) -> int:
         extra.update(source.damage.as_dict())
     written = write_outputs(args.out, result, source, source=source.description, fps=fps,
                             scale=args.scale, cutoff=args.cutoff, elapsed=elapsed,
-                            pictures=not args.no_pictures, extra=extra)
+                            pictures=not args.no_pictures, extra=extra, video_fps=video_fps,
+                            max_gap=args.max_gap)
     if not args.quiet:
         counts = ", ".join(f"{k} {v}" for k, v in result.counts().items() if v)
         print(f"tracked {len(names)} points through {result.n_frames} frames in {elapsed:.1f} s "
@@ -275,6 +301,7 @@ def _keep_partial(args, exc, source, fps, elapsed, extra):
         extra = dict(extra, **source.damage.as_dict())
     written = write_outputs(args.out, partial, None, source=source.description, fps=fps,
                             scale=args.scale, cutoff=args.cutoff, elapsed=elapsed, pictures=False,
+                            max_gap=args.max_gap,
                             extra=dict(extra, complete=False, frames_done=partial.n_frames,
                                        stopped_by=reason))
     return (f"kept the {partial.n_frames} frames tracked before it stopped: "
@@ -291,7 +318,9 @@ def _check_option(flag, value, check, **kwargs):
 
 
 def _check_outputs(fps, args, rate_from):
-    """--scale and --cutoff against the frame rate, before any frame is tracked."""
+    """--scale, --cutoff and --max-gap against the frame rate, before any frame
+    is tracked."""
+    _check_option("--max-gap", args.max_gap, check_output_options, max_gap=args.max_gap)
     for flag, name in (("--scale", "scale"), ("--cutoff", "cutoff")):
         value = getattr(args, name)
         if value is not None:
@@ -315,7 +344,7 @@ def _plot(args) -> int:
     out = prepare_out_dir(out)
     scale = args.scale if args.scale is not None else meta.get("scale_m_per_px")
     cutoff = args.cutoff if args.cutoff is not None else meta.get("cutoff_hz")
-    table = kinematics_table(result, fps=fps, scale=scale, cutoff=cutoff)
+    table = kinematics_table(result, fps=fps, scale=scale, cutoff=cutoff, max_gap=args.max_gap)
     write_kinematics_csv(os.path.join(out, "kinematics.csv"), table)
     written = ["kinematics.csv"]
     if not args.no_pictures:

@@ -13,7 +13,8 @@ import numpy as np
 
 from ._atomic import atomic_open
 from .figures import figure_frames, save_kinematics_png, save_trajectories_png, write_overlay
-from .kinematics import DEFAULT_ANGLES, butterworth_lowpass, derivatives, joint_angle
+from .kinematics import (DEFAULT_ANGLES, butterworth_lowpass, derivatives, fill_gaps,
+                         joint_angle, residual_cutoff)
 from .result import csv_number
 from .status import Status
 
@@ -34,10 +35,11 @@ STORE_PREFIX = ".frames-"
 MAX_FPS = 1e7
 
 
-def check_output_options(fps=None, scale=None, cutoff=None):
+def check_output_options(fps=None, scale=None, cutoff=None, max_gap=0):
     """Raise ValueError, naming the option, unless the frame rate (Hz), scale
-    (m/px) and low-pass cut-off (Hz) can be used for kinematics; called
-    before anything is tracked or written.
+    (m/px), low-pass cut-off (Hz, or 'auto') and the longest gap to fill
+    (frames) can be used for kinematics; called before anything is tracked
+    or written.
 
     Examples
     --------
@@ -48,17 +50,19 @@ def check_output_options(fps=None, scale=None, cutoff=None):
     ValueError: cutoff=50 Hz is too high for 100 frames/s: it must be below the Nyquist frequency, 50 Hz
     """
     for name, value in (("fps", fps), ("scale", scale), ("cutoff", cutoff)):
-        if value is None:
+        if value is None or (name == "cutoff" and value == "auto"):
             continue
         if isinstance(value, bool) or not isinstance(value, (int, float)) or \
                 not (math.isfinite(value) and value > 0):
             raise ValueError(f"{name}={value!r} must be a finite positive number")
+    if isinstance(max_gap, bool) or not isinstance(max_gap, int) or max_gap < 0:
+        raise ValueError(f"max_gap={max_gap!r} must be a whole number of frames, 0 or more")
     if fps is not None and fps > MAX_FPS:
         raise ValueError(f"fps={fps:g} is more than {MAX_FPS:g} frames per second")
     if cutoff is not None:
         if fps is None:
             raise ValueError("a low-pass cutoff in Hz needs the frame rate: give fps")
-        if cutoff >= fps / 2:
+        if cutoff != "auto" and cutoff >= fps / 2:
             raise ValueError(f"cutoff={cutoff:g} Hz is too high for {fps:g} frames/s: it must "
                              f"be below the Nyquist frequency, {fps / 2:g} Hz")
     if scale is not None and fps is None:
@@ -123,7 +127,9 @@ class KinematicsTable:
 
     Arrays are (T, J) or (T, J, 2); NaN wherever a point has no measured
     position (not tracked, lost, out of frame, or only predicted) or a
-    neighbouring frame is missing.
+    neighbouring frame is missing, unless a short gap was filled
+    (``interpolated``, (T, J) bool). ``cutoff`` is the low-pass cut-off used
+    (Hz), chosen by residual analysis where ``cutoff_chosen``.
 
     Examples
     --------
@@ -147,6 +153,8 @@ class KinematicsTable:
     acceleration_unit: str
     angles: dict = field(default_factory=dict)
     cutoff: float | None = None
+    interpolated: np.ndarray = None
+    cutoff_chosen: bool = False
 
 
 def measured_positions(result):
@@ -156,7 +164,7 @@ def measured_positions(result):
     return np.where(measured[..., None], result.points, np.nan)
 
 
-def kinematics_table(result, fps=None, scale=None, cutoff=None):
+def kinematics_table(result, fps=None, scale=None, cutoff=None, max_gap=0):
     """Velocity, acceleration and joint angles of a result.
 
     Parameters
@@ -184,6 +192,13 @@ def kinematics_table(result, fps=None, scale=None, cutoff=None):
     if scale is not None and fps is None:
         raise ValueError("a scale in m/px gives m/s only with the frame rate: give fps too")
     pos = measured_positions(result)
+    interpolated = np.zeros(result.status.shape, dtype=bool)
+    if max_gap > 0:
+        pos, interpolated = fill_gaps(pos, max_gap)
+    chosen = cutoff == "auto"
+    if chosen:
+        flat = pos.reshape(len(pos), -1)
+        cutoff = residual_cutoff(flat, fps)[0] if np.isfinite(flat).any() else None
     if cutoff is not None:
         pos = butterworth_lowpass(pos.reshape(len(pos), -1), cutoff, fps).reshape(pos.shape)
     vel, acc = derivatives(pos, fps=fps, scale=scale)
@@ -205,7 +220,8 @@ def kinematics_table(result, fps=None, scale=None, cutoff=None):
         time_unit="time (s)" if fps else "frame",
         positions=pos, velocity=vel, speed=np.hypot(vel[..., 0], vel[..., 1]),
         acceleration_vector=acc, acceleration=np.hypot(acc[..., 0], acc[..., 1]),
-        speed_unit=units[0], acceleration_unit=units[1], angles=angles, cutoff=cutoff)
+        speed_unit=units[0], acceleration_unit=units[1], angles=angles, cutoff=cutoff,
+        interpolated=interpolated, cutoff_chosen=chosen)
 
 
 def write_kinematics_csv(path, table):
@@ -227,8 +243,10 @@ def write_kinematics_csv(path, table):
     header = ["frame"] + (["time[s]"] if table.time_unit.startswith("time") else [])
     for n in table.names:
         header += [f"{n}_x[px]", f"{n}_y[px]", f"{n}_vx[{v}]", f"{n}_vy[{v}]", f"{n}_speed[{v}]",
-                   f"{n}_ax[{a}]", f"{n}_ay[{a}]", f"{n}_acceleration[{a}]"]
+                   f"{n}_ax[{a}]", f"{n}_ay[{a}]", f"{n}_acceleration[{a}]", f"{n}_interpolated"]
     header += [f"{name}_angle[deg]" for name in table.angles]
+    filled = (table.interpolated if table.interpolated is not None
+              else np.zeros(table.speed.shape, dtype=bool))
     with atomic_open(path, "w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(header)
@@ -238,7 +256,7 @@ def write_kinematics_csv(path, table):
                 p, vel, acc = table.positions[t, j], table.velocity[t, j], table.acceleration_vector[t, j]
                 row += [csv_number(p[0]), csv_number(p[1]), csv_number(vel[0]), csv_number(vel[1]),
                         csv_number(table.speed[t, j]), csv_number(acc[0]), csv_number(acc[1]),
-                        csv_number(table.acceleration[t, j])]
+                        csv_number(table.acceleration[t, j]), int(filled[t, j])]
             row += [csv_number(values[t]) for values in table.angles.values()]
             writer.writerow(row)
 
@@ -334,7 +352,7 @@ def write_frame_pictures(out_dir, result, frames, fps):
 
 
 def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cutoff=None,
-                  video_fps=None, elapsed=None, extra=None, pictures=True):
+                  video_fps=None, elapsed=None, extra=None, pictures=True, max_gap=0):
     """Write every output file of a run into ``out_dir``; returns their paths.
 
     Parameters
@@ -345,12 +363,14 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
     source : str
         Description of the input, for result.json.
     fps, scale, cutoff : float, optional
-        Frame rate (Hz), metres per pixel and low-pass cut-off (Hz) for
-        kinematics, checked (:func:`check_output_options`) before anything
-        is written.
+        Frame rate (Hz: the capture rate), metres per pixel and low-pass
+        cut-off (Hz, or 'auto' for residual analysis) for kinematics,
+        checked (:func:`check_output_options`) before anything is written.
     video_fps : float, optional
-        Frame rate of the overlay video; defaults to ``fps`` up to
-        OVERLAY_MAX_FPS, else 25.
+        Frame rate of the overlay video (the file's own); defaults to
+        ``fps``; at most OVERLAY_MAX_FPS; 25 without either.
+    max_gap : int
+        Kinematics fill gaps of up to this many frames (``fill_gaps``).
 
     Files an earlier run wrote into ``out_dir`` (listed in its result.json)
     that this run does not write are removed, so that the folder never mixes
@@ -366,19 +386,21 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
     >>> sorted(os.path.basename(p) for p in paths)
     ['kinematics.csv', 'points.csv', 'points_dlc.csv', 'result.json', 'result.npz']
     """
-    check_output_options(fps, scale, cutoff)
+    check_output_options(fps, scale, cutoff, max_gap)
     out_dir = prepare_out_dir(out_dir)
     path = lambda name: os.path.join(out_dir, name)
     earlier = _files_of_earlier_run(path("result.json"))
     written = []
     result.to_csv(path("points.csv"))
     written.append(path("points.csv"))
-    meta = {"input": source, "fps": fps, "scale_m_per_px": scale, "cutoff_hz": cutoff}
+    table = kinematics_table(result, fps=fps, scale=scale, cutoff=cutoff, max_gap=max_gap)
+    meta = {"input": source, "fps": fps, "scale_m_per_px": scale, "cutoff_hz": table.cutoff,
+            "cutoff_chosen_by_residual_analysis": table.cutoff_chosen, "max_gap": max_gap,
+            "interpolated_point_frames": int(np.count_nonzero(table.interpolated))}
     result.save(path("result.npz"), **meta)
     written.append(path("result.npz"))
     write_dlc_csv(path("points_dlc.csv"), result)
     written.append(path("points_dlc.csv"))
-    table = kinematics_table(result, fps=fps, scale=scale, cutoff=cutoff)
     write_kinematics_csv(path("kinematics.csv"), table)
     written.append(path("kinematics.csv"))
     if pictures:
@@ -386,7 +408,7 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
         written.append(path("kinematics.png"))
         if frames is not None:
             written += write_frame_pictures(out_dir, result, frames,
-                                            video_fps or min(fps or 25.0, OVERLAY_MAX_FPS))
+                                            min(video_fps or fps or 25.0, OVERLAY_MAX_FPS))
     from . import __version__
     info = dict(meta, complete=True, fantrack_version=__version__, frames=int(result.n_frames),
                 points=list(result.names), params=result.params.to_dict(),

@@ -10,8 +10,8 @@ import math
 
 import numpy as np
 
-__all__ = ["butterworth_lowpass", "derivatives", "joint_angle", "DEFAULT_ANGLES",
-           "runs_of_finite"]
+__all__ = ["butterworth_lowpass", "residual_cutoff", "fill_gaps", "derivatives", "joint_angle",
+           "DEFAULT_ANGLES", "runs_of_finite"]
 
 #: Joint angles of the default skeleton: (name, (proximal, vertex, distal)).
 DEFAULT_ANGLES = (
@@ -120,6 +120,105 @@ def butterworth_lowpass(values, cutoff, fs, pad=10):
             smooth = _biquad(_biquad(padded, b, a)[::-1], b, a)[::-1]
             out[start:stop, d] = smooth[pad:pad + len(seg)]
     return out.reshape(arr.shape)
+
+
+def residual_cutoff(values, fs, n_candidates=60):
+    """The low-pass cut-off (Hz) by Winter's residual analysis.
+
+    For cut-offs from 2% to 90% of Nyquist, the RMS residual between the
+    samples and their filtered copy (:func:`butterworth_lowpass`) is taken.
+    Above the signal's bandwidth the residual is noise and falls linearly
+    with the cut-off; the straight line fitted through the upper half of the
+    range meets the axis at the noise's residual, and the cut-off chosen is
+    the lowest at which the residual has fallen to that level (Winter,
+    Biomechanics and Motor Control of Human Movement, 4th ed., 3.4.4.3).
+
+    Parameters
+    ----------
+    values : array_like, shape (T,) or (T, D)
+        Samples over time; NaN marks gaps (each run is filtered on its own).
+    fs : float
+        Sampling rate (frames per second).
+
+    Returns
+    -------
+    cutoff : float
+    curve : tuple of ndarray
+        ``(candidates, residuals, noise_residual)``, for a plot.
+
+    Examples
+    --------
+    >>> t = np.arange(400) / 200.0
+    >>> rng = np.random.default_rng(0)
+    >>> x = 50 * np.sin(2 * np.pi * 2.0 * t) + rng.normal(0, 1.0, t.size)
+    >>> cutoff, _ = residual_cutoff(x, 200.0)
+    >>> bool(3.0 < cutoff < 20.0)
+    True
+    """
+    arr = np.asarray(values, dtype=np.float64)
+    flat = arr.reshape(len(arr), -1)
+    if not np.isfinite(flat).any():
+        raise ValueError("residual analysis needs positions: every sample is a gap")
+    nyquist = fs / 2.0
+    candidates = np.linspace(0.02 * nyquist, 0.9 * nyquist, n_candidates)
+    residuals = np.array([
+        math.sqrt(float(np.nanmean((flat - butterworth_lowpass(flat, fc, fs)) ** 2)))
+        for fc in candidates])
+    upper = candidates >= 0.45 * nyquist
+    slope, intercept = np.polyfit(candidates[upper], residuals[upper], 1)
+    noise = max(float(intercept), 0.0)
+    below = np.flatnonzero(residuals <= noise)
+    cutoff = float(candidates[below[0]] if len(below) else candidates[-1])
+    return cutoff, (candidates, residuals, noise)
+
+
+def fill_gaps(positions, max_gap):
+    """Gaps of at most ``max_gap`` frames between two measured positions, filled.
+
+    Each coordinate's gap is interpolated by the cubic through the two
+    samples on each side (linear where a side has only one); gaps at the
+    start or end are never extrapolated, longer gaps stay gaps.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (T, ...)
+        NaN marks gaps; the same gaps in every trailing column (x and y).
+    max_gap : int
+
+    Returns
+    -------
+    filled : ndarray, same shape
+    interpolated : ndarray of bool, shape (T,) + positions.shape[1:-1]
+        Where a value was filled in.
+
+    Examples
+    --------
+    >>> x = np.array([0.0, 1.0, np.nan, np.nan, 4.0, 5.0, np.nan])
+    >>> filled, where = fill_gaps(x[:, None], 2)
+    >>> filled[:6, 0].round(9).tolist(), where.tolist()
+    ([0.0, 1.0, 2.0, 3.0, 4.0, 5.0], [False, False, True, True, False, False, False])
+    """
+    pos = np.array(positions, dtype=np.float64)
+    flat = pos.reshape(len(pos), -1, pos.shape[-1])          # (T, K, C)
+    filled_at = np.zeros(flat.shape[:2], dtype=bool)
+    for k in range(flat.shape[1]):
+        ok = np.isfinite(flat[:, k]).all(axis=1)
+        runs = runs_of_finite(np.where(ok, 0.0, np.nan))
+        for (_, before_end), (after_start, after_end) in zip(runs, runs[1:]):
+            gap = after_start - before_end
+            if gap > max_gap:
+                continue
+            left = [t for t in (before_end - 2, before_end - 1) if t >= 0 and ok[t]]
+            right = [t for t in (after_start, after_start + 1) if t < after_end]
+            known = np.array(left + right)
+            # Times relative to the gap's start keep the fit well conditioned.
+            missing = np.arange(before_end, after_start) - before_end
+            degree = min(3, len(known) - 1)
+            for c in range(flat.shape[2]):
+                coeffs = np.polyfit(known - before_end, flat[known, k, c], degree)
+                flat[before_end:after_start, k, c] = np.polyval(coeffs, missing)
+            filled_at[before_end:after_start, k] = True
+    return flat.reshape(pos.shape), filled_at.reshape((len(pos),) + pos.shape[1:-1])
 
 
 def derivatives(positions, fps=None, scale=None):
