@@ -12,6 +12,7 @@ top-left pixel.
 """
 from . import confidence  # noqa: F401  (the model, fantrack.confidence, for its fit script)
 from ._validation import InputError, InputTypeError
+from .batching import batch
 from .candidates import adaptive_count, select_candidates
 from .evaluation import evaluate
 from .motion import fan_region, predict, search_radius, vertex_angle
@@ -28,5 +29,5 @@ __all__ = [
     "track", "Tracker", "Result", "Params", "Status", "LostEvent", "TrackingLost", "ncc",
     "predict", "vertex_angle", "search_radius", "fan_region", "adaptive_count",
     "select_candidates", "evaluate", "path_deviation", "smooth_trajectory", "JOINT_NAMES",
-    "InputError", "InputTypeError",
+    "InputError", "InputTypeError", "batch",
 ]

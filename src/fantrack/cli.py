@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import os
 import shutil
 import sys
@@ -89,7 +90,7 @@ def _parser():
         prog="fantrack",
         description="Track hand-picked points (body joints) through high-speed image sequences.")
     parser.add_argument("--version", action="version", version=f"fantrack {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="{demo,track,plot}")
+    sub = parser.add_subparsers(dest="command", metavar="{demo,track,batch,plot}")
 
     demo = sub.add_parser(
         "demo", help="track the built-in synthetic runner, print accuracy, write all outputs",
@@ -114,14 +115,51 @@ def _parser():
                     help="starting points: CSV frame,point,x,y (frame 0, or frames 0-2; a "
                          "points.csv of a run works) or JSON {\"name\": [[x, y], ...]}")
     tr.add_argument("--out", default="fantrack-out", help="output folder")
-    tr.add_argument("--fps", type=float, default=None,
-                    help="frame rate in Hz for kinematics (default: the video's own, if any)")
-    tr.add_argument("--capture-fps", type=float, default=None, metavar="HZ",
-                    help="the rate the footage was recorded at, for high-speed cameras whose "
-                         "files store the playback rate: kinematics use it, the overlay plays "
-                         "at the file's rate")
-    tr.add_argument("--max-frames", type=int, default=None, help="track only the first N frames")
-    params = tr.add_argument_group("tracker parameters (fantrack.Params)")
+    _track_options(tr)
+    tr.set_defaults(func=_track)
+
+    ba = sub.add_parser(
+        "batch", help="track many inputs, one per process, into one folder each",
+        description="Track each INPUT into DIR/<its name>/ with the same files as `track`; its "
+                    "start points from --init, else from X.points.csv or X.json beside input X. "
+                    "Writes DIR/batch.csv (input,status,frames,points,seconds,error) and "
+                    "DIR/review.csv (the points a person would have been asked about). An input "
+                    "that fails fails alone; a re-run skips inputs whose outputs are complete.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    ba.add_argument("inputs", nargs="+", metavar="INPUT", help="videos, image folders or .npy")
+    ba.add_argument("--out", required=True, metavar="DIR", help="folder of the results")
+    ba.add_argument("--init", default=None, metavar="POINTS",
+                    help="one points file for every input (default: each input's own)")
+    ba.add_argument("--jobs", type=int, default=None, metavar="N",
+                    help="processes at once (default: one per core, at most one per input)")
+    ba.add_argument("--force", action="store_true", help="redo inputs whose outputs are complete")
+    _track_options(ba)
+    ba.set_defaults(func=_batch)
+
+    plot = sub.add_parser(
+        "plot", help="redraw the figures from a saved result",
+        description="Redraw kinematics.csv/.png from RESULT (a result.npz, or the folder "
+                    "holding it); with --video also trajectories.png and overlay.mp4.")
+    plot.add_argument("result", metavar="RESULT", help="result.npz or the output folder of a run")
+    plot.add_argument("--video", metavar="INPUT", default=None,
+                      help="the run's input again, for the pictures of frames")
+    plot.add_argument("--out", default=None, help="output folder (default: RESULT's folder)")
+    _common_outputs(plot, with_quiet=False)
+    plot.set_defaults(func=_plot)
+    return parser
+
+
+def _track_options(p):
+    """The options of `track` that `batch` shares: rates, frames, every tracker
+    parameter, the outputs."""
+    p.add_argument("--fps", type=float, default=None,
+                   help="frame rate in Hz for kinematics (default: the video's own, if any)")
+    p.add_argument("--capture-fps", type=float, default=None, metavar="HZ",
+                   help="the rate the footage was recorded at, for high-speed cameras whose "
+                        "files store the playback rate: kinematics use it, the overlay plays "
+                        "at the file's rate")
+    p.add_argument("--max-frames", type=int, default=None, help="track only the first N frames")
+    params = p.add_argument_group("tracker parameters (fantrack.Params)")
     described = Params.describe()
     for f in dataclasses.fields(Params):
         flag = "--" + f.name.replace("_", "-")
@@ -147,20 +185,7 @@ def _parser():
                 help_text += " (default None: 0.7 on noisy footage, else 0)"
             params.add_argument(flag, dest=f.name, type=kind, default=f.default,
                                 metavar=kind.__name__.upper(), help=help_text)
-    _common_outputs(tr)
-    tr.set_defaults(func=_track)
-
-    plot = sub.add_parser(
-        "plot", help="redraw the figures from a saved result",
-        description="Redraw kinematics.csv/.png from RESULT (a result.npz, or the folder "
-                    "holding it); with --video also trajectories.png and overlay.mp4.")
-    plot.add_argument("result", metavar="RESULT", help="result.npz or the output folder of a run")
-    plot.add_argument("--video", metavar="INPUT", default=None,
-                      help="the run's input again, for the pictures of frames")
-    plot.add_argument("--out", default=None, help="output folder (default: RESULT's folder)")
-    _common_outputs(plot, with_quiet=False)
-    plot.set_defaults(func=_plot)
-    return parser
+    _common_outputs(p)
 
 
 def _common_outputs(p, with_quiet=True):
@@ -255,12 +280,13 @@ def _track(args) -> int:
     extra_rates = {"video_fps": video_fps, "capture_fps": args.capture_fps}
     progress = Progress(source.expected_frames, enabled=not args.quiet)
     start = time.perf_counter()
-    extra = {"init_file": os.path.abspath(args.init), **extra_rates}
+    extra = {"input_path": os.path.abspath(args.input), "init_file": os.path.abspath(args.init),
+             **extra_rates}
     # Frames stream to disk as they settle, so that memory stays flat.
     store = os.path.join(os.path.abspath(args.out), f"{STORE_PREFIX}{os.getpid()}")
     try:
         result = track(source.grey_frames(), init, params=params, names=names, progress=progress,
-                       store=store)
+                       store=store, on_lost=getattr(args, "on_lost", None))
     except BaseException as exc:
         progress.close()
         kept = _keep_partial(args, exc, source, fps, time.perf_counter() - start, extra)
@@ -287,6 +313,25 @@ def _track(args) -> int:
               f"({counts})")
         print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {args.out}")
     return 0
+
+
+def _check_options_once(args):
+    """What can be checked of `batch`'s options before any input is opened:
+    the tracker parameters, the rates given, the outputs' options."""
+    Params(**{f.name: getattr(args, f.name) for f in dataclasses.fields(Params)})
+    for flag, name in (("--fps", "fps"), ("--capture-fps", "capture_fps")):
+        value = getattr(args, name)
+        if value is not None:
+            _check_option(flag, value, check_output_options, fps=value)
+    rate = args.capture_fps if args.capture_fps is not None else args.fps
+    if rate is not None or (args.scale is None and args.cutoff is None):
+        _check_outputs(rate, args, rate_from="--capture-fps" if args.capture_fps else "--fps")
+    else:
+        _check_option("--max-gap", args.max_gap, check_output_options, max_gap=args.max_gap)
+        for flag, name in (("--scale", "scale"), ("--cutoff", "cutoff")):
+            value = getattr(args, name)      # against each video's own rate later
+            if isinstance(value, float) and not (math.isfinite(value) and value > 0):
+                raise UserError(f"{flag} {value!r}: must be a finite positive number")
 
 
 def _keep_partial(args, exc, source, fps, elapsed, extra):
@@ -329,6 +374,17 @@ def _check_outputs(fps, args, rate_from):
             except ValueError as exc:
                 where = f" (frame rate from {rate_from}: {fps:g})" if fps is not None else ""
                 raise UserError(f"{flag} {value!r}: {exc}{where}") from None
+
+
+def _batch(args) -> int:
+    from .batching import batch_from_args
+    rows = batch_from_args(args)
+    failed = sum(r["status"] == "failed" for r in rows)
+    if not args.quiet:
+        done = {k: sum(r["status"] == k for r in rows) for k in ("ok", "skipped", "failed")}
+        print(f"batch: {done['ok']} tracked, {done['skipped']} skipped (complete already), "
+              f"{failed} failed; see {os.path.join(args.out, 'batch.csv')}")
+    return 1 if failed else 0
 
 
 def _plot(args) -> int:
