@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import ecosystem
 from ._atomic import atomic_open
 from .figures import figure_frames, save_kinematics_png, save_trajectories_png, write_overlay
 from .kinematics import (DEFAULT_ANGLES, butterworth_lowpass, derivatives, fill_gaps,
@@ -23,8 +24,9 @@ __all__ = ["KinematicsTable", "kinematics_table", "write_dlc_csv", "write_kinema
            "prepare_out_dir", "OUTPUT_FILES", "OVERLAY_MAX_FPS", "STORE_PREFIX"]
 
 #: Every file a run may write into its output folder.
-OUTPUT_FILES = ("points.csv", "result.npz", "points_dlc.csv", "kinematics.csv", "kinematics.png",
-                "overlay.mp4", "trajectories.png", "result.json")
+OUTPUT_FILES = ("points.csv", "result.npz", "points_dlc.csv", "points_dlc.h5",
+                "points.analysis.h5", "kinematics.csv", "kinematics.png", "overlay.mp4",
+                "trajectories.png", "result.json")
 #: The overlay video plays at the footage's frame rate up to this; faster
 #: (high-speed) footage is shown slowed down to it. Kinematics use the true rate.
 OVERLAY_MAX_FPS = 240.0
@@ -383,8 +385,8 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
     >>> r = Result(np.zeros((3, 1, 2)), np.zeros((3, 1), np.int8), np.ones((3, 1)),
     ...            np.ones((3, 1)), ("p0",), Params())
     >>> paths = write_outputs(tempfile.mkdtemp(), r, None, source="by hand", pictures=False)
-    >>> sorted(os.path.basename(p) for p in paths)
-    ['kinematics.csv', 'points.csv', 'points_dlc.csv', 'result.json', 'result.npz']
+    >>> sorted(os.path.basename(p) for p in paths)    # with the formats extra installed
+    ['kinematics.csv', 'points.analysis.h5', 'points.csv', 'points_dlc.csv', 'points_dlc.h5', 'result.json', 'result.npz']
     """
     check_output_options(fps, scale, cutoff, max_gap)
     out_dir = prepare_out_dir(out_dir)
@@ -401,6 +403,17 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
     written.append(path("result.npz"))
     write_dlc_csv(path("points_dlc.csv"), result)
     written.append(path("points_dlc.csv"))
+    not_written = {}
+    for name, write in (("points_dlc.h5", lambda p: ecosystem.write_dlc_h5(p, result)),
+                        ("points.analysis.h5",
+                         lambda p: ecosystem.write_sleap_analysis_h5(p, result, source))):
+        missing = ecosystem.missing_libraries(name)
+        if missing:
+            not_written[name] = (f"needs {', '.join(missing)}: pip install "
+                                 f"\"fantrack[formats]\"")
+            continue
+        write(path(name))
+        written.append(path(name))
     write_kinematics_csv(path("kinematics.csv"), table)
     written.append(path("kinematics.csv"))
     if pictures:
@@ -416,7 +429,8 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
                 status_counts_per_point={
                     n: {s.label: int(np.count_nonzero(result.status[:, j] == s)) for s in Status}
                     for j, n in enumerate(result.names)},
-                elapsed_s=elapsed, files=[os.path.basename(p) for p in written] + ["result.json"])
+                elapsed_s=elapsed, files=[os.path.basename(p) for p in written] + ["result.json"],
+                not_written=not_written)
     if extra:
         info.update(extra)
     with atomic_open(path("result.json"), "w") as fh:

@@ -1,0 +1,115 @@
+"""Result files in the layouts other pose tools read: DeepLabCut's HDF5 and
+SLEAP's analysis HDF5.
+
+Their libraries are an optional extra (``pip install "fantrack[formats]"``:
+pandas with PyTables, h5py); without them these files are not written and
+``result.json`` says why. Where a point has no position, x and y are NaN and
+its score is 0, never a score with NaN coordinates.
+"""
+from __future__ import annotations
+
+import importlib.util
+import json
+
+import numpy as np
+
+from ._atomic import atomic_path
+
+__all__ = ["FORMATS", "missing_libraries", "write_dlc_h5", "write_sleap_analysis_h5"]
+
+#: File name -> the libraries it needs.
+FORMATS = {"points_dlc.h5": ("pandas", "tables"), "points.analysis.h5": ("h5py",)}
+
+
+def missing_libraries(name):
+    """The libraries file ``name`` needs that are not installed (empty: it can be written).
+
+    Examples
+    --------
+    >>> missing_libraries("points_dlc.h5") in ([], ["pandas"], ["tables"], ["pandas", "tables"])
+    True
+    """
+    return [lib for lib in FORMATS[name] if importlib.util.find_spec(lib) is None]
+
+
+def _scores(result):
+    """(T, J) scores: the confidence, 0 where there is no position."""
+    return np.where(np.isnan(result.points).any(axis=-1), 0.0, result.confidence)
+
+
+def write_dlc_h5(path, result, scorer="fantrack"):
+    """DeepLabCut's own HDF5 layout: a pandas DataFrame under key
+    ``df_with_missing``, columns (scorer, bodyparts, coords) with coords x, y,
+    likelihood, one row per frame (unnamed index), likelihood the confidence.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> import pandas as pd
+    >>> from fantrack import Params, Result
+    >>> r = Result(np.zeros((2, 1, 2)), np.zeros((2, 1), np.int8), np.ones((2, 1)),
+    ...            np.ones((2, 1)), ("head",), Params())
+    >>> path = os.path.join(tempfile.mkdtemp(), "points_dlc.h5")
+    >>> write_dlc_h5(path, r)
+    >>> df = pd.read_hdf(path, "df_with_missing")
+    >>> df.shape, list(df.columns.names), df.columns[2]
+    ((2, 3), ['scorer', 'bodyparts', 'coords'], ('fantrack', 'head', 'likelihood'))
+    """
+    import pandas as pd
+    like = _scores(result)
+    columns = pd.MultiIndex.from_product([[scorer], list(result.names), ["x", "y", "likelihood"]],
+                                         names=["scorer", "bodyparts", "coords"])
+    values = np.concatenate([result.points, like[..., None]], axis=-1)    # (T, J, 3)
+    frame = pd.DataFrame(values.reshape(result.n_frames, -1), columns=columns)
+    with atomic_path(path) as tmp:
+        frame.to_hdf(tmp, key="df_with_missing", format="table", mode="w")
+
+
+def write_sleap_analysis_h5(path, result, video_path=""):
+    """SLEAP's analysis HDF5 (its MATLAB-ordered preset): ``tracks`` (1, 2, J,
+    T), ``track_occupancy`` (T, 1), ``point_scores`` (1, J, T),
+    ``instance_scores`` and ``tracking_scores`` (1, T), ``node_names``,
+    ``track_names``, ``video_path``; one track holding every point.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> import h5py
+    >>> from fantrack import Params, Result
+    >>> r = Result(np.zeros((2, 1, 2)), np.zeros((2, 1), np.int8), np.ones((2, 1)),
+    ...            np.ones((2, 1)), ("head",), Params())
+    >>> path = os.path.join(tempfile.mkdtemp(), "points.analysis.h5")
+    >>> write_sleap_analysis_h5(path, r, "clip.mp4")
+    >>> with h5py.File(path) as f:
+    ...     f["tracks"].shape, f["track_occupancy"].shape, bytes(f["node_names"][0])
+    ((1, 2, 1, 2), (2, 1), b'head')
+    """
+    import h5py
+    scores = _scores(result)
+    placed = ~np.isnan(result.points).all(axis=(1, 2))               # (T,)
+    tracks = np.transpose(result.points, (2, 1, 0))[None]          # (1, 2, J, T)
+    instance = np.where(placed, scores.mean(axis=1), np.nan)        # (T,): the points' mean
+    with atomic_path(path) as tmp:
+        with h5py.File(tmp, "w") as f:
+            f.attrs["format"] = "analysis"
+            f.attrs["preset"] = "matlab"
+            f.attrs["skeleton_name"] = "fantrack"
+            f.attrs["skeleton_symmetries"] = "[]"
+            f.attrs["video_backend_metadata"] = "{}"
+            dims = lambda *names: json.dumps(list(names))
+            d = f.create_dataset("tracks", data=tracks, compression="gzip")
+            d.attrs["dims"] = dims("track", "xy", "node", "frame")
+            d = f.create_dataset("track_occupancy", data=placed[:, None].astype(np.uint8))
+            d.attrs["dims"] = dims("frame", "track")
+            d = f.create_dataset("point_scores", data=scores.T[None], compression="gzip")
+            d.attrs["dims"] = dims("track", "node", "frame")
+            for name in ("instance_scores", "tracking_scores"):
+                d = f.create_dataset(name, data=instance[None])
+                d.attrs["dims"] = dims("track", "frame")
+            f.create_dataset("node_names", data=np.array([n.encode() for n in result.names]))
+            f.create_dataset("track_names", data=np.array([b"fantrack"]))
+            f.create_dataset("edge_names", data=np.empty((0, 2), dtype="S1"))
+            f.create_dataset("edge_inds", data=np.empty((0, 2), dtype=np.int64))
+            f.create_dataset("video_path", data=str(video_path))
+            f.create_dataset("video_ind", data=0)
+            f.create_dataset("provenance", data=json.dumps({"software": "fantrack"}))
