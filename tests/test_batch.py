@@ -99,3 +99,25 @@ def test_inputs_that_would_share_a_folder_are_refused(clips, tmp_path, capsys):
     (other / "run0.npy").write_bytes((clips / "run0.npy").read_bytes())
     code, io = _batch(capsys, clips / "run0.npy", other / "run0.npy", "--out", tmp_path / "o")
     assert code == 2 and "share the folder 'run0'" in io.err
+
+
+def test_a_dask_cluster_gives_the_same_results_as_local_processes(clips, tmp_path):
+    import distributed
+    inputs = [clips / "run0.npy", clips / "run1.npy"]
+    local = fantrack.batch(inputs, tmp_path / "local", jobs=1, pictures=False)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        remote = fantrack.batch(inputs, tmp_path / "dask", scheduler=cluster.scheduler_address,
+                                pictures=False)
+    assert [r["status"] for r in remote] == ["ok", "ok"]
+    for k in (0, 1):
+        assert ((tmp_path / "dask" / f"run{k}" / "points.csv").read_text()
+                == (tmp_path / "local" / f"run{k}" / "points.csv").read_text())
+    assert [r["frames"] for r in remote] == [r["frames"] for r in local]
+
+
+def test_a_scheduler_that_cannot_be_reached_stops_the_batch_in_one_line(clips, tmp_path, capsys):
+    out = tmp_path / "out"
+    code, io = _batch(capsys, clips / "run0.npy", "--out", out, "--scheduler", "tcp://127.0.0.1:9")
+    assert code == 2 and "cannot reach it" in io.err and len(io.err.strip().splitlines()) == 1
+    assert not out.exists()

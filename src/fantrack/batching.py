@@ -126,6 +126,7 @@ def batch_from_args(args, progress=None):
         n, paths = next(iter(clash.items()))
         raise UserError(f"inputs {', '.join(paths)} would share the folder {n!r}: rename one")
     _check_options_once(args)          # a bad option stops the batch before it starts
+    client = _dask_client(args.scheduler) if getattr(args, "scheduler", None) else None
     out = prepare_out_dir(args.out)
     jobs, rows, reviews = [], {}, {}
     for path in args.inputs:
@@ -141,9 +142,13 @@ def batch_from_args(args, progress=None):
     done = len(rows)
     bar(done)
     workers = min(args.jobs or os.cpu_count() or 1, max(len(jobs), 1))
-    if workers == 1:
+    pool = None
+    if client is not None:
+        # The same work on a Dask cluster: each input one task, results in input order.
+        futures = client.map(_one, jobs, pure=False)
+        results = (f.result() for f in futures)
+    elif workers == 1:
         results = map(_one, jobs)
-        pool = None
     else:
         pool = concurrent.futures.ProcessPoolExecutor(
             max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
@@ -157,6 +162,8 @@ def batch_from_args(args, progress=None):
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
+        if client is not None:
+            client.close()
         if progress is None:
             bar.close()
         ordered = [rows[p] for p in args.inputs if p in rows]
@@ -164,6 +171,20 @@ def batch_from_args(args, progress=None):
         _write_table(os.path.join(out, "review.csv"), REVIEW_COLUMNS,
                      [r for p in args.inputs for r in reviews.get(p, [])])
     return ordered
+
+
+def _dask_client(address):
+    """A client of the Dask scheduler at ``address``, or UserError saying why not."""
+    from .cli import UserError
+    try:
+        from distributed import Client
+    except ImportError:
+        raise UserError(f"--scheduler {address}: needs Dask's distributed scheduler: "
+                        f"pip install \"fantrack[dask]\"") from None
+    try:
+        return Client(address, timeout=5)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise UserError(f"--scheduler {address}: cannot reach it ({exc})") from None
 
 
 def _write_table(path, columns, rows):
@@ -174,7 +195,8 @@ def _write_table(path, columns, rows):
 
 
 def batch(inputs, out, *, init=None, jobs=None, force=False, params=None, fps=None,
-          capture_fps=None, scale=None, cutoff=None, max_gap=0, pictures=True, quiet=True):
+          capture_fps=None, scale=None, cutoff=None, max_gap=0, pictures=True, quiet=True,
+          scheduler=None):
     """Track every input into ``out/<name>/`` as :func:`batch_from_args` does.
 
     Parameters
@@ -186,6 +208,9 @@ def batch(inputs, out, *, init=None, jobs=None, force=False, params=None, fps=No
         or ``X.json`` beside it.
     jobs : int, optional
         Processes at once (default one per core).
+    scheduler : str, optional
+        Address of a Dask distributed scheduler (``tcp://host:port``) to send
+        the same work to instead (``fantrack[dask]``).
     params : Params, optional
     fps, capture_fps, scale, cutoff, max_gap, pictures
         As the command line's options.
@@ -216,6 +241,7 @@ def batch(inputs, out, *, init=None, jobs=None, force=False, params=None, fps=No
     args = argparse.Namespace(inputs=[os.fspath(i) for i in inputs], out=os.fspath(out),
                               init=None if init is None else os.fspath(init), jobs=jobs,
                               force=force, fps=fps, capture_fps=capture_fps, max_frames=None,
+                              scheduler=scheduler,
                               scale=scale, cutoff=cutoff, max_gap=max_gap,
                               no_pictures=not pictures, quiet=quiet, **values)
     return batch_from_args(args)

@@ -133,6 +133,9 @@ def _parser():
     ba.add_argument("--jobs", type=int, default=None, metavar="N",
                     help="processes at once (default: one per core, at most one per input)")
     ba.add_argument("--force", action="store_true", help="redo inputs whose outputs are complete")
+    ba.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="send the work to the Dask distributed scheduler at ADDRESS "
+                         "(tcp://host:port; needs fantrack[dask]) instead of local processes")
     _track_options(ba)
     ba.set_defaults(func=_batch)
 
