@@ -402,10 +402,11 @@ def test_a_run_into_an_earlier_runs_folder_leaves_none_of_its_files_behind(tmp_p
                 "--quiet", "--no-pictures")[0] == 0
     left = sorted(p.name for p in out.iterdir())
     assert left == ["kinematics.csv", "notes.txt", "points.analysis.h5", "points.csv",
-                    "points_dlc.csv", "points_dlc.h5", "result.json", "result.npz"], left
+                    "points.nwb", "points_dlc.csv", "points_dlc.h5", "result.json",
+                    "result.npz"], left
     assert json.loads((out / "result.json").read_text())["files"] == [
         "points.csv", "result.npz", "points_dlc.csv", "points_dlc.h5", "points.analysis.h5",
-        "kinematics.csv", "result.json"]
+        "points.nwb", "kinematics.csv", "result.json"]
 
 
 def test_ctrl_c_during_tracking_keeps_the_frames_done_and_exits_130(tmp_path, capsys, small_run,

@@ -62,3 +62,24 @@ def test_without_the_formats_extra_the_files_are_not_written_and_result_json_say
     assert "points_dlc.h5" not in names and "points.analysis.h5" not in names
     info = json.loads((tmp_path / "result.json").read_text())
     assert "fantrack[formats]" in info["not_written"]["points_dlc.h5"]
+
+
+def test_nwb_with_ndx_pose_reads_back_with_pynwb(result, tmp_path):
+    from pynwb import NWBHDF5IO
+    from fantrack.ecosystem import write_nwb
+    path = tmp_path / "points.nwb"
+    write_nwb(path, result, "clip.mp4", fps=250.0, links=(("hip", "knee"), ("knee", "ankle")))
+    with NWBHDF5IO(str(path), "r") as io:
+        nwb = io.read()
+        behavior = nwb.processing["behavior"]
+        estimation = behavior["PoseEstimation"]
+        skeleton = behavior["Skeletons"].skeletons["fantrack"]
+        assert list(skeleton.nodes[:]) == list(result.names)
+        knee = list(result.names).index("knee")
+        assert {tuple(e) for e in skeleton.edges[:]} == {(knee - 1, knee), (knee, knee + 1)}
+        for j, name in enumerate(result.names):
+            series = estimation.pose_estimation_series[name]
+            assert series.unit == "pixels" and float(series.rate) == 250.0
+            assert np.array_equal(series.data[:], result.points[:, j], equal_nan=True)
+            like = series.confidence[:]
+            assert np.all(like[np.isnan(result.points[:, j]).any(axis=1)] == 0.0)

@@ -53,13 +53,17 @@ def main(argv=None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     with warnings.catch_warnings():
-        warnings.showwarning = _show_warning
+        shown = warnings.showwarning
+
+        def show(message, category, filename, lineno, file=None, line=None):
+            # fantrack's own (a start point too near the border, a damaged video) as
+            # one line each; anything a library says, as Python shows it
+            if issubclass(category, UserWarning) and not issubclass(category, DeprecationWarning):
+                print(f"fantrack: warning: {message}", file=sys.stderr)
+            else:
+                shown(message, category, filename, lineno, file, line)
+        warnings.showwarning = show
         return _dispatch(parser, args)
-
-
-def _show_warning(message, category, filename, lineno, file=None, line=None):
-    """Warnings (a start point too near the border, a damaged video) as one line each."""
-    print(f"fantrack: warning: {message}", file=sys.stderr)
 
 
 def _dispatch(parser, args):

@@ -1,9 +1,9 @@
-"""Result files in the layouts other pose tools read: DeepLabCut's HDF5 and
-SLEAP's analysis HDF5.
+"""Result files in the layouts other pose tools read: DeepLabCut's HDF5,
+SLEAP's analysis HDF5 and NWB with the ndx-pose extension.
 
-Their libraries are an optional extra (``pip install "fantrack[formats]"``:
-pandas with PyTables, h5py); without them these files are not written and
-``result.json`` says why. Where a point has no position, x and y are NaN and
+Their libraries are optional extras (``pip install "fantrack[formats]"``:
+pandas with PyTables, h5py; ``"fantrack[nwb]"``: pynwb, ndx-pose); without
+them these files are not written and ``result.json`` says why. Where a point has no position, x and y are NaN and
 its score is 0, never a score with NaN coordinates.
 """
 from __future__ import annotations
@@ -15,10 +15,14 @@ import numpy as np
 
 from ._atomic import atomic_path
 
-__all__ = ["FORMATS", "missing_libraries", "write_dlc_h5", "write_sleap_analysis_h5"]
+__all__ = ["FORMATS", "EXTRAS", "missing_libraries", "write_dlc_h5", "write_sleap_analysis_h5",
+           "write_nwb"]
 
 #: File name -> the libraries it needs.
-FORMATS = {"points_dlc.h5": ("pandas", "tables"), "points.analysis.h5": ("h5py",)}
+FORMATS = {"points_dlc.h5": ("pandas", "tables"), "points.analysis.h5": ("h5py",),
+           "points.nwb": ("pynwb", "ndx_pose")}
+#: File name -> the optional extra that installs them.
+EXTRAS = {"points_dlc.h5": "formats", "points.analysis.h5": "formats", "points.nwb": "nwb"}
 
 
 def missing_libraries(name):
@@ -113,3 +117,60 @@ def write_sleap_analysis_h5(path, result, video_path=""):
             f.create_dataset("video_path", data=str(video_path))
             f.create_dataset("video_ind", data=0)
             f.create_dataset("provenance", data=json.dumps({"software": "fantrack"}))
+
+
+def write_nwb(path, result, source="", fps=None, links=()):
+    """NWB with ndx-pose: a ``behavior`` processing module holding a Skeleton
+    (the points, and ``links`` as its edges) and a PoseEstimation of one
+    PoseEstimationSeries per point: (T, 2) positions in pixels, the confidence
+    as its confidence, sampled at ``fps`` (1 when the rate is unknown, so
+    that time is the frame index; the series' comments say so).
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from pynwb import NWBHDF5IO
+    >>> from fantrack import Params, Result
+    >>> r = Result(np.zeros((3, 1, 2)), np.zeros((3, 1), np.int8), np.ones((3, 1)),
+    ...            np.ones((3, 1)), ("head",), Params())
+    >>> path = os.path.join(tempfile.mkdtemp(), "points.nwb")
+    >>> write_nwb(path, r, "clip.mp4", fps=100.0)
+    >>> with NWBHDF5IO(path, "r") as io:
+    ...     series = io.read().processing["behavior"]["PoseEstimation"].pose_estimation_series
+    ...     series["head"].data.shape, float(series["head"].rate)
+    ((3, 2), 100.0)
+    """
+    import datetime
+    import uuid
+    from ndx_pose import PoseEstimation, PoseEstimationSeries, Skeleton, Skeletons
+    from pynwb import NWBHDF5IO, NWBFile
+    from . import __version__
+    names = list(result.names)
+    index = {n: j for j, n in enumerate(names)}
+    edges = np.array([(index[a], index[b]) for a, b in links if a in index and b in index],
+                     dtype=np.uint8).reshape(-1, 2)
+    nwb = NWBFile(session_description=f"points tracked by fantrack in {source}",
+                  identifier=str(uuid.uuid4()),
+                  session_start_time=datetime.datetime.now(datetime.timezone.utc))
+    behavior = nwb.create_processing_module("behavior", "pose estimated by fantrack")
+    skeleton = Skeleton(name="fantrack", nodes=names, edges=edges)
+    behavior.add(Skeletons(skeletons=[skeleton]))
+    scores = _scores(result)
+    rate = float(fps) if fps else 1.0
+    series = [PoseEstimationSeries(
+        name=name, description=f"{name}, tracked by fantrack", data=result.points[:, j],
+        unit="pixels", reference_frame="(0, 0) is the centre of the top-left pixel, y down",
+        confidence=scores[:, j],
+        confidence_definition="fantrack's estimate that the point lies within 4 px of the truth",
+        rate=rate, starting_time=0.0,
+        comments="" if fps else "the frame rate was not known: time is the frame index")
+        for j, name in enumerate(names)]
+    estimation = PoseEstimation(
+        name="PoseEstimation", pose_estimation_series=series,
+        description="points tracked by fantrack (motion smoothness and NCC over a fan)",
+        scorer="fantrack", source_software="fantrack",
+        source_software_version=__version__, skeleton=skeleton)
+    behavior.add(estimation)
+    with atomic_path(path) as tmp:
+        with NWBHDF5IO(tmp, "w") as io:
+            io.write(nwb)

@@ -25,7 +25,7 @@ __all__ = ["KinematicsTable", "kinematics_table", "write_dlc_csv", "write_kinema
 
 #: Every file a run may write into its output folder.
 OUTPUT_FILES = ("points.csv", "result.npz", "points_dlc.csv", "points_dlc.h5",
-                "points.analysis.h5", "kinematics.csv", "kinematics.png", "overlay.mp4",
+                "points.analysis.h5", "points.nwb", "kinematics.csv", "kinematics.png", "overlay.mp4",
                 "trajectories.png", "result.json")
 #: The overlay video plays at the footage's frame rate up to this; faster
 #: (high-speed) footage is shown slowed down to it. Kinematics use the true rate.
@@ -386,7 +386,7 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
     ...            np.ones((3, 1)), ("p0",), Params())
     >>> paths = write_outputs(tempfile.mkdtemp(), r, None, source="by hand", pictures=False)
     >>> sorted(os.path.basename(p) for p in paths)    # with the formats extra installed
-    ['kinematics.csv', 'points.analysis.h5', 'points.csv', 'points_dlc.csv', 'points_dlc.h5', 'result.json', 'result.npz']
+    ['kinematics.csv', 'points.analysis.h5', 'points.csv', 'points.nwb', 'points_dlc.csv', 'points_dlc.h5', 'result.json', 'result.npz']
     """
     check_output_options(fps, scale, cutoff, max_gap)
     out_dir = prepare_out_dir(out_dir)
@@ -406,11 +406,13 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
     not_written = {}
     for name, write in (("points_dlc.h5", lambda p: ecosystem.write_dlc_h5(p, result)),
                         ("points.analysis.h5",
-                         lambda p: ecosystem.write_sleap_analysis_h5(p, result, source))):
+                         lambda p: ecosystem.write_sleap_analysis_h5(p, result, source)),
+                        ("points.nwb", lambda p: ecosystem.write_nwb(
+                            p, result, source, fps, result.params.links))):
         missing = ecosystem.missing_libraries(name)
         if missing:
             not_written[name] = (f"needs {', '.join(missing)}: pip install "
-                                 f"\"fantrack[formats]\"")
+                                 f"\"fantrack[{ecosystem.EXTRAS[name]}]\"")
             continue
         write(path(name))
         written.append(path(name))
