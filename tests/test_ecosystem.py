@@ -83,3 +83,15 @@ def test_nwb_with_ndx_pose_reads_back_with_pynwb(result, tmp_path):
             assert np.array_equal(series.data[:], result.points[:, j], equal_nan=True)
             like = series.confidence[:]
             assert np.all(like[np.isnan(result.points[:, j]).any(axis=1)] == 0.0)
+
+
+def test_movement_reads_the_deeplabcut_and_sleap_files(result, tmp_path):
+    # movement needs a newer Python than fantrack does: where it cannot be installed, skip
+    load_poses = pytest.importorskip("movement.io.load_poses")
+    write_dlc_h5(tmp_path / "points_dlc.h5", result)
+    write_sleap_analysis_h5(tmp_path / "points.analysis.h5", result, "clip.mp4")
+    for ds in (load_poses.from_dlc_file(tmp_path / "points_dlc.h5", fps=100),
+               load_poses.from_sleap_file(tmp_path / "points.analysis.h5", fps=100)):
+        assert list(ds.keypoints.values) == list(result.names)
+        position = ds.position.values[:, :, :, 0]                      # (T, xy, J)
+        assert np.allclose(np.transpose(position, (0, 2, 1)), result.points, equal_nan=True)
