@@ -574,3 +574,14 @@ def test_bad_kinematics_options_exit_2_before_tracking(tmp_path, capsys, small_r
 def _nothing():
     import contextlib
     return contextlib.nullcontext()
+
+
+def test_the_ecosystem_files_name_the_input_video(tmp_path, capsys, small_run):
+    import h5py
+    seq, _ = small_run
+    np.save(tmp_path / "frames.npy", seq.frames)
+    out = tmp_path / "o"
+    assert _run(capsys, "track", tmp_path / "frames.npy", "--init", _init_json(tmp_path, seq),
+                "--out", out, "--quiet", "--no-pictures")[0] == 0
+    with h5py.File(out / "points.analysis.h5") as f:
+        assert f["video_path"][()].decode() == str(tmp_path / "frames.npy")

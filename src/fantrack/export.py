@@ -404,11 +404,12 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
     write_dlc_csv(path("points_dlc.csv"), result)
     written.append(path("points_dlc.csv"))
     not_written = {}
+    video = (extra or {}).get("input_path", source)      # the input's path where known
     for name, write in (("points_dlc.h5", lambda p: ecosystem.write_dlc_h5(p, result)),
                         ("points.analysis.h5",
-                         lambda p: ecosystem.write_sleap_analysis_h5(p, result, source)),
+                         lambda p: ecosystem.write_sleap_analysis_h5(p, result, video)),
                         ("points.nwb", lambda p: ecosystem.write_nwb(
-                            p, result, source, fps, result.params.links))):
+                            p, result, video, fps, result.params.links))):
         missing = ecosystem.missing_libraries(name)
         if missing:
             not_written[name] = (f"needs {', '.join(missing)}: pip install "
