@@ -37,8 +37,10 @@ def missing_libraries(name):
 
 
 def _scores(result):
-    """(T, J) scores: the confidence, 0 where there is no position."""
-    return np.where(np.isnan(result.points).any(axis=-1), 0.0, result.confidence)
+    """(T, J) scores: the confidence, 0 where there is no position (the DLC
+    likelihood, ``export.dlc_likelihood``: one rule for every file)."""
+    from .export import dlc_likelihood      # export imports this module
+    return dlc_likelihood(result)
 
 
 def write_dlc_h5(path, result, scorer="fantrack"):
