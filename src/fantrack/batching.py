@@ -46,14 +46,15 @@ def _name(path):
 
 
 def _complete(run_dir, path):
-    """Whether ``run_dir`` holds a complete run of input ``path``."""
+    """The result.json of a complete run of input ``path`` in ``run_dir``, else None."""
     try:
         with open(os.path.join(run_dir, "result.json")) as fh:
             info = json.load(fh)
     except (OSError, ValueError):
-        return False
-    return (info.get("complete") is True and info.get("input_path") == os.path.abspath(path)
+        return None
+    done = (info.get("complete") is True and info.get("input_path") == os.path.abspath(path)
             and all(os.path.isfile(os.path.join(run_dir, f)) for f in info.get("files", [])))
+    return info if done else None
 
 
 def _one(job):
@@ -131,9 +132,8 @@ def batch_from_args(args, progress=None):
     jobs, rows, reviews = [], {}, {}
     for path in args.inputs:
         run_dir = os.path.join(out, _name(path))
-        if not args.force and _complete(run_dir, path):
-            with open(os.path.join(run_dir, "result.json")) as fh:
-                info = json.load(fh)
+        info = None if args.force else _complete(run_dir, path)
+        if info is not None:
             rows[path] = {"input": path, "status": "skipped", "frames": info["frames"],
                           "points": len(info["points"]), "seconds": "", "error": ""}
             continue
