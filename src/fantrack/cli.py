@@ -111,7 +111,8 @@ def _parser():
         "track", help="track points through a video, an image folder or glob, or a .npy array",
         description="Track the points of --init through INPUT and write points.csv, result.npz, "
                     "result.json, points_dlc.csv, kinematics.csv/.png, trajectories.png and "
-                    "overlay.mp4 into --out.",
+                    "overlay.mp4 into --out; with the formats and nwb extras also "
+                    "points_dlc.h5, points.analysis.h5 and points.nwb.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     tr.add_argument("input", metavar="INPUT",
                     help="video file, folder of images, quoted glob such as 'frames/*.png', or .npy")
@@ -274,11 +275,7 @@ def _track(args) -> int:
     if not param_values["links"]:
         param_values["links"] = read_links(args.init)       # a `link` column of the file
     params = Params(**param_values)
-    if args.fps is not None:
-        _check_option("--fps", args.fps, check_output_options, fps=args.fps)
-    if args.capture_fps is not None:
-        _check_option("--capture-fps", args.capture_fps, check_output_options,
-                      fps=args.capture_fps)
+    _check_rates(args)
     video_fps = args.fps if args.fps is not None else source.fps
     fps = args.capture_fps if args.capture_fps is not None else video_fps   # for kinematics
     _check_outputs(fps, args, rate_from="--capture-fps" if args.capture_fps is not None else
@@ -326,19 +323,18 @@ def _check_options_once(args):
     """What can be checked of `batch`'s options before any input is opened:
     the tracker parameters, the rates given, the outputs' options."""
     Params(**{f.name: getattr(args, f.name) for f in dataclasses.fields(Params)})
+    _check_rates(args)
+    rate = args.capture_fps if args.capture_fps is not None else args.fps
+    _check_outputs(rate, args, rate_from="--capture-fps" if args.capture_fps else "--fps",
+                   rate_later=rate is None)
+
+
+def _check_rates(args):
+    """--fps and --capture-fps, where given."""
     for flag, name in (("--fps", "fps"), ("--capture-fps", "capture_fps")):
         value = getattr(args, name)
         if value is not None:
             _check_option(flag, value, check_output_options, fps=value)
-    rate = args.capture_fps if args.capture_fps is not None else args.fps
-    if rate is not None or (args.scale is None and args.cutoff is None):
-        _check_outputs(rate, args, rate_from="--capture-fps" if args.capture_fps else "--fps")
-    else:
-        _check_option("--max-gap", args.max_gap, check_output_options, max_gap=args.max_gap)
-        for flag, name in (("--scale", "scale"), ("--cutoff", "cutoff")):
-            value = getattr(args, name)      # against each video's own rate later
-            if isinstance(value, float) and not (math.isfinite(value) and value > 0):
-                raise UserError(f"{flag} {value!r}: must be a finite positive number")
 
 
 def _keep_partial(args, exc, source, fps, elapsed, extra):
@@ -369,12 +365,17 @@ def _check_option(flag, value, check, **kwargs):
         raise UserError(f"{flag} {value!r}: {exc}") from None
 
 
-def _check_outputs(fps, args, rate_from):
+def _check_outputs(fps, args, rate_from, rate_later=False):
     """--scale, --cutoff and --max-gap against the frame rate, before any frame
-    is tracked."""
+    is tracked; with ``rate_later`` (each video's own rate, not known yet)
+    scale and cut-off only as numbers."""
     _check_option("--max-gap", args.max_gap, check_output_options, max_gap=args.max_gap)
     for flag, name in (("--scale", "scale"), ("--cutoff", "cutoff")):
         value = getattr(args, name)
+        if rate_later and fps is None:
+            if isinstance(value, float) and not (math.isfinite(value) and value > 0):
+                raise UserError(f"{flag} {value!r}: must be a finite positive number")
+            continue
         if value is not None:
             try:
                 check_output_options(fps=fps, **{name: value})
