@@ -563,17 +563,16 @@ def test_bad_kinematics_options_exit_2_before_tracking(tmp_path, capsys, small_r
     seq, _ = small_run
     np.save(tmp_path / "frames.npy", seq.frames)
     monkeypatch.setattr("fantrack.cli.track", lambda *a, **k: pytest.fail("tracking started"))
-    with pytest.raises(SystemExit) if "often" in extra else _nothing():
-        code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init",
-                            _init_json(tmp_path, seq), "--out", tmp_path / "o", *extra)
-        assert code == 2 and message in err, err
-    if "often" in extra:
-        assert message in capsys.readouterr().err
+    argv = ["track", str(tmp_path / "frames.npy"), "--init", str(_init_json(tmp_path, seq)),
+            "--out", str(tmp_path / "o"), *extra]
+    try:
+        code = main(argv)
+    except SystemExit as refused:        # argparse refuses a value it cannot convert
+        code = refused.code
+    err = capsys.readouterr().err
+    assert code == 2 and message in err, err
 
 
-def _nothing():
-    import contextlib
-    return contextlib.nullcontext()
 
 
 def test_the_ecosystem_files_name_the_input_video(tmp_path, capsys, small_run):

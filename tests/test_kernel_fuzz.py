@@ -43,6 +43,18 @@ def _config(draw):
         subpixel=draw(st.sampled_from(["off", "report", "track"])))
 
 
+def _ran(entry_point, *args, **kwargs):
+    """Call a kernel entry point: True when it ran, False when it refused (the
+    only other outcome allowed); hypothesis counts both."""
+    try:
+        entry_point(*args, **kwargs)
+    except REFUSED:
+        event("refused")
+        return False
+    event("ran")
+    return True
+
+
 def _spoil(data, choices):
     """Which one argument to make hostile (None: all well-formed, most often)."""
     return data.draw(st.one_of(st.just(None), st.just(None), st.sampled_from(choices)))
@@ -64,12 +76,8 @@ def test_ncc_patch_never_crashes(frame, data):
         cands = np.ascontiguousarray(cands[:, :1])
     out = np.empty(k if spoil != "out" else k + data.draw(st.sampled_from([-1, 1])) if k else 1)
     template = np.random.default_rng(k).uniform(0, 255, (wv, wu))
-    try:
-        _ncc.ncc_patch(template, frame, cands, out)
-    except REFUSED:
-        event("refused")
+    if not _ran(_ncc.ncc_patch, template, frame, cands, out):
         return
-    event("ran")
     if np.all(np.isfinite(frame)) and np.max(np.abs(frame.astype(np.float64)), initial=0) < 1e150:
         assert np.all(np.isfinite(out)) and np.all(np.abs(out) <= 1.0)   # else NaN in, NaN out
 
@@ -84,12 +92,7 @@ def test_cut_patch_never_crashes(frame, data):
                    (data.draw(st.integers(0, 9)), data.draw(st.integers(0, 9))))
     x = data.draw(HOSTILE) if spoil == "x" else data.draw(st.floats(u, max(u, w - 1 - u)))
     y = data.draw(HOSTILE) if spoil == "y" else data.draw(st.floats(v, max(v, h - 1 - v)))
-    try:
-        _ncc.cut_patch(frame, x, y, out)
-    except REFUSED:
-        event("refused")
-        return
-    event("ran")
+    _ran(_ncc.cut_patch, frame, x, y, out)
 
 
 @SETTINGS
@@ -127,12 +130,8 @@ def test_step_points_never_crashes(frame, data):
         n_keep=np.zeros(count("n_keep"), np.intp), best=np.zeros(count("best"), np.intp),
         fresh=np.zeros((count("fresh"), wv, wu)), n_region=np.zeros(count("n_region"), np.intp),
         phi_max=np.zeros(count("phi_max")), reference_phi=np.zeros(count("reference_phi")))
-    try:
-        _ncc.step_points(config, **args)
-    except REFUSED:
-        event("refused")
+    if not _ran(_ncc.step_points, config, **args):
         return
-    event("ran")
     keep = args["n_keep"]
     assert np.all((keep >= 0) & (keep <= config.n_max))
     assert np.all((args["best"] >= -1) & (args["best"] < np.maximum(keep, 1)))
