@@ -13,7 +13,8 @@ import warnings
 
 from . import __version__, synthetic
 from .export import (OVERLAY_MAX_FPS, STORE_PREFIX, check_output_options, kinematics_table,
-                     prepare_out_dir, write_frame_pictures, write_kinematics_csv, write_outputs)
+                     prepare_out_dir, write_frame_pictures, write_kinematics_csv,
+                     write_lossless_video, write_outputs)
 from .figures import save_kinematics_png
 from .metrics import accuracy_table, point_errors
 from .params import Params
@@ -94,13 +95,14 @@ def _parser():
         prog="fantrack",
         description="Track hand-picked points (body joints) through high-speed image sequences.")
     parser.add_argument("--version", action="version", version=f"fantrack {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="{demo,track,batch,plot}")
+    sub = parser.add_subparsers(dest="command", metavar="{demo,track,batch,review,plot}")
 
     demo = sub.add_parser(
         "demo", help="track the built-in synthetic runner, print accuracy, write all outputs",
         description="Generate the built-in synthetic runner (512x512 frames at 100 fps), track "
                     "its seven joints from the true positions in frames 0-2, print per-joint "
-                    "accuracy, and write every output file.")
+                    "accuracy, and write every output file, and the frames as input.mkv "
+                    "(lossless) for `fantrack review`.")
     demo.add_argument("--out", default="fantrack-demo", help="output folder (default: %(default)s)")
     demo.add_argument("--frames", type=int, default=120, help="sequence length (default: %(default)s)")
     demo.add_argument("--seed", type=int, default=0, help="random seed (default: %(default)s)")
@@ -143,6 +145,27 @@ def _parser():
                          "(tcp://host:port; needs fantrack[dask]) instead of local processes")
     _track_options(ba)
     ba.set_defaults(func=_batch)
+
+    rv = sub.add_parser(
+        "review", help="look through a run in the browser, correct points, re-track, save",
+        description="Serve a page on 127.0.0.1 to review RUN_DIR (a folder `track` wrote): the "
+                    "frames with the points, their trails and confidence, a timeline of the "
+                    "flagged frames per point; drag a point to correct it, re-track from "
+                    "there forward or backward, undo, and save back into the folder (with "
+                    "edits.csv). Given a video, image folder or .npy INPUT instead, place the "
+                    "start points on frame 0 and track it into --out from the page. The "
+                    "address printed holds a random token; Ctrl-C stops the server.")
+    rv.add_argument("target", metavar="RUN_DIR|INPUT",
+                    help="a run folder (with result.npz), or an input to place points on")
+    rv.add_argument("--video", metavar="INPUT", default=None,
+                    help="the run's frames (default: the input its result.json records)")
+    rv.add_argument("--out", default="fantrack-out",
+                    help="for a new INPUT: the folder to track into (default: %(default)s)")
+    rv.add_argument("--port", type=int, default=0,
+                    help="port on 127.0.0.1 (default 0: any free one)")
+    rv.add_argument("--no-browser", action="store_true",
+                    help="print the address only; do not open a browser")
+    rv.set_defaults(func=_review)
 
     plot = sub.add_parser(
         "plot", help="redraw the figures from a saved result",
@@ -233,9 +256,13 @@ def _demo(args) -> int:
     print(f"{'point':<10} {'<=2px':>7} {'<=4px':>7} {'median px':>10}")
     for name, w2, w4, med in accuracy_table(errors, seq.names):
         print(f"{name:<10} {w2:>7.2f} {w4:>7.2f} {med:>10.2f}")
+    # The frames too, losslessly, so that `fantrack review` can open the run.
+    video = os.path.join(os.path.abspath(args.out), "input.mkv")
+    write_lossless_video(video, seq.frames, seq.fps)
     written = write_outputs(args.out, result, seq.frames, source=f"synthetic runner seed {args.seed}",
                             fps=seq.fps, scale=args.scale, cutoff=args.cutoff, elapsed=elapsed,
-                            pictures=not args.no_pictures, max_gap=args.max_gap)
+                            pictures=not args.no_pictures, max_gap=args.max_gap,
+                            extra={"input_path": video}, extra_files=("input.mkv",))
     if not args.quiet:
         print(f"tracking took {elapsed:.2f} s, {elapsed / n_pf * 1e6:.0f} us per point-frame")
         print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {args.out}")
@@ -393,6 +420,57 @@ def _batch(args) -> int:
         print(f"batch: {done['ok']} tracked, {done['skipped']} skipped (complete already), "
               f"{failed} failed; see {os.path.join(args.out, 'batch.csv')}")
     return 1 if failed else 0
+
+
+def _review(args) -> int:
+    from .reviewserver import ReviewServer
+    from .reviewsession import ReviewSession
+    target = args.target
+    if os.path.isdir(target) and os.path.isfile(os.path.join(target, "result.npz")):
+        session = ReviewSession.of_run(target, args.video)
+    else:
+        if args.video is not None:
+            raise UserError(f"--video is for a run folder; {target!r} holds no result.npz")
+        if os.path.isfile(os.path.join(args.out, "result.npz")):
+            raise UserError(f"--out {args.out} holds a run already: `fantrack review "
+                            f"{args.out}` reviews it, or give another --out")
+        prepare_out_dir(args.out)
+        session = ReviewSession.of_input(target, args.out)
+    try:
+        server = ReviewServer(session, port=args.port)
+    except BaseException:
+        session.store.close()
+        raise
+    what = session.run_dir if session.mode == "review" else f"{target} (new run into {args.out})"
+    print(f"fantrack review: {what}\n  open {server.url}\n  (Ctrl-C stops the server)",
+          flush=True)
+    if not args.no_browser:
+        import webbrowser
+        webbrowser.open(server.url)
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.server_close()
+    job = session.job
+    if job is not None and job.state == "running":
+        if job.kind in ("save", "writing files"):
+            print("fantrack review: finishing the save before stopping ...", file=sys.stderr)
+        else:
+            job.cancel.set()
+        try:
+            session.wait()
+        except KeyboardInterrupt:
+            pass
+    session.store.close()
+    if session.dirty:
+        print(f"fantrack review: stopped with unsaved changes; they are kept in "
+              f"{os.path.join(session.run_dir, '.review-autosave.npz')} and offered back "
+              f"when you review this run again", file=sys.stderr)
+    else:
+        print("fantrack review: stopped", file=sys.stderr)
+    return 0
 
 
 def _plot(args) -> int:

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import ecosystem
-from ._atomic import atomic_open
+from ._atomic import atomic_open, atomic_path
 from .figures import figure_frames, save_kinematics_png, save_trajectories_png, write_overlay
 from .kinematics import (DEFAULT_ANGLES, butterworth_lowpass, derivatives, fill_gaps,
                          joint_angle, residual_cutoff)
@@ -26,7 +26,7 @@ __all__ = ["KinematicsTable", "kinematics_table", "write_dlc_csv", "write_kinema
 #: Every file a run may write into its output folder.
 OUTPUT_FILES = ("points.csv", "result.npz", "points_dlc.csv", "points_dlc.h5",
                 "points.analysis.h5", "points.nwb", "kinematics.csv", "kinematics.png", "overlay.mp4",
-                "trajectories.png", "result.json")
+                "trajectories.png", "edits.csv", "input.mkv", "result.json")
 #: The overlay video plays at the footage's frame rate up to this; faster
 #: (high-speed) footage is shown slowed down to it. Kinematics use the true rate.
 OVERLAY_MAX_FPS = 240.0
@@ -310,6 +310,36 @@ def write_dlc_csv(path, result, scorer="fantrack"):
             writer.writerow(row)
 
 
+def write_lossless_video(path, frames, fps):
+    """Write grey uint8 ``frames`` (T, H, W) to ``path`` as FFV1 in Matroska:
+    lossless, so that reading it back gives exactly these frames (the demo's
+    input, for ``fantrack review``). Written atomically.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from fantrack.sources import open_frames
+    >>> frames = np.random.default_rng(0).integers(0, 255, (3, 16, 24), np.uint8)
+    >>> path = os.path.join(tempfile.mkdtemp(), "input.mkv")
+    >>> write_lossless_video(path, frames, 100.0)
+    >>> all(np.array_equal(a, b) for a, b in zip(open_frames(path).grey_frames(), frames))
+    True
+    """
+    import av
+    from fractions import Fraction
+    with atomic_path(path) as tmp:
+        with av.open(tmp, "w", format="matroska") as container:
+            stream = container.add_stream("ffv1", rate=Fraction(fps).limit_denominator(1001))
+            stream.height, stream.width = frames.shape[1:3]
+            stream.pix_fmt = "gray"
+            for frame in frames:
+                for packet in stream.encode(av.VideoFrame.from_ndarray(
+                        np.ascontiguousarray(frame), format="gray")):
+                    container.mux(packet)
+            for packet in stream.encode():
+                container.mux(packet)
+
+
 def write_frame_pictures(out_dir, result, frames, fps):
     """overlay.mp4 and trajectories.png from one pass over the input frames.
 
@@ -354,7 +384,8 @@ def write_frame_pictures(out_dir, result, frames, fps):
 
 
 def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cutoff=None,
-                  video_fps=None, elapsed=None, extra=None, pictures=True, max_gap=0):
+                  video_fps=None, elapsed=None, extra=None, pictures=True, max_gap=0,
+                  extra_files=()):
     """Write every output file of a run into ``out_dir``; returns their paths.
 
     Parameters
@@ -373,6 +404,9 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
         ``fps``; at most OVERLAY_MAX_FPS; 25 without either.
     max_gap : int
         Kinematics fill gaps of up to this many frames (``fill_gaps``).
+    extra_files : sequence of str
+        Names of files of the run the caller wrote into ``out_dir`` itself
+        (``edits.csv`` of a review), listed in result.json with the others.
 
     Files an earlier run wrote into ``out_dir`` (listed in its result.json)
     that this run does not write are removed, so that the folder never mixes
@@ -432,14 +466,15 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
                 status_counts_per_point={
                     n: {s.label: int(np.count_nonzero(result.status[:, j] == s)) for s in Status}
                     for j, n in enumerate(result.names)},
-                elapsed_s=elapsed, files=[os.path.basename(p) for p in written] + ["result.json"],
+                elapsed_s=elapsed, files=[os.path.basename(p) for p in written] + list(extra_files)
+                + ["result.json"],
                 not_written=not_written)
     if extra:
         info.update(extra)
     with atomic_open(path("result.json"), "w") as fh:
         json.dump(info, fh, indent=2)
     written.append(path("result.json"))
-    for name in earlier - {os.path.basename(p) for p in written}:
+    for name in earlier - {os.path.basename(p) for p in written} - set(extra_files):
         try:
             os.unlink(path(name))
         except FileNotFoundError:

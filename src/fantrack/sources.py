@@ -302,11 +302,30 @@ def _decoded(container, stream, damage, grey, by_position=None):
     with ``by_position``, its packet's byte position); None for each index a
     damaged packet left without a frame. Records in ``damage`` what was
     missing and where decoding stopped early."""
+    position = 0
+    for index, frame in indexed_frames(container, stream, by_position):
+        if index < position:            # a repeated or reordered timestamp: keep order
+            index = position
+        for gap in range(position, index):
+            damage.missing.append(gap)
+            yield None
+        damage.decoded += 1
+        position = index + 1
+        yield _pixels(frame, grey)
+    if damage.expected is not None and position < damage.expected:
+        damage.ended_at = position
+
+
+def indexed_frames(container, stream, by_position=None):
+    """``(index, frame)`` for each frame the stream decodes from where the
+    container stands, the index from the frame's timestamp (or, with
+    ``by_position``, its packet's byte position); None as the index where
+    neither tells. Damaged packets are skipped; a damaged container ends it."""
     rate = stream.average_rate or stream.guessed_rate
     base = stream.time_base
     start = stream.start_time or 0
-    position = 0
     packets = container.demux(stream)
+    counted = -1
     while True:
         try:
             packet = next(packets)
@@ -319,23 +338,14 @@ def _decoded(container, stream, damage, grey, by_position=None):
             frames = packet.decode()
         except av.error.FFmpegError:
             continue                        # its frames are missing: the next timestamp says
-
         for frame in frames:
-            index = position
-            if known is not None:
-                index = known
-            elif frame.pts is not None and rate and base:
+            index = known
+            if index is None and frame.pts is not None and rate and base:
                 index = int(round(float((frame.pts - start) * base) * float(rate)))
-            if index < position:            # a repeated or reordered timestamp: keep order
-                index = position
-            for gap in range(position, index):
-                damage.missing.append(gap)
-                yield None
-            damage.decoded += 1
-            position = index + 1
-            yield _pixels(frame, grey)
-    if damage.expected is not None and position < damage.expected:
-        damage.ended_at = position
+            if index is None:
+                index = counted + 1         # neither tells: the next in order
+            counted = index
+            yield index, frame
 
 
 #: 8-bit formats whose first plane is the luma (Y) or grey image itself.

@@ -1,0 +1,167 @@
+"""`fantrack review` end to end in a real browser: Playwright driving
+Chromium (Debian's, `apt-get install chromium`; Playwright cannot download
+its own here). Opening a run, stepping to a flagged frame, dragging the point
+back, re-tracking, saving: the saved points.csv changes at the corrected
+point and after it, and nowhere before it."""
+import csv
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from fantrack.reviewserver import ReviewServer
+from fantrack.reviewsession import ReviewSession
+
+from review_runs import SLIP_AT, SLIP_POINT, slipped_run
+
+CHROMIUM = os.environ.get("FANTRACK_CHROMIUM") or shutil.which("chromium") \
+    or shutil.which("chromium-browser")
+# CI installs both; elsewhere these tests wait for them.
+needed = os.environ.get("CI") == "true"
+if not needed:
+    pytest.importorskip("playwright.sync_api")
+    if CHROMIUM is None:
+        pytest.skip("no Chromium (apt-get install chromium)", allow_module_level=True)
+from playwright.sync_api import sync_playwright  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with sync_playwright() as p:
+        chromium = p.chromium.launch(executable_path=CHROMIUM,
+                                     args=["--no-sandbox", "--disable-gpu"])
+        yield chromium
+        chromium.close()
+
+
+@pytest.fixture
+def review(tmp_path, browser):
+    run, seq = slipped_run(str(tmp_path))
+    server = ReviewServer(ReviewSession.of_run(run))
+    server.quiet = True
+    server.start()
+    # (the page's CSP forbids eval, which Playwright's wait_for_function uses)
+    page = browser.new_page(viewport={"width": 1280, "height": 800}, bypass_csp=True)
+    errors = []
+    page.on("pageerror", lambda exc: errors.append(str(exc)))
+    page.goto(server.url)
+    page.wait_for_function("window.fantrackReview && window.fantrackReview.ready")
+    yield page, server, run, seq
+    page.close()
+    server.stop()
+    server.session.store.close()
+    assert errors == []
+
+
+def read_rows(path):
+    with open(path, newline="") as fh:
+        return {(int(r["frame"]), r["point"]): r for r in csv.DictReader(fh)}
+
+
+def drag(page, start, end):
+    (sx, sy), (ex, ey) = (page.evaluate(f"window.fantrackReview.screenOf({x}, {y})")
+                          for x, y in (start, end))
+    page.mouse.move(sx, sy)
+    page.mouse.down()
+    page.mouse.move((sx + ex) / 2, (sy + ey) / 2, steps=4)
+    page.mouse.move(ex, ey, steps=4)
+    page.mouse.up()
+
+
+def wait_idle(page, version_above):
+    page.wait_for_function(f"!window.fantrackReview.busy && "
+                           f"window.fantrackReview.state.version > {version_above}",
+                           timeout=60_000)
+    return page.evaluate("window.fantrackReview.state.version")
+
+
+def test_correct_a_flagged_point_retrack_and_save(review):
+    page, server, run, seq = review
+    before = read_rows(os.path.join(run, "points.csv"))
+    j = seq.names.index(SLIP_POINT)
+    page.keyboard.press(str(j + 1))                      # select the ankle
+    assert page.evaluate("window.fantrackReview.selected") == j
+    page.keyboard.press("n")                             # its first flagged frame
+    assert page.evaluate("window.fantrackReview.frame") == SLIP_AT
+    assert page.inner_text("#frame-label") == f"frame {SLIP_AT} / 47"
+    shown = page.evaluate(f"window.fantrackReview.tracks[{j}]")
+    start = (shown["x"][SLIP_AT], shown["y"][SLIP_AT])
+    truth = tuple(float(v) for v in seq.points[SLIP_AT, j])
+    drag(page, start, truth)
+    version = wait_idle(page, 0)
+    placed = page.evaluate(f"window.fantrackReview.tracks[{j}]")
+    assert placed["status"][SLIP_AT] == 0                # manual
+    assert np.hypot(placed["x"][SLIP_AT] - truth[0], placed["y"][SLIP_AT] - truth[1]) < 1.0
+    page.keyboard.press("f")                             # re-track forward
+    version = wait_idle(page, version)
+    assert "re-track ankle forward" in page.inner_text("#message")
+    page.keyboard.press("Control+s")
+    page.wait_for_function("!window.fantrackReview.busy && !window.fantrackReview.state.dirty",
+                           timeout=60_000)
+    assert page.inner_text("#save") == "save"
+    after = read_rows(os.path.join(run, "points.csv"))
+    changed = sorted(k for k in after if after[k] != before[k])
+    assert changed and changed[0] == (SLIP_AT, SLIP_POINT)
+    assert {name for _, name in changed} == {SLIP_POINT}
+    assert all(t >= SLIP_AT for t, _ in changed)
+    assert after[SLIP_AT, SLIP_POINT]["status"] == "manual"
+    # the re-tracked frames follow the ankle again
+    err = [np.hypot(float(after[t, SLIP_POINT]["x"]) - seq.points[t, j, 0],
+                    float(after[t, SLIP_POINT]["y"]) - seq.points[t, j, 1])
+           for t in range(SLIP_AT + 1, 48)]
+    assert np.median(err) < 1.5
+    with open(os.path.join(run, "edits.csv"), newline="") as fh:
+        edits = list(csv.DictReader(fh))
+    assert [(e["frame"], e["point"]) for e in edits] == [(str(SLIP_AT), SLIP_POINT)]
+
+
+def test_undo_redo_keys_and_stepping(review):
+    page, server, run, seq = review
+    page.keyboard.press("End")
+    assert page.evaluate("window.fantrackReview.frame") == 47
+    page.keyboard.press("Home")
+    page.keyboard.press("Shift+ArrowRight")
+    page.keyboard.press("ArrowRight")
+    assert page.evaluate("window.fantrackReview.frame") == 11
+    page.keyboard.press("1")                             # the head
+    shown = page.evaluate("window.fantrackReview.tracks[0]")
+    old = (shown["x"][11], shown["y"][11])
+    drag(page, old, (old[0] + 12, old[1] - 7))
+    version = wait_idle(page, 0)
+    moved = page.evaluate("window.fantrackReview.tracks[0]")
+    assert abs(moved["x"][11] - (old[0] + 12)) < 1.0 and moved["status"][11] == 0
+    page.keyboard.press("Control+z")
+    version = wait_idle(page, version)
+    back = page.evaluate("window.fantrackReview.tracks[0]")
+    assert (back["x"][11], back["y"][11]) == old
+    page.keyboard.press("Control+Shift+z")
+    wait_idle(page, version)
+    assert page.evaluate("window.fantrackReview.tracks[0]")["status"][11] == 0
+    # the scrubber and the timeline seek too
+    page.fill("#scrub", "30")
+    assert page.evaluate("window.fantrackReview.frame") == 30
+    box = page.locator("#timeline").bounding_box()
+    label = 72                                  # the names' column
+    page.mouse.click(box["x"] + label + (box["width"] - label) * 0.5, box["y"] + 5)
+    assert abs(page.evaluate("window.fantrackReview.frame") - 24) <= 1
+
+
+def test_a_second_tab_sees_the_first_tabs_change_and_cannot_overwrite_it(review, browser):
+    page, server, run, seq = review
+    other = browser.new_page(bypass_csp=True)
+    other.goto(server.url)
+    other.wait_for_function("window.fantrackReview && window.fantrackReview.ready")
+    page.keyboard.press("1")
+    shown = page.evaluate("window.fantrackReview.tracks[0]")
+    drag(page, (shown["x"][0], shown["y"][0]), (shown["x"][0] + 9, shown["y"][0]))
+    wait_idle(page, 0)
+    # the other tab, still on version 0, drags too: refused, then reloaded
+    other.evaluate("window.fantrackReview.state.version")
+    drag(other, (shown["x"][0], shown["y"][0]), (shown["x"][0] - 9, shown["y"][0]))
+    other.wait_for_function("document.querySelector('#message').classList.contains('error')")
+    assert "changed since version 0" in other.inner_text("#message")
+    other.wait_for_function("window.fantrackReview.state.version === 1")
+    x = server.session.arrays["points"][0, 0, 0]
+    assert abs(x - (shown["x"][0] + 9)) < 1.0
+    other.close()

@@ -1,0 +1,303 @@
+"""The review's state (fantrack.reviewsession) and re-tracking
+(fantrack.retrack): changes, undo and redo, versions, saving, re-tracking
+against ground truth."""
+import csv
+import json
+import os
+
+import numpy as np
+import pytest
+
+from fantrack import InputError, InputTypeError, Result, Status
+from fantrack.framestore import open_store
+from fantrack.retrack import REJOIN_FRAMES, apply_patch, result_arrays, result_from, retrack
+from fantrack.reviewsession import AUTOSAVE, Busy, Conflict, ReviewSession, flagged
+
+from review_runs import SLIP_AT, SLIP_POINT, SLIP_PX, slipped_run, tracked_run
+
+
+@pytest.fixture
+def slipped(tmp_path):
+    return slipped_run(str(tmp_path))
+
+
+def read_points_csv(path):
+    with open(path, newline="") as fh:
+        return {(int(r["frame"]), r["point"]): r for r in csv.DictReader(fh)}
+
+
+def errors(points, truth):
+    return np.hypot(*(points - truth).T)
+
+
+def test_the_slip_is_flagged_and_nothing_before_it(slipped):
+    run, seq = slipped
+    session = ReviewSession.of_run(run)
+    j = session.names.index(SLIP_POINT)
+    flags = flagged(session.arrays["status"], session.arrays["confidence"])
+    assert set(flags[SLIP_AT:, j]) == {"doubtful"}
+    assert "" == "".join(flags[3:SLIP_AT, j])
+
+
+def test_a_correction_and_a_retrack_forward_bring_the_point_back(slipped):
+    run, seq = slipped
+    session = ReviewSession.of_run(run)
+    j = session.names.index(SLIP_POINT)
+    before = session.arrays["points"].copy()
+    assert errors(before[SLIP_AT:, j], seq.points[SLIP_AT:, j]).min() > SLIP_PX - 1
+    x, y = seq.points[SLIP_AT, j]
+    v = session.move(0, SLIP_AT, SLIP_POINT, float(x), float(y))
+    assert v == 1 and session.dirty
+    assert session.arrays["status"][SLIP_AT, j] == Status.MANUAL
+    assert session.arrays["confidence"][SLIP_AT, j] == 1.0
+    job = session.retrack(v, SLIP_AT, SLIP_POINT)
+    session.wait(60)
+    assert job.state == "done", job.message
+    after = session.arrays["points"]
+    err = errors(after[SLIP_AT + 1:, j], seq.points[SLIP_AT + 1:, j])
+    assert np.median(err) < 1.5 and np.percentile(err, 90) < 3.0
+    # nothing else moved: every other point, and the frames before the correction
+    others = [k for k in range(len(session.names)) if k != j]
+    np.testing.assert_array_equal(after[:, others], before[:, others])
+    np.testing.assert_array_equal(after[:SLIP_AT, j], before[:SLIP_AT, j])
+    assert "re-track ankle forward from frame 24" in session.state()["undo"]
+
+
+def test_undo_and_redo_walk_back_and_forth_through_the_changes(slipped):
+    run, seq = slipped
+    session = ReviewSession.of_run(run)
+    start = result_arrays(session.result)
+    v = session.move(0, 30, "knee", 100.0, 120.0)
+    v = session.remove(v, 31, "knee")
+    j = session.names.index("knee")
+    assert np.isnan(session.arrays["points"][31, j]).all()
+    assert session.arrays["status"][31, j] == Status.LOST
+    v = session.undo(v)
+    assert session.arrays["status"][31, j] == start["status"][31, j]
+    assert session.state()["redo"] == "remove knee in frame 31"
+    v = session.undo(v)
+    for name in start:
+        np.testing.assert_array_equal(session.arrays[name], start[name])
+    assert not session.dirty
+    v = session.redo(session.redo(v))
+    assert session.arrays["points"][30, j].tolist() == [100.0, 120.0]
+    assert session.arrays["status"][31, j] == Status.LOST
+    # a new change after undo drops what could be redone
+    v = session.undo(v)
+    v = session.move(v, 5, "head", 50.0, 50.0)
+    assert session.state()["redo"] is None
+    with pytest.raises(InputError, match="nothing to redo"):
+        session.redo(v)
+
+
+def test_a_change_from_a_stale_version_is_refused(slipped):
+    run, _ = slipped
+    session = ReviewSession.of_run(run)
+    v = session.move(0, 10, "hip", 50.0, 60.0)
+    with pytest.raises(Conflict, match="changed since version 0"):
+        session.move(0, 11, "hip", 51.0, 61.0)     # another tab still on version 0
+    assert session.version == v
+    j = session.names.index("hip")
+    assert session.arrays["status"][11, j] != Status.MANUAL
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda s: s.move(0, 10, "nose", 1.0, 1.0), "the points are head"),
+    (lambda s: s.move(0, 48, "hip", 1.0, 1.0), "frames are 0 to 47"),
+    (lambda s: s.move(0, -1, "hip", 1.0, 1.0), "frames are 0 to 47"),
+    (lambda s: s.move(0, 10, "hip", 1e9, 1.0), "outside the frame"),
+    (lambda s: s.move(0, 10, "hip", float("nan"), 1.0), "finite"),
+    (lambda s: s.move(0, 10, True, 1.0, 1.0), "the points are"),
+    (lambda s: s.move(0, 1.5, "hip", 1.0, 1.0), "frames are"),
+    (lambda s: s.undo(0), "nothing to undo"),
+    (lambda s: s.retrack(0, 10, "hip", direction="sideways"), "'forward' or 'backward'"),
+    (lambda s: s.cancel(), "no job is running"),
+])
+def test_bad_changes_are_refused_naming_what_is_wrong(slipped, call, message):
+    session = ReviewSession.of_run(slipped[0])
+    with pytest.raises(InputError, match=message):
+        call(session)
+        session.wait(30)
+        raise InputError(session.job.message)      # a job's own refusal
+    assert session.version in (0, 1)
+
+
+def test_wrong_types_are_type_errors(slipped):
+    session = ReviewSession.of_run(slipped[0])
+    with pytest.raises(InputTypeError, match="x must be a number"):
+        session.move(0, 3, "hip", "12", 4.0)
+    with pytest.raises(InputTypeError, match="version must be an integer"):
+        session.move("0", 3, "hip", 12.0, 4.0)
+
+
+def test_saving_writes_the_corrections_and_edits_and_keeps_the_runs_settings(slipped):
+    run, seq = slipped
+    info_before = json.load(open(os.path.join(run, "result.json")))
+    rows_before = read_points_csv(os.path.join(run, "points.csv"))
+    session = ReviewSession.of_run(run)
+    v = session.move(0, 30, "knee", 101.25, 120.5)
+    v = session.move(v, 31, "knee", 102.0, 121.0)
+    v = session.undo(v)                                 # an undone edit is not recorded
+    job = session.save(v)
+    session.wait(60)
+    assert job.state == "done", job.message
+    assert not session.dirty and not os.path.exists(os.path.join(run, AUTOSAVE))
+    rows = read_points_csv(os.path.join(run, "points.csv"))
+    changed = {k for k in rows if rows[k] != rows_before[k]}
+    assert changed == {(30, "knee")}
+    assert rows[30, "knee"]["status"] == "manual"
+    assert (rows[30, "knee"]["x"], rows[30, "knee"]["y"]) == ("101.25", "120.5")
+    with open(os.path.join(run, "edits.csv"), newline="") as fh:
+        edits = list(csv.DictReader(fh))
+    assert len(edits) == 1
+    assert (edits[0]["frame"], edits[0]["point"], edits[0]["new_x"], edits[0]["new_y"]) == \
+        ("30", "knee", "101.25", "120.5")
+    assert float(edits[0]["old_x"]) == float(rows_before[30, "knee"]["x"])
+    info = json.load(open(os.path.join(run, "result.json")))
+    assert info["fps"] == info_before["fps"] == 100.0
+    assert info["input_path"] == info_before["input_path"]
+    assert info["edits"] == 1 and "edits.csv" in info["files"]
+    saved, _ = Result.load(os.path.join(run, "result.npz"))
+    np.testing.assert_array_equal(saved.points, session.arrays["points"])
+    # a second review adds its edits to the first's
+    again = ReviewSession.of_run(run)
+    assert again.state()["edits"] == 1
+    again.move(0, 40, "head", 10.0, 10.0)
+    again.save(1)
+    again.wait(60)
+    with open(os.path.join(run, "edits.csv"), newline="") as fh:
+        assert [r["frame"] for r in csv.DictReader(fh)] == ["30", "40"]
+
+
+def test_a_run_rewritten_by_someone_else_is_not_overwritten(slipped):
+    run, _ = slipped
+    first, second = ReviewSession.of_run(run), ReviewSession.of_run(run)
+    first.move(0, 10, "hip", 50.0, 60.0)
+    first.save(1)
+    assert first.wait(60).state == "done"
+    second.move(0, 12, "hip", 52.0, 62.0)
+    with pytest.raises(Conflict, match="rewritten by someone else"):
+        second.save(1)
+    rows = read_points_csv(os.path.join(run, "points.csv"))
+    assert rows[10, "hip"]["status"] == "manual" and rows[12, "hip"]["status"] != "manual"
+
+
+def test_unsaved_changes_come_back_when_the_run_is_opened_again(slipped):
+    run, _ = slipped
+    session = ReviewSession.of_run(run)
+    session.move(0, 10, "hip", 50.0, 60.0)
+    session.store.close()                 # the server stopped without saving
+    assert os.path.isfile(os.path.join(run, AUTOSAVE))
+    with pytest.warns(UserWarning, match="restored 1 unsaved edits"):
+        again = ReviewSession.of_run(run)
+    j = again.names.index("hip")
+    assert again.arrays["points"][10, j].tolist() == [50.0, 60.0] and again.dirty
+    again.undo(again.version)             # undo drops them
+    assert not again.dirty and not os.path.exists(os.path.join(run, AUTOSAVE))
+
+
+def test_an_autosave_older_than_the_run_is_left_alone(slipped):
+    run, seq = slipped
+    session = ReviewSession.of_run(run)
+    session.move(0, 10, "hip", 50.0, 60.0)
+    os.utime(os.path.join(run, "result.npz"), ns=(1, 1))     # the run was written since
+    with pytest.warns(UserWarning, match="left there, not applied"):
+        again = ReviewSession.of_run(run)
+    assert not again.dirty and os.path.isfile(os.path.join(run, AUTOSAVE))
+
+
+def test_a_busy_session_refuses_changes_until_its_job_ends(slipped, monkeypatch):
+    import threading
+    import fantrack.reviewsession as rs
+    release = threading.Event()
+    real = rs.retrack
+
+    def slow(*args, **kwargs):
+        release.wait(30)
+        return real(*args, **kwargs)
+    monkeypatch.setattr(rs, "retrack", slow)
+    session = ReviewSession.of_run(slipped[0])
+    session.retrack(0, 10, "hip")
+    with pytest.raises(Busy, match="re-track forward is running"):
+        session.move(0, 11, "hip", 1.0, 1.0)
+    with pytest.raises(Busy):
+        session.save(0)
+    release.set()
+    assert session.wait(60).state == "done"
+    session.move(session.version, 11, "hip", 1.0, 1.0)
+
+
+def test_a_run_without_its_input_asks_for_it(slipped, tmp_path):
+    run, _ = slipped
+    os.rename(os.path.join(os.path.dirname(run), "frames.npy"), str(tmp_path / "moved.npy"))
+    with pytest.raises(InputError, match="not there any more; give it with --video"):
+        ReviewSession.of_run(run)
+    assert ReviewSession.of_run(run, video=str(tmp_path / "moved.npy")).n_frames == 48
+    with pytest.raises(InputError, match="no result.npz"):
+        ReviewSession.of_run(str(tmp_path))
+
+
+def test_a_video_shorter_than_the_run_is_refused(slipped, tmp_path):
+    short = str(tmp_path / "short.npy")
+    np.save(short, np.zeros((10, 512, 512), np.uint8))
+    with pytest.raises(InputError, match="has 10 frames, the run 48"):
+        ReviewSession.of_run(slipped[0], video=short)
+
+
+def test_a_new_input_is_tracked_from_the_points_placed(tmp_path):
+    from fantrack import synthetic
+    seq = synthetic.runner(length=30, seed=9)
+    np.save(tmp_path / "in.npy", seq.frames)
+    session = ReviewSession.of_input(str(tmp_path / "in.npy"), str(tmp_path / "out"))
+    assert session.state()["mode"] == "place" and session.tracks()["points"] == []
+    with pytest.raises(InputError, match="no run to change yet"):
+        session.move(0, 0, "head", 1.0, 1.0)
+    with pytest.raises(InputError, match="names must differ"):
+        session.start_tracking({"a": [1, 2], "a ": [3, 4]})
+    placed = {n: [float(x), float(y)] for n, (x, y) in zip(seq.names, seq.points[0])}
+    job = session.start_tracking(placed)
+    assert session.wait(120).state == "done", job.message
+    assert session.mode == "review" and session.names == tuple(seq.names)
+    err = errors(session.arrays["points"][:, 0], seq.points[:, 0])
+    assert np.median(err) < 2.0
+    files = json.load(open(tmp_path / "out" / "result.json"))["files"]
+    assert {"points.csv", "result.npz", "overlay.mp4"} <= set(files)
+
+
+# ------------------------------------------------------------------ retrack
+def test_retracking_stops_before_the_next_point_placed_by_hand(slipped):
+    run, seq = slipped
+    result, _ = Result.load(os.path.join(run, "result.npz"))
+    arrays = result_arrays(result)
+    j = result.names.index(SLIP_POINT)
+    for t in (SLIP_AT, 36):
+        arrays["points"][t, j] = seq.points[t, j]
+        arrays["status"][t, j] = Status.MANUAL
+    run_result = result_from(arrays, result)
+    with open_store(os.path.join(os.path.dirname(run), "frames.npy")) as store:
+        patch = retrack(run_result, store, SLIP_POINT, SLIP_AT)
+        assert (patch.start, patch.stop, patch.reason) == (SLIP_AT + 1, 36, "manual")
+        limited = retrack(run_result, store, j, SLIP_AT, limit=4)
+        assert (limited.start, limited.stop, limited.reason) == (SLIP_AT + 1, SLIP_AT + 5, "limit")
+        back = retrack(run_result, store, j, 36, direction="backward")
+        assert back.stop == 36 and back.start > SLIP_AT and back.reason == "manual"
+        with pytest.raises(InputError, match="no position in frame"):
+            arrays["points"][5, j] = np.nan
+            retrack(result_from(arrays, result), store, j, 5)
+
+
+def test_retracking_backward_ends_where_it_rejoins_the_old_track(tmp_path):
+    run, seq = tracked_run(str(tmp_path))
+    result, _ = Result.load(os.path.join(run, "result.npz"))
+    p90 = [np.percentile(errors(result.points[3:, k], seq.points[3:, k]), 90)
+           for k in range(len(result.names))]
+    j = int(np.argmin(p90))
+    assert p90[j] < 2.0            # the point tracked best: there is nothing to mend
+    with open_store(str(tmp_path / "frames.npy")) as store:
+        patch = retrack(result, store, j, 40, direction="backward")
+    assert patch.reason == "rejoined" and patch.n_frames < REJOIN_FRAMES + 2
+    arrays = result_arrays(result)
+    undo = apply_patch(arrays, patch)
+    apply_patch(arrays, undo)
+    for name in arrays:
+        np.testing.assert_array_equal(arrays[name], getattr(result, name))
