@@ -165,3 +165,62 @@ def test_a_second_tab_sees_the_first_tabs_change_and_cannot_overwrite_it(review,
     x = server.session.arrays["points"][0, 0, 0]
     assert abs(x - (shown["x"][0] + 9)) < 1.0
     other.close()
+
+
+def test_zoom_and_pan_move_the_view_and_keep_the_point_under_the_cursor(review):
+    page, server, run, seq = review
+    shown = page.evaluate("window.fantrackReview.tracks[0]")
+    x, y = shown["x"][0], shown["y"][0]
+    sx, sy = page.evaluate(f"window.fantrackReview.screenOf({x}, {y})")
+    other = page.evaluate(f"window.fantrackReview.screenOf({x + 50}, {y})")
+    page.mouse.move(sx, sy)
+    page.mouse.wheel(0, -300)                       # zoom in around the head
+    page.wait_for_timeout(100)
+    sx2, sy2 = page.evaluate(f"window.fantrackReview.screenOf({x}, {y})")
+    other2 = page.evaluate(f"window.fantrackReview.screenOf({x + 50}, {y})")
+    assert abs(sx2 - sx) < 1 and abs(sy2 - sy) < 1
+    assert other2[0] - sx2 > 1.4 * (other[0] - sx)
+    # a drag away from any point pans
+    page.mouse.move(sx + 200, sy + 150)
+    page.mouse.down()
+    page.mouse.move(sx + 260, sy + 110, steps=4)
+    page.mouse.up()
+    sx3, sy3 = page.evaluate(f"window.fantrackReview.screenOf({x}, {y})")
+    assert abs(sx3 - sx2 - 60) < 1 and abs(sy3 - sy2 + 40) < 1
+    assert server.session.version == 0                # looking changes nothing
+    page.keyboard.press("0")                          # fit again (the layout may have settled)
+    fitted = page.evaluate(f"window.fantrackReview.screenOf({x}, {y})")
+    assert abs(fitted[0] - sx) < 3 and abs(fitted[1] - sy) < 3
+
+
+def test_a_new_input_is_placed_by_clicks_and_tracked_from_the_page(tmp_path, browser):
+    from fantrack import synthetic
+    seq = synthetic.runner(length=30, seed=6)
+    np.save(tmp_path / "clip.npy", seq.frames)
+    session = ReviewSession.of_input(str(tmp_path / "clip.npy"), str(tmp_path / "run"))
+    server = ReviewServer(session)
+    server.quiet = True
+    server.start()
+    page = browser.new_page(viewport={"width": 1280, "height": 800}, bypass_csp=True)
+    try:
+        page.goto(server.url)
+        page.wait_for_function("window.fantrackReview && window.fantrackReview.ready")
+        assert page.is_visible("#place-panel") and not page.is_visible("#points-panel")
+        for x, y in seq.points[0][:3]:                  # head, shoulder, elbow by the preset
+            page.mouse.click(*page.evaluate(f"window.fantrackReview.screenOf({x}, {y})"))
+        page.fill("#point-name", "hand")                # a name of one's own
+        x, y = seq.points[0][3]
+        page.mouse.click(*page.evaluate(f"window.fantrackReview.screenOf({x}, {y})"))
+        assert page.locator("#placed li").count() == 4
+        page.click("#track")
+        page.wait_for_function("window.fantrackReview.state.mode === 'review' && "
+                               "!window.fantrackReview.busy", timeout=120_000)
+        assert page.is_visible("#points-panel")
+        assert session.names == ("head", "shoulder", "elbow", "hand")
+        err = np.hypot(*(session.arrays["points"][:, 0] - seq.points[:, 0]).T)
+        assert np.median(err) < 2.0
+        assert os.path.isfile(tmp_path / "run" / "points.csv")
+    finally:
+        page.close()
+        server.stop()
+        session.store.close()

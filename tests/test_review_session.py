@@ -301,3 +301,21 @@ def test_retracking_backward_ends_where_it_rejoins_the_old_track(tmp_path):
     apply_patch(arrays, undo)
     for name in arrays:
         np.testing.assert_array_equal(arrays[name], getattr(result, name))
+
+
+def test_the_demo_run_is_reviewed_and_saved_with_its_frames_kept(tmp_path):
+    from fantrack.cli import main
+    out = str(tmp_path / "demo")
+    assert main(["demo", "--out", out, "--frames", "20", "--quiet", "--no-pictures"]) == 0
+    session = ReviewSession.of_run(out)             # its frames are its own input.mkv
+    assert session.store.description.endswith("input.mkv") and session.n_frames == 20
+    session.move(0, 10, "hip", 200.0, 300.0)
+    session.save(1)
+    assert session.wait(60).state == "done"
+    assert os.path.isfile(os.path.join(out, "input.mkv"))
+    assert "input.mkv" in json.load(open(os.path.join(out, "result.json")))["files"]
+    # tracking the demo's own frames again into its folder keeps them too
+    assert main(["track", os.path.join(out, "input.mkv"), "--init", os.path.join(out, "points.csv"),
+                 "--out", out, "--quiet", "--no-pictures"]) == 0
+    assert os.path.isfile(os.path.join(out, "input.mkv"))
+    assert not os.path.exists(os.path.join(out, "edits.csv"))     # they were the old run's

@@ -475,6 +475,8 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
         json.dump(info, fh, indent=2)
     written.append(path("result.json"))
     for name in earlier - {os.path.basename(p) for p in written} - set(extra_files):
+        if os.path.realpath(path(name)) == os.path.realpath(os.fspath(video)):
+            continue        # the input of this very run (a demo's input.mkv tracked again)
         try:
             os.unlink(path(name))
         except FileNotFoundError:

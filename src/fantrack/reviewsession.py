@@ -532,7 +532,7 @@ class ReviewSession:
                       fps=info.get("fps"), scale=info.get("scale_m_per_px"), cutoff=cutoff,
                       video_fps=info.get("video_fps"), elapsed=info.get("elapsed_s"),
                       extra=extra, pictures=pictures, max_gap=info.get("max_gap") or 0,
-                      extra_files=("edits.csv",))
+                      extra_files=("edits.csv",) + tuple(f for f in files if f == "input.mkv"))
         self.info = _read_json(os.path.join(self.run_dir, "result.json"))
 
     def _pictures_frames(self, job, n):
