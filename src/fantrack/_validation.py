@@ -50,6 +50,10 @@ def check_window(u, v):
     return tuple(out)
 
 
+#: Pixel types frames keep as they are.
+_KEPT = (np.dtype(np.uint8), np.dtype(np.uint16))
+
+
 def as_gray_frame(frame, name="frame", allow_colour=True):
     """A greyscale 2-D view of ``frame``, validated.
 
@@ -69,6 +73,8 @@ def as_gray_frame(frame, name="frame", allow_colour=True):
         returned as they are (float) or converted to float64 (other ints).
     """
     arr = np.asarray(frame)
+    if arr.ndim == 2 and arr.dtype in _KEPT and arr.shape[0] >= 3 and arr.shape[1] >= 3:
+        return arr          # the common case, a grey 8- or 16-bit frame: nothing to do
     if arr.dtype == bool or arr.dtype == object or not np.issubdtype(arr.dtype, np.number) \
             or np.issubdtype(arr.dtype, np.complexfloating):
         raise InputTypeError(f"{name} must be a real-valued image, got dtype {arr.dtype}")
