@@ -39,16 +39,41 @@ def test_kernel_fan_ncc(benchmark, half):
     benchmark(phi_patch, template, frame, region)
 
 
+#: Where the 7-point cases' points are: spread over the frame, so that each
+#: search reads its own part of it, not one fan's pixels kept in cache.
+SEVEN_PLACES = [(70, 60), (300, 90), (450, 200), (130, 260), (256, 256), (380, 400), (90, 450)]
+
+
 def _step_case(half, n):
-    """The compiled frame step of n copies of the fan case, the anchor off."""
+    """The compiled frame step of n points (the fan case's motion, 4 px/frame to the
+    right; one point at the fan case's place, seven at SEVEN_PLACES), the anchor off."""
     from fantrack.matching import CompiledMatcher
-    frame, region, template = _fan_case(half)
+    frame, _, _ = _fan_case(half)
+    places = [(256, 256)] if n == 1 else SEVEN_PLACES[:n]
     matcher = CompiledMatcher(fantrack.Params(u=half, v=half, anchor_threshold=1.0))
-    templates = np.ascontiguousarray(np.repeat(template[None], n, axis=0))
-    history = np.ascontiguousarray(np.tile([(248.0, 256.0), (252.0, 256.0), (256.0, 256.0)],
-                                           (n, 1, 1)))
+    templates = np.ascontiguousarray(
+        np.stack([cut_template(frame, (float(x), float(y)), half, half) for x, y in places]))
+    history = np.ascontiguousarray(
+        [[(x - 8.0, y), (x - 4.0, y), (float(x), float(y))] for x, y in places])
     args = (templates, templates, np.zeros((n, 2)), templates[:, None], frame, history)
     return matcher, args
+
+
+def _seven_boxes(half):
+    """The peer's share of the 7-point case: each point's fan box and template."""
+    frame, _, _ = _fan_case(half)
+    boxes = []
+    for x, y in SEVEN_PLACES:
+        hist = np.array([(x - 8.0, y), (x - 4.0, y), (float(x), float(y))])
+        p_vel, p_acc, m = motion.predict(hist)
+        beta = motion.vertex_angle(4.0, 12.0, 40.0, 360.0)
+        radius = motion.search_radius(hist[-1], p_vel, p_acc, m, 12.0, 3.0)
+        region = motion.fan_region(hist[-1], m, beta, radius, frame.shape, half, half)
+        x0, y0 = region.min(axis=0) - half
+        x1, y1 = region.max(axis=0) + half + 1
+        boxes.append((frame[y0:y1, x0:x1].astype(np.float32),
+                      cut_template(frame, (float(x), float(y)), half, half).astype(np.float32)))
+    return boxes
 
 
 @pytest.mark.parametrize("half", [4, 7, 10], ids=["9x9", "15x15", "21x21"])
@@ -62,9 +87,9 @@ def test_kernel_fan_ncc_with_fan_pixels(benchmark, half):
 
 @pytest.mark.parametrize("half", [4, 7, 10], ids=["9x9", "15x15", "21x21"])
 def test_kernel_fans_of_7_points_in_one_call(benchmark, half):
-    """What tracking runs, less the anchor: the matcher's step over 7 points' fans (the
-    same fan here): prediction, fan layout, NCC, best candidates and their neighbours,
-    F, choice, next window; timed per point."""
+    """What tracking runs, less the anchor: the matcher's step over 7 points' fans at
+    7 places: prediction, fan layout, NCC, best candidates and their neighbours, F,
+    choice, next window; timed per point."""
     matcher, args = _step_case(half, 7)
     benchmark.group = f"kernel {2 * half + 1}x{2 * half + 1}, 7 points"
     benchmark.extra_info.update(role="ours", point_frames=7)
@@ -74,16 +99,12 @@ def test_kernel_fans_of_7_points_in_one_call(benchmark, half):
 
 @pytest.mark.parametrize("half", [4, 7, 10], ids=["9x9", "15x15", "21x21"])
 def test_kernel_matchtemplate_bbox_7_points(benchmark, half):
-    frame, region, template = _fan_case(half)
-    x0, y0 = region.min(axis=0) - half
-    x1, y1 = region.max(axis=0) + half + 1
-    box32 = frame[y0:y1, x0:x1].astype(np.float32)
-    tmpl = template.astype(np.float32)
+    boxes = _seven_boxes(half)
     benchmark.group = f"kernel {2 * half + 1}x{2 * half + 1}, 7 points"
     benchmark.extra_info.update(role="peer", point_frames=7)
 
     def seven():
-        for _ in range(7):
+        for box32, tmpl in boxes:
             cv2.matchTemplate(box32, tmpl, cv2.TM_CCOEFF_NORMED)
     benchmark(seven)
 
