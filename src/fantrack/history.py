@@ -22,6 +22,10 @@ __all__ = ["TX", "TY", "RX", "RY", "PHI", "SCORE", "FrameRecord", "History"]
 TX, TY, RX, RY, PHI, SCORE = range(6)
 
 
+#: FrameRecord.empty's blank arrays, by number of points (copied, never handed out).
+_BLANKS = {}
+
+
 class FrameRecord(NamedTuple):
     """One frame of J points, as :meth:`FrameRecord.empty` lays it out.
 
@@ -64,10 +68,14 @@ class FrameRecord(NamedTuple):
         >>> FrameRecord.empty(2).tracked.shape
         (2, 2)
         """
-        nan2 = np.full((n_points, 2), np.nan)
-        return cls(nan2, nan2.copy(), np.zeros(n_points, dtype=np.int8),
-                   np.full(n_points, np.nan), np.full(n_points, np.nan), [None] * n_points,
-                   np.full(n_points, -1, dtype=np.intp), np.full(n_points, np.nan))
+        blank = _BLANKS.get(n_points)
+        if blank is None:       # copies of one blank a size are cheaper than np.full's
+            blank = _BLANKS[n_points] = (
+                np.full((n_points, 2), np.nan), np.zeros(n_points, dtype=np.int8),
+                np.full(n_points, np.nan), np.full(n_points, -1, dtype=np.intp))
+        nan2, zeros, nan1, minus = blank
+        return cls(nan2.copy(), nan2.copy(), zeros.copy(), nan1.copy(), nan1.copy(),
+                   [None] * n_points, minus.copy(), nan1.copy())
 
     @classmethod
     def placed(cls, points):
@@ -200,7 +208,10 @@ class History:
 
     def recent(self, points, depth=3):
         """The last ``depth`` tracking positions of ``points``: (A, m, 2), oldest first."""
-        stacked = np.stack([f.tracked for f in self._frames[-depth:]], axis=1)
+        frames = self._frames[-depth:]
+        stacked = np.empty((self.n_points, len(frames), 2))
+        for k, f in enumerate(frames):          # (cheaper than np.stack's checks)
+            stacked[:, k] = f.tracked
         return stacked if len(points) == self.n_points else stacked[points]
 
     def close(self, remove=False):
