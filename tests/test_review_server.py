@@ -138,6 +138,21 @@ def test_state_and_tracks_describe_the_run(served, made_run):
     assert ankle["x"][30] == round(float(session.arrays["points"][30, j, 0]), 2)
 
 
+def test_changes_and_a_part_of_a_track(served):
+    body = {"version": 0, "frame": 5, "point": "head", "x": 10.0, "y": 10.0}
+    assert request(served, "POST", "/api/move", body=body)[0] == 200
+    assert get_json(served, "/api/changes?since=0") == {"version": 1,
+                                                        "spans": [["head", 5, 6]]}
+    part = get_json(served, "/api/tracks?point=head&start=5&stop=6")
+    assert part["start"] == 5 and part["points"][0]["x"] == [10.0]
+    assert part["points"][0]["status"] == [0]
+    for query in ("/api/changes", "/api/changes?since=x", "/api/changes?since=1&since=2",
+                  "/api/tracks?point=nose", "/api/tracks?point=head&start=-1",
+                  "/api/tracks?point=head&start=9&stop=2", "/api/tracks?point=head&stop=1e3"):
+        status, _, data = request(served, "GET", query)
+        assert status == 400 and b"error" in data, query
+
+
 def test_a_frame_is_its_picture(served, made_run):
     _, seq = made_run
     for t in (0, 31, 47):

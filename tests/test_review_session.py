@@ -319,3 +319,30 @@ def test_the_demo_run_is_reviewed_and_saved_with_its_frames_kept(tmp_path):
                  "--out", out, "--quiet", "--no-pictures"]) == 0
     assert os.path.isfile(os.path.join(out, "input.mkv"))
     assert not os.path.exists(os.path.join(out, "edits.csv"))     # they were the old run's
+
+
+def test_the_page_can_fetch_only_what_each_change_touched(slipped):
+    run, seq = slipped
+    session = ReviewSession.of_run(run)
+    v = session.move(0, 30, "knee", 100.0, 120.0)
+    v = session.remove(v, 31, "hip")
+    assert session.changes_since(0) == {"version": 2, "spans": [["knee", 30, 31],
+                                                                 ["hip", 31, 32]]}
+    assert session.changes_since(1)["spans"] == [["hip", 31, 32]]
+    assert session.changes_since(2)["spans"] == []
+    v = session.undo(v)
+    assert session.changes_since(2)["spans"] == [["hip", 31, 32]]
+    job = session.retrack(v, SLIP_AT, SLIP_POINT)
+    session.wait(60)
+    (name, start, stop), = session.changes_since(v)["spans"]
+    assert (name, start) == (SLIP_POINT, SLIP_AT + 1) and stop > start, job.message
+    part = session.tracks(SLIP_POINT, start, stop)
+    j = session.names.index(SLIP_POINT)
+    assert part["start"] == start and len(part["points"]) == 1
+    assert part["points"][0]["x"] == [round(float(x), 2) for x in
+                                      session.arrays["points"][start:stop, j, 0]]
+    assert session.changes_since(session.version + 5)["spans"] is None     # unknown: all
+    with pytest.raises(InputError, match="frames 0 to 48"):
+        session.tracks("knee", 0, 49)
+    with pytest.raises(InputError, match="before start"):
+        session.tracks("knee", 9, 3)

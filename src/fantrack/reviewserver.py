@@ -182,7 +182,13 @@ class _Handler(http.server.BaseHTTPRequestHandler):
         if path == "/api/state":
             return self._json(200, session.state())
         if path == "/api/tracks":
+            if "point" in query:
+                return self._json(200, session.tracks(
+                    _one(query, "point"), _number(query, "start", 0),
+                    _number(query, "stop", session.n_frames)))
             return self._json(200, session.tracks())
+        if path == "/api/changes":
+            return self._json(200, session.changes_since(_number(query, "since", None)))
         if path == "/api/job":
             job = session.job
             return self._json(200, {"job": job.as_dict() if job else None,
@@ -298,6 +304,25 @@ def _field(body, name, default=KeyError):
     if default is KeyError:
         raise _HTTPError(400, f"the body has no {name!r}")
     return default
+
+
+def _one(query, name):
+    values = query.get(name, [])
+    if len(values) != 1:
+        raise _HTTPError(400, f"give {name!r} once in the query")
+    return values[0]
+
+
+def _number(query, name, default):
+    if name not in query:
+        if default is None:
+            raise _HTTPError(400, f"the query has no {name!r}")
+        return default
+    text = _one(query, name)
+    try:
+        return int(text)
+    except ValueError:
+        raise _HTTPError(400, f"{name}={text!r} is not an integer") from None
 
 
 def _static(name):

@@ -39,6 +39,8 @@ __all__ = ["ReviewSession", "Conflict", "Busy", "EDITS_COLUMNS", "AUTOSAVE", "fl
 
 EDITS_COLUMNS = ("frame", "point", "old_x", "old_y", "new_x", "new_y", "time")
 AUTOSAVE = ".review-autosave.npz"
+#: Versions whose changes are remembered for the page to fetch only those.
+KEEP_SPANS = 200
 #: Below this confidence a matched point is flagged as doubtful.
 DOUBTFUL_BELOW = 0.5
 
@@ -160,6 +162,7 @@ class ReviewSession:
         self._saved_id = None           # id of the change on top of undo at the last save
         self._earlier_edits = []        # rows of edits.csv from earlier reviews
         self._fingerprint = None
+        self._spans = {}                # version -> what reaching it changed
         self._lock = threading.RLock()
         self.job = None
 
@@ -246,22 +249,57 @@ class ReviewSession:
                           if os.path.isfile(os.path.join(self.run_dir, f))],
             }
 
-    def tracks(self):
-        """Every point's trajectory, JSON-ready: per point x, y (None where no
-        position, 0.01 px), status codes, confidence (0.001) and flags."""
+    def tracks(self, point=None, start=0, stop=None):
+        """The points' trajectories, JSON-ready: per point x, y (None where no
+        position, 0.01 px), status codes, confidence (0.001) and flags; all
+        points over all frames, or ``point`` over frames ``start`` to
+        ``stop - 1`` (what a change touched, :meth:`changes_since`)."""
         with self._lock:
             if self.mode != "review":
-                return {"version": self.version, "points": []}
+                return {"version": self.version, "start": 0, "points": []}
+            which = range(len(self.names)) if point is None else [self._point(point)]
+            start, stop = self._span(start, stop)
             a = self.arrays
-            flags = flagged(a["status"], a["confidence"])
+            status, conf = a["status"][start:stop], a["confidence"][start:stop]
+            flags = flagged(status, conf)
             out = []
-            for j, name in enumerate(self.names):
-                xs, ys = a["points"][:, j, 0], a["points"][:, j, 1]
-                out.append({"name": name, "x": _rounded(xs, 2), "y": _rounded(ys, 2),
-                            "status": a["status"][:, j].astype(int).tolist(),
-                            "confidence": _rounded(a["confidence"][:, j], 3),
+            for j in which:
+                xs, ys = a["points"][start:stop, j, 0], a["points"][start:stop, j, 1]
+                out.append({"name": self.names[j], "x": _rounded(xs, 2), "y": _rounded(ys, 2),
+                            "status": status[:, j].astype(int).tolist(),
+                            "confidence": _rounded(conf[:, j], 3),
                             "flag": flags[:, j].tolist()})
-            return {"version": self.version, "points": out}
+            return {"version": self.version, "start": start, "points": out}
+
+    def changes_since(self, version):
+        """What changed after ``version``: ``{"version": now, "spans": [[point
+        name, start, stop], ...]}``, or spans None when that is not known any
+        more (or the run itself changed): then read everything again."""
+        with self._lock:
+            if not isinstance(version, int) or isinstance(version, bool):
+                raise InputTypeError(f"since must be an integer version, got "
+                                     f"{type(version).__name__}")
+            spans = []
+            for v in range(version + 1, self.version + 1):
+                step = self._spans.get(v)
+                if step is None:
+                    spans = None
+                    break
+                spans += [[self.names[j], a, b] for j, a, b in step]
+            if version > self.version:
+                spans = None
+            return {"version": self.version, "spans": spans}
+
+    def _span(self, start, stop):
+        if stop is None:
+            stop = self.n_frames
+        for name, value in (("start", start), ("stop", stop)):
+            if not isinstance(value, int) or isinstance(value, bool) \
+                    or not 0 <= value <= self.n_frames:
+                raise InputError(f"{name}={value!r}: frames 0 to {self.n_frames}")
+        if stop < start:
+            raise InputError(f"stop={stop} is before start={start}")
+        return start, stop
 
     def frame_jpeg(self, index, quality=90):
         """Frame ``index`` as JPEG bytes (colour as stored), or None where the
@@ -310,7 +348,7 @@ class ReviewSession:
             for patch in reversed(change.before):
                 apply_patch(self.arrays, patch)
             self._redo.append(change)
-            return self._bump(f"undid {change.label}")
+            return self._bump(f"undid {change.label}", _spans(change))
 
     def redo(self, version):
         with self._lock:
@@ -320,19 +358,30 @@ class ReviewSession:
             change = self._redo.pop()
             change.before = [apply_patch(self.arrays, p) for p in change.after]
             self._undo.append(change)
-            return self._bump(f"redid {change.label}")
+            return self._bump(f"redid {change.label}", _spans(change))
 
     def _commit(self, change):
         change.before = [apply_patch(self.arrays, p) for p in change.after]
         self._undo.append(change)
         self._redo.clear()
-        return self._bump(change.label)
+        return self._bump(change.label, _spans(change))
 
-    def _bump(self, message):
+    def _bump(self, message, spans=()):
+        """A new version: ``spans`` (point, start, stop) is what it changed;
+        None for the whole run."""
         self.version += 1
         self.message = message
+        self._spans[self.version] = None if spans is None else list(spans)
+        self._spans.pop(self.version - KEEP_SPANS, None)
         self._autosave()
         return self.version
+
+    def _note(self, message, spans=()):
+        """A new version that changes no point (a message, a save), or with
+        ``spans`` None the whole run (a new one loaded)."""
+        self.version += 1
+        self.message = message
+        self._spans[self.version] = None if spans is None else list(spans)
 
     def _check_change(self, version, point, frame):
         if self.mode != "review":
@@ -395,8 +444,7 @@ class ReviewSession:
                     if patch.n_frames:
                         self._commit(Change(label, [patch]))
                     else:
-                        self.message = label
-                        self.version += 1
+                        self._note(label)
                     return label
             return self._start_job(f"re-track {direction}", work)
 
@@ -423,8 +471,7 @@ class ReviewSession:
                     self._fingerprint = _fingerprint(npz)
                     self.result = result
                     self._remove_autosave()
-                    self.message = f"saved to {self.run_dir}"
-                    self.version += 1
+                    self._note(f"saved to {self.run_dir}")
                 return self.message
             return self._start_job("save", work)
 
@@ -468,9 +515,8 @@ class ReviewSession:
                               video_fps=self.store.fps)
                 with self._lock:
                     self._load(result, _read_json(os.path.join(self.run_dir, "result.json")))
-                    self.version += 1
-                    self.message = (f"tracked {len(names)} points through {result.n_frames} "
-                                    f"frames into {self.run_dir}")
+                    self._note(f"tracked {len(names)} points through {result.n_frames} frames "
+                               f"into {self.run_dir}", spans=None)
                 return self.message
             return self._start_job("tracking", work)
 
@@ -494,8 +540,7 @@ class ReviewSession:
                 job.message = f"{kind} failed: {exc}"
                 job.state = "failed"
                 with self._lock:
-                    self.version += 1
-                    self.message = job.message
+                    self._note(job.message)
         threading.Thread(target=run, name=f"fantrack-review-{kind}", daemon=True).start()
         return job
 
@@ -584,6 +629,10 @@ class ReviewSession:
         self._commit(change)
         warnings.warn(f"restored {len(edits)} unsaved edits of an earlier review of "
                       f"{self.run_dir} (undo drops them; save keeps them)", stacklevel=3)
+
+
+def _spans(change):
+    return [(p.point, p.start, p.stop) for p in change.after]
 
 
 def _progress(job, done, total):

@@ -50,11 +50,35 @@ async function reload() {
   drawTimeline();
 }
 
+// Only what changed since the version shown: on a long run the whole of it
+// is megabytes, a change a few rows.
+async function refresh() {
+  if (!st || st.mode !== "review" || !tracks.length) return reload();
+  const since = await api(`/api/changes?since=${st.version}`);
+  if (since.spans === null) return reload();
+  const state = await api("/api/state");
+  for (const [name, start, stop] of since.spans) {
+    if (stop <= start) continue;
+    const part = await api(`/api/tracks?point=${encodeURIComponent(name)}&start=${start}` +
+                           `&stop=${stop}`);
+    const p = tracks.find((q) => q.name === name);
+    if (part.version !== since.version || !p) return reload();   // changed meanwhile
+    const fresh = part.points[0];
+    for (const key of ["x", "y", "status", "confidence", "flag"])
+      for (let k = 0; k < stop - start; k++) p[key][start + k] = fresh[key][k];
+  }
+  if (state.version !== since.version) return reload();
+  st = state;
+  showState();
+  draw();
+  drawTimeline();
+}
+
 async function change(path, body) {
   try {
     const reply = await api(path, Object.assign({ version: st.version }, body));
     if (reply.job) watchJob();
-    await reload();
+    await refresh();
     return reply;
   } catch (err) {
     say(err.message, true);
@@ -76,7 +100,7 @@ function watchJob() {
       clearInterval(polling);
       polling = null;
       $("job").hidden = true;
-      await reload();
+      await refresh();
       say(job.message, job.state === "failed");
     }
   }, 150);
@@ -550,7 +574,8 @@ setInterval(async () => {
   if (!st || drag || polling) return;
   try {
     const now = await api("/api/state");
-    if (now.version !== st.version || now.mode !== st.mode) await reload();
+    if (now.mode !== st.mode) await reload();
+    else if (now.version !== st.version) await refresh();
   } catch (err) { say(`the server is not answering (${err.message})`, true); }
 }, 2000);
 
