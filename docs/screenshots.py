@@ -10,6 +10,7 @@ place there and re-tracking forward; the third is a new input waiting for its
 start points.
 """
 import argparse
+import contextlib
 import os
 import shutil
 import tempfile
@@ -30,21 +31,34 @@ def wait(page, version):
     return page.evaluate("window.fantrackReview.state.version")
 
 
+@contextlib.contextmanager
+def served_page(session, chromium):
+    """A browser page on ``session`` served, ready; everything stopped after."""
+    server = ReviewServer(session)
+    server.quiet = True
+    server.start()
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=chromium, args=["--no-sandbox"])
+            page = browser.new_page(viewport={"width": 1280, "height": 760}, bypass_csp=True)
+            page.goto(server.url)
+            page.wait_for_function("window.fantrackReview && window.fantrackReview.ready")
+            yield page
+            browser.close()
+    finally:
+        server.stop()
+        session.store.close()
+
+
 def shoot(chromium):
     work = tempfile.mkdtemp()
     try:
         run = os.path.join(work, "fantrack-demo")
         assert main(["demo", "--out", run, "--quiet"]) == 0
         truth = synthetic.runner(length=120, seed=0).points
-        server = ReviewServer(ReviewSession.of_run(run))
-        server.quiet = True
-        server.start()
-        with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=chromium, args=["--no-sandbox"])
-            page = browser.new_page(viewport={"width": 1280, "height": 760}, bypass_csp=True)
-            page.goto(server.url)
-            page.wait_for_function("window.fantrackReview && window.fantrackReview.ready")
-            wrist = server.session.names.index("wrist")
+        session = ReviewSession.of_run(run)
+        with served_page(session, chromium) as page:
+            wrist = session.names.index("wrist")
             page.keyboard.press(str(wrist + 1))
             # the first flagged stretch where the wrist really is off (> 4 px)
             shown = page.evaluate(f"window.fantrackReview.tracks[{wrist}]")
@@ -71,28 +85,15 @@ def shoot(chromium):
             page.keyboard.press("Shift+ArrowRight")
             page.wait_for_timeout(400)
             page.screenshot(path=os.path.join(HERE, "review-retracked.png"))
-            browser.close()
-        server.stop()
-        server.session.store.close()
 
         placing = ReviewSession.of_input(os.path.join(run, "input.mkv"),
                                          os.path.join(work, "new-run"))
-        server = ReviewServer(placing)
-        server.quiet = True
-        server.start()
-        with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=chromium, args=["--no-sandbox"])
-            page = browser.new_page(viewport={"width": 1280, "height": 760}, bypass_csp=True)
-            page.goto(server.url)
-            page.wait_for_function("window.fantrackReview && window.fantrackReview.ready")
+        with served_page(placing, chromium) as page:
             for x, y in truth[0][:4]:
                 sx, sy = page.evaluate(f"window.fantrackReview.screenOf({x}, {y})")
                 page.mouse.click(sx, sy)
             page.wait_for_timeout(400)
             page.screenshot(path=os.path.join(HERE, "review-place.png"))
-            browser.close()
-        server.stop()
-        placing.store.close()
     finally:
         shutil.rmtree(work, ignore_errors=True)
 

@@ -224,3 +224,23 @@ def test_a_new_input_is_placed_by_clicks_and_tracked_from_the_page(tmp_path, bro
         page.close()
         server.stop()
         session.store.close()
+
+
+def test_placing_shows_only_what_placing_needs(tmp_path, browser):
+    np.save(tmp_path / "clip.npy", np.zeros((5, 64, 80), np.uint8))
+    session = ReviewSession.of_input(str(tmp_path / "clip.npy"), str(tmp_path / "run"))
+    server = ReviewServer(session)
+    server.quiet = True
+    server.start()
+    page = browser.new_page(bypass_csp=True)
+    try:
+        page.goto(server.url)
+        page.wait_for_function("window.fantrackReview && window.fantrackReview.ready")
+        for button in ("#retrack-fwd", "#retrack-back", "#remove", "#undo", "#save", "#next",
+                       "#next-flagged"):
+            assert not page.is_visible(button), button
+        assert page.is_visible("#track") and page.is_disabled("#track")   # nothing placed yet
+    finally:
+        page.close()
+        server.stop()
+        session.store.close()

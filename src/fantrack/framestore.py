@@ -12,8 +12,6 @@ frame k of the run's ``points.csv``.
 from __future__ import annotations
 
 import collections
-import glob
-import os
 import threading
 
 import av
@@ -21,7 +19,7 @@ import cv2
 import numpy as np
 
 from ._validation import InputError, InputTypeError, as_gray_frame
-from .sources import IMAGE_EXTENSIONS, _avi_index, _pixels, indexed_frames, natural_key
+from .sources import _avi_index, _pixels, indexed_frames, input_kind
 
 __all__ = ["FrameStore", "open_store"]
 
@@ -160,22 +158,10 @@ def open_store(path) -> FrameStore:
     >>> store.description.startswith("3 images"), int(store.frame(2)[0, 0])
     (True, 100)
     """
-    path = os.fspath(path)
-    if any(c in path for c in "*?[") and not os.path.exists(path):
-        files = sorted((f for f in glob.glob(path) if f.lower().endswith(IMAGE_EXTENSIONS)),
-                       key=natural_key)
-        if not files:
-            raise InputError(f"no images ({', '.join(IMAGE_EXTENSIONS)}) match {path!r}")
-        return _store(f"{len(files)} images matching {path}", _Images(files), None)
-    if os.path.isdir(path):
-        files = sorted((os.path.join(path, f) for f in os.listdir(path)
-                        if f.lower().endswith(IMAGE_EXTENSIONS)), key=natural_key)
-        if not files:
-            raise InputError(f"folder {path!r} holds no images ({', '.join(IMAGE_EXTENSIONS)})")
-        return _store(f"{len(files)} images in {path}", _Images(files), None)
-    if not os.path.exists(path):
-        raise InputError(f"input {path!r} does not exist")
-    if path.lower().endswith(".npy"):
+    kind, path, files, description = input_kind(path)
+    if kind == "images":
+        return _store(description, _Images(files), None)
+    if kind == "npy":
         try:
             arr = np.load(path, mmap_mode="r", allow_pickle=False)
         except (ValueError, OSError) as exc:

@@ -24,7 +24,7 @@ import numpy as np
 
 from ._validation import InputError, as_gray_frame
 
-__all__ = ["FrameSource", "Damage", "open_frames", "IMAGE_EXTENSIONS"]
+__all__ = ["FrameSource", "Damage", "open_frames", "input_kind", "IMAGE_EXTENSIONS"]
 
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".pgm", ".ppm")
 
@@ -178,26 +178,50 @@ def open_frames(path, max_frames=None) -> FrameSource:
     ...
     fantrack.InputError: input 'no/such/file.mp4' does not exist
     """
-    path = os.fspath(path)
     if max_frames is not None and max_frames < 1:
         raise InputError(f"max_frames={max_frames!r} must be at least 1")
+    kind, path, files, description = input_kind(path)
+    if kind == "images":
+        return _image_files(files, description, max_frames)
+    if kind == "npy":
+        return _npy(path, max_frames)
+    return _video(path, max_frames)
+
+
+def input_kind(path):
+    """What ``path`` names, for :func:`open_frames` and
+    ``fantrack.framestore.open_store``: ``(kind, path, files, description)``
+    with kind 'images' (``files`` the images in natural order), 'npy' or
+    'video' (``files`` and ``description`` None).
+
+    Raises
+    ------
+    InputError
+        When nothing is there: no such file, a folder or glob without images.
+
+    Examples
+    --------
+    >>> input_kind("no/such/clip.mp4")
+    Traceback (most recent call last):
+    ...
+    fantrack.InputError: input 'no/such/clip.mp4' does not exist
+    """
+    path = os.fspath(path)
     if any(c in path for c in "*?[") and not os.path.exists(path):
         files = sorted((f for f in glob.glob(path) if f.lower().endswith(IMAGE_EXTENSIONS)),
                        key=natural_key)
         if not files:
             raise InputError(f"no images ({', '.join(IMAGE_EXTENSIONS)}) match {path!r}")
-        return _image_files(files, f"{len(files)} images matching {path}", max_frames)
+        return "images", path, files, f"{len(files)} images matching {path}"
     if os.path.isdir(path):
         files = sorted((os.path.join(path, f) for f in os.listdir(path)
                         if f.lower().endswith(IMAGE_EXTENSIONS)), key=natural_key)
         if not files:
             raise InputError(f"folder {path!r} holds no images ({', '.join(IMAGE_EXTENSIONS)})")
-        return _image_files(files, f"{len(files)} images in {path}", max_frames)
+        return "images", path, files, f"{len(files)} images in {path}"
     if not os.path.exists(path):
         raise InputError(f"input {path!r} does not exist")
-    if path.lower().endswith(".npy"):
-        return _npy(path, max_frames)
-    return _video(path, max_frames)
+    return ("npy" if path.lower().endswith(".npy") else "video"), path, None, None
 
 
 def _image_files(files, description, max_frames):
