@@ -346,3 +346,24 @@ def test_the_page_can_fetch_only_what_each_change_touched(slipped):
         session.tracks("knee", 0, 49)
     with pytest.raises(InputError, match="before start"):
         session.tracks("knee", 9, 3)
+
+
+def test_the_first_tracking_of_a_new_input_can_be_cancelled(tmp_path, monkeypatch):
+    import fantrack.reviewsession as rs
+    from fantrack import synthetic
+    seq = synthetic.runner(length=40, seed=9)
+    np.save(tmp_path / "in.npy", seq.frames)
+    session = ReviewSession.of_input(str(tmp_path / "in.npy"), str(tmp_path / "out"))
+    real = rs.track
+
+    def cancelled_at_frame_10(frames, init, progress, **kwargs):
+        def on(done):
+            if done == 10:
+                session.cancel()
+            progress(done)
+        return real(frames, init, progress=on, **kwargs)
+    monkeypatch.setattr(rs, "track", cancelled_at_frame_10)
+    session.start_tracking({n: [float(x), float(y)] for n, (x, y) in zip(seq.names, seq.points[0])})
+    job = session.wait(60)
+    assert job.state == "cancelled" and job.message == "tracking cancelled; nothing written"
+    assert session.mode == "place" and not (tmp_path / "out" / "result.npz").exists()

@@ -424,7 +424,7 @@ def _batch(args) -> int:
 
 def _review(args) -> int:
     from .reviewserver import ReviewServer
-    from .reviewsession import ReviewSession
+    from .reviewsession import AUTOSAVE, ReviewSession
     target = args.target
     if os.path.isdir(target) and os.path.isfile(os.path.join(target, "result.npz")):
         session = ReviewSession.of_run(target, args.video)
@@ -458,7 +458,7 @@ def _review(args) -> int:
         if job.kind in ("save", "writing files"):
             print("fantrack review: finishing the save before stopping ...", file=sys.stderr)
         else:
-            job.cancel.set()
+            job.cancel.set()            # a re-track keeps what it did; tracking stops
         try:
             session.wait()
         except KeyboardInterrupt:
@@ -466,7 +466,7 @@ def _review(args) -> int:
     session.store.close()
     if session.dirty:
         print(f"fantrack review: stopped with unsaved changes; they are kept in "
-              f"{os.path.join(session.run_dir, '.review-autosave.npz')} and offered back "
+              f"{os.path.join(session.run_dir, AUTOSAVE)} and offered back "
               f"when you review this run again", file=sys.stderr)
     else:
         print("fantrack review: stopped", file=sys.stderr)

@@ -500,11 +500,17 @@ class ReviewSession:
             params = params or Params()
 
             def work(job):
+                def progress(done):
+                    _progress(job, done, self.n_frames)
+                    if job.cancel.is_set():
+                        raise _Cancelled()
                 job.total = self.n_frames
                 frames = self.store.frames(0, self.n_frames)
                 try:
                     result = track(frames, np.array(init), params=params, names=names,
-                                   progress=lambda d: _progress(job, d, self.n_frames))
+                                   progress=progress)
+                except _Cancelled:
+                    return "tracking cancelled; nothing written"
                 finally:
                     frames.close()
                 job.kind, job.done = "writing files", 0
@@ -629,6 +635,10 @@ class ReviewSession:
         self._commit(change)
         warnings.warn(f"restored {len(edits)} unsaved edits of an earlier review of "
                       f"{self.run_dir} (undo drops them; save keeps them)", stacklevel=3)
+
+
+class _Cancelled(Exception):
+    """The first tracking of a new input was cancelled from the page."""
 
 
 def _spans(change):
