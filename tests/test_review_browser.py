@@ -244,3 +244,32 @@ def test_placing_shows_only_what_placing_needs(tmp_path, browser):
         page.close()
         server.stop()
         session.store.close()
+
+
+def test_the_page_works_under_its_own_content_security_policy(tmp_path, browser):
+    """The other tests bypass the page's CSP (Playwright's waits evaluate strings);
+    this one keeps it, so that a script or style the policy refuses would show."""
+    import time
+    run, seq = slipped_run(str(tmp_path))
+    server = ReviewServer(ReviewSession.of_run(run))
+    server.quiet = True
+    server.start()
+    page = browser.new_page()
+    messages = []
+    page.on("console", lambda m: messages.append(m.text))
+    page.on("pageerror", lambda exc: messages.append(str(exc)))
+    try:
+        page.goto(server.url)
+        end = time.monotonic() + 20
+        while not page.evaluate("window.fantrackReview ? window.fantrackReview.ready : false"):
+            assert time.monotonic() < end, messages
+            time.sleep(0.05)
+        page.keyboard.press("ArrowRight")
+        assert page.evaluate("window.fantrackReview.frame") == 1
+        assert page.inner_text("#frame-label") == "frame 1 / 47"
+        assert not [m for m in messages if "Content Security Policy" in m or "Refused" in m]
+        assert page.evaluate("document.querySelector('#timeline').style.height") != ""
+    finally:
+        page.close()
+        server.stop()
+        server.session.store.close()
