@@ -278,6 +278,9 @@ class Tracker:
         if self.params.fb_tolerance > 0:
             for a in np.flatnonzero(ok):
                 ok[a] = self._matcher.consistent(outcome.fresh[a], frames.previous, hist[a, -1])
+        if ok.all():        # the common case: every point matched, nothing to pick out
+            self._accept(points, outcome, _rows(len(points)), hist, frames, record)
+            return
         matched = np.flatnonzero(ok)
         self._accept(points[matched], outcome, matched, hist[matched], frames, record)
         if len(matched) < len(points):
@@ -416,6 +419,15 @@ def track(frames, init, *, params=None, names=None, on_lost=None, progress=None,
         raise
     finally:
         tracker.close()
+
+
+def _rows(n, _cache={}):
+    """0..n-1 as an index array (kept: read, never written)."""
+    rows = _cache.get(n)
+    if rows is None:
+        rows = _cache[n] = np.arange(n)
+        rows.flags.writeable = False
+    return rows
 
 
 def _attach_partial(exc, tracker):
