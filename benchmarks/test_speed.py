@@ -141,6 +141,32 @@ def test_tracker_klt(benchmark, runner300):
     benchmark.pedantic(peers.klt, args=(frames, truth[:3]), rounds=3, iterations=1)
 
 
+def _two_trackers(frames, truth, threaded):
+    """Two runs of the same tracking, in two threads at once or one after the other."""
+    import threading
+    if not threaded:
+        for _ in range(2):
+            fantrack.track(frames, truth[:3])
+        return
+    workers = [threading.Thread(target=fantrack.track, args=(frames, truth[:3]))
+               for _ in range(2)]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join()
+
+
+@pytest.mark.parametrize("threaded", [True, False], ids=["threads", "one-after-the-other"])
+def test_two_trackers(benchmark, runner300, threaded):
+    """Whether two trackers in two threads use both cores: the ratio is how much faster
+    than running them one after the other (the Python of each frame holds the GIL)."""
+    frames, truth = runner300
+    benchmark.group = "two trackers, 7 joints x 300"
+    benchmark.extra_info.update(role="ours" if threaded else "peer",
+                                point_frames=2 * _pf(frames, truth))
+    benchmark.pedantic(_two_trackers, args=(frames, truth, threaded), rounds=3, iterations=1)
+
+
 def test_tracker_box_predict(benchmark, runner300):
     frames, truth = runner300
     benchmark.group = "tracker 7 joints x 300"
