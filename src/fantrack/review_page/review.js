@@ -91,7 +91,13 @@ function watchJob() {
   if (polling) return;
   $("job").hidden = false;
   polling = setInterval(async () => {
-    const { job } = await api("/api/job");
+    let job;
+    try {
+      ({ job } = await api("/api/job"));
+    } catch (err) {
+      say(`the server is not answering (${err.message})`, true);
+      return;
+    }
     if (!job) return;
     $("job-bar").max = Math.max(job.total, 1);
     $("job-bar").value = job.done;
