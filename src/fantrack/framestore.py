@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from ._validation import InputError, InputTypeError, as_gray_frame
-from .sources import _avi_index, _pixels, indexed_frames, input_kind
+from .sources import _avi_index, _pixels, indexed_frames, input_kind, timestamp_index
 
 __all__ = ["FrameStore", "open_store"]
 
@@ -224,7 +224,9 @@ class _Video:
     for and decoded up to it; decoding carries on, without seeking, for a
     frame a little ahead (stepping or playing), and recent frames are kept."""
 
-    def __init__(self, path):
+    def __init__(self, path, like=None):
+        """Open ``path``; ``like``, a _Video of the same file, lends its frame
+        rate, count and AVI index instead of reading them again."""
         self._path = path
         try:
             self._container = av.open(path)
@@ -235,10 +237,13 @@ class _Video:
             self._container.close()
             raise InputError(f"{path!r} holds no video stream")
         self._stream = self._container.streams.video[0]
-        rate = self._stream.average_rate or self._stream.guessed_rate
-        self.fps = float(rate) if rate else None
-        self._by_position = _avi_index(path, self._container, self._stream)
-        self.n_frames = self._stream.frames or self._count()
+        if like is not None:
+            self.fps, self._by_position, self.n_frames = like.fps, like._by_position, like.n_frames
+        else:
+            rate = self._stream.average_rate or self._stream.guessed_rate
+            self.fps = float(rate) if rate else None
+            self._by_position = _avi_index(path, self._container, self._stream)
+            self.n_frames = self._stream.frames or self._count()
         self._cache = collections.OrderedDict()
         self._decoding = None           # (iterator, index of the last frame it gave)
 
@@ -248,16 +253,14 @@ class _Video:
         last = -1
         with av.open(self._path) as container:
             stream = container.streams.video[0]
-            rate = stream.average_rate or stream.guessed_rate
-            start = stream.start_time or 0
             n = 0
             for packet in container.demux(stream):
                 if packet.size == 0:
                     continue
                 n += 1
-                if packet.pts is not None and rate and stream.time_base:
-                    last = max(last, int(round(float((packet.pts - start) * stream.time_base)
-                                               * float(rate))))
+                index = timestamp_index(packet.pts, stream)
+                if index is not None:
+                    last = max(last, index)
         if last < 0:
             last = n - 1
         if last < 0:
@@ -322,14 +325,8 @@ class _Video:
     def read(self, start, stop, grey):
         """Frames start..stop-1 with a decoder of their own; None for a frame
         the stream passes over."""
-        reader = _Video.__new__(_Video)
-        reader._path, reader.fps, reader.n_frames = self._path, self.fps, self.n_frames
-        reader._container = av.open(self._path)
-        reader._stream = reader._container.streams.video[0]
-        reader._stream.thread_type = "AUTO"
-        reader._by_position = self._by_position
-        reader._cache = collections.OrderedDict()
-        reader._decoding = None
+        reader = _Video(self._path, like=self)
+        reader._stream.thread_type = "AUTO"     # FFmpeg's own threads, outside the GIL
         try:
             for index in range(start, stop):
                 yield reader.frame(index, grey)

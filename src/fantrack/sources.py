@@ -345,9 +345,6 @@ def indexed_frames(container, stream, by_position=None):
     container stands, the index from the frame's timestamp (or, with
     ``by_position``, its packet's byte position); None as the index where
     neither tells. Damaged packets are skipped; a damaged container ends it."""
-    rate = stream.average_rate or stream.guessed_rate
-    base = stream.time_base
-    start = stream.start_time or 0
     packets = container.demux(stream)
     counted = -1
     while True:
@@ -363,13 +360,21 @@ def indexed_frames(container, stream, by_position=None):
         except av.error.FFmpegError:
             continue                        # its frames are missing: the next timestamp says
         for frame in frames:
-            index = known
-            if index is None and frame.pts is not None and rate and base:
-                index = int(round(float((frame.pts - start) * base) * float(rate)))
+            index = known if known is not None else timestamp_index(frame.pts, stream)
             if index is None:
                 index = counted + 1         # neither tells: the next in order
             counted = index
             yield index, frame
+
+
+def timestamp_index(pts, stream):
+    """The frame index a timestamp ``pts`` of ``stream`` stands for (its time
+    since the stream's start, at the stream's frame rate); None where the
+    timestamp or the rate is unknown."""
+    rate = stream.average_rate or stream.guessed_rate
+    if pts is None or not rate or not stream.time_base:
+        return None
+    return int(round(float((pts - (stream.start_time or 0)) * stream.time_base) * float(rate)))
 
 
 #: 8-bit formats whose first plane is the luma (Y) or grey image itself.
