@@ -213,7 +213,7 @@ class _Handler(http.server.BaseHTTPRequestHandler):
     def _file(self, name):
         """A file of the run folder that its result.json lists; nothing else."""
         session = self.server.session
-        if name not in session.state()["files"]:
+        if name not in session.files():
             raise _HTTPError(404, f"{name!r} is not a file of this run")
         root = os.path.realpath(session.run_dir)
         path = os.path.realpath(os.path.join(root, name))

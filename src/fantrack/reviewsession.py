@@ -245,9 +245,13 @@ class ReviewSession:
                 "job": self.job.as_dict() if self.job is not None else None,
                 "message": self.message, "joint_names": list(JOINT_NAMES),
                 "statuses": [s.label for s in Status],
-                "files": [f for f in self.info.get("files", [])
-                          if os.path.isfile(os.path.join(self.run_dir, f))],
+                "files": self.files(),
             }
+
+    def files(self):
+        """The run's files that its result.json lists and that are there."""
+        return [f for f in self.info.get("files", [])
+                if isinstance(f, str) and os.path.isfile(os.path.join(self.run_dir, f))]
 
     def tracks(self, point=None, start=0, stop=None):
         """The points' trajectories, JSON-ready: per point x, y (None where no
@@ -369,10 +373,7 @@ class ReviewSession:
     def _bump(self, message, spans=()):
         """A new version: ``spans`` (point, start, stop) is what it changed;
         None for the whole run."""
-        self.version += 1
-        self.message = message
-        self._spans[self.version] = None if spans is None else list(spans)
-        self._spans.pop(self.version - KEEP_SPANS, None)
+        self._note(message, spans)
         self._autosave()
         return self.version
 
@@ -382,6 +383,7 @@ class ReviewSession:
         self.version += 1
         self.message = message
         self._spans[self.version] = None if spans is None else list(spans)
+        self._spans.pop(self.version - KEEP_SPANS, None)
 
     def _check_change(self, version, point, frame):
         if self.mode != "review":
