@@ -21,14 +21,19 @@ import peers
 def _fan_case(half):
     rng = np.random.default_rng(0)
     frame = cv2.GaussianBlur(rng.uniform(0, 255, (512, 512)), (0, 0), 1.5).astype(np.uint8)
-    # a point moving 4 px/frame to the right: beta = 120 deg, R = 4 + 3 = 7
-    hist = np.array([(248.0, 256.0), (252.0, 256.0), (256.0, 256.0)])
+    region, template = _fan_at(frame, 256, 256, half)
+    return frame, region, template
+
+
+def _fan_at(frame, x, y, half):
+    """The fan and template of a point at (x, y) moving 4 px/frame to the right
+    (beta = 120 deg, R = 4 + 3 = 7)."""
+    hist = np.array([(x - 8.0, y), (x - 4.0, y), (float(x), float(y))])
     p_vel, p_acc, m = motion.predict(hist)
     beta = motion.vertex_angle(4.0, 12.0, 40.0, 360.0)
     radius = motion.search_radius(hist[-1], p_vel, p_acc, m, 12.0, 3.0)
     region = motion.fan_region(hist[-1], m, beta, radius, frame.shape, half, half)
-    template = cut_template(frame, (256.0, 256.0), half, half)
-    return frame, region, template
+    return region, cut_template(frame, (float(x), float(y)), half, half)
 
 
 @pytest.mark.parametrize("half", [4, 7, 10], ids=["9x9", "15x15", "21x21"])
@@ -64,15 +69,10 @@ def _seven_boxes(half):
     frame, _, _ = _fan_case(half)
     boxes = []
     for x, y in SEVEN_PLACES:
-        hist = np.array([(x - 8.0, y), (x - 4.0, y), (float(x), float(y))])
-        p_vel, p_acc, m = motion.predict(hist)
-        beta = motion.vertex_angle(4.0, 12.0, 40.0, 360.0)
-        radius = motion.search_radius(hist[-1], p_vel, p_acc, m, 12.0, 3.0)
-        region = motion.fan_region(hist[-1], m, beta, radius, frame.shape, half, half)
+        region, template = _fan_at(frame, x, y, half)
         x0, y0 = region.min(axis=0) - half
         x1, y1 = region.max(axis=0) + half + 1
-        boxes.append((frame[y0:y1, x0:x1].astype(np.float32),
-                      cut_template(frame, (float(x), float(y)), half, half).astype(np.float32)))
+        boxes.append((frame[y0:y1, x0:x1].astype(np.float32), template.astype(np.float32)))
     return boxes
 
 
