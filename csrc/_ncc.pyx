@@ -9,7 +9,8 @@ in a :class:`StepConfig`). Everything below them is ``cdef`` and trusts them.
 The plain NumPy reading of the same steps is ``fantrack._reference``.
 """
 from libc.float cimport DBL_EPSILON
-from libc.math cimport INFINITY, M_PI, NAN, ceil, cos, fabs, floor, hypot, isfinite, nearbyint, pow, sqrt
+from libc.math cimport (INFINITY, M_PI, NAN, ceil, cos, exp, fabs, floor, hypot, isfinite,
+                        nearbyint, pow, sqrt)
 from libc.stdlib cimport free, malloc
 
 import numpy as np
@@ -51,6 +52,9 @@ cdef struct StepSettings:
     double anchor_threshold
     Py_ssize_t n_max, anchor_radius
     int subpixel
+    # The confidence model (fantrack.confidence.COEFFICIENTS): intercept,
+    # weight of reference_phi, weight of Phi.
+    double c0, c_ref, c_phi
 
 
 cdef struct Fan:
@@ -73,7 +77,9 @@ cdef class StepConfig:
 
     Keyword arguments are the :class:`fantrack.Params` fields of the same
     names (``v0`` resolved: ``Params.speed_scale``); ``subpixel`` is 'off',
-    'report' or 'track'.
+    'report' or 'track'; ``confidence`` is the logistic model's three
+    coefficients (``fantrack.confidence.COEFFICIENTS``: intercept, weight of
+    the reference likeness, weight of Phi).
     """
 
     cdef StepSettings s
@@ -81,10 +87,13 @@ cdef class StepConfig:
     def __init__(self, *, double threshold, double theta, double v_max, double beta_min,
                  double beta_max, double r_min, double w1, double w2, double w3, double v0,
                  double anchor_threshold, Py_ssize_t n_max, Py_ssize_t anchor_radius,
-                 str subpixel):
+                 str subpixel, tuple confidence):
+        if len(confidence) != 3:
+            raise ValueError(f"StepConfig: confidence={confidence!r} must be 3 coefficients")
+        c0, c_ref, c_phi = (float(c) for c in confidence)
         values = dict(threshold=threshold, theta=theta, v_max=v_max, beta_min=beta_min,
                       beta_max=beta_max, r_min=r_min, w1=w1, w2=w2, w3=w3, v0=v0,
-                      anchor_threshold=anchor_threshold)
+                      anchor_threshold=anchor_threshold, c0=c0, c_ref=c_ref, c_phi=c_phi)
         for name, value in values.items():
             if not isfinite(value):
                 raise ValueError(f"StepConfig: {name}={value!r} must be finite")
@@ -101,7 +110,8 @@ cdef class StepConfig:
         self.s = StepSettings(threshold=threshold, theta=theta, v_max=v_max,
                               beta_min=beta_min, beta_max=beta_max, r_min=r_min, w1=w1, w2=w2,
                               w3=w3, v0=v0, anchor_threshold=anchor_threshold, n_max=n_max,
-                              anchor_radius=anchor_radius, subpixel=_SUBPIXEL_MODES[subpixel])
+                              anchor_radius=anchor_radius, subpixel=_SUBPIXEL_MODES[subpixel],
+                              c0=c0, c_ref=c_ref, c_phi=c_phi)
 
     @property
     def n_max(self):
@@ -658,10 +668,13 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
                 const double[:, :, :, ::1] references, const pixel_t[:, ::1] frame,
                 const double[:, :, ::1] history, double[:, :, ::1] rows, Py_ssize_t[::1] n_keep,
                 Py_ssize_t[::1] best, double[:, :, ::1] fresh, Py_ssize_t[::1] n_region,
-                double[::1] phi_max, double[::1] reference_phi):
+                double[::1] phi_max, double[::1] reference_phi, double[:, ::1] tracked,
+                double[:, ::1] reported, double[::1] phi, double[::1] score,
+                double[::1] confidence, unsigned char[::1] near_edge):
     """One frame's step for A points in one call, as ``fantrack._reference``
     spells it out: prediction, fan, search, adaptive N, sub-pixel refinement,
-    evaluation F, choice, anchor pull, the next window.
+    evaluation F, choice, anchor pull, the next window; and the chosen
+    candidate's fields as a frame's record holds them, with its confidence.
 
     Parameters
     ----------
@@ -688,6 +701,17 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
     reference_phi : (A,), written
         The highest NCC of a reference window against ``fresh`` (NaN where
         n_keep is 0): how much the point still looks as where it was placed.
+    tracked, reported : (A, 2), written
+        The chosen row's tracking and reported (x, y) (NaN where n_keep is 0).
+    phi, score : (A,), written
+        The chosen row's Phi and F (NaN where n_keep is 0).
+    confidence : (A,), written
+        The confidence model's probability that the chosen point lies within
+        4 px of the truth, from ``reference_phi`` and ``phi`` (NaN where
+        n_keep is 0; ``fantrack.confidence.point_confidence``).
+    near_edge : (A,) uint8, written
+        1 where the chosen tracking position lies within 1 px of the border of
+        where windows fit (where a point leaving the frame is pinned), else 0.
 
     Raises
     ------
@@ -716,6 +740,14 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
     _check_length("n_region", n_region.shape[0], n_points)
     _check_length("phi_max", phi_max.shape[0], n_points)
     _check_length("reference_phi", reference_phi.shape[0], n_points)
+    _check_length("tracked", tracked.shape[0], n_points)
+    _check_length("tracked's second axis", tracked.shape[1], 2)
+    _check_length("reported", reported.shape[0], n_points)
+    _check_length("reported's second axis", reported.shape[1], 2)
+    _check_length("phi", phi.shape[0], n_points)
+    _check_length("score", score.shape[0], n_points)
+    _check_length("confidence", confidence.shape[0], n_points)
+    _check_length("near_edge", near_edge.shape[0], n_points)
     _check_length("references", references.shape[0], n_points)
     if references.shape[1] < 1 or references.shape[2] != wv or references.shape[3] != wu:
         raise ValueError(f"references must have shape ({n_points}, K >= 1, {wv}, {wu}), got "
@@ -744,14 +776,14 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
     cdef Py_ssize_t[:, ::1] top_xy
     cdef double[::1] top_phi
     try:
-        with nogil:
-            for a in range(n_points):
-                fans[a] = _predicted_fan(history[a], s, u, v, frame.shape[1], frame.shape[0],
-                                         &previous[2 * a])
-                if _search_box(&fans[a], u, v, frame.shape[1], frame.shape[0], &x0, &y0,
-                               &bw, &bh):
-                    bw_max = max(bw_max, bw)
-                    bh_max = max(bh_max, bh)
+        # The fans are quick: laid out holding the GIL, so that a step lets
+        # other threads run once (for its search), not twice.
+        for a in range(n_points):
+            fans[a] = _predicted_fan(history[a], s, u, v, frame.shape[1], frame.shape[0],
+                                     &previous[2 * a])
+            if _search_box(&fans[a], u, v, frame.shape[1], frame.shape[0], &x0, &y0, &bw, &bh):
+                bw_max = max(bw_max, bw)
+                bh_max = max(bh_max, bh)
         tmpl, isum, isq, vals = _buffers(wv, wu, bh_max + 1, bw_max + 1)
         grid = _alloc2(side, side)
         top_xy = np.empty((s.n_max, 2), dtype=np.intp)
@@ -761,6 +793,8 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
             _step_all(s, templates, anchors, anchor_offsets, references, frame, history, fans,
                       previous, rows, n_keep, best, fresh, n_region, phi_max, reference_phi,
                       tmpl, isum, isq, vals, grid, top_xy, top_phi, neigh)
+            _chosen_fields(s, rows, best, reference_phi, u, v, frame.shape[1], frame.shape[0],
+                           tracked, reported, phi, score, confidence, near_edge)
     finally:
         free(fans)
         free(previous)
@@ -844,3 +878,31 @@ cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
         qy = min(max(qy, <double>v), <double>(height - 1 - v))
         _cut_one(frame, qx, qy, fresh[a])
         reference_phi[a] = _best_window_ncc(references[a], fresh[a])
+
+
+cdef void _chosen_fields(const StepSettings* s, const double[:, :, ::1] rows,
+                         const Py_ssize_t[::1] best, const double[::1] reference_phi,
+                         Py_ssize_t u, Py_ssize_t v, Py_ssize_t width, Py_ssize_t height,
+                         double[:, ::1] tracked, double[:, ::1] reported, double[::1] phi,
+                         double[::1] score, double[::1] confidence,
+                         unsigned char[::1] near_edge) noexcept nogil:
+    """step_points' per-point outputs from each chosen row (see its docstring)."""
+    cdef Py_ssize_t a, k
+    cdef double x, y, z
+    for a in range(best.shape[0]):
+        k = best[a]
+        if k < 0:
+            tracked[a, 0] = NAN; tracked[a, 1] = NAN
+            reported[a, 0] = NAN; reported[a, 1] = NAN
+            phi[a] = NAN; score[a] = NAN; confidence[a] = NAN
+            near_edge[a] = 0
+            continue
+        x = rows[a, k, _TX]
+        y = rows[a, k, _TY]
+        tracked[a, 0] = x; tracked[a, 1] = y
+        reported[a, 0] = rows[a, k, _RX]; reported[a, 1] = rows[a, k, _RY]
+        phi[a] = rows[a, k, _PHI]
+        score[a] = rows[a, k, _SCORE]
+        z = s.c0 + s.c_ref * reference_phi[a] + s.c_phi * phi[a]
+        confidence[a] = 1.0 / (1.0 + exp(-z))
+        near_edge[a] = (x <= u + 1 or x >= width - 2 - u or y <= v + 1 or y >= height - 2 - v)

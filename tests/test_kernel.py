@@ -4,6 +4,8 @@ import pytest
 
 import fantrack
 from fantrack._reference import ncc_reference
+from fantrack.confidence import COEFFICIENTS, point_confidence
+from fantrack.matching import StepOutcome
 
 DTYPES = [np.uint8, np.uint16, np.float32, np.float64]
 
@@ -177,7 +179,7 @@ def _config(**changes):
     fields = dict(threshold=p.threshold, theta=p.theta, v_max=p.v_max, beta_min=p.beta_min,
                   beta_max=p.beta_max, r_min=p.r_min, w1=p.w1, w2=p.w2, w3=p.w3,
                   v0=p.speed_scale, anchor_threshold=p.anchor_threshold, n_max=p.n_max,
-                  anchor_radius=p.anchor_radius, subpixel=p.subpixel)
+                  anchor_radius=p.anchor_radius, subpixel=p.subpixel, confidence=COEFFICIENTS)
     fields.update(changes)
     return _ncc.StepConfig(**fields)
 
@@ -186,11 +188,8 @@ def _step(config, templates, anchors, offsets, frame, history, n_max, references
     from fantrack import _ncc
     n = len(templates)
     references = np.ascontiguousarray(templates[:, None] if references is None else references)
-    out = dict(rows=np.full((n, n_max, 6), np.nan), n_keep=np.empty(n, np.intp),
-               best=np.empty(n, np.intp), fresh=np.empty_like(templates),
-               n_region=np.empty(n, np.intp), phi_max=np.empty(n), reference_phi=np.empty(n))
-    _ncc.step_points(config, templates, anchors, offsets, references, frame, history,
-                     *out.values())
+    out = StepOutcome.blank(n, n_max, templates.shape[1:]).kernel_arrays()
+    _ncc.step_points(config, templates, anchors, offsets, references, frame, history, **out)
     return out
 
 
@@ -238,7 +237,7 @@ def test_frame_step_matches_the_numpy_reference_step():
     fan, NCC, adaptive N, parabola, F, choice, anchor, the next window."""
     from fantrack._reference import cut_patch_reference, step_point_reference
     rng = np.random.default_rng(17)
-    anchored = 0
+    anchored = edges = 0
     for case in range(150):
         h, w = rng.integers(30, 70, 2)
         half, r_anchor = int(rng.integers(1, 5)), int(rng.integers(1, 5))
@@ -284,11 +283,26 @@ def test_frame_step_matches_the_numpy_reference_step():
             assert np.isnan(ref.reference_phi) == (k == 0)
             if k:
                 assert np.allclose(out["fresh"][a], ref.fresh, atol=1e-9), case
+                # The chosen row's fields as a frame's record holds them.
+                row = ref.rows[ref.best]
+                assert np.allclose(out["tracked"][a], row[:2], atol=1e-9), case
+                assert np.allclose(out["reported"][a], row[2:4], atol=1e-9), case
+                assert np.allclose([out["phi"][a], out["score"][a]], row[4:], atol=1e-9), case
+                assert out["confidence"][a] == pytest.approx(
+                    point_confidence(ref.reference_phi, row[4]), abs=1e-9)
+                x, y = out["tracked"][a]
+                assert out["near_edge"][a] == (min(x, y) <= half + 1 or x >= w - 2 - half
+                                               or y >= h - 2 - half), case
+                edges += int(out["near_edge"][a])
                 plain = step_point_reference(params.replace(anchor_threshold=1.0), templates[a],
                                              anchors[a], offsets[a], references[a], f,
                                              history[a])
                 anchored += not np.allclose(plain.rows[ref.best], ref.rows[ref.best])
+            else:
+                assert np.isnan(out["tracked"][a]).all() and np.isnan(out["confidence"][a])
+                assert out["near_edge"][a] == 0
     assert anchored > 40, anchored     # the anchor moved the chosen point in that many cases
+    assert edges > 10, edges           # and that many chosen points lay by the border
 
 
 def test_anchor_reference_on_a_known_shift():
@@ -330,9 +344,7 @@ def _good_step_arrays(n=2, half=2, depth=3, n_max=5):
                 anchor_offsets=np.zeros((n, 2)), references=rng.random((n, 3, side, side)),
                 frame=rng.random((30, 30)),
                 history=np.tile([(10.0, 10.0), (11.0, 10.0), (12.0, 10.0)][-depth:], (n, 1, 1)),
-                rows=np.empty((n, n_max, 6)), n_keep=np.empty(n, np.intp),
-                best=np.empty(n, np.intp), fresh=np.empty((n, side, side)),
-                n_region=np.empty(n, np.intp), phi_max=np.empty(n), reference_phi=np.empty(n))
+                **StepOutcome.blank(n, n_max, (side, side)).kernel_arrays())
 
 
 @pytest.mark.parametrize("name, bad, match", [

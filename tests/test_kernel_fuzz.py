@@ -10,6 +10,7 @@ import numpy as np
 from hypothesis import HealthCheck, event, given, settings, strategies as st
 
 from fantrack import _ncc
+from fantrack.confidence import COEFFICIENTS
 
 EXAMPLES = int(os.environ.get("FANTRACK_FUZZ_EXAMPLES", "300"))
 SETTINGS = settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
@@ -40,7 +41,7 @@ def _config(draw):
         beta_max=360.0, r_min=draw(st.floats(0, 50)), w1=0.15, w2=0.15, w3=0.7,
         v0=draw(st.floats(0.1, 100)), anchor_threshold=draw(st.floats(0, 1)),
         n_max=draw(st.integers(1, 6)), anchor_radius=draw(st.integers(0, 6)),
-        subpixel=draw(st.sampled_from(["off", "report", "track"])))
+        subpixel=draw(st.sampled_from(["off", "report", "track"])), confidence=COEFFICIENTS)
 
 
 def _ran(entry_point, *args, **kwargs):
@@ -129,7 +130,10 @@ def test_step_points_never_crashes(frame, data):
         rows=np.zeros((count("rows"), config.n_max, rows_width)),
         n_keep=np.zeros(count("n_keep"), np.intp), best=np.zeros(count("best"), np.intp),
         fresh=np.zeros((count("fresh"), wv, wu)), n_region=np.zeros(count("n_region"), np.intp),
-        phi_max=np.zeros(count("phi_max")), reference_phi=np.zeros(count("reference_phi")))
+        phi_max=np.zeros(count("phi_max")), reference_phi=np.zeros(count("reference_phi")),
+        tracked=np.zeros((count("tracked"), 2)), reported=np.zeros((count("reported"), 2)),
+        phi=np.zeros(count("phi")), score=np.zeros(count("score")),
+        confidence=np.zeros(count("confidence")), near_edge=np.zeros(count("near_edge"), np.uint8))
     if not _ran(_ncc.step_points, config, **args):
         return
     keep = args["n_keep"]
@@ -138,13 +142,14 @@ def test_step_points_never_crashes(frame, data):
 
 
 _ARRAYS = ("templates", "anchors", "anchor_offsets", "references", "rows", "n_keep", "best",
-           "fresh", "n_region", "phi_max", "reference_phi")
+           "fresh", "n_region", "phi_max", "reference_phi", "tracked", "reported", "phi", "score",
+           "confidence", "near_edge")
 
 
 def test_step_config_refuses_what_it_cannot_use():
     good = dict(threshold=0.5, theta=0.99, v_max=12.0, beta_min=40.0, beta_max=360.0,
                 r_min=3.0, w1=0.15, w2=0.15, w3=0.7, v0=12.0, anchor_threshold=0.6, n_max=5,
-                anchor_radius=4, subpixel="report")
+                anchor_radius=4, subpixel="report", confidence=COEFFICIENTS)
     for key, bad in [("v_max", np.nan), ("v_max", 0.0), ("n_max", 0), ("anchor_radius", -1),
                      ("anchor_radius", 10 ** 6), ("subpixel", "sometimes"), ("theta", np.inf)]:
         try:

@@ -7,6 +7,8 @@ from hypothesis import assume, given, settings, strategies as st
 
 import fantrack
 from fantrack import _ncc, motion
+from fantrack.confidence import COEFFICIENTS
+from fantrack.matching import StepOutcome
 from fantrack._reference import (FLAT_DEVIATION, cut_patch_reference, ncc_patch_reference,
                                  step_point_reference)
 
@@ -100,7 +102,7 @@ def _config(params):
         beta_min=params.beta_min, beta_max=params.beta_max, r_min=params.r_min, w1=params.w1,
         w2=params.w2, w3=params.w3, v0=params.speed_scale,
         anchor_threshold=params.anchor_threshold, n_max=params.n_max,
-        anchor_radius=params.anchor_radius, subpixel=params.subpixel)
+        anchor_radius=params.anchor_radius, subpixel=params.subpixel, confidence=COEFFICIENTS)
 
 
 @SETTINGS
@@ -136,12 +138,10 @@ def test_step_points_matches_the_reference_step(frame, data):
     if len(ref.rows) > 1:
         assume(np.min(np.diff(np.sort(ref.rows[:, 5]))) > 1e-6)
     n = 1
-    out = dict(rows=np.full((n, params.n_max, 6), np.nan), n_keep=np.empty(n, np.intp),
-               best=np.empty(n, np.intp), fresh=np.empty((n, 2 * half + 1, 2 * half + 1)),
-               n_region=np.empty(n, np.intp), phi_max=np.empty(n), reference_phi=np.empty(n))
+    out = StepOutcome.blank(n, params.n_max, template.shape).kernel_arrays()
     _ncc.step_points(_config(params), np.ascontiguousarray(template[None]),
                      np.ascontiguousarray(template[None]), np.zeros((1, 2)), references, frame,
-                     history, *out.values())
+                     history, **out)
     k = len(ref.rows)
     assert out["n_region"][0] == ref.n_region
     assert out["n_keep"][0] == k and out["best"][0] == ref.best

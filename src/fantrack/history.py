@@ -107,6 +107,33 @@ class FrameRecord(NamedTuple):
         for k in np.arange(len(self.status))[j].ravel().tolist():
             self.nsets[k] = None
 
+    def take_matches(self, points, tracked, reported, phi, score, chosen, nsets, reference_phi,
+                     status):
+        """Points matched in this frame, their fields given one array each.
+
+        Parameters
+        ----------
+        points : ndarray of int, shape (K,), or slice
+        tracked, reported : ndarray, shape (K, 2)
+        phi, score, reference_phi : ndarray, shape (K,)
+        chosen : ndarray of int, shape (K,)
+            The N-set row each took.
+        nsets : sequence of ndarray, length K
+        status : Status
+        """
+        self.status[points] = status
+        self.tracked[points] = tracked
+        self.reported[points] = reported
+        self.phi[points] = phi
+        self.score[points] = score
+        self.chosen[points] = chosen
+        self.reference_phi[points] = reference_phi
+        if isinstance(points, slice):
+            self.nsets[points] = nsets
+        else:
+            for j, nset in zip(points.tolist(), nsets):
+                self.nsets[j] = nset
+
     def take_rows(self, points, rows, chosen, nsets, status=None, reference_phi=np.nan):
         """Points that took a member of their N-set.
 

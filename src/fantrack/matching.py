@@ -16,6 +16,8 @@ from typing import NamedTuple
 import numpy as np
 
 from . import _ncc, motion
+from .confidence import COEFFICIENTS, point_confidence
+from .history import PHI, RX, RY, SCORE, TX, TY
 from ._reference import cut_patch_reference, ncc_patch_reference, step_point_reference
 from .params import Params
 from .references import context_bank, reference_bank
@@ -45,6 +47,15 @@ class StepOutcome(NamedTuple):
     reference_phi : ndarray, shape (A,)
         Best NCC of a point's reference windows against ``fresh`` (NaN where
         n_keep is 0).
+    tracked, reported : ndarray, shape (A, 2)
+        The chosen row's tracking and reported (x, y); NaN where n_keep is 0.
+    phi, score : ndarray, shape (A,)
+        The chosen row's Phi and F; NaN where n_keep is 0.
+    confidence : ndarray, shape (A,)
+        ``confidence.point_confidence`` of the chosen match; NaN where n_keep is 0.
+    near_edge : ndarray of bool, shape (A,)
+        The chosen tracking position lies within 1 px of the border of where
+        windows fit (``motion.leaving_frame`` looks at those only).
 
     Examples
     --------
@@ -64,6 +75,34 @@ class StepOutcome(NamedTuple):
     n_region: np.ndarray
     phi_max: np.ndarray
     reference_phi: np.ndarray
+    tracked: np.ndarray
+    reported: np.ndarray
+    phi: np.ndarray
+    score: np.ndarray
+    confidence: np.ndarray
+    near_edge: np.ndarray
+
+    @classmethod
+    def blank(cls, n, n_max, window_shape):
+        """Arrays for A = ``n`` points, to be written by a step."""
+        return cls(np.empty((n, n_max, 6)), np.empty(n, np.intp), np.empty(n, np.intp),
+                   np.empty((n,) + tuple(window_shape)), np.empty(n, np.intp), np.empty(n),
+                   np.empty(n), np.empty((n, 2)), np.empty((n, 2)), np.empty(n), np.empty(n),
+                   np.empty(n), np.empty(n, np.bool_))
+
+    def kernel_arrays(self):
+        """The fields as ``_ncc.step_points`` writes them, by its argument names
+        (``near_edge`` as uint8)."""
+        arrays = self._asdict()
+        arrays["near_edge"] = self.near_edge.view(np.uint8)
+        return arrays
+
+    def nsets(self, rows=None):
+        """The N-sets of points ``rows`` (all when None), as a list."""
+        keep = self.n_keep.tolist()
+        if rows is None:
+            return [r[:k] for r, k in zip(self.rows, keep)]
+        return [self.rows[a, :keep[a]] for a in rows.tolist()]
 
     def nset(self, a):
         """Point a's N-set, shape (n_keep[a], 6)."""
@@ -191,7 +230,7 @@ class CompiledMatcher(Matcher):
             threshold=p.threshold, theta=p.theta, v_max=p.v_max, beta_min=p.beta_min,
             beta_max=p.beta_max, r_min=p.r_min, w1=p.w1, w2=p.w2, w3=p.w3, v0=p.speed_scale,
             anchor_threshold=p.anchor_threshold, n_max=p.n_max, anchor_radius=p.anchor_radius,
-            subpixel=p.subpixel)
+            subpixel=p.subpixel, confidence=COEFFICIENTS)
 
     def step(self, templates, anchors, anchor_offsets, references, frame,
              history) -> StepOutcome:
@@ -199,12 +238,9 @@ class CompiledMatcher(Matcher):
         templates, anchors, anchor_offsets, references, history = (
             np.ascontiguousarray(a, dtype=np.float64)
             for a in (templates, anchors, anchor_offsets, references, history))
-        out = StepOutcome(np.empty((n, self.params.n_max, 6)), np.empty(n, np.intp),
-                          np.empty(n, np.intp), np.empty_like(templates),
-                          np.empty(n, np.intp), np.empty(n), np.empty(n))
+        out = StepOutcome.blank(n, self.params.n_max, templates.shape[1:])
         _ncc.step_points(self._config, templates, anchors, anchor_offsets, references,
-                         np.ascontiguousarray(frame), history, out.rows, out.n_keep, out.best,
-                         out.fresh, out.n_region, out.phi_max, out.reference_phi)
+                         np.ascontiguousarray(frame), history, **out.kernel_arrays())
         return out
 
     def phi(self, template, frame, pixels):
@@ -234,9 +270,9 @@ class ReferenceMatcher(Matcher):
     def step(self, templates, anchors, anchor_offsets, references, frame,
              history) -> StepOutcome:
         n = len(templates)
-        out = StepOutcome(np.full((n, self.params.n_max, 6), np.nan), np.zeros(n, np.intp),
-                          np.full(n, -1, np.intp), np.zeros_like(templates),
-                          np.zeros(n, np.intp), np.full(n, -np.inf), np.full(n, np.nan))
+        out = StepOutcome.blank(n, self.params.n_max, np.shape(templates)[1:])
+        out.rows[:] = np.nan
+        out.fresh[:] = 0.0
         for a in range(n):
             found = step_point_reference(self.params, templates[a], anchors[a],
                                          anchor_offsets[a], references[a], frame,
@@ -248,6 +284,7 @@ class ReferenceMatcher(Matcher):
             out.reference_phi[a] = found.reference_phi
             if found.fresh is not None:
                 out.fresh[a] = found.fresh
+        _chosen_fields(out, self.params.u, self.params.v, frame.shape)
         return out
 
     def phi(self, template, frame, pixels):
@@ -255,6 +292,23 @@ class ReferenceMatcher(Matcher):
 
     def _cut_at(self, frame, x, y):
         return cut_patch_reference(frame, x, y, self.params.u, self.params.v)
+
+
+def _chosen_fields(out, u, v, shape):
+    """Fill ``out``'s per-point fields from its chosen rows, as the kernel does."""
+    height, width = shape
+    found = out.best >= 0
+    chosen = out.rows[np.arange(len(out.best)), np.maximum(out.best, 0)]
+    chosen[~found] = np.nan
+    out.tracked[:] = chosen[:, TX:TY + 1]
+    out.reported[:] = chosen[:, RX:RY + 1]
+    out.phi[:] = chosen[:, PHI]
+    out.score[:] = chosen[:, SCORE]
+    with np.errstate(invalid="ignore"):
+        out.confidence[:] = np.where(found, point_confidence(out.reference_phi, out.phi), np.nan)
+        x, y = out.tracked[:, 0], out.tracked[:, 1]
+        out.near_edge[:] = found & ((x <= u + 1) | (x >= width - 2 - u) | (y <= v + 1)
+                                    | (y >= height - 2 - v))
 
 
 def make_matcher(params: Params) -> Matcher:

@@ -13,9 +13,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .confidence import point_confidence
 from . import motion
-from .history import PHI, TX, TY, FrameRecord, History
+from .history import PHI, FrameRecord, History
 from .matching import make_matcher
 from .params import Params
 from .pointstate import PointStates
@@ -279,7 +278,7 @@ class Tracker:
             for a in np.flatnonzero(ok):
                 ok[a] = self._matcher.consistent(outcome.fresh[a], frames.previous, hist[a, -1])
         if ok.all():        # the common case: every point matched, nothing to pick out
-            self._accept(points, outcome, _rows(len(points)), hist, frames, record)
+            self._accept(points, outcome, None, hist, frames, record)
             return
         matched = np.flatnonzero(ok)
         self._accept(points[matched], outcome, matched, hist[matched], frames, record)
@@ -288,22 +287,29 @@ class Tracker:
                 self._recover(int(points[a]), hist[a], outcome, a, frames, record)
 
     def _accept(self, points, outcome, rows, hist, frames, record):
-        """``points`` take their chosen candidates (outcome rows ``rows``); those
-        whose confidence is below ``doubt_below`` are doubted (re-acquisition,
-        then a person)."""
-        self._points.matched(points, outcome.fresh[rows], self.params.template_blend)
-        best = outcome.best[rows]
-        chosen = outcome.rows[rows, best]
-        record.take_rows(points, chosen, best, [outcome.nset(a) for a in rows.tolist()],
-                         Status.TRACKED, outcome.reference_phi[rows])
-        gone = motion.leaving_frame(hist, chosen[:, TX:TY + 1], self._prep.shape, self.params.u,
-                                    self.params.v)
-        for j in points[gone].tolist():
-            self._recovery.went(int(j), frames.index)
-            record.clear_point(j, Status.OUT_OF_FRAME)
+        """``points`` take their chosen candidates (outcome rows ``rows``, None for
+        all of them in order); those whose confidence is below ``doubt_below``
+        are doubted (re-acquisition, then a person)."""
+        # Every point of the run in outcome order (the common case): whole
+        # slices instead of gathering and scattering.
+        where = slice(None) if rows is None and len(points) == len(self._points.active) \
+            else points
+        pick = slice(None) if rows is None else rows
+        self._points.matched(where, outcome.fresh[pick], self.params.template_blend)
+        record.take_matches(where, outcome.tracked[pick], outcome.reported[pick],
+                            outcome.phi[pick], outcome.score[pick], outcome.best[pick],
+                            outcome.nsets(rows), outcome.reference_phi[pick], Status.TRACKED)
+        gone = outcome.near_edge[pick]
+        if gone.any():
+            gone = gone.copy()
+            gone[gone] = motion.leaving_frame(hist[gone], outcome.tracked[pick][gone],
+                                              self._prep.shape, self.params.u, self.params.v)
+            for j in points[gone].tolist():
+                self._recovery.went(int(j), frames.index)
+                record.clear_point(j, Status.OUT_OF_FRAME)
         if self.params.doubt_below <= 0:
             return
-        sure = point_confidence(outcome.reference_phi[rows], chosen[:, PHI])
+        sure = outcome.confidence[pick]
         doubtful = ~gone & (sure < self.params.doubt_below)
         if self._recovery.groups.any:
             doubtful |= ~gone & self._recovery.groups.off(points, record)
@@ -311,9 +317,9 @@ class Tracker:
             self._points.doubted[points[~doubtful]] = False
         if not doubtful.any():
             return
-        for k in np.flatnonzero(doubtful):
-            self._recovery.doubt(int(points[k]), hist[k], outcome, int(rows[k]), frames, record,
-                                 float(sure[k]))
+        for k in np.flatnonzero(doubtful).tolist():
+            self._recovery.doubt(int(points[k]), hist[k], outcome, k if rows is None else
+                                 int(rows[k]), frames, record, float(sure[k]))
 
     def _recover(self, j, hist, outcome, a, frames, record):
         """Point j's match failed: correction where it found no candidate, then
@@ -419,15 +425,6 @@ def track(frames, init, *, params=None, names=None, on_lost=None, progress=None,
         raise
     finally:
         tracker.close()
-
-
-def _rows(n, _cache={}):
-    """0..n-1 as an index array (kept: read, never written)."""
-    rows = _cache.get(n)
-    if rows is None:
-        rows = _cache[n] = np.arange(n)
-        rows.flags.writeable = False
-    return rows
 
 
 def _attach_partial(exc, tracker):
