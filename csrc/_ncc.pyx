@@ -666,7 +666,8 @@ cdef Fan _predicted_fan(const double[:, ::1] history, const StepSettings* s, Py_
 def step_points(StepConfig config, const double[:, :, ::1] templates,
                 const double[:, :, ::1] anchors, const double[:, ::1] anchor_offsets,
                 const double[:, :, :, ::1] references, const pixel_t[:, ::1] frame,
-                const double[:, :, ::1] history, double[:, :, ::1] rows, Py_ssize_t[::1] n_keep,
+                const double[:, :, ::1] history, const Py_ssize_t[::1] depth,
+                const unsigned char[::1] searched, double[:, :, ::1] rows, Py_ssize_t[::1] n_keep,
                 Py_ssize_t[::1] best, double[:, :, ::1] fresh, Py_ssize_t[::1] n_region,
                 double[::1] phi_max, double[::1] reference_phi, double[:, ::1] tracked,
                 double[:, ::1] reported, double[::1] phi, double[::1] score,
@@ -689,7 +690,13 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
     frame : (H, W)
         The frame searched, at least one window in size.
     history : (A, m, 2), m = 1..3
-        Each point's last tracking positions (x, y), oldest first, finite.
+        Each point's last tracking positions (x, y), oldest first.
+    depth : (A,) intp
+        How many of them (the last) are the point's motion history: 1..m,
+        and those finite, for each point searched.
+    searched : (A,) uint8
+        Which points are searched (non-zero); the others get nothing (n_keep
+        0, n_region 0, phi_max -inf) and their history is not read.
     rows : (A, n_max, 6), written
         The kept candidates (N-set rows: tracking x, y; reported x, y; Phi; F).
     n_keep, best : (A,), written
@@ -720,7 +727,7 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
     """
     cdef StepSettings* s = &config.s
     cdef Py_ssize_t n_points = templates.shape[0], wv = templates.shape[1]
-    cdef Py_ssize_t wu = templates.shape[2], depth = history.shape[1]
+    cdef Py_ssize_t wu = templates.shape[2], m = history.shape[1]
     cdef Py_ssize_t u = wu // 2, v = wv // 2, a, k, c
     cdef Py_ssize_t side = 2 * s.anchor_radius + 1
     _check_window_shape("templates", wv, wu)
@@ -730,8 +737,10 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
     _check_length("anchor_offsets' second axis", anchor_offsets.shape[1], 2)
     _check_length("history", history.shape[0], n_points)
     _check_length("history's last axis", history.shape[2], 2)
-    if not 1 <= depth <= 3:
-        raise ValueError(f"history must hold 1 to 3 positions per point, got {depth}")
+    if not 1 <= m <= 3:
+        raise ValueError(f"history must hold 1 to 3 positions per point, got {m}")
+    _check_length("depth", depth.shape[0], n_points)
+    _check_length("searched", searched.shape[0], n_points)
     _check_length("rows", rows.shape[0], n_points)
     _check_length("rows' second axis (n_max)", rows.shape[1], s.n_max)
     _check_length("rows' last axis", rows.shape[2], _ROW_WIDTH)
@@ -757,7 +766,11 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
         raise ValueError(f"the {frame.shape[1]}x{frame.shape[0]} frame is smaller than the "
                          f"{wu}x{wv} window")
     for a in range(n_points):
-        for k in range(depth):
+        if not searched[a]:
+            continue
+        if not 1 <= depth[a] <= m:
+            raise ValueError(f"depth[{a}] = {depth[a]} must be within 1..{m}, the history held")
+        for k in range(m - depth[a], m):
             for c in range(2):
                 if not (isfinite(history[a, k, c]) and fabs(history[a, k, c]) <= MAX_COORDINATE):
                     raise ValueError(f"history[{a}, {k}] = ({history[a, k, 0]!r}, "
@@ -779,8 +792,10 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
         # The fans are quick: laid out holding the GIL, so that a step lets
         # other threads run once (for its search), not twice.
         for a in range(n_points):
-            fans[a] = _predicted_fan(history[a], s, u, v, frame.shape[1], frame.shape[0],
-                                     &previous[2 * a])
+            if not searched[a]:
+                continue
+            fans[a] = _predicted_fan(history[a, m - depth[a]:], s, u, v, frame.shape[1],
+                                     frame.shape[0], &previous[2 * a])
             if _search_box(&fans[a], u, v, frame.shape[1], frame.shape[0], &x0, &y0, &bw, &bh):
                 bw_max = max(bw_max, bw)
                 bh_max = max(bh_max, bh)
@@ -790,8 +805,8 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
         top_phi = np.empty(s.n_max)
         neigh = _alloc2(s.n_max, 4)
         with nogil:
-            _step_all(s, templates, anchors, anchor_offsets, references, frame, history, fans,
-                      previous, rows, n_keep, best, fresh, n_region, phi_max, reference_phi,
+            _step_all(s, templates, anchors, anchor_offsets, references, frame, history,
+                      searched, fans, previous, rows, n_keep, best, fresh, n_region, phi_max, reference_phi,
                       tmpl, isum, isq, vals, grid, top_xy, top_phi, neigh)
             _chosen_fields(s, rows, best, reference_phi, u, v, frame.shape[1], frame.shape[0],
                            tracked, reported, phi, score, confidence, near_edge)
@@ -803,7 +818,8 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
 cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
                     const double[:, :, ::1] anchors, const double[:, ::1] anchor_offsets,
                     const double[:, :, :, ::1] references, const pixel_t[:, ::1] frame,
-                    const double[:, :, ::1] history, const Fan* fans, const double* previous,
+                    const double[:, :, ::1] history, const unsigned char[::1] searched,
+                    const Fan* fans, const double* previous,
                     double[:, :, ::1] rows, Py_ssize_t[::1] n_keep, Py_ssize_t[::1] best,
                     double[:, :, ::1] fresh, Py_ssize_t[::1] n_region, double[::1] phi_max,
                     double[::1] reference_phi, double[:, ::1] tmpl,
@@ -820,6 +836,13 @@ cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
     cdef double[2] fine
     cdef Search found
     for a in range(templates.shape[0]):
+        if not searched[a]:
+            n_region[a] = 0
+            phi_max[a] = -INFINITY
+            n_keep[a] = 0
+            best[a] = -1
+            reference_phi[a] = NAN
+            continue
         found = _search_fan(templates[a], frame, &fans[a], s.threshold, top_xy, top_phi,
                             neigh, tmpl, isum, isq, vals)
         n_region[a] = found.n_region

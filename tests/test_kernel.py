@@ -189,7 +189,8 @@ def _step(config, templates, anchors, offsets, frame, history, n_max, references
     n = len(templates)
     references = np.ascontiguousarray(templates[:, None] if references is None else references)
     out = StepOutcome.blank(n, n_max, templates.shape[1:]).kernel_arrays()
-    _ncc.step_points(config, templates, anchors, offsets, references, frame, history, **out)
+    _ncc.step_points(config, templates, anchors, offsets, references, frame, history,
+                     np.full(n, history.shape[1], np.intp), np.ones(n, np.uint8), **out)
     return out
 
 
@@ -344,6 +345,7 @@ def _good_step_arrays(n=2, half=2, depth=3, n_max=5):
                 anchor_offsets=np.zeros((n, 2)), references=rng.random((n, 3, side, side)),
                 frame=rng.random((30, 30)),
                 history=np.tile([(10.0, 10.0), (11.0, 10.0), (12.0, 10.0)][-depth:], (n, 1, 1)),
+                depth=np.full(n, depth, np.intp), searched=np.ones(n, np.uint8),
                 **StepOutcome.blank(n, n_max, (side, side)).kernel_arrays())
 
 
@@ -365,6 +367,12 @@ def _good_step_arrays(n=2, half=2, depth=3, n_max=5):
     ("references", np.zeros((2, 3, 5, 3)), "references"),
     ("references", np.zeros((1, 3, 5, 5)), "references"),
     ("reference_phi", np.zeros(1), "reference_phi"),
+    ("depth", np.array([3, 4], np.intp), "depth"),
+    ("depth", np.array([0, 3], np.intp), "depth"),
+    ("depth", np.full(3, 3, np.intp), "depth"),
+    ("searched", np.ones(1, np.uint8), "searched"),
+    ("confidence", np.zeros(3), "confidence"),
+    ("tracked", np.zeros((2, 3)), "tracked"),
 ])
 def test_step_points_checks_what_it_indexes(name, bad, match):
     from fantrack import _ncc
@@ -399,3 +407,42 @@ def test_ncc_patch_and_cut_patch_check_what_they_index():
 def cv2_blur(img):
     import cv2
     return cv2.GaussianBlur(img, (0, 0), 1.2)
+
+
+def test_step_points_skips_points_not_searched_and_reads_only_their_depth():
+    """A point not searched gets nothing and its history is not read (NaN there
+    is no error); a searched one reads only its last ``depth`` positions: the
+    same step as with that history alone."""
+    from fantrack import _ncc
+    arrays = _good_step_arrays(n=3)
+    arrays["history"][0] = np.nan                       # not searched: never read
+    arrays["history"][2, 0] = np.nan                    # before its depth of 2
+    arrays["searched"] = np.array([0, 1, 1], np.uint8)
+    arrays["depth"] = np.array([3, 3, 2], np.intp)
+    config = _config(threshold=-1.0)          # keep candidates however weak
+    _ncc.step_points(config, **arrays)
+    assert arrays["n_keep"][0] == 0 and arrays["best"][0] == -1
+    assert arrays["n_region"][0] == 0 and arrays["phi_max"][0] == -np.inf
+    assert np.isnan(arrays["tracked"][0]).all() and np.isnan(arrays["reference_phi"][0])
+    alone = _good_step_arrays(n=1, depth=2)
+    for name in ("templates", "anchors", "anchor_offsets", "references"):
+        alone[name] = np.ascontiguousarray(arrays[name][2:])
+    alone["frame"] = arrays["frame"]
+    alone["history"] = np.ascontiguousarray(arrays["history"][2:, 1:])
+    _ncc.step_points(config, **alone)
+    assert arrays["n_region"][2] == alone["n_region"][0] > 0
+    assert arrays["n_keep"][2] > 0 and np.array_equal(arrays["rows"][2, :arrays["n_keep"][2]],
+                          alone["rows"][0, :alone["n_keep"][0]])
+    assert np.array_equal(arrays["tracked"][2], alone["tracked"][0])
+    # And the two engines agree on it.
+    from fantrack import Params
+    from fantrack.matching import CompiledMatcher, ReferenceMatcher
+    step_args = [arrays[k] for k in ("templates", "anchors", "anchor_offsets", "references",
+                                     "frame", "history")]
+    kw = dict(depth=arrays["depth"], searched=arrays["searched"].astype(bool))
+    ours, kernel = ReferenceMatcher(Params(u=2, v=2, threshold=-1.0)).step(*step_args, **kw), \
+        CompiledMatcher(Params(u=2, v=2, threshold=-1.0)).step(*step_args, **kw)
+    assert np.array_equal(ours.n_keep, kernel.n_keep) and ours.n_keep.tolist()[0] == 0
+    assert kernel.n_keep[2] > 0
+    assert np.allclose(ours.tracked, kernel.tracked, equal_nan=True)
+    assert np.allclose(ours.confidence, kernel.confidence, equal_nan=True)

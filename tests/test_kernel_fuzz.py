@@ -127,6 +127,11 @@ def test_step_points_never_crashes(frame, data):
         anchor_offsets=np.zeros((count("anchor_offsets"), 2)),
         references=rng.uniform(0, 255, (count("references"), k_refs, wv, wu)), frame=frame,
         history=np.ascontiguousarray(history),
+        depth=np.array([data.draw(st.integers(-1, 4)) if spoil == "depth" and a == 0 else
+                        data.draw(st.integers(1, max(depth, 1))) for a in range(count("depth"))],
+                       dtype=np.intp).reshape(-1),
+        searched=np.array([data.draw(st.booleans()) for _ in range(count("searched"))],
+                          dtype=np.uint8).reshape(-1),
         rows=np.zeros((count("rows"), config.n_max, rows_width)),
         n_keep=np.zeros(count("n_keep"), np.intp), best=np.zeros(count("best"), np.intp),
         fresh=np.zeros((count("fresh"), wv, wu)), n_region=np.zeros(count("n_region"), np.intp),
@@ -141,7 +146,8 @@ def test_step_points_never_crashes(frame, data):
     assert np.all((args["best"] >= -1) & (args["best"] < np.maximum(keep, 1)))
 
 
-_ARRAYS = ("templates", "anchors", "anchor_offsets", "references", "rows", "n_keep", "best",
+_ARRAYS = ("templates", "anchors", "anchor_offsets", "references", "depth", "searched", "rows",
+           "n_keep", "best",
            "fresh", "n_region", "phi_max", "reference_phi", "tracked", "reported", "phi", "score",
            "confidence", "near_edge")
 

@@ -141,7 +141,7 @@ def test_step_points_matches_the_reference_step(frame, data):
     out = StepOutcome.blank(n, params.n_max, template.shape).kernel_arrays()
     _ncc.step_points(_config(params), np.ascontiguousarray(template[None]),
                      np.ascontiguousarray(template[None]), np.zeros((1, 2)), references, frame,
-                     history, **out)
+                     history, np.array([3], np.intp), np.ones(1, np.uint8), **out)
     k = len(ref.rows)
     assert out["n_region"][0] == ref.n_region
     assert out["n_keep"][0] == k and out["best"][0] == ref.best

@@ -98,11 +98,12 @@ class StepOutcome(NamedTuple):
         return arrays
 
     def nsets(self, rows=None):
-        """The N-sets of points ``rows`` (all when None), as a list."""
+        """The N-sets of points ``rows`` (all when None), as a list: None for
+        a point that kept no candidate."""
         keep = self.n_keep.tolist()
         if rows is None:
-            return [r[:k] for r, k in zip(self.rows, keep)]
-        return [self.rows[a, :keep[a]] for a in rows.tolist()]
+            return [r[:k] if k else None for r, k in zip(self.rows, keep)]
+        return [self.rows[a, :keep[a]] if keep[a] else None for a in rows.tolist()]
 
     def nset(self, a):
         """Point a's N-set, shape (n_keep[a], 6)."""
@@ -130,8 +131,8 @@ class Matcher:
     def __init__(self, params: Params):
         self.params = params
 
-    def step(self, templates, anchors, anchor_offsets, references, frame,
-             history) -> StepOutcome:
+    def step(self, templates, anchors, anchor_offsets, references, frame, history, depth=None,
+             searched=None) -> StepOutcome:
         """Predict, search, choose, anchor and re-cut the window of A points.
 
         Parameters
@@ -144,6 +145,12 @@ class Matcher:
             A frame in the kernel's layout (``similarity.kernel_frame``).
         history : ndarray, shape (A, m, 2), m = 1..3
             Each point's last tracking positions (x, y), oldest first.
+        depth : ndarray of int, shape (A,), optional
+            How many of them (the last, 1..m) are each point's motion history;
+            all m when None.
+        searched : ndarray of bool, shape (A,), optional
+            The points to search (all when None); the others get nothing
+            (n_keep 0) and their history is not read.
         """
         raise NotImplementedError
 
@@ -232,15 +239,17 @@ class CompiledMatcher(Matcher):
             anchor_threshold=p.anchor_threshold, n_max=p.n_max, anchor_radius=p.anchor_radius,
             subpixel=p.subpixel, confidence=COEFFICIENTS)
 
-    def step(self, templates, anchors, anchor_offsets, references, frame,
-             history) -> StepOutcome:
+    def step(self, templates, anchors, anchor_offsets, references, frame, history, depth=None,
+             searched=None) -> StepOutcome:
         n = len(templates)
         templates, anchors, anchor_offsets, references, history = (
             np.ascontiguousarray(a, dtype=np.float64)
             for a in (templates, anchors, anchor_offsets, references, history))
+        depth, searched = _depth_and_searched(n, history, depth, searched)
         out = StepOutcome.blank(n, self.params.n_max, templates.shape[1:])
         _ncc.step_points(self._config, templates, anchors, anchor_offsets, references,
-                         np.ascontiguousarray(frame), history, **out.kernel_arrays())
+                         np.ascontiguousarray(frame), history, depth, searched.view(np.uint8),
+                         **out.kernel_arrays())
         return out
 
     def phi(self, template, frame, pixels):
@@ -267,16 +276,22 @@ class ReferenceMatcher(Matcher):
     (True, True)
     """
 
-    def step(self, templates, anchors, anchor_offsets, references, frame,
-             history) -> StepOutcome:
+    def step(self, templates, anchors, anchor_offsets, references, frame, history, depth=None,
+             searched=None) -> StepOutcome:
         n = len(templates)
+        history = np.asarray(history, dtype=np.float64)
+        depth, searched = _depth_and_searched(n, history, depth, searched)
         out = StepOutcome.blank(n, self.params.n_max, np.shape(templates)[1:])
         out.rows[:] = np.nan
         out.fresh[:] = 0.0
         for a in range(n):
+            if not searched[a]:
+                out.n_keep[a], out.best[a], out.n_region[a] = 0, -1, 0
+                out.phi_max[a], out.reference_phi[a] = -np.inf, np.nan
+                continue
             found = step_point_reference(self.params, templates[a], anchors[a],
                                          anchor_offsets[a], references[a], frame,
-                                         np.asarray(history[a]))
+                                         history[a, history.shape[1] - depth[a]:])
             k = len(found.rows)
             out.rows[a, :k] = found.rows
             out.n_keep[a], out.best[a] = k, found.best
@@ -292,6 +307,15 @@ class ReferenceMatcher(Matcher):
 
     def _cut_at(self, frame, x, y):
         return cut_patch_reference(frame, x, y, self.params.u, self.params.v)
+
+
+def _depth_and_searched(n, history, depth, searched):
+    """``Matcher.step``'s depth and searched as arrays: intp (n,), bool (n,)."""
+    depth = np.full(n, np.shape(history)[1], np.intp) if depth is None else \
+        np.ascontiguousarray(depth, dtype=np.intp)
+    searched = np.ones(n, bool) if searched is None else \
+        np.ascontiguousarray(searched, dtype=bool)
+    return depth, searched
 
 
 def _chosen_fields(out, u, v, shape):

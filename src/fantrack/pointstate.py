@@ -40,8 +40,9 @@ class PointStates:
     references : ndarray, shape (J, K, 2v+1, 2u+1)
         The windows a match is compared against to judge it.
     contexts : ndarray, shape (J, K, 4v+1, 4u+1)
-    active : ndarray of bool, shape (J,)
-        False once a point is lost or out of frame: it is not searched again.
+    active : ndarray of bool, shape (J,), read-only
+        False once a point is lost or out of frame (:meth:`went`): it is not
+        searched again until :meth:`recovered`.
     n_predicted : ndarray of int, shape (J,)
         Predicted frames in a row.
     history_from : ndarray of int, shape (J,)
@@ -73,7 +74,14 @@ class PointStates:
         self.references = np.array(references, dtype=np.float64)
         self.contexts = np.array(contexts, dtype=np.float64)
         n = len(self.templates)
-        self.active = np.ones(n, dtype=bool)
+        self._active = np.ones(n, dtype=bool)
+        self.active = self._active.view()
+        self.active.flags.writeable = False
+        # The latest frame a searched point's history restarts at, until a
+        # point goes or comes back (None: to be found again).
+        self._restart = None
+        self._full_depth = np.full(n, 3, dtype=np.intp)
+        self._full_depth.flags.writeable = False
         self.n_predicted = np.zeros(n, dtype=np.intp)
         self.history_from = np.zeros(n, dtype=np.intp)
         self.doubted = np.zeros(n, dtype=bool)
@@ -86,11 +94,47 @@ class PointStates:
         """Indices of the points still searched, ascending."""
         return np.flatnonzero(self.active)
 
+    def went(self, j):
+        """Point(s) j are lost or out of frame: no longer searched."""
+        self._active[j] = False
+        self._restart = None
+
+    def all_active(self):
+        """Whether every point is searched."""
+        self._refresh()
+        return self._all_active
+
+    def _refresh(self):
+        if self._restart is None:
+            self._all_active = bool(self.active.all())
+            self._restart = int(self.history_from[self.active].max()) if self.active.any() else 0
+
+    def depths(self, frame_index):
+        """How many positions of motion history each point has in frame
+        ``frame_index``: 1 to 3 (it restarts at a re-acquisition).
+
+        Returns
+        -------
+        ndarray of intp, shape (J,), read-only
+            Meaningful for the points searched (:attr:`active`).
+        """
+        self._refresh()
+        if frame_index - self._restart >= 3:      # the common case: everyone's history is full
+            return self._full_depth
+        return np.clip(frame_index - self.history_from, 1, 3)
+
     def matched(self, points, fresh, blend):
         """Points matched this frame: their templates move towards ``fresh``
-        (A, 2v+1, 2u+1) by ``blend`` (1 replaces them)."""
-        self.templates[points] = fresh if blend >= 1.0 else (
-            (1.0 - blend) * self.templates[points] + blend * fresh)
+        (A, 2v+1, 2u+1) by ``blend`` (1 replaces them). ``points`` may be
+        ``slice(None)``, every point: ``fresh``, the step's own new array, is
+        then taken as it is."""
+        if blend >= 1.0 and isinstance(points, slice) and points == slice(None) \
+                and fresh.flags.c_contiguous and fresh.shape == self.templates.shape \
+                and fresh.dtype == np.float64:
+            self.templates = fresh
+        else:
+            self.templates[points] = fresh if blend >= 1.0 else (
+                (1.0 - blend) * self.templates[points] + blend * fresh)
         self.n_predicted[points] = 0
 
     def placed(self, j, window, offset, references, contexts, frame_index):
@@ -108,7 +152,8 @@ class PointStates:
     def recovered(self, j, window, frame_index):
         """Point j found again in frame ``frame_index``: matched next with
         ``window``, its motion history starting there."""
-        self.active[j] = True
+        self._active[j] = True
+        self._restart = None
         self.templates[j] = window
         self.n_predicted[j] = 0
         self.history_from[j] = frame_index

@@ -278,7 +278,7 @@ class Recovery:
         """Point j is lost or out of frame from ``frame_index``: not searched by
         the frame step; :meth:`look_for_lost` looks for it from time to time."""
         pts = self._points
-        pts.active[j] = False
+        pts.went(j)
         pts.searched_at[j] = frame_index
         pts.search_gap[j] = REACQUIRE_EVERY
         # Where it was last seen: the frame before, as the record of this one

@@ -129,6 +129,8 @@ class Tracker:
             self._history.append(record)
         self._matcher = make_matcher(p)
         self._points = self._start_states(placed[-1], fits)
+        self._every = np.arange(placed.shape[1])      # every point, in order
+        self._every.flags.writeable = False
         self._schedule = SmoothingSchedule(p)
         # Frames as given, newest last, for tracking back from a point a person
         # placed: kept only when a person can be asked.
@@ -148,7 +150,7 @@ class Tracker:
                  np.zeros((k,) + context_shape(self.params.u, self.params.v)))
         states = PointStates(*zip(*(self._matcher.placed_windows(self._frame, point) if ok
                                     else empty for point, ok in zip(points, fits))))
-        states.active[~fits] = False
+        states.went(~fits)
         states.placed_at[:] = len(self._history) - 1
         states.last_seen[:] = np.where(fits[:, None], points, np.nan)   # the start's misfits: NaN
         return states
@@ -178,14 +180,25 @@ class Tracker:
             return self._latest()
         grey, current = self._prep.prepare(frame, index)     # a bad frame is refused whole
         frames = FramePair(index, self._grey, self._frame, grey, current)
-        record = FrameRecord.empty(self._history.n_points)
-        record.status[:] = self._history.last().status    # LOST, OUT_OF_FRAME persist
-        active = self._points.active_points()
+        pts = self._points
+        record = None
         try:
-            if len(active):
-                self._step(active, frames, record)
-            if len(active) < len(self._points.active) and self.params.reacquire_radius > 0:
-                pts = self._points
+            # One step for every point (those lost or out of frame not searched).
+            outcome, hist, depth, ok = self._match(frames)
+            failed = np.flatnonzero(pts.active & ~ok) if not ok.all() else ()
+            record = self._record_of(outcome, ok)
+            if len(failed) == 0 and ok.all():     # the common case: every point matched
+                pts.matched(slice(None), outcome.fresh, self.params.template_blend)
+                self._judge(self._every, outcome, None, hist, frames, record)
+            else:
+                matched = np.flatnonzero(ok)
+                if len(matched):
+                    pts.matched(matched, outcome.fresh[matched], self.params.template_blend)
+                    self._judge(matched, outcome, matched, hist[matched], frames, record)
+                m = hist.shape[1]
+                for j in failed.tolist():
+                    self._recover(j, hist[j, m - depth[j]:], outcome, j, frames, record)
+            if not pts.all_active() and self.params.reacquire_radius > 0:
                 # Points lost before this frame whose next search is due (those
                 # that went in this frame were searched for in it).
                 due = ~pts.active & (index - pts.searched_at >= pts.search_gap)
@@ -195,7 +208,7 @@ class Tracker:
             # TrackingLost, an error in on_lost, Ctrl-C: the frame still gets its
             # row, so that rows keep matching the frames fed; the points it
             # left without a position are lost (and looked for again later).
-            self._close_frame(active, frames, record)
+            self._close_frame(frames, self._blank_record() if record is None else record)
             raise
         self._history.append(record)
         self._grey, self._frame = grey, current
@@ -224,22 +237,20 @@ class Tracker:
         """A missing frame: its row has no positions; points still searched are
         NO_FRAME and carry on from their predictions (which the next frame's
         motion history holds as their tracking positions)."""
-        record = FrameRecord.empty(self._history.n_points)
-        record.status[:] = self._history.last().status    # LOST, OUT_OF_FRAME persist
+        record = self._blank_record()
         active = self._points.active_points()
-        if len(active):
-            depth = np.minimum(3, len(self._history) - self._points.history_from[active])
-            for j, d in zip(active.tolist(), depth.tolist()):
-                _, _, m = motion.predict(self._history.recent([j], max(int(d), 1))[0])
-                record.tracked[j] = m
-            record.status[active] = Status.NO_FRAME
+        hist = self._history.recent(self._every, 3)
+        depth = self._points.depths(len(self._history))
+        for j in active.tolist():
+            record.tracked[j] = motion.predict(hist[j, hist.shape[1] - depth[j]:])[2]
+        record.status[active] = Status.NO_FRAME
         self._history.append(record)
         self._recent.clear()         # tracking back from a placed point stops at a gap
 
-    def _close_frame(self, active, frames, record):
-        """Append ``record`` for a frame whose step was cut short: its active
-        points without a position become LOST."""
-        unplaced = [int(j) for j in active
+    def _close_frame(self, frames, record):
+        """Append ``record`` for a frame whose step was cut short: the points
+        still searched that it left without a position become LOST."""
+        unplaced = [j for j in range(len(record.status))
                     if self._points.active[j] and not np.all(np.isfinite(record.tracked[j]))]
         for j in unplaced:
             self._recovery.went(j, frames.index)
@@ -252,46 +263,60 @@ class Tracker:
         last = self._history.last()
         return last.reported.copy(), last.status.copy()
 
-    def _step(self, active, frames, record):
-        """Step the ``active`` points into ``frames.current``, those with the same
-        depth of motion history together (after a re-acquisition it restarts)."""
-        depth = np.minimum(3, frames.index - self._points.history_from[active])
-        if depth.min() == depth.max():             # the common case: one group
-            self._step_group(active, int(depth[0]), frames, record)
-            return
-        for d in np.unique(depth):
-            self._step_group(active[depth == d], int(d), frames, record)
+    def _blank_record(self):
+        """This frame's record before any point is placed in it: no positions;
+        statuses (LOST, OUT_OF_FRAME) carried over from the frame before."""
+        record = FrameRecord.empty(self._history.n_points)
+        record.status[:] = self._history.last().status
+        return record
 
-    def _step_group(self, points, depth, frames, record):
-        """Step ``points`` in one matcher call; matches that fail (no candidate,
-        or refused by the forward-backward check) go to :meth:`_recover` one by
-        one."""
+    def _match(self, frames):
+        """The matcher's step of every point into ``frames.current``, those not
+        searched (lost, out of frame) skipped.
+
+        Returns
+        -------
+        outcome : StepOutcome
+        hist : ndarray, shape (J, m, 2)
+            The points' last m <= 3 tracking positions.
+        depth : ndarray of intp, shape (J,)
+            How many of them are each point's motion history.
+        ok : ndarray of bool, shape (J,)
+            Matched: a candidate found (and confirmed by the forward-backward check).
+        """
         pts = self._points
-        hist = self._history.recent(points, depth)
-        # All points at once (the common case): the arrays as they are, not copies.
-        some = slice(None) if len(points) == len(pts.active) else points
-        outcome = self._matcher.step(pts.templates[some], pts.anchors[some],
-                                     pts.anchor_offsets[some], pts.references[some],
-                                     frames.current, hist)
+        depth = pts.depths(frames.index)
+        hist = self._history.recent(self._every, 3)
+        outcome = self._matcher.step(pts.templates, pts.anchors, pts.anchor_offsets,
+                                     pts.references, frames.current, hist, depth, pts.active)
         ok = outcome.n_keep > 0
         if self.params.fb_tolerance > 0:
             for a in np.flatnonzero(ok):
                 ok[a] = self._matcher.consistent(outcome.fresh[a], frames.previous, hist[a, -1])
-        if ok.all():        # the common case: every point matched, nothing to pick out
-            self._accept(points, outcome, None, hist, frames, record)
-            return
-        matched = np.flatnonzero(ok)
-        self._accept(points[matched], outcome, matched, hist[matched], frames, record)
-        if len(matched) < len(points):
-            for a in np.flatnonzero(~ok):
-                self._recover(int(points[a]), hist[a], outcome, a, frames, record)
+        return outcome, hist, depth, ok
+
+    def _record_of(self, outcome, ok):
+        """This frame's record from the step of every point: the step's own
+        arrays, not copied. Points that matched (``ok``) are TRACKED; the others
+        have no position and keep the status of the frame before, for
+        recovery to settle."""
+        if ok.all():
+            status = _tracked_status(len(ok))
+        else:
+            before = self._history.last().status
+            status = np.where(ok, np.int8(Status.TRACKED), before)
+        record = FrameRecord(outcome.tracked, outcome.reported, status, outcome.phi,
+                             outcome.score, outcome.nsets(), outcome.best, outcome.reference_phi)
+        refused = ~ok & (outcome.n_keep > 0)       # found, but refused by the check
+        if refused.any():
+            record.clear_point(np.flatnonzero(refused), status[refused])
+        return record
 
     def _accept(self, points, outcome, rows, hist, frames, record):
         """``points`` take their chosen candidates (outcome rows ``rows``, None for
-        all of them in order); those whose confidence is below ``doubt_below``
-        are doubted (re-acquisition, then a person)."""
-        # Every point of the run in outcome order (the common case): whole
-        # slices instead of gathering and scattering.
+        all of them in order) into ``record``, then are judged (:meth:`_judge`)."""
+        # Every point of the run in outcome order: whole slices instead of
+        # gathering and scattering.
         where = slice(None) if rows is None and len(points) == len(self._points.active) \
             else points
         pick = slice(None) if rows is None else rows
@@ -299,6 +324,13 @@ class Tracker:
         record.take_matches(where, outcome.tracked[pick], outcome.reported[pick],
                             outcome.phi[pick], outcome.score[pick], outcome.best[pick],
                             outcome.nsets(rows), outcome.reference_phi[pick], Status.TRACKED)
+        self._judge(points, outcome, rows, hist, frames, record)
+
+    def _judge(self, points, outcome, rows, hist, frames, record):
+        """Matched ``points`` (outcome rows ``rows``, None for all in order) that
+        are leaving the frame go out of it; those whose confidence is below
+        ``doubt_below`` are doubted (re-acquisition, then a person)."""
+        pick = slice(None) if rows is None else rows
         gone = outcome.near_edge[pick]
         if gone.any():
             gone = gone.copy()
@@ -425,6 +457,14 @@ def track(frames, init, *, params=None, names=None, on_lost=None, progress=None,
         raise
     finally:
         tracker.close()
+
+
+def _tracked_status(n, _cache={}):
+    """A new (n,) status array, every point TRACKED."""
+    blank = _cache.get(n)
+    if blank is None:
+        blank = _cache[n] = np.full(n, Status.TRACKED, dtype=np.int8)
+    return blank.copy()
 
 
 def _attach_partial(exc, tracker):
