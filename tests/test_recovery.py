@@ -210,6 +210,28 @@ def test_a_point_that_left_the_image_is_found_when_it_comes_back(backend):
     assert np.all(err < 1.0), err
 
 
+def test_after_coming_back_a_point_is_judged_on_its_own_motion_since(backend):
+    # As above, with every match doubtful and a person asked (who does not
+    # answer): in the frames just after the point is found again, what it is
+    # judged and asked about comes from its positions since, never from the
+    # frames it had none.
+    xs = [40 - 6 * t for t in range(8)] + [-20 + 8 * t for t in range(1, 12)]
+    truth = [(x, 40) if x >= 10 else None for x in xs]
+    frames = moving_patch(truth, shape=(80, 160))
+    events = []
+    r = track(frames, [truth[0]], params=Params(presmooth=0.0, backend=backend,
+                                                 doubt_below=0.999), on_lost=events.append)
+    back = np.flatnonzero(r.status[:, 0] == Status.RECOVERED)
+    assert len(back)
+    after = [e for e in events if e.frame_index > back[0]]
+    assert after and all(np.isfinite(e.prediction).all() and len(e.region) for e in after)
+    soon = [e for e in after if e.frame_index <= back[0] + 2]
+    assert soon
+    for e in soon:     # moving right at 8 px/frame: predicted at or ahead of the last position
+        last = r.points[e.frame_index - 1, 0, 0]
+        assert e.prediction[0] > last if e.frame_index == back[0] + 2 else e.prediction[0] == last
+
+
 @pytest.mark.parametrize("speed", [30, 55, 80])
 def test_a_limb_that_starts_suddenly_is_found_by_the_coarse_level(backend, speed):
     # Still for six frames, then speed px/frame: far outside any fan (v_max

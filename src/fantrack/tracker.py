@@ -189,12 +189,14 @@ class Tracker:
             record = self._record_of(outcome, ok)
             if len(failed) == 0 and ok.all():     # the common case: every point matched
                 pts.matched(slice(None), outcome.fresh, self.params.template_blend)
-                self._judge(self._every, outcome, None, hist, frames, record)
+                self._judge(self._every, outcome, None, _own_history(hist, depth), frames,
+                            record)
             else:
                 matched = np.flatnonzero(ok)
                 if len(matched):
                     pts.matched(matched, outcome.fresh[matched], self.params.template_blend)
-                    self._judge(matched, outcome, matched, hist[matched], frames, record)
+                    self._judge(matched, outcome, matched, _own_history(hist, depth, matched),
+                                frames, record)
                 m = hist.shape[1]
                 for j in failed.tolist():
                     self._recover(j, hist[j, m - depth[j]:], outcome, j, frames, record)
@@ -312,9 +314,10 @@ class Tracker:
             record.clear_point(np.flatnonzero(refused), status[refused])
         return record
 
-    def _accept(self, points, outcome, rows, hist, frames, record):
+    def _accept(self, points, outcome, rows, hists, frames, record):
         """``points`` take their chosen candidates (outcome rows ``rows``, None for
-        all of them in order) into ``record``, then are judged (:meth:`_judge`)."""
+        all of them in order) into ``record``, then are judged (:meth:`_judge`;
+        ``hists`` as it takes them)."""
         # Every point of the run in outcome order: whole slices instead of
         # gathering and scattering.
         where = slice(None) if rows is None and len(points) == len(self._points.active) \
@@ -324,18 +327,20 @@ class Tracker:
         record.take_matches(where, outcome.tracked[pick], outcome.reported[pick],
                             outcome.phi[pick], outcome.score[pick], outcome.best[pick],
                             outcome.nsets(rows), outcome.reference_phi[pick], Status.TRACKED)
-        self._judge(points, outcome, rows, hist, frames, record)
+        self._judge(points, outcome, rows, hists, frames, record)
 
-    def _judge(self, points, outcome, rows, hist, frames, record):
+    def _judge(self, points, outcome, rows, hists, frames, record):
         """Matched ``points`` (outcome rows ``rows``, None for all in order) that
         are leaving the frame go out of it; those whose confidence is below
-        ``doubt_below`` are doubted (re-acquisition, then a person)."""
+        ``doubt_below`` are doubted (re-acquisition, then a person).
+        ``hists(k)`` is the motion history (m, 2) of ``points[k]``."""
         pick = slice(None) if rows is None else rows
         gone = outcome.near_edge[pick]
         if gone.any():
-            gone = gone.copy()
-            gone[gone] = motion.leaving_frame(hist[gone], outcome.tracked[pick][gone],
-                                              self._prep.shape, self.params.u, self.params.v)
+            tracked = outcome.tracked[pick]
+            gone = np.array([bool(near) and bool(motion.leaving_frame(
+                hists(k)[None], tracked[k][None], self._prep.shape, self.params.u,
+                self.params.v)[0]) for k, near in enumerate(gone.tolist())])
             for j in points[gone].tolist():
                 self._recovery.went(int(j), frames.index)
                 record.clear_point(j, Status.OUT_OF_FRAME)
@@ -350,7 +355,7 @@ class Tracker:
         if not doubtful.any():
             return
         for k in np.flatnonzero(doubtful).tolist():
-            self._recovery.doubt(int(points[k]), hist[k], outcome, k if rows is None else
+            self._recovery.doubt(int(points[k]), hists(k), outcome, k if rows is None else
                                  int(rows[k]), frames, record, float(sure[k]))
 
     def _recover(self, j, hist, outcome, a, frames, record):
@@ -364,7 +369,8 @@ class Tracker:
                 hist, outcome, a = retry.history, retry.outcome, 0
         if outcome.n_keep[a] > 0:
             if self._matcher.consistent(outcome.fresh[a], frames.previous, hist[-1]):
-                self._accept(np.array([j]), outcome, np.array([a]), hist[None], frames, record)
+                self._accept(np.array([j]), outcome, np.array([a]), lambda k: hist, frames,
+                             record)
                 return
             # Matched forward but not back: treat as no match at all.
             best_phi = min(best_phi, float(outcome.rows[a, outcome.best[a], PHI]))
@@ -457,6 +463,19 @@ def track(frames, init, *, params=None, names=None, on_lost=None, progress=None,
         raise
     finally:
         tracker.close()
+
+
+def _own_history(hist, depth, points=None):
+    """``hists(k)`` for :meth:`Tracker._judge`: the motion history (m, 2) of
+    ``points[k]`` (point k when None) from the frame's ``hist`` (J, 3, 2) and
+    ``depth`` (J,): only its own last positions (before a re-acquisition the
+    motion is not the point's)."""
+    m = hist.shape[1]
+
+    def own(k):
+        j = k if points is None else int(points[k])
+        return hist[j, m - int(depth[j]):]
+    return own
 
 
 def _tracked_status(n, _cache={}):
