@@ -3,9 +3,12 @@
     python benchmarks/accuracy.py                  # report seeds, every condition, flies
     python benchmarks/accuracy.py --seeds 0,1,2    # the tuning seeds
     python benchmarks/accuracy.py --quick          # 2 conditions, 1 seed, 300 fly frames
+    python benchmarks/accuracy.py --no-suite       # the two fly clips only
 
 Prints one table per condition (trackers as rows), the synthetic suite as a whole,
-and the fly clip; figures as fantrack.metrics.summary defines them.
+and the fly clips, on which fantrack also runs with one group per fly (its points'
+names start with the fly's: the structure a user gives in the points file);
+figures as fantrack.metrics.summary defines them.
 """
 from __future__ import annotations
 
@@ -31,13 +34,13 @@ def fmt_row(name, s):
     for c in COLUMNS:
         v = s[c]
         cells.append(f"{v:7.2f}" if np.isfinite(v) else "    inf")
-    return f"| {name:<14} |" + "|".join(cells) + "|"
+    return f"| {name:<21} |" + "|".join(cells) + "|"
 
 
 def header(title):
     print(f"\n{title}\n")
-    print(f"| {'tracker':<14} |" + "|".join(f"{h:>7}" for h in HEAD) + "|")
-    print("|" + "-" * 16 + "|" + "|".join(["-------"] * len(HEAD)) + "|")
+    print(f"| {'tracker':<21} |" + "|".join(f"{h:>7}" for h in HEAD) + "|")
+    print("|" + "-" * 23 + "|" + "|".join(["-------"] * len(HEAD)) + "|")
 
 
 def main(argv=None):
@@ -47,6 +50,7 @@ def main(argv=None):
     ap.add_argument("--trackers", default=",".join(suite.TRACKERS))
     ap.add_argument("--fly-frames", type=int, default=None, help="first N frames of the clip")
     ap.add_argument("--no-flies", action="store_true")
+    ap.add_argument("--no-suite", action="store_true")
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]
@@ -59,7 +63,7 @@ def main(argv=None):
     pooled = {t: [] for t in trackers}
     calls = {t: [0, 0] for t in trackers}
     start = time.time()
-    for cond in conditions:
+    for cond in ([] if args.no_suite else conditions):
         per = {t: [] for t in trackers}
         for seed in seeds:
             frames, truth, names = suite.runner_case(cond, seed)
@@ -76,12 +80,13 @@ def main(argv=None):
             calls[t][1] += s["n"]
             pooled[t].append(errs.ravel())
             print(fmt_row(t, s))
-    header(f"synthetic suite as a whole ({len(conditions)} conditions x {len(seeds)} seeds)")
-    for t in trackers:
-        s = summary(np.concatenate(pooled[t])[:, None])
-        s["survival"] = np.nan  # survival is per point; see the tables above
-        s["calls_per_1000"] = 1000.0 * calls[t][0] / max(calls[t][1], 1)
-        print(fmt_row(t, s))
+    if not args.no_suite:
+        header(f"synthetic suite as a whole ({len(conditions)} conditions x {len(seeds)} seeds)")
+        for t in trackers:
+            s = summary(np.concatenate(pooled[t])[:, None])
+            s["survival"] = np.nan  # survival is per point; see the tables above
+            s["calls_per_1000"] = 1000.0 * calls[t][0] / max(calls[t][1], 1)
+            print(fmt_row(t, s))
     if not args.no_flies:
         for title, load, where in (("two flies", suite.flies_case, suite.FLIES),
                                    ("two flies touching (a model's predictions as truth)",
@@ -96,6 +101,11 @@ def main(argv=None):
             for t in trackers:
                 s, _ = suite.evaluate(t, frames, truth, names, params)
                 print(fmt_row(t, s))
+            grouped = params.replace(groups=suite.animal_groups(names))
+            for t in trackers:
+                if t.startswith("fantrack"):
+                    s, _ = suite.evaluate(t, frames, truth, names, grouped)
+                    print(fmt_row(t + ", groups", s))
     print(f"\n({time.time() - start:.0f} s)")
 
 

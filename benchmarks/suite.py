@@ -60,6 +60,13 @@ def pair_case(max_frames=None):
     return _clip_case(PAIR / "clip.mp4", PAIR / "predictions_24node.csv", "track_id", max_frames)
 
 
+def animal_groups(names):
+    """One group per animal of a clip: the points whose names share the part
+    before the first '_' (``female_head``, ``female_thorax``, ...)."""
+    animals = sorted({n.split("_")[0] for n in names})
+    return tuple(tuple(n for n in names if n.split("_")[0] == a) for a in animals)
+
+
 def _clip_case(video, labels, track_column, max_frames):
     if not video.exists():
         return None

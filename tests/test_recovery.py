@@ -112,10 +112,11 @@ def test_confidence_separates_right_from_wrong_on_an_untuned_runner():
     assert np.all(r.confidence[:3] == 1.0)
 
 
-def _body(n=16, shape=(100, 400), seed=2):
+def _body(n=16, shape=(100, 400), seed=2, comes_back_as=12):
     """Three textures moving as one body, 2 px/frame, then 18 px/frame from frame 5;
     the third is hidden in frames 5-11, so its own motion model falls far behind,
-    and where it was last seen is beyond any search box when it is back."""
+    and where it was last seen is beyond any search box when it is back (as the
+    texture ``patch(comes_back_as)``)."""
     rng = np.random.default_rng(seed)
     textures = [patch(10), patch(11), patch(12)]
     x = [30 + 2 * t if t < 5 else 40 + 18 * (t - 5) for t in range(n)]
@@ -127,6 +128,8 @@ def _body(n=16, shape=(100, 400), seed=2):
         for k, tex in enumerate(textures):
             if k == 2 and 5 <= t <= 11:
                 continue
+            if k == 2 and t > 11:
+                tex = patch(comes_back_as)
             cx, cy = truth[t, k].astype(int)
             img[cy - 10:cy + 11, cx - 10:cx + 11] = tex + rng.normal(0, 10, tex.shape)
         frames.append(np.clip(img, 0, 255))
@@ -145,6 +148,24 @@ def test_a_group_finds_a_point_its_own_motion_lost(backend):
     assert np.all(err_grouped[-2:] < 1.0), err_grouped
     assert not np.any(err_alone < 4.0), err_alone
     # the two visible points are tracked all along either way
+    assert np.max(np.hypot(*(grouped.points[:, :2] - truth[:, :2]).T)) < 1.0
+
+
+def test_a_group_carries_a_point_it_cannot_find_by_its_looks(backend):
+    # The hidden point comes back looking otherwise (say, turned): no search
+    # for its reference windows finds it, but its group puts it where it is,
+    # and it is tracked on from there.
+    frames, truth = _body(comes_back_as=13)
+    names = ("a", "b", "c")
+    base = Params(presmooth=0.0, v_max=20.0, backend=backend)
+    grouped = track(frames, truth[0], names=names, params=base.replace(groups=(names,)))
+    alone = track(frames, truth[0], names=names, params=base)
+    err_grouped = np.hypot(*(grouped.points[12:, 2] - truth[12:, 2]).T)
+    err_alone = np.hypot(*(alone.points[12:, 2] - truth[12:, 2]).T)
+    status = grouped.status[5:, 2]
+    assert Status.RECOVERED not in status and Status.PREDICTED in status, status
+    assert np.all(err_grouped[-3:] < 1.0), err_grouped
+    assert not np.any(err_alone < 4.0), err_alone
     assert np.max(np.hypot(*(grouped.points[:, :2] - truth[:, :2]).T)) < 1.0
 
 

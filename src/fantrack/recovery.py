@@ -15,7 +15,7 @@ import numpy as np
 
 from . import motion, reacquire
 from ._validation import InputError, InputTypeError
-from .groups import Groups
+from .groups import GROUP_TOLERANCE, Groups
 from .similarity import window_inside
 from .history import RX, RY, TX, TY
 from .status import Status
@@ -270,7 +270,8 @@ class Recovery:
             pts.search_gap[j] *= 2
             predicted = self.groups.prediction(j, record)
             if predicted is not None:
-                self.reacquire(j, predicted, frames, record)
+                if not self.reacquire(j, predicted, frames, record)[0]:
+                    self.carry(j, frames, record, predicted)
             elif np.all(np.isfinite(pts.last_seen[j])):
                 self.reacquire(j, pts.last_seen[j], frames, record, LOST_BOX * p.reacquire_radius)
 
@@ -284,6 +285,31 @@ class Recovery:
         # Where it was last seen: the frame before, as the record of this one
         # has no position for it.
         pts.last_seen[j] = self._history.last().reported[j]
+
+    def carry(self, j, frames, record, predicted=None):
+        """Point j, doubtful or without a match, that re-acquisition did not find:
+        taken to where its group's confident members put it (``predicted``, or
+        :meth:`Groups.prediction`) when that lies more than GROUP_TOLERANCE px
+        from where the record has it (or it has no position) and its window
+        fits there. It is then PREDICTED, its template cut there, its motion
+        history started again: matched on from the body's place rather than
+        left on whatever it slipped onto. Returns whether it was carried."""
+        if predicted is None:
+            predicted = self.groups.prediction(j, record)
+        if predicted is None:
+            return False
+        point = np.asarray(predicted, dtype=np.float64)
+        p = self.params
+        if not window_inside(point[None], frames.current.shape, p.u, p.v)[0]:
+            return False
+        here = record.reported[j]
+        if np.all(np.isfinite(here)) and np.hypot(*(here - point)) <= GROUP_TOLERANCE:
+            return False
+        record.clear_point(j, Status.PREDICTED)
+        record.set_point(j, Status.PREDICTED, point)
+        self._points.recovered(j, self._matcher.cut(frames.current, point)[0], frames.index)
+        self._points.doubted[j] = False
+        return True
 
     def _reacquire_near(self, j, fallback, frames, record, radius=None):
         """Re-acquisition around j's group prediction where it has one, else
@@ -314,6 +340,7 @@ class Recovery:
             return
         asked_already, pts.doubted[j] = pts.doubted[j], True
         if self.on_lost is None or asked_already:
+            self.carry(j, frames, record)
             return
         here = record.tracked[j].copy()
         offered = [outcome.nset(a)[:, RX:RY + 1]]
@@ -322,7 +349,8 @@ class Recovery:
         event = self._event(j, hist, frames, float(outcome.phi_max[a]), "doubtful", here,
                             sure,
                             np.concatenate(offered))
-        self._answer(j, event, frames, record)
+        if not self._answer(j, event, frames, record):
+            self.carry(j, frames, record)
 
     def _event(self, j, hist, frames, best_phi, reason, position, confidence, candidates):
         p = self.params
@@ -374,7 +402,7 @@ class Recovery:
             return
         offered = np.empty((0, 2)) if match is None else match.point[None].astype(np.float64)
         event = self._event(j, hist, frames, best_phi, "lost", np.full(2, np.nan), 0.0, offered)
-        if self._answer(j, event, frames, record):
+        if self._answer(j, event, frames, record) or self.carry(j, frames, record):
             return
         if p.policy == "raise":
             raise TrackingLost(event)
