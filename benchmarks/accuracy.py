@@ -6,8 +6,9 @@
     python benchmarks/accuracy.py --no-suite       # the two fly clips only
 
 Prints one table per condition (trackers as rows), the synthetic suite as a whole,
-and the fly clips, on which fantrack also runs with one group per fly (its points'
-names start with the fly's: the structure a user gives in the points file);
+and the fly clips; fantrack also runs with the structure a user gives in the points
+file: on the runner the seven joints' skeleton as links (``fantrack.SKELETON``), on
+the clips one group per fly (its points' names start with the fly's);
 figures as fantrack.metrics.summary defines them.
 """
 from __future__ import annotations
@@ -34,13 +35,13 @@ def fmt_row(name, s):
     for c in COLUMNS:
         v = s[c]
         cells.append(f"{v:7.2f}" if np.isfinite(v) else "    inf")
-    return f"| {name:<21} |" + "|".join(cells) + "|"
+    return f"| {name:<23} |" + "|".join(cells) + "|"
 
 
 def header(title):
     print(f"\n{title}\n")
-    print(f"| {'tracker':<21} |" + "|".join(f"{h:>7}" for h in HEAD) + "|")
-    print("|" + "-" * 23 + "|" + "|".join(["-------"] * len(HEAD)) + "|")
+    print(f"| {'tracker':<23} |" + "|".join(f"{h:>7}" for h in HEAD) + "|")
+    print("|" + "-" * 25 + "|" + "|".join(["-------"] * len(HEAD)) + "|")
 
 
 def main(argv=None):
@@ -60,18 +61,23 @@ def main(argv=None):
         seeds, conditions, args.fly_frames = seeds[:1], conditions[:2], args.fly_frames or 300
     params = fantrack.Params()
     print(f"fantrack {fantrack.__version__}; seeds {seeds}; defaults {params}")
-    pooled = {t: [] for t in trackers}
-    calls = {t: [0, 0] for t in trackers}
+    # Rows: (name, tracker, params); fantrack also with the structure a user
+    # gives: the seven joints' skeleton as links on the runner.
+    rows = [(t, t, params) for t in trackers] + [
+        (t + ", skeleton", t, params.replace(links=fantrack.SKELETON))
+        for t in trackers if t.startswith("fantrack")]
+    pooled = {name: [] for name, _, _ in rows}
+    calls = {name: [0, 0] for name, _, _ in rows}
     start = time.time()
     for cond in ([] if args.no_suite else conditions):
-        per = {t: [] for t in trackers}
+        per = {name: [] for name, _, _ in rows}
         for seed in seeds:
             frames, truth, names = suite.runner_case(cond, seed)
-            for t in trackers:
-                s, err = suite.evaluate(t, frames, truth, names, params)
-                per[t].append((s, err))
+            for name, t, p in rows:
+                s, err = suite.evaluate(t, frames, truth, names, p)
+                per[name].append((s, err))
         header(f"synthetic runner, condition '{cond}' ({len(frames)} frames, seeds {seeds})")
-        for t in trackers:
+        for t, _, _ in rows:
             errs = np.concatenate([e for _, e in per[t]], axis=1)
             s = summary(errs)
             c = sum(x["calls"] for x, _ in per[t])
@@ -82,7 +88,7 @@ def main(argv=None):
             print(fmt_row(t, s))
     if not args.no_suite:
         header(f"synthetic suite as a whole ({len(conditions)} conditions x {len(seeds)} seeds)")
-        for t in trackers:
+        for t, _, _ in rows:
             s = summary(np.concatenate(pooled[t])[:, None])
             s["survival"] = np.nan  # survival is per point; see the tables above
             s["calls_per_1000"] = 1000.0 * calls[t][0] / max(calls[t][1], 1)

@@ -186,6 +186,22 @@ def test_parameters_are_flags(tmp_path, capsys, small_run):
     assert params["links"] == [["elbow", "shoulder"]]
 
 
+def test_links_skeleton_names_the_seven_joints_segments(tmp_path, capsys, small_run):
+    seq, _ = small_run
+    np.save(tmp_path / "frames.npy", seq.frames)
+    out = tmp_path / "o"
+    code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init",
+                        _init_json(tmp_path, seq), "--out", out, "--quiet", "--no-pictures",
+                        "--links", "skeleton")
+    assert code == 0, err
+    result, _ = Result.load(out / "result.npz")
+    assert result.params.links == fantrack.SKELETON
+    assert {frozenset(pair) for pair in fantrack.SKELETON} == {
+        frozenset(p) for p in [("head", "shoulder"), ("shoulder", "elbow"), ("elbow", "wrist"),
+                               ("shoulder", "hip"), ("hip", "knee"), ("knee", "ankle")]}
+
+
+
 def test_help_lists_every_parameter_with_its_default(capsys):
     with pytest.raises(SystemExit):
         main(["track", "--help"])

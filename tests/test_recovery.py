@@ -169,6 +169,19 @@ def test_a_group_carries_a_point_it_cannot_find_by_its_looks(backend):
     assert np.max(np.hypot(*(grouped.points[:, :2] - truth[:, :2]).T)) < 1.0
 
 
+def test_links_carry_a_point_hidden_and_changed(backend):
+    # The same, the hidden point joined by segments to the two others: while
+    # hidden and after, it is carried where the segments put it, then tracked.
+    frames, truth = _body(comes_back_as=13)
+    names = ("a", "b", "c")
+    p = Params(presmooth=0.0, v_max=20.0, backend=backend, links=(("a", "c"), ("b", "c")))
+    r = track(frames, truth[0], names=names, params=p)
+    err = np.hypot(*(r.points[:, 2] - truth[:, 2]).T)
+    assert Status.PREDICTED in r.status[5:12, 2]
+    assert np.all(err[12:] < 1.0), err
+    assert np.all(r.status[-2:, 2] == Status.TRACKED)
+
+
 def test_a_link_finds_a_point_its_own_motion_lost(backend):
     # The same body, the hidden point joined to one visible point only: it is
     # looked for at the segment's length from it.

@@ -22,7 +22,7 @@ from .pointfiles import read_groups, read_links, read_points
 from .result import Result
 from .sources import open_frames
 from ._validation import InputError, InputTypeError
-from .tracker import TrackingLost, track
+from .tracker import SKELETON, TrackingLost, track
 
 __all__ = ["main"]
 
@@ -207,7 +207,9 @@ def _track_options(p):
             params.add_argument(flag, dest=f.name, type=parse_links, default=(),
                                 metavar="A-B,B-C",
                                 help="points joined by a segment: pairs of names joined by '-', "
-                                     "separated by commas (default: none)")
+                                     "separated by commas, or 'skeleton' for the seven joints' "
+                                     "(head-shoulder, shoulder-elbow, elbow-wrist, shoulder-hip, "
+                                     "hip-knee, knee-ankle; default: none)")
         else:
             kind = int if isinstance(f.default, int) and not isinstance(f.default, bool) else float
             if f.name == "v0":
@@ -287,7 +289,10 @@ def parse_groups(text):
 
 def parse_links(text):
     """``--links`` as Params takes it: 'hip-knee,knee-ankle' ->
-    (('hip', 'knee'), ('knee', 'ankle'))."""
+    (('hip', 'knee'), ('knee', 'ankle')); 'skeleton': the seven joints'
+    segments (``fantrack.SKELETON``)."""
+    if text.strip() == "skeleton":
+        return SKELETON
     # Anything but two names is left for Params to refuse with the others' errors.
     return tuple(tuple(n.strip() for n in item.split("-"))
                  for item in text.split(",") if item.strip())

@@ -30,10 +30,14 @@ from ._validation import (InputError, InputTypeError, as_gray_frame, as_points, 
 #: Status.MANUAL as a plain int: quicker to compare with the status array every frame.
 _MANUAL = int(Status.MANUAL)
 
-__all__ = ["Tracker", "track", "LostEvent", "TrackingLost", "JOINT_NAMES"]
+__all__ = ["Tracker", "track", "LostEvent", "TrackingLost", "JOINT_NAMES", "SKELETON"]
 
 #: The paper's seven joints of the visible side, the default point names.
 JOINT_NAMES = ("head", "shoulder", "elbow", "wrist", "hip", "knee", "ankle")
+#: The segments joining them, as ``Params.links`` takes them (``--links skeleton``):
+#: head-shoulder, the arm, the trunk, the leg.
+SKELETON = (("head", "shoulder"), ("shoulder", "elbow"), ("elbow", "wrist"),
+            ("shoulder", "hip"), ("hip", "knee"), ("knee", "ankle"))
 
 
 class Tracker:
