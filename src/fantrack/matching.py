@@ -309,13 +309,19 @@ class ReferenceMatcher(Matcher):
         return cut_patch_reference(frame, x, y, self.params.u, self.params.v)
 
 
-def _depth_and_searched(n, history, depth, searched):
-    """``Matcher.step``'s depth and searched as arrays: intp (n,), bool (n,)."""
-    depth = np.full(n, np.shape(history)[1], np.intp) if depth is None else \
-        np.ascontiguousarray(depth, dtype=np.intp)
-    searched = np.ones(n, bool) if searched is None else \
-        np.ascontiguousarray(searched, dtype=bool)
-    return depth, searched
+def _depth_and_searched(n, history, depth, searched, _defaults={}):
+    """``Matcher.step``'s depth and searched as arrays: intp (n,), bool (n,);
+    the defaults (all of the history, every point) kept read-only per size."""
+    if depth is None or searched is None:
+        key = (n, np.shape(history)[1])
+        every = _defaults.get(key)
+        if every is None:
+            every = _defaults[key] = (np.full(n, key[1], np.intp), np.ones(n, bool))
+            for a in every:
+                a.flags.writeable = False
+        depth = every[0] if depth is None else depth
+        searched = every[1] if searched is None else searched
+    return np.ascontiguousarray(depth, dtype=np.intp), np.ascontiguousarray(searched, dtype=bool)
 
 
 def _chosen_fields(out, u, v, shape):
