@@ -154,16 +154,24 @@ def test_output_csv_is_a_points_file_for_another_run(tmp_path, capsys, small_run
     _same_result(a, b)
 
 
-def test_parameters_are_flags(tmp_path, capsys, small_run):
-    seq, _ = small_run
+def _track_with_flags(tmp_path, capsys, seq, *flags):
+    """``fantrack track`` of ``seq`` with ``flags``: the output folder."""
     np.save(tmp_path / "frames.npy", seq.frames)
     out = tmp_path / "o"
     code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init",
                         _init_json(tmp_path, seq), "--out", out, "--quiet", "--no-pictures",
-                        "--u", 5, "--v", 6, "--lost-after", 3, "--policy", "stop",
-                        "--subpixel", "off", "--w1", 0.2, "--w2", 0.2, "--w3", 0.6,
-                        "--groups", "head, shoulder,hip ; knee,ankle", "--links", "knee-ankle, hip-knee")
+                        *flags)
     assert code == 0, err
+    return out
+
+
+def test_parameters_are_flags(tmp_path, capsys, small_run):
+    seq, _ = small_run
+    out = _track_with_flags(tmp_path, capsys, seq,
+                            "--u", 5, "--v", 6, "--lost-after", 3, "--policy", "stop",
+                            "--subpixel", "off", "--w1", 0.2, "--w2", 0.2, "--w3", 0.6,
+                            "--groups", "head, shoulder,hip ; knee,ankle",
+                            "--links", "knee-ankle, hip-knee")
     params = json.loads((out / "result.json").read_text())["params"]
     assert (params["u"], params["v"], params["lost_after"], params["policy"]) == (5, 6, 3, "stop")
     assert (params["subpixel"], params["w3"]) == ("off", 0.6)
@@ -188,12 +196,7 @@ def test_parameters_are_flags(tmp_path, capsys, small_run):
 
 def test_links_skeleton_names_the_seven_joints_segments(tmp_path, capsys, small_run):
     seq, _ = small_run
-    np.save(tmp_path / "frames.npy", seq.frames)
-    out = tmp_path / "o"
-    code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init",
-                        _init_json(tmp_path, seq), "--out", out, "--quiet", "--no-pictures",
-                        "--links", "skeleton")
-    assert code == 0, err
+    out = _track_with_flags(tmp_path, capsys, seq, "--links", "skeleton")
     result, _ = Result.load(out / "result.npz")
     assert result.params.links == fantrack.SKELETON
     assert {frozenset(pair) for pair in fantrack.SKELETON} == {

@@ -137,36 +137,35 @@ def _body(n=16, shape=(100, 400), seed=2, comes_back_as=12):
 
 
 def test_a_group_finds_a_point_its_own_motion_lost(backend):
-    frames, truth = _body()
+    grouped, err_grouped, err_alone = _grouped_and_alone(backend)
+    assert Status.RECOVERED in grouped.status[12:, 2]
+    assert np.all(err_grouped[-2:] < 1.0), err_grouped
+    assert not np.any(err_alone < 4.0), err_alone
+
+
+def _grouped_and_alone(backend, comes_back_as=12):
+    """The body tracked with its three points as one group and without: the
+    grouped result, and the hidden point's errors from frame 12 on, grouped and
+    alone. The two visible points are tracked all along either way."""
+    frames, truth = _body(comes_back_as=comes_back_as)
     names = ("a", "b", "c")
     base = Params(presmooth=0.0, v_max=20.0, backend=backend)
     grouped = track(frames, truth[0], names=names, params=base.replace(groups=(names,)))
     alone = track(frames, truth[0], names=names, params=base)
-    err_grouped = np.hypot(*(grouped.points[12:, 2] - truth[12:, 2]).T)
-    err_alone = np.hypot(*(alone.points[12:, 2] - truth[12:, 2]).T)
-    assert Status.RECOVERED in grouped.status[12:, 2]
-    assert np.all(err_grouped[-2:] < 1.0), err_grouped
-    assert not np.any(err_alone < 4.0), err_alone
-    # the two visible points are tracked all along either way
     assert np.max(np.hypot(*(grouped.points[:, :2] - truth[:, :2]).T)) < 1.0
+    return (grouped, np.hypot(*(grouped.points[12:, 2] - truth[12:, 2]).T),
+            np.hypot(*(alone.points[12:, 2] - truth[12:, 2]).T))
 
 
 def test_a_group_carries_a_point_it_cannot_find_by_its_looks(backend):
     # The hidden point comes back looking otherwise (say, turned): no search
     # for its reference windows finds it, but its group puts it where it is,
     # and it is tracked on from there.
-    frames, truth = _body(comes_back_as=13)
-    names = ("a", "b", "c")
-    base = Params(presmooth=0.0, v_max=20.0, backend=backend)
-    grouped = track(frames, truth[0], names=names, params=base.replace(groups=(names,)))
-    alone = track(frames, truth[0], names=names, params=base)
-    err_grouped = np.hypot(*(grouped.points[12:, 2] - truth[12:, 2]).T)
-    err_alone = np.hypot(*(alone.points[12:, 2] - truth[12:, 2]).T)
+    grouped, err_grouped, err_alone = _grouped_and_alone(backend, comes_back_as=13)
     status = grouped.status[5:, 2]
     assert Status.RECOVERED not in status and Status.PREDICTED in status, status
     assert np.all(err_grouped[-3:] < 1.0), err_grouped
     assert not np.any(err_alone < 4.0), err_alone
-    assert np.max(np.hypot(*(grouped.points[:, :2] - truth[:, :2]).T)) < 1.0
 
 
 def test_links_carry_a_point_hidden_and_changed(backend):

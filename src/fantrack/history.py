@@ -108,20 +108,25 @@ class FrameRecord(NamedTuple):
             self.nsets[k] = None
 
     def take_matches(self, points, tracked, reported, phi, score, chosen, nsets, reference_phi,
-                     status):
+                     status=None):
         """Points matched in this frame, their fields given one array each.
 
         Parameters
         ----------
         points : ndarray of int, shape (K,), or slice
         tracked, reported : ndarray, shape (K, 2)
-        phi, score, reference_phi : ndarray, shape (K,)
+        phi, score : ndarray, shape (K,)
         chosen : ndarray of int, shape (K,)
             The N-set row each took.
         nsets : sequence of ndarray, length K
-        status : Status
+        reference_phi : float or ndarray, shape (K,)
+            The matches' likeness to the references; NaN where it was not
+            measured for them.
+        status : Status, optional
+            The points' new status; None keeps it.
         """
-        self.status[points] = status
+        if status is not None:
+            self.status[points] = status
         self.tracked[points] = tracked
         self.reported[points] = reported
         self.phi[points] = phi
@@ -131,36 +136,15 @@ class FrameRecord(NamedTuple):
         if isinstance(points, slice):
             self.nsets[points] = nsets
         else:
-            for j, nset in zip(points.tolist(), nsets):
+            for j, nset in zip(np.asarray(points).tolist(), nsets):
                 self.nsets[j] = nset
 
     def take_rows(self, points, rows, chosen, nsets, status=None, reference_phi=np.nan):
-        """Points that took a member of their N-set.
-
-        Parameters
-        ----------
-        points : ndarray of int, shape (K,)
-        rows : ndarray, shape (K, 6)
-            The members taken (N-set rows).
-        chosen : ndarray of int, shape (K,)
-            Their indices in their N-sets.
-        nsets : sequence of ndarray, length K
-        status : Status, optional
-            The points' new status; None keeps it.
-        reference_phi : float or ndarray, shape (K,)
-            The members' likeness to the references; NaN (the default) where
-            it was not measured for them.
-        """
-        if status is not None:
-            self.status[points] = status
-        self.tracked[points] = rows[:, TX:TY + 1]
-        self.reported[points] = rows[:, RX:RY + 1]
-        self.phi[points] = rows[:, PHI]
-        self.score[points] = rows[:, SCORE]
-        self.chosen[points] = chosen
-        self.reference_phi[points] = reference_phi
-        for j, nset in zip(np.asarray(points).tolist(), nsets):
-            self.nsets[j] = nset
+        """Points that took a member of their N-set: :meth:`take_matches` from
+        the members ``rows`` (K, 6) themselves (N-set rows), ``chosen`` their
+        indices in their N-sets."""
+        self.take_matches(points, rows[:, TX:TY + 1], rows[:, RX:RY + 1], rows[:, PHI],
+                          rows[:, SCORE], chosen, nsets, reference_phi, status)
 
 
 class History:
