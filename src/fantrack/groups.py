@@ -204,10 +204,12 @@ class Groups:
         """Where point j's group puts it in the frame of ``record``, or else
         its links (None without either, or without confident members and
         partners that had a position where j was last placed)."""
+        members = self._others[j]
+        if len(members) == 0 and len(self._partners[j]) == 0:
+            return None                 # (before reading the frame it was placed in)
         then = self._history.frame(self._points.placed_at[j]).reported
         if not np.isfinite(then[j]).all():
             return None
-        members = self._others[j]
         if len(members):
             sure = self._sure(members, record, then)
             if np.count_nonzero(sure) >= 2:
