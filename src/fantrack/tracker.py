@@ -189,13 +189,13 @@ class Tracker:
         try:
             # One step for every point (those lost or out of frame not searched).
             outcome, hist, depth, ok = self._match(frames)
-            failed = np.flatnonzero(pts.active & ~ok) if not ok.all() else ()
             record = self._record_of(outcome, ok)
-            if len(failed) == 0 and ok.all():     # the common case: every point matched
+            if ok.all():                        # the common case: every point matched
                 pts.matched(slice(None), outcome.fresh, self.params.template_blend)
                 self._judge(self._every, outcome, None, _own_history(hist, depth), frames,
                             record)
             else:
+                failed = np.flatnonzero(pts.active & ~ok)     # (before any is judged away)
                 matched = np.flatnonzero(ok)
                 if len(matched):
                     pts.matched(matched, outcome.fresh[matched], self.params.template_blend)
@@ -319,18 +319,12 @@ class Tracker:
         return record
 
     def _accept(self, points, outcome, rows, hists, frames, record):
-        """``points`` take their chosen candidates (outcome rows ``rows``, None for
-        all of them in order) into ``record``, then are judged (:meth:`_judge`;
-        ``hists`` as it takes them)."""
-        # Every point of the run in outcome order: whole slices instead of
-        # gathering and scattering.
-        where = slice(None) if rows is None and len(points) == len(self._points.active) \
-            else points
-        pick = slice(None) if rows is None else rows
-        self._points.matched(where, outcome.fresh[pick], self.params.template_blend)
-        record.take_matches(where, outcome.tracked[pick], outcome.reported[pick],
-                            outcome.phi[pick], outcome.score[pick], outcome.best[pick],
-                            outcome.nsets(rows), outcome.reference_phi[pick], Status.TRACKED)
+        """``points`` take their chosen candidates (outcome rows ``rows``) into
+        ``record``, then are judged (:meth:`_judge`; ``hists`` as it takes them)."""
+        self._points.matched(points, outcome.fresh[rows], self.params.template_blend)
+        record.take_matches(points, outcome.tracked[rows], outcome.reported[rows],
+                            outcome.phi[rows], outcome.score[rows], outcome.best[rows],
+                            outcome.nsets(rows), outcome.reference_phi[rows], Status.TRACKED)
         self._judge(points, outcome, rows, hists, frames, record)
 
     def _judge(self, points, outcome, rows, hists, frames, record):
