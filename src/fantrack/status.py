@@ -13,7 +13,8 @@ class Status(enum.IntEnum):
     TRACKED: chosen by the evaluation function among the frame's candidates.
     CORRECTED: replaced afterwards by another member of its N-set, because the
     first choice led to no candidate in the next frame.
-    PREDICTED: no match; the position is the motion prediction M.
+    PREDICTED: no match; the position is the motion prediction M, or (with
+    groups or links) where the point's group or segments carry it.
     LOST: given up (after ``lost_after`` predictions, or by the 'stop'
     policy); no position until re-acquisition finds it again.
     OUT_OF_FRAME: the point left the image (its window no longer fits); no
