@@ -318,3 +318,21 @@ def test_two_copies_far_apart_in_a_wide_box_are_not_unique():
     refs, contexts = _banks(frame, 104, 104)
     m = reacquire.search(frame, refs, (100, 150), 96, contexts)
     assert m.phi > 0.99 and m.second > 0.99 and m.point.tolist() in ([104, 104], [44, 204])
+
+
+def test_contexts_are_made_when_first_needed_from_the_start_frame_as_it_was():
+    # The wide search's contexts are left until a point needs them, then cut
+    # from the start frame as it was when tracking began, even if the caller
+    # has since written over their array.
+    from fantrack import matching, references, synthetic
+    seq = synthetic.runner(length=5, seed=5)
+    frames = seq.frames.copy()
+    p = Params(presmooth=0.0)
+    tracker = fantrack.Tracker(params=p)
+    tracker.start(frames[:3], seq.points[:3])
+    eager = matching.make_matcher(p).placed_windows(seq.frames[2], seq.points[2, 3])[3]
+    frames[2] = 0                                       # the caller reuses its buffer
+    for frame in frames[3:]:
+        tracker.update(frame)
+    assert np.array_equal(tracker._points.context(3), eager)
+    assert eager.shape[1:] == references.context_shape(p.u, p.v) and eager.std() > 0

@@ -177,8 +177,11 @@ class Matcher:
         where = point if self.params.subpixel == "track" else np.rint(point)
         return self._cut_at(frame, float(where[0]), float(where[1])), point - where
 
-    def placed_windows(self, frame, point):
+    def placed_windows(self, frame, point, contexts=True):
         """What a point placed by hand at (x, y) is matched and judged with.
+
+        ``contexts=False`` leaves out the contexts (None), to be made later
+        from the window's centre (``point - offset``) with :func:`context_of`.
 
         Returns
         -------
@@ -193,9 +196,12 @@ class Matcher:
         """
         window, offset = self.cut(frame, point)
         centre = np.asarray(point) - offset
-        p = self.params
         return (window, offset, reference_bank(frame, window, centre),
-                context_bank(frame, centre, p.u, p.v))
+                self.context_of(frame, centre) if contexts else None)
+
+    def context_of(self, frame, centre):
+        """The contexts (K, 4v+1, 4u+1) of a window centred at (x, y) ``centre``."""
+        return context_bank(frame, centre, self.params.u, self.params.v)
 
     def consistent(self, fresh, previous_frame, previous_point):
         """Forward-backward check: ``fresh`` (the new frame's window at the chosen

@@ -25,7 +25,12 @@ class PointStates:
         (``fantrack.references.reference_bank``).
     contexts : ndarray, shape (J, K, 4v+1, 4u+1)
         The wider neighbourhoods alike (``fantrack.references.context_bank``),
-        which a wide search matches at its coarse level.
+        which a wide search matches at its coarse level; placeholders where
+        ``make_context`` makes them.
+    make_context : callable, optional
+        ``make_context(j) -> (K, 4v+1, 4u+1)``: point j's contexts, made when
+        :meth:`context` first asks for them (most points are never searched
+        for that widely; a start with hundreds of points stays quick).
 
     Attributes
     ----------
@@ -67,13 +72,15 @@ class PointStates:
     ([True, True], False)
     """
 
-    def __init__(self, windows, offsets, references, contexts):
+    def __init__(self, windows, offsets, references, contexts, make_context=None):
         self.templates = np.array(windows, dtype=np.float64)
         self.anchors = self.templates.copy()
         self.anchor_offsets = np.array(offsets, dtype=np.float64)
         self.references = np.array(references, dtype=np.float64)
         self.contexts = np.array(contexts, dtype=np.float64)
         n = len(self.templates)
+        self._make_context = make_context
+        self._unmade = np.full(n, make_context is not None)
         self._active = np.ones(n, dtype=bool)
         self.active = self._active.view()
         self.active.flags.writeable = False
@@ -93,6 +100,14 @@ class PointStates:
     def active_points(self):
         """Indices of the points still searched, ascending."""
         return np.flatnonzero(self.active)
+
+    def context(self, j):
+        """Point j's contexts (K, 4v+1, 4u+1), made now if they were left to
+        ``make_context``."""
+        if self._unmade[j]:
+            self.contexts[j] = self._make_context(j)
+            self._unmade[j] = False
+        return self.contexts[j]
 
     def went(self, j):
         """Point(s) j are lost or out of frame: no longer searched."""
@@ -146,6 +161,7 @@ class PointStates:
         self.anchor_offsets[j] = offset
         self.references[j] = references
         self.contexts[j] = contexts
+        self._unmade[j] = False
         self.n_predicted[j] = 0
         self.doubted[j] = False
 

@@ -240,8 +240,9 @@ class Recovery:
             return False, None
         pts = self._points
         radius = p.reacquire_radius if radius is None else radius
+        # The contexts only for a box wide enough to be searched coarse to fine.
         match = reacquire.search(frames.current, pts.references[j], centre, radius,
-                                 pts.contexts[j])
+                                 pts.context(j) if radius > reacquire.COARSE_RADIUS else None)
         if match is None or match.phi < p.reacquire_threshold \
                 or match.phi - match.second < p.reacquire_margin:
             return False, match

@@ -147,13 +147,22 @@ class Tracker:
 
     def _start_states(self, points, fits):
         """Point states from the (J, 2) placed ``points``; those that do not
-        ``fit`` get empty windows and are not searched."""
+        ``fit`` get empty windows and are not searched. Their contexts are
+        made from (a copy of) the start frame when a wide search first needs
+        them."""
         side = (2 * self.params.v + 1, 2 * self.params.u + 1)
         k = 1 + len(ROTATIONS)
-        empty = (np.zeros(side), np.zeros(2), np.zeros((k,) + side),
-                 np.zeros((k,) + context_shape(self.params.u, self.params.v)))
-        states = PointStates(*zip(*(self._matcher.placed_windows(self._frame, point) if ok
-                                    else empty for point, ok in zip(points, fits))))
+        contexts = np.zeros((len(points), k) + context_shape(self.params.u, self.params.v))
+        empty = (np.zeros(side), np.zeros(2), np.zeros((k,) + side), None)
+        windows, offsets, references, _ = zip(*(
+            self._matcher.placed_windows(self._frame, point, contexts=False) if ok else empty
+            for point, ok in zip(points, fits)))
+        start, centres = self._frame.copy(), np.asarray(points) - np.asarray(offsets)
+        matcher = self._matcher
+
+        def make_context(j):
+            return matcher.context_of(start, centres[j]) if fits[j] else contexts[j]
+        states = PointStates(windows, offsets, references, contexts, make_context)
         states.went(~fits)
         states.placed_at[:] = len(self._history) - 1
         states.last_seen[:] = np.where(fits[:, None], points, np.nan)   # the start's misfits: NaN
