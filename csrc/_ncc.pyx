@@ -806,8 +806,8 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
         neigh = _alloc2(s.n_max, 4)
         with nogil:
             _step_all(s, templates, anchors, anchor_offsets, references, frame, history,
-                      searched, fans, previous, rows, n_keep, best, fresh, n_region, phi_max, reference_phi,
-                      tmpl, isum, isq, vals, grid, top_xy, top_phi, neigh)
+                      searched, fans, previous, rows, n_keep, best, fresh, n_region, phi_max,
+                      reference_phi, tmpl, isum, isq, vals, grid, top_xy, top_phi, neigh)
             _chosen_fields(s, rows, best, reference_phi, u, v, frame.shape[1], frame.shape[0],
                            tracked, reported, phi, score, confidence, near_edge)
     finally:

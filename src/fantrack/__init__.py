@@ -28,6 +28,6 @@ __version__ = "0.1.0"
 __all__ = [
     "track", "Tracker", "Result", "Params", "Status", "LostEvent", "TrackingLost", "ncc",
     "predict", "vertex_angle", "search_radius", "fan_region", "adaptive_count",
-    "select_candidates", "evaluate", "path_deviation", "smooth_trajectory", "JOINT_NAMES", "SKELETON",
-    "InputError", "InputTypeError", "batch",
+    "select_candidates", "evaluate", "path_deviation", "smooth_trajectory", "JOINT_NAMES",
+    "SKELETON", "InputError", "InputTypeError", "batch",
 ]
