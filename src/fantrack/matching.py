@@ -332,7 +332,6 @@ def _depth_and_searched(n, history, depth, searched, _defaults={}):
 
 def _chosen_fields(out, u, v, shape):
     """Fill ``out``'s per-point fields from its chosen rows, as the kernel does."""
-    height, width = shape
     found = out.best >= 0
     chosen = out.rows[np.arange(len(out.best)), np.maximum(out.best, 0)]
     chosen[~found] = np.nan
@@ -342,9 +341,7 @@ def _chosen_fields(out, u, v, shape):
     out.score[:] = chosen[:, SCORE]
     with np.errstate(invalid="ignore"):
         out.confidence[:] = np.where(found, point_confidence(out.reference_phi, out.phi), np.nan)
-        x, y = out.tracked[:, 0], out.tracked[:, 1]
-        out.near_edge[:] = found & ((x <= u + 1) | (x >= width - 2 - u) | (y <= v + 1)
-                                    | (y >= height - 2 - v))
+        out.near_edge[:] = found & motion.near_border(out.tracked, shape, u, v)
 
 
 def make_matcher(params: Params) -> Matcher:

@@ -11,7 +11,7 @@ import numpy as np
 from .similarity import window_inside
 
 __all__ = ["predict", "vertex_angle", "search_radius", "fan_geometry", "fan_region",
-           "leaving_frame"]
+           "near_border", "leaving_frame"]
 
 
 def predict(history):
@@ -178,6 +178,21 @@ def fan_region(p_k, m, beta, radius, shape, u, v):
     return pts
 
 
+def near_border(positions, shape, u, v):
+    """Which (x, y) ``positions`` (A, 2) lie within 1 px of the border of where
+    (2u+1) x (2v+1) windows fit in a frame of ``shape`` (H, W): where a
+    clipped search pins a point that is leaving.
+
+    Examples
+    --------
+    >>> near_border(np.array([(5.0, 20.0), (20.0, 20.0)]), (40, 40), 4, 4).tolist()
+    [True, False]
+    """
+    height, width = shape
+    x, y = positions[:, 0], positions[:, 1]
+    return (x <= u + 1) | (x >= width - 2 - u) | (y <= v + 1) | (y >= height - 2 - v)
+
+
 def leaving_frame(history, positions, shape, u, v):
     """Which matched points are leaving the image: their (x, y) ``positions``
     sit on the border of where windows fit while the prediction from their
@@ -196,15 +211,8 @@ def leaving_frame(history, positions, shape, u, v):
     >>> leaving_frame(hist[:, ::-1], np.array([(8.0, 20.0)]), (40, 40), 4, 4).tolist()
     [False]
     """
-    height, width = shape
     gone = np.zeros(len(positions), dtype=bool)
-    if len(positions) == 0:
-        return gone
-    lo, hi = positions.min(axis=0), positions.max(axis=0)
-    if lo[0] > u + 1 and lo[1] > v + 1 and hi[0] < width - 2 - u and hi[1] < height - 2 - v:
-        return gone                        # the common case: no point near the border
-    x, y = positions[:, 0], positions[:, 1]
-    edge = (x <= u + 1) | (x >= width - 2 - u) | (y <= v + 1) | (y >= height - 2 - v)
+    edge = near_border(positions, shape, u, v)
     if edge.any():
         _, _, m = predict(history[edge])
         gone[edge] = ~window_inside(m, shape, u, v)

@@ -103,8 +103,9 @@ def search(frame, references, centre, radius, contexts=None) -> Optional[Match]:
     centre : array_like, shape (2,)
         (x, y) the box is centred on.
     radius : int
-    contexts : ndarray, shape (K, 4v+1, 4u+1), optional
-        ``fantrack.references.context_bank``.
+    contexts : ndarray, shape (K, 4v+1, 4u+1), or callable, optional
+        ``fantrack.references.context_bank``; a callable returning them is
+        called only when the box is searched coarse to fine.
 
     Returns
     -------
@@ -135,6 +136,8 @@ def search(frame, references, centre, radius, contexts=None) -> Optional[Match]:
         iy, ix = peaks[0] if peaks else (cy - y0, cx - x0)
         return Match(np.array([x0 + ix, y0 + iy]), float(scores[iy, ix]) if peaks else -1.0,
                      float(scores[peaks[1]]) if len(peaks) > 1 else -1.0)
+    if callable(contexts):
+        contexts = contexts()
     reach = 2 + SAME_PEAK
     refined = []
     for gx, gy in _coarse_guesses(frame, contexts, x0, x1, y0, y1):

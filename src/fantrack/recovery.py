@@ -240,21 +240,16 @@ class Recovery:
             return False, None
         pts = self._points
         radius = p.reacquire_radius if radius is None else radius
-        # The contexts only for a box wide enough to be searched coarse to fine.
         match = reacquire.search(frames.current, pts.references[j], centre, radius,
-                                 pts.context(j) if radius > reacquire.COARSE_RADIUS else None)
+                                 lambda: pts.context(j))
         if match is None or match.phi < p.reacquire_threshold \
                 or match.phi - match.second < p.reacquire_margin:
             return False, match
         here = record.tracked[j]
         if np.all(np.isfinite(here)) and np.hypot(*(match.point - here)) <= 1.0:
             return False, match           # the same place: the match stands
-        point = match.point.astype(np.float64)
-        record.clear_point(j, Status.RECOVERED)
-        record.set_point(j, Status.RECOVERED, point)
+        self._restart_at(j, match.point.astype(np.float64), Status.RECOVERED, frames, record)
         record.reference_phi[j] = match.phi
-        pts.recovered(j, self._matcher.cut(frames.current, point)[0], frames.index)
-        pts.doubted[j] = False
         return True, match
 
     def look_for_lost(self, lost, frames, record):
@@ -306,11 +301,17 @@ class Recovery:
         here = record.reported[j]
         if np.all(np.isfinite(here)) and np.hypot(*(here - point)) <= GROUP_TOLERANCE:
             return False
-        record.clear_point(j, Status.PREDICTED)
-        record.set_point(j, Status.PREDICTED, point)
+        self._restart_at(j, point, Status.PREDICTED, frames, record)
+        return True
+
+    def _restart_at(self, j, point, status, frames, record):
+        """Point j, found otherwise than by its match, stands at (x, y) ``point``
+        in this frame with ``status``: matched on from the window there, its
+        motion history starting again, no longer doubted."""
+        record.clear_point(j, status)
+        record.set_point(j, status, point)
         self._points.recovered(j, self._matcher.cut(frames.current, point)[0], frames.index)
         self._points.doubted[j] = False
-        return True
 
     def _reacquire_near(self, j, fallback, frames, record, radius=None):
         """Re-acquisition around j's group prediction where it has one, else
