@@ -21,6 +21,7 @@ from .result import Result
 from .similarity import ncc
 from .smoothing import path_deviation, smooth_trajectory
 from .status import Status
+from .threads import get_num_threads, set_num_threads
 from .tracker import JOINT_NAMES, SKELETON, LostEvent, Tracker, TrackingLost, track
 
 __version__ = "0.1.0"
@@ -29,5 +30,5 @@ __all__ = [
     "track", "Tracker", "Result", "Params", "Status", "LostEvent", "TrackingLost", "ncc",
     "predict", "vertex_angle", "search_radius", "fan_region", "adaptive_count",
     "select_candidates", "evaluate", "path_deviation", "smooth_trajectory", "JOINT_NAMES",
-    "SKELETON", "InputError", "InputTypeError", "batch",
+    "SKELETON", "InputError", "InputTypeError", "batch", "set_num_threads", "get_num_threads",
 ]

@@ -57,14 +57,22 @@ def _complete(run_dir, path):
     return info if done else None
 
 
-def _one(job):
-    """Track one input (in a worker process): the batch.csv row and the review rows."""
-    from . import cli
+def _one_of_many(job):
+    """:func:`_one` in a worker process or task that runs beside others: one
+    thread each for OpenCV and the frame step (no oversubscription)."""
+    from . import threads
+    threads.set_num_threads(1)
     try:
         import cv2
-        cv2.setNumThreads(1)            # one video per process: no oversubscription
+        cv2.setNumThreads(1)
     except ImportError:
         pass
+    return _one(job)
+
+
+def _one(job):
+    """Track one input: the batch.csv row and the review rows."""
+    from . import cli
     args, path, init, run_dir = job
     row = {"input": path, "status": "failed", "frames": "", "points": "", "seconds": "",
            "error": ""}
@@ -145,14 +153,14 @@ def batch_from_args(args, progress=None):
     pool = None
     if client is not None:
         # The same work on a Dask cluster: each input one task, results in input order.
-        futures = client.map(_one, jobs, pure=False)
+        futures = client.map(_one_of_many, jobs, pure=False)
         results = (f.result() for f in futures)
     elif workers == 1:
         results = map(_one, jobs)
     else:
         pool = concurrent.futures.ProcessPoolExecutor(
             max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
-        results = pool.map(_one, jobs)
+        results = pool.map(_one_of_many, jobs)
     try:
         for row, review in results:
             rows[row["input"]] = row

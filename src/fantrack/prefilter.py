@@ -100,21 +100,20 @@ def contrast_to_noise(frame, points, u, v):
     """
     f = np.asarray(frame, dtype=np.float64)
     height, width = f.shape
-    spread, residuals = [], []
+    residuals = []
     placed = np.rint(np.asarray(points, dtype=np.float64)).astype(int)
     # The noise from at most NOISE_POINTS of them, spread over the list: enough
     # for its median, and a start with hundreds of points stays quick.
     sampled = set(np.linspace(0, len(placed) - 1, min(len(placed), NOISE_POINTS)).round()
                   .astype(int).tolist())
     for k, (x, y) in enumerate(placed):
-        spread.append(f[y - v:y + v + 1, x - u:x + u + 1].std())
         if k not in sampled:
             continue
         patch = f[max(y - NOISE_PATCH, 0):min(y + NOISE_PATCH + 1, height),
                   max(x - NOISE_PATCH, 0):min(x + NOISE_PATCH + 1, width)]
         residuals.append(_residuals(patch))
     noise = float(np.median(np.abs(np.concatenate(residuals)))) * _MAD_TO_SIGMA
-    contrast = float(np.median(spread))
+    contrast = float(np.median(_window_stds(f, placed, u, v)))
     return math.inf if noise <= 0.0 else contrast / noise
 
 
@@ -135,8 +134,16 @@ def window_spread(frame, points, u, v):
     elif frame.dtype != np.uint8:
         span = float(f.max() - f.min())
         f = f * (255.0 / span) if span > 0 else f
-    return float(np.median([f[y - v:y + v + 1, x - u:x + u + 1].std()
-                            for x, y in np.rint(np.asarray(points, dtype=np.float64)).astype(int)]))
+    return float(np.median(_window_stds(f, np.rint(np.asarray(points, dtype=np.float64))
+                                        .astype(int), u, v)))
+
+
+def _window_stds(f, placed, u, v):
+    """Standard deviation of the (2v+1) x (2u+1) window of ``f`` around each
+    of the (J, 2) integer (x, y) ``placed`` points, shape (J,): one NumPy call
+    for all, so that a start with hundreds of points stays quick."""
+    dy, dx = np.mgrid[-v:v + 1, -u:u + 1]
+    return f[placed[:, 1, None, None] + dy, placed[:, 0, None, None] + dx].std(axis=(1, 2))
 
 
 def auto_sigma(frame, points, u, v):
