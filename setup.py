@@ -12,7 +12,8 @@ extensions = [
         "fantrack._ncc",
         sources=["csrc/_ncc.pyx"],
         # -g0: no debug info, a wheel a third of the size.
-        extra_compile_args=["-O3", "-g0"],
+        extra_compile_args=["-O3", "-g0", "-fopenmp"],
+        extra_link_args=["-fopenmp"],
     )
 ]
 

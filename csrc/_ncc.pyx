@@ -11,7 +11,8 @@ The plain NumPy reading of the same steps is ``fantrack._reference``.
 from libc.float cimport DBL_EPSILON
 from libc.math cimport (INFINITY, M_PI, NAN, ceil, cos, exp, fabs, floor, hypot, isfinite,
                         nearbyint, pow, sqrt)
-from libc.stdlib cimport free, malloc
+from libc.stdlib cimport calloc, free, malloc
+from cython.parallel cimport prange, threadid
 
 import numpy as np
 
@@ -671,7 +672,7 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
                 Py_ssize_t[::1] best, double[:, :, ::1] fresh, Py_ssize_t[::1] n_region,
                 double[::1] phi_max, double[::1] reference_phi, double[:, ::1] tracked,
                 double[:, ::1] reported, double[::1] phi, double[::1] score,
-                double[::1] confidence, unsigned char[::1] near_edge):
+                double[::1] confidence, unsigned char[::1] near_edge, int threads=1):
     """One frame's step for A points in one call, as ``fantrack._reference``
     spells it out: prediction, fan, search, adaptive N, sub-pixel refinement,
     evaluation F, choice, anchor pull, the next window; and the chosen
@@ -719,11 +720,17 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
     near_edge : (A,) uint8, written
         1 where the chosen tracking position lies within 1 px of the border of
         where windows fit (where a point leaving the frame is pinned), else 0.
+    threads : int, >= 1
+        The points are split into this many chunks of consecutive points
+        (at most A), searched at once in OpenMP threads, each with scratch
+        space of its own. A point's search reads only its own inputs and
+        writes only its own outputs: the results do not depend on it.
 
     Raises
     ------
     ValueError
-        When a shape disagrees with these or a history position is not finite.
+        When a shape disagrees with these, a history position is not finite
+        or ``threads`` is below 1.
     """
     cdef StepSettings* s = &config.s
     cdef Py_ssize_t n_points = templates.shape[0], wv = templates.shape[1]
@@ -765,6 +772,8 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
     if frame.shape[0] < wv or frame.shape[1] < wu:
         raise ValueError(f"the {frame.shape[1]}x{frame.shape[0]} frame is smaller than the "
                          f"{wu}x{wv} window")
+    if threads < 1:
+        raise ValueError(f"threads must be 1 or more, got {threads}")
     for a in range(n_points):
         if not searched[a]:
             continue
@@ -785,9 +794,10 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
         free(previous)
         raise MemoryError()
     cdef Py_ssize_t x0, y0, bw, bh, bw_max = side + 2 * u, bh_max = side + 2 * v
-    cdef double[:, ::1] tmpl, isum, isq, vals, grid, neigh
-    cdef Py_ssize_t[:, ::1] top_xy
-    cdef double[::1] top_phi
+    cdef double[:, :, ::1] tmpl, isum, isq, vals, grid, neigh
+    cdef Py_ssize_t[:, :, ::1] top_xy
+    cdef double[:, ::1] top_phi
+    cdef Py_ssize_t n_chunks = max(1, min(<Py_ssize_t>threads, n_points)), chunk
     try:
         # The fans are quick: laid out holding the GIL, so that a step lets
         # other threads run once (for its search), not twice.
@@ -799,15 +809,30 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
             if _search_box(&fans[a], u, v, frame.shape[1], frame.shape[0], &x0, &y0, &bw, &bh):
                 bw_max = max(bw_max, bw)
                 bh_max = max(bh_max, bh)
-        tmpl, isum, isq, vals = _buffers(wv, wu, bh_max + 1, bw_max + 1)
-        grid = _alloc2(side, side)
-        top_xy = np.empty((s.n_max, 2), dtype=np.intp)
-        top_phi = np.empty(s.n_max)
-        neigh = _alloc2(s.n_max, 4)
+        # Scratch space per chunk of points (chunks run at once).
+        tmpl = np.empty((n_chunks, wv, wu))
+        isum = np.empty((n_chunks, bh_max + 1, bw_max + 1))
+        isq = np.empty((n_chunks, bh_max + 1, bw_max + 1))
+        vals = np.empty((n_chunks, bh_max + 1, bw_max + 1))
+        grid = np.empty((n_chunks, side, side))
+        top_xy = np.empty((n_chunks, s.n_max, 2), dtype=np.intp)
+        top_phi = np.empty((n_chunks, s.n_max))
+        neigh = np.empty((n_chunks, s.n_max, 4))
         with nogil:
-            _step_all(s, templates, anchors, anchor_offsets, references, frame, history,
-                      searched, fans, previous, rows, n_keep, best, fresh, n_region, phi_max,
-                      reference_phi, tmpl, isum, isq, vals, grid, top_xy, top_phi, neigh)
+            if n_chunks == 1:
+                _step_all(s, templates, anchors, anchor_offsets, references, frame, history,
+                          searched, fans, previous, 0, n_points, rows, n_keep, best, fresh,
+                          n_region, phi_max, reference_phi, tmpl[0], isum[0], isq[0], vals[0],
+                          grid[0], top_xy[0], top_phi[0], neigh[0])
+            else:
+                for chunk in prange(n_chunks, num_threads=n_chunks, schedule="static",
+                                    chunksize=1):
+                    _step_all(s, templates, anchors, anchor_offsets, references, frame,
+                              history, searched, fans, previous, n_points * chunk // n_chunks,
+                              n_points * (chunk + 1) // n_chunks, rows, n_keep, best, fresh,
+                              n_region, phi_max, reference_phi, tmpl[chunk], isum[chunk],
+                              isq[chunk], vals[chunk], grid[chunk], top_xy[chunk],
+                              top_phi[chunk], neigh[chunk])
             _chosen_fields(s, rows, best, reference_phi, u, v, frame.shape[1], frame.shape[0],
                            tracked, reported, phi, score, confidence, near_edge)
     finally:
@@ -819,7 +844,7 @@ cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
                     const double[:, :, ::1] anchors, const double[:, ::1] anchor_offsets,
                     const double[:, :, :, ::1] references, const pixel_t[:, ::1] frame,
                     const double[:, :, ::1] history, const unsigned char[::1] searched,
-                    const Fan* fans, const double* previous,
+                    const Fan* fans, const double* previous, Py_ssize_t lo, Py_ssize_t hi,
                     double[:, :, ::1] rows, Py_ssize_t[::1] n_keep, Py_ssize_t[::1] best,
                     double[:, :, ::1] fresh, Py_ssize_t[::1] n_region, double[::1] phi_max,
                     double[::1] reference_phi, double[:, ::1] tmpl,
@@ -835,7 +860,7 @@ cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
     cdef double[2] spot
     cdef double[2] fine
     cdef Search found
-    for a in range(templates.shape[0]):
+    for a in range(lo, hi):
         if not searched[a]:
             n_region[a] = 0
             phi_max[a] = -INFINITY
@@ -929,3 +954,24 @@ cdef void _chosen_fields(const StepSettings* s, const double[:, :, ::1] rows,
         z = s.c0 + s.c_ref * reference_phi[a] + s.c_phi * phi[a]
         confidence[a] = 1.0 / (1.0 + exp(-z))
         near_edge[a] = (x <= u + 1 or x >= width - 2 - u or y <= v + 1 or y >= height - 2 - v)
+
+
+def parallel_threads(int requested):
+    """How many distinct threads run a parallel region of ``requested``
+    chunks, as :func:`step_points` runs its points (1 when the kernel was built
+    without OpenMP). For ``fantrack --version`` and the tests."""
+    if requested < 1:
+        raise ValueError(f"requested must be 1 or more, got {requested}")
+    cdef int c, k, seen = 0
+    cdef int* ran = <int*>calloc(requested, sizeof(int))
+    if ran == NULL:
+        raise MemoryError()
+    try:
+        with nogil:
+            for c in prange(requested, num_threads=requested, schedule="static", chunksize=1):
+                ran[threadid()] = 1
+        for k in range(requested):
+            seen += ran[k]
+    finally:
+        free(ran)
+    return seen

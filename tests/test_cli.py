@@ -274,7 +274,11 @@ def test_console_script_and_module_run_without_traceback(tmp_path):
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
     version = subprocess.run([sys.executable, "-m", "fantrack", "--version"],
                              capture_output=True, text=True)
-    assert version.returncode == 0 and version.stdout.strip() == f"fantrack {fantrack.__version__}"
+    assert version.returncode == 0
+    assert version.stdout.strip() == (f"fantrack {fantrack.__version__}; frame step in up to "
+                                      f"{fantrack.get_num_threads()} thread"
+                                      f"{'s' if fantrack.get_num_threads() > 1 else ''} "
+                                      f"(OpenMP; 16 points or more each)")
 
 
 def test_progress_bar_text_and_quiet_off_a_terminal():

@@ -1,91 +1,85 @@
-"""A frame step split over threads: the same results, every chunk done, clear errors."""
+"""A frame step split over OpenMP threads: the same results, clear errors, safe after fork."""
 import multiprocessing
-import threading
 
+import cv2
 import numpy as np
 import pytest
 
 import fantrack
-from fantrack import synthetic, threads
-from fantrack.matching import CompiledMatcher
+from fantrack import _ncc, synthetic, threads
+from fantrack.matching import CompiledMatcher, StepOutcome
 
 
 @pytest.fixture
-def two_threads():
+def restore_threads():
     before = fantrack.get_num_threads()
-    fantrack.set_num_threads(2)
     yield
     fantrack.set_num_threads(before)
 
 
-def _many_points_step(n_points=120):
-    """A step of ``n_points`` spread over a textured frame (moved 2 px right)."""
-    rng = np.random.default_rng(3)
-    import cv2
+def _many_points_step(seed, n_points):
+    """Arguments of a step of ``n_points`` spread over a textured frame whose
+    content moved 2 px right, some of them lost (not searched)."""
+    rng = np.random.default_rng(seed)
     tex = cv2.GaussianBlur(rng.uniform(0, 255, (200, 260)), (0, 0), 1.5).astype(np.uint8)
-    before, after = (np.ascontiguousarray(f) for f in (tex[:, 2:], tex[:, :-2]))  # 2 px right
+    before, after = (np.ascontiguousarray(f) for f in (tex[:, 2:], tex[:, :-2]))
     m = CompiledMatcher(fantrack.Params())
     pts = np.column_stack([rng.uniform(30, 220, n_points), rng.uniform(30, 170, n_points)])
     cuts = [m.placed_windows(before, p, contexts=False) for p in pts]
-    windows = np.stack([c[0] for c in cuts])
-    offsets = np.stack([c[1] for c in cuts])
-    refs = np.stack([c[2] for c in cuts])
+    windows, offsets, refs = (np.stack([c[i] for c in cuts]) for i in range(3))
     hist = np.stack([pts - (4.0, 0.0), pts - (2.0, 0.0), pts], axis=1)
-    searched = rng.random(n_points) > 0.1                # some lost: not searched
+    searched = rng.random(n_points) > 0.1
     depth = rng.integers(1, 4, n_points).astype(np.intp)
     return m, (windows, windows, offsets, refs, after, hist, depth, searched)
 
 
-def test_a_step_split_over_threads_gives_what_one_thread_gives(two_threads):
-    m, args = _many_points_step()
-    seen = []
-    original = threads.run_chunks
+def _kernel_step(matcher, args, n_threads):
+    windows, anchors, offsets, refs, frame, hist, depth, searched = args
+    out = StepOutcome.blank(len(windows), matcher.params.n_max, windows.shape[1:])
+    out.rows[:] = np.nan            # (rows past n_keep and unmatched windows: not written)
+    out.fresh[:] = np.nan
+    _ncc.step_points(matcher._config, windows, anchors, offsets, refs, frame, hist, depth,
+                     searched.view(np.uint8), threads=n_threads, **out.kernel_arrays())
+    return out
 
-    def spy(work, n, *rest):
-        def recorded(lo, hi):
-            seen.append((lo, hi, threading.current_thread().name))
-            work(lo, hi)
-        original(recorded, n, *rest)
-    threads.run_chunks = spy
-    try:
-        split = m.step(*args)
-    finally:
-        threads.run_chunks = original
-    fantrack.set_num_threads(1)
-    whole = m.step(*args)
-    # It did split: two chunks covering every point, one in a worker thread.
-    assert sorted((lo, hi) for lo, hi, _ in seen) == [(0, 60), (60, 120)]
-    assert any(name.startswith("fantrack-step") for *_, name in seen)
-    assert np.count_nonzero(whole.n_keep) > 50
-    kept = whole.n_keep > 0
+
+@pytest.mark.parametrize("seed, n_points, n_threads", [(0, 120, 2), (1, 37, 3), (2, 5, 4),
+                                                       (3, 2, 2), (4, 64, 64)])
+def test_a_step_in_chunks_gives_what_one_chunk_gives(seed, n_points, n_threads):
+    m, args = _many_points_step(seed, n_points)
+    whole = _kernel_step(m, args, 1)
+    split = _kernel_step(m, args, n_threads)
+    assert np.count_nonzero(whole.n_keep) > 0.6 * n_points
     for name, a, b in zip(whole._fields, whole, split):
-        if name == "rows":              # only each point's first n_keep rows are written
-            for x, y in zip(whole.nsets(), split.nsets()):
-                assert (x is None and y is None) or np.array_equal(x, y)
-        elif name == "fresh":           # written where a point matched
-            np.testing.assert_array_equal(a[kept], b[kept], err_msg=name)
-        else:
-            np.testing.assert_array_equal(a, b, err_msg=name)
+        np.testing.assert_array_equal(a, b, err_msg=name)
 
 
-def test_few_points_stay_in_the_calling_thread(two_threads):
-    seen = []
-    threads.run_chunks(lambda lo, hi: seen.append((lo, hi, threading.current_thread())),
-                       threads.PARALLEL_MIN_POINTS - 1)
-    assert seen == [(0, threads.PARALLEL_MIN_POINTS - 1, threading.current_thread())]
+def test_the_kernel_runs_chunks_in_threads_of_their_own():
+    # Built with OpenMP: a region of n chunks runs in n threads.
+    assert _ncc.parallel_threads(1) == 1
+    assert _ncc.parallel_threads(2) == 2
+    assert _ncc.parallel_threads(3) == 3
 
 
-def test_every_chunk_finishes_before_an_error_is_raised(two_threads):
-    done = []
+def test_the_tracker_splits_many_points_and_gives_the_same_track(restore_threads):
+    seq = synthetic.runner(length=12, seed=1)
+    # 49 points: the seven joints and six copies shifted down.
+    init = np.concatenate([seq.points[:3] + (0.0, dy) for dy in range(0, 14, 2)], axis=1)
+    assert threads.step_threads(49) == 1 or fantrack.get_num_threads() > 1
+    fantrack.set_num_threads(2)
+    assert threads.step_threads(49) == 2
+    split = fantrack.track(seq.frames, init)
+    fantrack.set_num_threads(1)
+    whole = fantrack.track(seq.frames, init)
+    np.testing.assert_array_equal(split.points, whole.points)
+    np.testing.assert_array_equal(split.status, whole.status)
+    np.testing.assert_array_equal(split.confidence, whole.confidence)
 
-    def work(lo, hi):
-        if lo == 0:
-            raise RuntimeError("chunk 0 failed")
-        threading.Event().wait(0.05)
-        done.append((lo, hi))
-    with pytest.raises(RuntimeError, match="chunk 0 failed"):
-        threads.run_chunks(work, 100)
-    assert done == [(50, 100)]
+
+def test_few_points_stay_in_one_thread(restore_threads):
+    fantrack.set_num_threads(8)
+    assert [threads.step_threads(n) for n in (0, 1, 7, 31, 32, 47, 48, 500)] == \
+        [1, 1, 1, 1, 2, 2, 3, 8]
 
 
 @pytest.mark.parametrize("bad, exc", [(0, ValueError), (-2, ValueError), (2.0, TypeError),
@@ -97,21 +91,43 @@ def test_set_num_threads_refuses_what_is_not_a_count(bad, exc):
     assert fantrack.get_num_threads() == before
 
 
+@pytest.mark.parametrize("bad", [0, -1])
+def test_the_kernel_refuses_fewer_than_one_thread(bad):
+    m, args = _many_points_step(0, 4)
+    with pytest.raises(ValueError, match=rf"threads must be 1 or more, got {bad}"):
+        _kernel_step(m, args, bad)
+    with pytest.raises(ValueError, match="requested must be 1 or more"):
+        _ncc.parallel_threads(bad)
+
+
 def _track_in_child(queue):
     seq = synthetic.runner(length=6, seed=0)
-    pts = np.concatenate([seq.points[:3]] * 6, axis=1)        # 42 points: split
-    queue.put(fantrack.track(seq.frames, pts).points.shape)
+    init = np.concatenate([seq.points[:3] + (0.0, dy) for dy in range(0, 14, 2)], axis=1)
+    try:
+        fantrack.set_num_threads(2)
+        refused = None
+    except RuntimeError as exc:
+        refused = str(exc)
+    queue.put((fantrack.get_num_threads(), refused,
+               fantrack.track(seq.frames, init).points.shape))
 
 
 @pytest.mark.skipif("fork" not in multiprocessing.get_all_start_methods(),
                     reason="needs fork")
-def test_a_forked_child_gets_its_own_worker_threads(two_threads):
-    # The parent's pool has live threads; a forked child has none of them.
-    threads.run_chunks(lambda lo, hi: None, 100)
+def test_a_forked_child_steps_in_one_thread_and_does_not_hang(restore_threads):
+    # The parent has run parallel regions; GNU OpenMP's threads are not copied
+    # into a forked child, which would wait for them in its first region.
+    fantrack.set_num_threads(2)
+    assert threads.step_threads(100) == 2          # (a step of 100 points would use 2)
+    assert _ncc.parallel_threads(2) == 2
     ctx = multiprocessing.get_context("fork")
     queue = ctx.Queue()
     child = ctx.Process(target=_track_in_child, args=(queue,))
     child.start()
-    child.join(60)
+    child.join(120)
+    if child.is_alive():
+        child.kill()
     assert child.exitcode == 0
-    assert queue.get(timeout=5) == (6, 42, 2)
+    count, refused, shape = queue.get(timeout=5)
+    assert (count, shape) == (1, (6, 49, 2))
+    assert "forked from one whose frame steps used threads" in refused

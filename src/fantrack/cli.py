@@ -90,11 +90,24 @@ def _dispatch(parser, args):
 
 
 # ---------------------------------------------------------------------------- parser
+class _Version(argparse.Action):
+    """--version: the version, and how the frame step runs on this machine."""
+
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS,
+                         help="show the version and how many threads a frame step uses")
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from . import threads
+        print(f"fantrack {__version__}; {threads.describe()}")
+        parser.exit()
+
+
 def _parser():
     parser = argparse.ArgumentParser(
         prog="fantrack",
         description="Track hand-picked points (body joints) through high-speed image sequences.")
-    parser.add_argument("--version", action="version", version=f"fantrack {__version__}")
+    parser.add_argument("--version", action=_Version)
     sub = parser.add_subparsers(dest="command", metavar="{demo,track,batch,review,plot}")
 
     demo = sub.add_parser(

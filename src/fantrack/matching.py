@@ -253,21 +253,9 @@ class CompiledMatcher(Matcher):
             for a in (templates, anchors, anchor_offsets, references, history))
         depth, searched = _depth_and_searched(n, history, depth, searched)
         out = StepOutcome.blank(n, self.params.n_max, templates.shape[1:])
-        frame, searched, outputs = np.ascontiguousarray(frame), searched.view(np.uint8), \
-            out.kernel_arrays()
-
-        def points(lo, hi):
-            # Every point's search is its own: chunks of points may run at once.
-            part = slice(lo, hi)
-            if hi - lo == n:
-                _ncc.step_points(self._config, templates, anchors, anchor_offsets, references,
-                                 frame, history, depth, searched, **outputs)
-                return
-            _ncc.step_points(self._config, templates[part], anchors[part],
-                             anchor_offsets[part], references[part], frame, history[part],
-                             depth[part], searched[part],
-                             **{name: a[part] for name, a in outputs.items()})
-        threads.run_chunks(points, n)
+        _ncc.step_points(self._config, templates, anchors, anchor_offsets, references,
+                         np.ascontiguousarray(frame), history, depth, searched.view(np.uint8),
+                         threads=threads.step_threads(n), **out.kernel_arrays())
         return out
 
     def phi(self, template, frame, pixels):

@@ -1,18 +1,17 @@
 """How many threads one tracker's frame step may use.
 
-A frame's step for many points is split into chunks of consecutive points that
-the kernel searches at once, in this thread and in a small pool of worker
-threads (the kernel releases the GIL, and every point's search is independent of
-the others', so the results are the same as in one call). With few points the
-hand-over costs more than it saves and the step stays in the calling thread.
-OpenCV, which the peers run on, does the same with its own pool
+The kernel's frame step (``fantrack._ncc.step_points``) splits its points into
+chunks of consecutive points searched at once, each in an OpenMP thread of its
+own with its own scratch space, outside the GIL. Every point's search reads only
+its own inputs and writes only its own outputs, so the results are those of one
+thread. OpenCV, which the peers run on, splits its work the same way
 (``cv2.setNumThreads``).
 
 Examples
 --------
 >>> import fantrack
 >>> previous = fantrack.get_num_threads()
->>> fantrack.set_num_threads(1)        # e.g. one tracker per process
+>>> fantrack.set_num_threads(1)        # e.g. one tracker per process, many processes
 >>> fantrack.get_num_threads()
 1
 >>> fantrack.set_num_threads(previous)
@@ -20,14 +19,13 @@ Examples
 from __future__ import annotations
 
 import os
-import threading
-from concurrent.futures import ThreadPoolExecutor
 
-__all__ = ["set_num_threads", "get_num_threads", "run_chunks", "PARALLEL_MIN_POINTS"]
+__all__ = ["set_num_threads", "get_num_threads", "step_threads", "describe",
+           "MIN_POINTS_PER_THREAD"]
 
-#: Fewest points in one step before it is split over threads (below this, one
-#: thread is faster: a hand-over costs some tens of microseconds).
-PARALLEL_MIN_POINTS = 32
+#: Fewest points a thread is given: below this the hand-over costs more than
+#: the thread saves.
+MIN_POINTS_PER_THREAD = 16
 
 
 def _cores():
@@ -37,16 +35,22 @@ def _cores():
         return max(1, os.cpu_count() or 1)
 
 
-_lock = threading.Lock()
 _count = _cores()
-_pool = None
+#: Whether this process has asked the kernel for more than one thread (OpenMP
+#: then holds threads that a forked child does not get).
+_threads_used = False
+_forked_after_threads = False
 
 
 def set_num_threads(n):
     """Let a frame step use up to ``n`` threads (1: only the calling one).
 
     The default is the number of cores this process may run on. Worker
-    processes of :func:`fantrack.batch` use 1.
+    processes of :func:`fantrack.batch` use 1. So does a child forked from a
+    process whose frame steps have used threads: GNU OpenMP's threads are not
+    copied by ``fork()``, and a parallel region in the child would wait for
+    them forever; start such children with multiprocessing's "spawn" or
+    "forkserver" method to use more.
 
     Raises
     ------
@@ -54,6 +58,8 @@ def set_num_threads(n):
         When ``n`` is not an int.
     ValueError
         When ``n`` is below 1.
+    RuntimeError
+        When ``n`` is above 1 in such a forked child.
 
     Examples
     --------
@@ -66,17 +72,18 @@ def set_num_threads(n):
     1
     >>> set_num_threads(before)
     """
-    global _count, _pool
+    global _count
     if isinstance(n, bool) or not isinstance(n, int):
         raise TypeError(f"set_num_threads: n must be an int, got {n!r} "
                         f"({type(n).__name__})")
     if n < 1:
         raise ValueError(f"set_num_threads: n must be 1 or more, got {n}")
-    with _lock:
-        _count = n
-        old, _pool = _pool, None
-    if old is not None:
-        old.shutdown(wait=False)
+    if n > 1 and _forked_after_threads:
+        raise RuntimeError(f"set_num_threads({n}): this process was forked from one whose frame "
+                           "steps used threads, and OpenMP cannot start threads again after "
+                           "fork(); start it with multiprocessing's 'spawn' or 'forkserver' "
+                           "method to use more than 1")
+    _count = n
 
 
 def get_num_threads():
@@ -90,56 +97,51 @@ def get_num_threads():
     return _count
 
 
-def _workers():
-    global _pool
-    with _lock:
-        if _pool is None:
-            _pool = ThreadPoolExecutor(max_workers=_count - 1,
-                                       thread_name_prefix="fantrack-step")
-        return _pool
-
-
-def _forget_pool():
-    # A forked child has the pool object but not its threads.
-    global _pool
-    _pool = None
-
-
-if hasattr(os, "register_at_fork"):
-    os.register_at_fork(after_in_child=_forget_pool)
-
-
-def run_chunks(work, n_items, min_items=PARALLEL_MIN_POINTS):
-    """Call ``work(lo, hi)`` over consecutive chunks that together cover
-    ``range(n_items)``, at once in up to :func:`get_num_threads` threads.
-
-    One call ``work(0, n_items)`` in this thread when there is one thread or
-    fewer than ``min_items`` items. Every chunk is finished before this
-    returns, also when one of them raises (the first error is raised).
+def step_threads(n_points):
+    """Threads for a step of ``n_points``: at most :func:`get_num_threads`,
+    each given MIN_POINTS_PER_THREAD points or more.
 
     Examples
     --------
-    >>> seen = []
-    >>> run_chunks(lambda lo, hi: seen.append((lo, hi)), 10, min_items=100)
-    >>> seen
-    [(0, 10)]
+    >>> before = get_num_threads(); set_num_threads(4)
+    >>> step_threads(7), step_threads(40), step_threads(200)
+    (1, 2, 4)
+    >>> set_num_threads(before)
     """
-    count = min(_count, n_items // max(min_items // 2, 1)) if n_items >= min_items else 1
-    if count <= 1:
-        work(0, n_items)
-        return
-    bounds = [n_items * k // count for k in range(count + 1)]
-    pool = _workers()
-    futures = [pool.submit(work, lo, hi) for lo, hi in zip(bounds[1:-1], bounds[2:])]
-    error = None
-    try:
-        work(bounds[0], bounds[1])
-    except BaseException as exc:        # the others still finish before it is raised
-        error = exc
-    for f in futures:
-        try:
-            f.result()
-        except BaseException as exc:
-            error = error or exc
-    if error is not None:
-        raise error
+    global _threads_used
+    n = max(1, min(_count, n_points // MIN_POINTS_PER_THREAD))
+    _threads_used = _threads_used or n > 1
+    return n
+
+
+def describe():
+    """One line on how a frame step runs here, for ``fantrack --version``:
+    the threads it may use and whether the kernel was built with OpenMP (it
+    runs a parallel region of :func:`get_num_threads` chunks to see).
+
+    Examples
+    --------
+    >>> describe().startswith("frame step in up to ")
+    True
+    """
+    global _threads_used
+    from . import _ncc
+    _threads_used = _threads_used or _count > 1
+    ran = _ncc.parallel_threads(_count)
+    if _count > 1 and ran == 1:
+        return "frame step in up to 1 thread (the kernel was built without OpenMP)"
+    return (f"frame step in up to {ran} thread{'s' if ran > 1 else ''} "
+            f"(OpenMP; {MIN_POINTS_PER_THREAD} points or more each)")
+
+
+def _one_thread_in_child():
+    # GNU OpenMP's thread pool is not copied by fork(): a parallel region in
+    # the child would wait for threads that do not exist.
+    global _count, _forked_after_threads
+    if _threads_used:
+        _count = 1
+        _forked_after_threads = True
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_one_thread_in_child)
