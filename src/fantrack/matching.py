@@ -203,6 +203,15 @@ class Matcher:
         """The contexts (K, 4v+1, 4u+1) of a window centred at (x, y) ``centre``."""
         return context_bank(frame, centre, self.params.u, self.params.v)
 
+    @property
+    def reach(self):
+        """How far (px, a square) from a point's last tracking position a
+        frame step reads the frame: the fan (radius at most V_max) and its
+        windows, the anchor's grid and windows around the (rounded) match, and
+        the window cut at the refined point, with a pixel to spare."""
+        p = self.params
+        return math.ceil(p.v_max) + p.anchor_radius + max(p.u, p.v) + 4
+
     def consistent(self, fresh, previous_frame, previous_point):
         """Forward-backward check: ``fresh`` (the new frame's window at the chosen
         point), searched for in the previous frame within ``fb_tolerance`` + 1 px

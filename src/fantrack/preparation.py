@@ -6,13 +6,15 @@ against them.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from . import prefilter
 from .similarity import kernel_frame
 from ._validation import InputError, as_gray_frame
 
-__all__ = ["FramePreparation", "pixel_type"]
+__all__ = ["FramePreparation", "MatchedFrame", "pixel_type"]
 
 
 def pixel_type(grey):
@@ -40,7 +42,7 @@ class FramePreparation:
     --------
     >>> prep = FramePreparation(np.zeros((20, 30), np.uint8), sigma=0.0)
     >>> grey, matched = prep.prepare(np.ones((20, 30, 3), np.uint8), 1)
-    >>> grey.shape, matched.dtype
+    >>> grey.shape, matched.whole().dtype
     ((20, 30), dtype('uint8'))
     >>> prep.prepare(np.zeros((20, 31)), 2)
     Traceback (most recent call last):
@@ -76,6 +78,92 @@ class FramePreparation:
         return self.prepare_grey(grey)
 
     def prepare_grey(self, grey):
-        """A checked grey frame in the run's pixel type, and as matched."""
+        """A checked grey frame in the run's pixel type, and as matched
+        (a :class:`MatchedFrame`, presmoothed where it is read)."""
         grey = grey.astype(self.dtype, copy=False)
-        return grey, kernel_frame(prefilter.smooth_frame(grey, self.sigma))
+        return grey, MatchedFrame(grey, self.sigma)
+
+
+class MatchedFrame:
+    """A frame as the kernel matches it: ``grey`` presmoothed by ``sigma`` px,
+    in the kernel's layout, smoothed only where it is read.
+
+    Smoothing a whole frame costs more than a frame step of a few points, which
+    reads only boxes around them. The step asks for its points' surroundings
+    (:meth:`around`); everything else (recovery, correction, the
+    forward-backward check, windows placed by a person) for the whole frame
+    (:meth:`whole`), made once. Both give the pixels a whole-frame smoothing
+    gives, wherever they are read (bit for bit: float frames, whose filter
+    rounds by position, are always smoothed whole).
+
+    Parameters
+    ----------
+    grey : ndarray, shape (H, W)
+        In the run's pixel type (:func:`pixel_type`).
+    sigma : float
+        Presmoothing sigma (px); 0 for none.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> grey = rng.integers(0, 256, (200, 300)).astype(np.uint8)
+    >>> frame = MatchedFrame(grey, 0.7)
+    >>> part = frame.around(np.array([(40.0, 50.0)]), reach=10)
+    >>> whole = frame.whole()
+    >>> bool((part[40:61, 30:51] == whole[40:61, 30:51]).all())
+    True
+    """
+
+    #: Boxes larger than this share of the frame: the whole frame is smoothed
+    #: at once (one call; several boxes would cost more).
+    WHOLE_ABOVE = 0.5
+
+    def __init__(self, grey, sigma):
+        self.shape = grey.shape
+        self._grey = grey
+        self._sigma = float(sigma)
+        self._whole = kernel_frame(grey) if self._sigma <= 0.0 else None
+
+    def whole(self):
+        """The whole frame, smoothed (made on the first call), shape (H, W)."""
+        if self._whole is None:
+            self._whole = kernel_frame(prefilter.smooth_frame(self._grey, self._sigma))
+        return self._whole
+
+    def around(self, points, reach):
+        """The frame, smoothed as :meth:`whole` at least within ``reach`` px
+        (a square) of each of ``points``; other pixels may be unset.
+
+        Parameters
+        ----------
+        points : ndarray, shape (K, 2)
+            Finite (x, y) positions.
+        reach : int
+            How far from them (px) anything will be read.
+
+        Returns
+        -------
+        ndarray, shape (H, W)
+        """
+        # Float frames are smoothed whole: OpenCV's float filters round a
+        # pixel differently by where it falls in a vector, so a box would
+        # differ from the whole frame in the last bit. Integer ones are exact.
+        if self._whole is not None or len(points) == 0 or self._grey.dtype.kind == "f":
+            return self.whole()
+        height, width = self.shape
+        lo = np.floor(points.min(axis=0)) - reach
+        hi = np.ceil(points.max(axis=0)) + reach + 1
+        x0, y0 = max(int(lo[0]), 0), max(int(lo[1]), 0)
+        x1, y1 = min(int(hi[0]), width), min(int(hi[1]), height)
+        if x0 >= x1 or y0 >= y1 or (x1 - x0) * (y1 - y0) > self.WHOLE_ABOVE * width * height:
+            return self.whole()
+        # The box smoothed with the pixels around it that its filter reads (a
+        # Gaussian reaches at most 4 sigma), clipped where the frame ends, so
+        # that the frame's own border rule applies there.
+        m = math.ceil(4.0 * self._sigma) + 1
+        bx0, by0, bx1, by1 = max(x0 - m, 0), max(y0 - m, 0), min(x1 + m, width), min(y1 + m, height)
+        smoothed = prefilter.smooth_frame(np.ascontiguousarray(self._grey[by0:by1, bx0:bx1]),
+                                          self._sigma)
+        part = np.empty(self.shape, dtype=kernel_frame(smoothed[:1, :1]).dtype)
+        part[y0:y1, x0:x1] = smoothed[y0 - by0:y1 - by0, x0 - bx0:x1 - bx0]
+        return part

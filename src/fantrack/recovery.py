@@ -118,20 +118,35 @@ class TrackingLost(RuntimeError):
 
 class FramePair(NamedTuple):
     """The frame being tracked into and the one before it, each as given
-    (grey) and as matched (presmoothed, kernel layout).
+    (grey) and as matched (``fantrack.preparation.MatchedFrame``).
+
+    ``previous`` and ``current`` are the matched frames whole (presmoothed
+    everywhere); the frame step reads ``current_frame.around(...)``.
 
     Examples
     --------
+    >>> from fantrack.preparation import MatchedFrame
     >>> f = np.zeros((5, 5))
-    >>> FramePair(7, f, f, f, f).index
-    7
+    >>> pair = FramePair(7, f, MatchedFrame(f, 0.0), f, MatchedFrame(f, 0.0))
+    >>> pair.index, pair.current.shape
+    (7, (5, 5))
     """
 
     index: int
     previous_grey: np.ndarray
-    previous: np.ndarray
+    previous_frame: "MatchedFrame"
     grey: np.ndarray
-    current: np.ndarray
+    current_frame: "MatchedFrame"
+
+    @property
+    def previous(self):
+        """The frame before, as matched, whole (H, W)."""
+        return self.previous_frame.whole()
+
+    @property
+    def current(self):
+        """The frame tracked into, as matched, whole (H, W)."""
+        return self.current_frame.whole()
 
 
 class Retry(NamedTuple):

@@ -155,9 +155,9 @@ class Tracker:
         contexts = np.zeros((len(points), k) + context_shape(self.params.u, self.params.v))
         empty = (np.zeros(side), np.zeros(2), np.zeros((k,) + side), None)
         windows, offsets, references, _ = zip(*(
-            self._matcher.placed_windows(self._frame, point, contexts=False) if ok else empty
-            for point, ok in zip(points, fits)))
-        start, centres = self._frame.copy(), np.asarray(points) - np.asarray(offsets)
+            self._matcher.placed_windows(self._frame.whole(), point, contexts=False) if ok
+            else empty for point, ok in zip(points, fits)))
+        start, centres = self._frame.whole().copy(), np.asarray(points) - np.asarray(offsets)
         matcher = self._matcher
 
         def make_context(j):
@@ -271,7 +271,7 @@ class Tracker:
             self._recovery.went(j, frames.index)
             record.clear_point(j, Status.LOST)
         self._history.append(record)
-        self._grey, self._frame = frames.grey, frames.current
+        self._grey, self._frame = frames.grey, frames.current_frame
         self._recent.append(frames.grey)
 
     def _latest(self):
@@ -302,8 +302,10 @@ class Tracker:
         pts = self._points
         depth = pts.depths(frames.index)
         hist = self._history.recent(self._every, 3)
+        # The frame presmoothed only around the points searched (what the step reads).
+        current = frames.current_frame.around(hist[pts.active, -1], self._matcher.reach)
         outcome = self._matcher.step(pts.templates, pts.anchors, pts.anchor_offsets,
-                                     pts.references, frames.current, hist, depth, pts.active)
+                                     pts.references, current, hist, depth, pts.active)
         ok = outcome.n_keep > 0
         if self.params.fb_tolerance > 0:
             for a in np.flatnonzero(ok):
@@ -404,7 +406,8 @@ class Tracker:
         last = self._history.last()
         for j in self._schedule.run_due(self._history, final):
             if last.status[j] in (Status.TRACKED, Status.CORRECTED):
-                self._points.templates[j] = self._matcher.cut(self._frame, last.tracked[j])[0]
+                self._points.templates[j] = self._matcher.cut(self._frame.whole(),
+                                                              last.tracked[j])[0]
 
 
 def track(frames, init, *, params=None, names=None, on_lost=None, progress=None,
