@@ -851,8 +851,9 @@ cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
                     double[:, ::1] isum, double[:, ::1] isq, double[:, ::1] vals,
                     double[:, ::1] grid, Py_ssize_t[:, ::1] top_xy, double[::1] top_phi,
                     double[:, ::1] neigh) noexcept nogil:
-    """step_points' work on arrays it has checked (buffers as :func:`_search_fan`'s and
-    :func:`_anchor_one`'s; grid (2r+1, 2r+1), top_xy (n_max, 2), neigh (n_max, 4))."""
+    """step_points' work for points lo..hi-1 on arrays it has checked (buffers as
+    :func:`_search_fan`'s and :func:`_anchor_one`'s; grid (2r+1, 2r+1), top_xy
+    (n_max, 2), neigh (n_max, 4)); it writes only those points' outputs."""
     cdef Py_ssize_t a, k, chosen, depth = history.shape[1]
     cdef Py_ssize_t u = templates.shape[2] // 2, v = templates.shape[1] // 2
     cdef Py_ssize_t width = frame.shape[1], height = frame.shape[0]
