@@ -131,3 +131,26 @@ def test_a_forked_child_steps_in_one_thread_and_does_not_hang(restore_threads):
     count, refused, shape = queue.get(timeout=5)
     assert (count, shape) == (1, (6, 49, 2))
     assert "forked from one whose frame steps used threads" in refused
+
+
+def _version(*args, env=None):
+    import os
+    import subprocess
+    import sys
+    full = dict(os.environ, **(env or {}))
+    return subprocess.run([sys.executable, "-m", "fantrack", *args, "--version"],
+                          capture_output=True, text=True, env=full)
+
+
+def test_threads_from_the_command_line_and_omp_num_threads():
+    one = _version("--threads", "1")
+    assert one.returncode == 0 and "frame step in up to 1 thread " in one.stdout
+    three = _version("--threads", "3")
+    assert "frame step in up to 3 threads" in three.stdout
+    assert "up to 1 thread " in _version(env={"OMP_NUM_THREADS": "1"}).stdout
+    assert "up to 3 threads" in _version(env={"OMP_NUM_THREADS": "3,1"}).stdout
+    # Not a count: the cores, as without it.
+    cores = threads._cores()
+    assert f"up to {cores} thread" in _version(env={"OMP_NUM_THREADS": "many"}).stdout
+    bad = _version("--threads", "0")
+    assert bad.returncode == 2 and "'0' is not a thread count (1 or more)" in bad.stderr

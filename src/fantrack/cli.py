@@ -90,6 +90,26 @@ def _dispatch(parser, args):
 
 
 # ---------------------------------------------------------------------------- parser
+def _thread_count(text):
+    """``--threads``: a whole number of 1 or more."""
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a thread count (1 or more)")
+    return n
+
+
+class _Threads(argparse.Action):
+    """--threads N: set as soon as it is read (so that --version after it shows it)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from . import threads
+        threads.set_num_threads(values)
+        setattr(namespace, self.dest, values)
+
+
 class _Version(argparse.Action):
     """--version: the version, and how the frame step runs on this machine."""
 
@@ -108,6 +128,9 @@ def _parser():
         prog="fantrack",
         description="Track hand-picked points (body joints) through high-speed image sequences.")
     parser.add_argument("--version", action=_Version)
+    parser.add_argument("--threads", type=_thread_count, action=_Threads, metavar="N",
+                        help="threads a frame step may use (default: the cores, or "
+                             "OMP_NUM_THREADS; batch's worker processes use 1 each)")
     sub = parser.add_subparsers(dest="command", metavar="{demo,track,batch,review,plot}")
 
     demo = sub.add_parser(

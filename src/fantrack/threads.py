@@ -35,7 +35,18 @@ def _cores():
         return max(1, os.cpu_count() or 1)
 
 
-_count = _cores()
+def _default_count():
+    """The cores this process may use, or fewer where OMP_NUM_THREADS says so
+    (its first number, as OpenMP reads it; ignored unless a count of 1 or more)."""
+    value = os.environ.get("OMP_NUM_THREADS", "").split(",")[0].strip()
+    try:
+        asked = int(value)
+    except ValueError:
+        asked = 0
+    return asked if asked >= 1 else _cores()
+
+
+_count = _default_count()
 #: Whether this process has asked the kernel for more than one thread (OpenMP
 #: then holds threads that a forked child does not get).
 _threads_used = False
@@ -45,7 +56,9 @@ _forked_after_threads = False
 def set_num_threads(n):
     """Let a frame step use up to ``n`` threads (1: only the calling one).
 
-    The default is the number of cores this process may run on. Worker
+    The default is the number of cores this process may run on, or
+    ``OMP_NUM_THREADS`` where that is set (``fantrack --threads N`` sets it
+    for a command). Worker
     processes of :func:`fantrack.batch` use 1. So does a child forked from a
     process whose frame steps have used threads: GNU OpenMP's threads are not
     copied by ``fork()``, and a parallel region in the child would wait for
