@@ -274,10 +274,12 @@ def test_console_script_and_module_run_without_traceback(tmp_path):
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
     version = subprocess.run([sys.executable, "-m", "fantrack", "--version"],
                              capture_output=True, text=True)
+    # (A fresh process's count: the cores, or OMP_NUM_THREADS, which Dask's
+    # tests leave set in this one's environment.)
+    n = fantrack.threads._default_count()
     assert version.returncode == 0
     assert version.stdout.strip() == (f"fantrack {fantrack.__version__}; frame step in up to "
-                                      f"{fantrack.get_num_threads()} thread"
-                                      f"{'s' if fantrack.get_num_threads() > 1 else ''} "
+                                      f"{n} thread{'s' if n > 1 else ''} "
                                       f"(OpenMP; 16 points or more each)")
 
 

@@ -137,7 +137,8 @@ def _version(*args, env=None):
     import os
     import subprocess
     import sys
-    full = dict(os.environ, **(env or {}))
+    full = {k: v for k, v in os.environ.items() if k != "OMP_NUM_THREADS"}
+    full.update(env or {})
     return subprocess.run([sys.executable, "-m", "fantrack", *args, "--version"],
                           capture_output=True, text=True, env=full)
 
