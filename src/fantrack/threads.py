@@ -57,13 +57,12 @@ def set_num_threads(n):
     """Let a frame step use up to ``n`` threads (1: only the calling one).
 
     The default is the number of cores this process may run on, or
-    ``OMP_NUM_THREADS`` where that is set (``fantrack --threads N`` sets it
-    for a command). Worker
-    processes of :func:`fantrack.batch` use 1. So does a child forked from a
-    process whose frame steps have used threads: GNU OpenMP's threads are not
-    copied by ``fork()``, and a parallel region in the child would wait for
-    them forever; start such children with multiprocessing's "spawn" or
-    "forkserver" method to use more.
+    ``OMP_NUM_THREADS`` where that is set; ``fantrack --threads N`` sets the
+    number for one command. Worker processes of :func:`fantrack.batch` use 1.
+    So does a child forked from a process whose frame steps have used
+    threads: GNU OpenMP's threads are not copied by ``fork()``, and a parallel
+    region in the child would wait for them forever; start such children with
+    multiprocessing's "spawn" or "forkserver" method to use more.
 
     Raises
     ------
