@@ -134,14 +134,14 @@ def window_spread(frame, points, u, v):
     elif frame.dtype != np.uint8:
         span = float(f.max() - f.min())
         f = f * (255.0 / span) if span > 0 else f
-    return float(np.median(_window_stds(f, np.rint(np.asarray(points, dtype=np.float64))
-                                        .astype(int), u, v)))
+    return float(np.median(_window_stds(f, points, u, v)))
 
 
-def _window_stds(f, placed, u, v):
+def _window_stds(f, points, u, v):
     """Standard deviation of the (2v+1) x (2u+1) window of ``f`` around each
-    of the (J, 2) integer (x, y) ``placed`` points, shape (J,): one NumPy call
-    for all, so that a start with hundreds of points stays quick."""
+    of the (J, 2) (x, y) ``points`` (rounded to pixels), shape (J,): one NumPy
+    call for all, so that a start with hundreds of points stays quick."""
+    placed = np.rint(np.asarray(points, dtype=np.float64)).astype(int)
     dy, dx = np.mgrid[-v:v + 1, -u:u + 1]
     return f[placed[:, 1, None, None] + dy, placed[:, 0, None, None] + dx].std(axis=(1, 2))
 

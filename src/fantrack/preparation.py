@@ -164,6 +164,6 @@ class MatchedFrame:
         bx0, by0, bx1, by1 = max(x0 - m, 0), max(y0 - m, 0), min(x1 + m, width), min(y1 + m, height)
         smoothed = prefilter.smooth_frame(np.ascontiguousarray(self._grey[by0:by1, bx0:bx1]),
                                           self._sigma)
-        part = np.empty(self.shape, dtype=kernel_frame(smoothed[:1, :1]).dtype)
+        part = np.empty(self.shape, dtype=smoothed.dtype)     # (uint8 or uint16: kernel types)
         part[y0:y1, x0:x1] = smoothed[y0 - by0:y1 - by0, x0 - bx0:x1 - bx0]
         return part

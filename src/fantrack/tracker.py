@@ -154,10 +154,12 @@ class Tracker:
         k = 1 + len(ROTATIONS)
         contexts = np.zeros((len(points), k) + context_shape(self.params.u, self.params.v))
         empty = (np.zeros(side), np.zeros(2), np.zeros((k,) + side), None)
+        start = self._frame.whole()
         windows, offsets, references, _ = zip(*(
-            self._matcher.placed_windows(self._frame.whole(), point, contexts=False) if ok
-            else empty for point, ok in zip(points, fits)))
-        start, centres = self._frame.whole().copy(), np.asarray(points) - np.asarray(offsets)
+            self._matcher.placed_windows(start, point, contexts=False) if ok else empty
+            for point, ok in zip(points, fits)))
+        # A copy: the caller may reuse the start frame's array.
+        start, centres = start.copy(), np.asarray(points) - np.asarray(offsets)
         matcher = self._matcher
 
         def make_context(j):
