@@ -10,11 +10,25 @@ The plain NumPy reading of the same steps is ``fantrack._reference``.
 """
 from libc.float cimport DBL_EPSILON
 from libc.math cimport (INFINITY, M_PI, NAN, ceil, cos, exp, fabs, floor, hypot, isfinite,
-                        nearbyint, pow, sqrt)
+                        isnan, nearbyint, pow, sqrt)
 from libc.stdlib cimport calloc, free, malloc
 from cython.parallel cimport prange, threadid
 
 import numpy as np
+
+cdef extern from "simd/cross.h" nogil:
+    # The template-window cross sums, one C file per instruction set, chosen
+    # at import for this CPU (csrc/simd).
+    double ft_cross_one(const double* tmpl, Py_ssize_t wu, Py_ssize_t wv, const double* vals,
+                        Py_ssize_t stride)
+    void ft_cross_rows(const double* tmpl, Py_ssize_t wu, Py_ssize_t wv, const double* vals,
+                       Py_ssize_t stride, Py_ssize_t count, double* out)
+    void ft_cross_init()
+    const char* ft_cross_isa()
+    int ft_cross_select(const char* name)
+    const char* ft_cross_available(int k)
+
+ft_cross_init()
 
 ctypedef fused pixel_t:
     unsigned char
@@ -230,18 +244,14 @@ cdef void _window_moments(const double[:, ::1] vals, Py_ssize_t x, Py_ssize_t y,
     ssq[0] = q
 
 
-cdef double _ncc_one(const double[:, ::1] tmpl, const Template* a, const double[:, ::1] vals,
-                     const double[:, ::1] isum, const double[:, ::1] isq, double trust,
-                     Py_ssize_t x0, Py_ssize_t y0, Py_ssize_t cx, Py_ssize_t cy) noexcept nogil:
-    """NCC of the zero-mean template against the window centred at (cx, cy)
-    of the box from (x0, y0) that :func:`_integrals` filled (with shift
-    ``a.mean``, returning ``trust``)."""
-    cdef Py_ssize_t wv = tmpl.shape[0], wu = tmpl.shape[1]
-    cdef Py_ssize_t v = wv // 2, u = wu // 2, i, j
-    cdef Py_ssize_t x = cx - u - x0, y = cy - v - y0   # window's corner in the box
-    cdef double n = <double>(wu * wv), s, s2, var_b, cross, acc0, acc1, acc2, acc3, t
-    cdef const double* trow
-    cdef const double* brow
+cdef inline double _ncc_given(double cross_sum, const Template* a, const double[:, ::1] vals,
+                              const double[:, ::1] isum, const double[:, ::1] isq, double trust,
+                              Py_ssize_t x, Py_ssize_t y, Py_ssize_t wu,
+                              Py_ssize_t wv) noexcept nogil:
+    """NCC of the zero-mean template against the window with corner (x, y)
+    of the box that :func:`_integrals` filled (with shift ``a.mean``,
+    returning ``trust``), given their cross sum (``ft_cross_one``'s)."""
+    cdef double n = <double>(wu * wv), s, s2, var_b, t
     s = isum[y + wv, x + wu] - isum[y, x + wu] - isum[y + wv, x] + isum[y, x]
     s2 = isq[y + wv, x + wu] - isq[y, x + wu] - isq[y + wv, x] + isq[y, x]
     var_b = s2 - s * s / n
@@ -253,32 +263,24 @@ cdef double _ncc_one(const double[:, ::1] tmpl, const Template* a, const double[
         return 0.0
     # The template is zero-mean, so sum(a0 * b) needs no mean term but for
     # the rounding residue of a0's sum, corrected for (the box's shift drops
-    # out). Four running sums over consecutive columns: their additions need
-    # not wait on one another, and pair into vector ones.
-    acc0 = 0.0
-    acc1 = 0.0
-    acc2 = 0.0
-    acc3 = 0.0
-    for j in range(wv):
-        trow = &tmpl[j, 0]
-        brow = &vals[y + j, x]
-        i = 0
-        while i + 3 < wu:
-            acc0 = acc0 + trow[i] * brow[i]
-            acc1 = acc1 + trow[i + 1] * brow[i + 1]
-            acc2 = acc2 + trow[i + 2] * brow[i + 2]
-            acc3 = acc3 + trow[i + 3] * brow[i + 3]
-            i += 4
-        while i < wu:
-            acc0 = acc0 + trow[i] * brow[i]
-            i += 1
-    cross = (acc0 + acc1) + (acc2 + acc3) - (s / n) * a.residue
-    t = cross / sqrt(a.ssq * var_b)
+    # out).
+    t = (cross_sum - (s / n) * a.residue) / sqrt(a.ssq * var_b)
     if t > 1.0:
         return 1.0
     if t < -1.0:
         return -1.0
     return t
+
+
+cdef double _ncc_one(const double[:, ::1] tmpl, const Template* a, const double[:, ::1] vals,
+                     const double[:, ::1] isum, const double[:, ::1] isq, double trust,
+                     Py_ssize_t x0, Py_ssize_t y0, Py_ssize_t cx, Py_ssize_t cy) noexcept nogil:
+    """NCC of the zero-mean template against the window centred at (cx, cy)
+    of the box from (x0, y0) (:func:`_ncc_given`)."""
+    cdef Py_ssize_t wv = tmpl.shape[0], wu = tmpl.shape[1]
+    cdef Py_ssize_t x = cx - wu // 2 - x0, y = cy - wv // 2 - y0   # window's corner in the box
+    return _ncc_given(ft_cross_one(&tmpl[0, 0], wu, wv, &vals[y, x], vals.shape[1]), a, vals,
+                      isum, isq, trust, x, y, wu, wv)
 
 
 cdef double _best_window_ncc(const double[:, :, ::1] references,
@@ -455,16 +457,19 @@ cdef Search _search_fan(const double[:, ::1] template, const pixel_t[:, ::1] fra
                         const Fan* fan, double threshold, Py_ssize_t[:, ::1] top_xy,
                         double[::1] top_phi, double[:, ::1] top_neighbours,
                         double[:, ::1] tmpl, double[:, ::1] isum, double[:, ::1] isq,
-                        double[:, ::1] vals) noexcept nogil:
+                        double[:, ::1] vals, double[::1] cross, double[:, ::1] scanned,
+                        Py_ssize_t[:, ::1] runs) noexcept nogil:
     """One point's search: NCC at every pixel of the fan (and the vertex, when
     the fan does not hold it, first), the best above ``threshold`` into the
     top list, highest first, and Phi at their left, right, upper and lower
     neighbours (NaN where that window leaves the frame). Buffers: isum/isq at
-    least :func:`_search_box` + 1 in each direction."""
+    least :func:`_search_box` + 1 in each direction, ``cross`` its width,
+    ``scanned`` as isum (Phi of the fan's pixels by box position) and ``runs``
+    (its height, 2: each fan row's first and last pixel, x)."""
     cdef Py_ssize_t wv = template.shape[0], wu = template.shape[1]
     cdef Py_ssize_t v = wv // 2, u = wu // 2
     cdef Py_ssize_t height = frame.shape[0], width = frame.shape[1]
-    cdef Py_ssize_t x, y, k, x0, y0, bw, bh, nx, ny, side
+    cdef Py_ssize_t x, y, k, x0, y0, bw, bh, nx, ny, side, xa, xb
     cdef double phi, trust = 0.0
     cdef Template a
     cdef bint flat
@@ -489,11 +494,30 @@ cdef Search _search_fan(const double[:, ::1] template, const pixel_t[:, ::1] fra
                                         fan.vy)
         _keep(phi, fan.vx, fan.vy, threshold, top_xy, top_phi, &found)
     for y in range(fan.y_lo, fan.y_hi + 1):
-        for x in range(fan.x_lo, fan.x_hi + 1):
-            if not _in_fan(fan, x - fan.px, y - fan.py):
+        # The row's run from its first to its last pixel in the fan (all of
+        # it in the fan but where beta > 180): cross sums for all at once.
+        xa = fan.x_lo
+        while xa <= fan.x_hi and not _in_fan(fan, xa - fan.px, y - fan.py):
+            xa += 1
+        runs[y - y0, 0] = xa
+        runs[y - y0, 1] = xa - 1
+        if xa > fan.x_hi:
+            continue
+        xb = fan.x_hi
+        while not _in_fan(fan, xb - fan.px, y - fan.py):
+            xb -= 1
+        runs[y - y0, 1] = xb
+        if not flat:
+            ft_cross_rows(&tmpl[0, 0], wu, wv, &vals[y - v - y0, xa - u - x0], vals.shape[1],
+                          xb - xa + 1, &cross[0])
+        for x in range(xa, xb + 1):
+            if x != xa and x != xb and not _in_fan(fan, x - fan.px, y - fan.py):
+                scanned[y - y0, x - x0] = NAN
                 continue
             found.n_region += 1
-            phi = 0.0 if flat else _ncc_one(tmpl, &a, vals, isum, isq, trust, x0, y0, x, y)
+            phi = 0.0 if flat else _ncc_given(cross[x - xa], &a, vals, isum, isq, trust,
+                                              x - u - x0, y - v - y0, wu, wv)
+            scanned[y - y0, x - x0] = phi
             _keep(phi, x, y, threshold, top_xy, top_phi, &found)
     for k in range(found.n_kept):
         for side in range(4):
@@ -503,6 +527,10 @@ cdef Search _search_fan(const double[:, ::1] template, const pixel_t[:, ::1] fra
                 top_neighbours[k, side] = NAN
             elif flat:
                 top_neighbours[k, side] = 0.0
+            elif (fan.y_lo <= ny <= fan.y_hi and runs[ny - y0, 0] <= nx <= runs[ny - y0, 1]
+                  and not isnan(scanned[ny - y0, nx - x0])):
+                # A fan pixel: its Phi is known (the same bits as computing it).
+                top_neighbours[k, side] = scanned[ny - y0, nx - x0]
             else:
                 top_neighbours[k, side] = _ncc_one(tmpl, &a, vals, isum, isq, trust, x0, y0,
                                                    nx, ny)
@@ -577,9 +605,12 @@ cdef bint _anchor_one(const double[:, ::1] anchor, const pixel_t[:, ::1] frame, 
     trust = _integrals(frame, a.mean, cx - radius - u, cy - radius - v, side + 2 * u,
                        side + 2 * v, <double>((2 * u + 1) * (2 * v + 1)), isum, isq, vals)
     for j in range(side):
+        # A grid row's cross sums at once, then each one's NCC in place.
+        ft_cross_rows(&tmpl[0, 0], 2 * u + 1, 2 * v + 1, &vals[j, 0], vals.shape[1], side,
+                      &g[j, 0])
         for i in range(side):
-            g[j, i] = _ncc_one(tmpl, &a, vals, isum, isq, trust, cx - radius - u,
-                               cy - radius - v, cx - radius + i, cy - radius + j)
+            g[j, i] = _ncc_given(g[j, i], &a, vals, isum, isq, trust, i, j, 2 * u + 1,
+                                 2 * v + 1)
             if g[j, i] > best:
                 best = g[j, i]
                 bi = i
@@ -795,6 +826,9 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
         raise MemoryError()
     cdef Py_ssize_t x0, y0, bw, bh, bw_max = side + 2 * u, bh_max = side + 2 * v
     cdef double[:, :, ::1] tmpl, isum, isq, vals, grid, neigh
+    cdef double[:, ::1] cross
+    cdef double[:, :, ::1] scanned
+    cdef Py_ssize_t[:, :, ::1] runs
     cdef Py_ssize_t[:, :, ::1] top_xy
     cdef double[:, ::1] top_phi
     cdef Py_ssize_t n_chunks = max(1, min(<Py_ssize_t>threads, n_points)), chunk
@@ -818,12 +852,16 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
         top_xy = np.empty((n_chunks, s.n_max, 2), dtype=np.intp)
         top_phi = np.empty((n_chunks, s.n_max))
         neigh = np.empty((n_chunks, s.n_max, 4))
+        cross = np.empty((n_chunks, bw_max + 1))
+        scanned = np.empty((n_chunks, bh_max + 1, bw_max + 1))
+        runs = np.empty((n_chunks, bh_max + 1, 2), dtype=np.intp)
         with nogil:
             if n_chunks == 1:
                 _step_all(s, templates, anchors, anchor_offsets, references, frame, history,
                           searched, fans, previous, 0, n_points, rows, n_keep, best, fresh,
                           n_region, phi_max, reference_phi, tmpl[0], isum[0], isq[0], vals[0],
-                          grid[0], top_xy[0], top_phi[0], neigh[0])
+                          grid[0], top_xy[0], top_phi[0], neigh[0], cross[0], scanned[0],
+                          runs[0])
             else:
                 for chunk in prange(n_chunks, num_threads=n_chunks, schedule="static",
                                     chunksize=1):
@@ -832,7 +870,8 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
                               n_points * (chunk + 1) // n_chunks, rows, n_keep, best, fresh,
                               n_region, phi_max, reference_phi, tmpl[chunk], isum[chunk],
                               isq[chunk], vals[chunk], grid[chunk], top_xy[chunk],
-                              top_phi[chunk], neigh[chunk])
+                              top_phi[chunk], neigh[chunk], cross[chunk], scanned[chunk],
+                              runs[chunk])
             _chosen_fields(s, rows, best, reference_phi, u, v, frame.shape[1], frame.shape[0],
                            tracked, reported, phi, score, confidence, near_edge)
     finally:
@@ -850,10 +889,12 @@ cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
                     double[::1] reference_phi, double[:, ::1] tmpl,
                     double[:, ::1] isum, double[:, ::1] isq, double[:, ::1] vals,
                     double[:, ::1] grid, Py_ssize_t[:, ::1] top_xy, double[::1] top_phi,
-                    double[:, ::1] neigh) noexcept nogil:
+                    double[:, ::1] neigh, double[::1] cross, double[:, ::1] scanned,
+                    Py_ssize_t[:, ::1] runs) noexcept nogil:
     """step_points' work for points lo..hi-1 on arrays it has checked (buffers as
     :func:`_search_fan`'s and :func:`_anchor_one`'s; grid (2r+1, 2r+1), top_xy
-    (n_max, 2), neigh (n_max, 4)); it writes only those points' outputs."""
+    (n_max, 2), neigh (n_max, 4), cross, scanned, runs as _search_fan's); it
+    writes only those points' outputs."""
     cdef Py_ssize_t a, k, chosen, depth = history.shape[1]
     cdef Py_ssize_t u = templates.shape[2] // 2, v = templates.shape[1] // 2
     cdef Py_ssize_t width = frame.shape[1], height = frame.shape[0]
@@ -870,7 +911,7 @@ cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
             reference_phi[a] = NAN
             continue
         found = _search_fan(templates[a], frame, &fans[a], s.threshold, top_xy, top_phi,
-                            neigh, tmpl, isum, isq, vals)
+                            neigh, tmpl, isum, isq, vals, cross, scanned, runs)
         n_region[a] = found.n_region
         phi_max[a] = found.phi_max
         # N = 1 + floor(theta / Phi_max^4), at most n_max (SPEC B).
@@ -976,3 +1017,33 @@ def parallel_threads(int requested):
     finally:
         free(ran)
     return seen
+
+
+def simd_path():
+    """The instruction-set path the NCC cross sums take here: 'avx2',
+    'avx512' or 'sse2' on x86-64 ('baseline' elsewhere), the first of
+    :func:`simd_paths` unless :func:`use_simd_path` chose another. Every path
+    gives the same bits (``fantrack.simd``)."""
+    return ft_cross_isa().decode()
+
+
+def simd_paths():
+    """The paths this CPU can run, in order of preference (the last is the
+    baseline)."""
+    names = []
+    cdef const char* name = ft_cross_available(0)
+    while name != NULL:
+        names.append(name.decode())
+        name = ft_cross_available(len(names))
+    return tuple(names)
+
+
+def use_simd_path(str name):
+    """Take the named path (one of :func:`simd_paths`) from now on, in every
+    thread: for tests and comparisons, not to be called while a step runs.
+    Returns the path taken before."""
+    before = simd_path()
+    if name not in simd_paths() or not ft_cross_select(name.encode()):
+        raise ValueError(f"use_simd_path: name={name!r} must be one of "
+                         f"{', '.join(simd_paths())} (the paths this CPU runs)")
+    return before

@@ -280,7 +280,8 @@ def test_console_script_and_module_run_without_traceback(tmp_path):
     assert version.returncode == 0
     assert version.stdout.strip() == (f"fantrack {fantrack.__version__}; frame step in up to "
                                       f"{n} thread{'s' if n > 1 else ''} "
-                                      f"(OpenMP; 16 points or more each)")
+                                      f"(OpenMP; 16 points or more each); "
+                                      f"{fantrack.simd.describe()}")
 
 
 def test_progress_bar_text_and_quiet_off_a_terminal():

@@ -21,6 +21,7 @@ from .result import Result
 from .similarity import ncc
 from .smoothing import path_deviation, smooth_trajectory
 from .status import Status
+from . import simd  # noqa: F401  (fantrack.simd: the kernel's instruction set, FANTRACK_SIMD)
 from .threads import get_num_threads, set_num_threads
 from .tracker import JOINT_NAMES, SKELETON, LostEvent, Tracker, TrackingLost, track
 

@@ -115,11 +115,12 @@ class _Version(argparse.Action):
 
     def __init__(self, option_strings, dest, **kwargs):
         super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS,
-                         help="show the version and how many threads a frame step uses")
+                         help="show the version, how many threads a frame step uses and "
+                              "which instruction set its NCC sums take")
 
     def __call__(self, parser, namespace, values, option_string=None):
-        from . import threads
-        print(f"fantrack {__version__}; {threads.describe()}")
+        from . import simd, threads
+        print(f"fantrack {__version__}; {threads.describe()}; {simd.describe()}")
         parser.exit()
 
 

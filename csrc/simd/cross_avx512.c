@@ -1,0 +1,11 @@
+/* The AVX-512 path (eight lanes), as cross_avx2.c. */
+#if defined(__x86_64__) && defined(__GNUC__)
+#pragma GCC target("avx512f")
+#include <immintrin.h>
+#define LANES 8
+#define CROSS_NAME ft_cross_avx512
+
+/* Lanes k < n of p; a masked-off lane is not read (and cannot fault). */
+#define FT_LOAD_PART(p, n) ((ft_vec)_mm512_maskz_loadu_pd((__mmask8)((1u << (n)) - 1u), (p)))
+#include "cross_body.h"
+#endif

@@ -1,0 +1,92 @@
+/* Picks a path of cross.h's sums for this CPU, once, at import: the first of
+ * ft_paths the CPU runs. AVX2 comes before AVX-512: in float64 without fused
+ * multiply-adds (they would change the bits) a 512-bit vector does no more
+ * work per cycle than two 256-bit ones on the Xeons measured (one 512-bit
+ * multiply-add unit), and its masked tails cover more empty lanes (README,
+ * "Speed", has the figures). */
+#include <string.h>
+#include "cross.h"
+
+void ft_cross_base(const double *, ptrdiff_t, ptrdiff_t, const double *, ptrdiff_t, ptrdiff_t,
+                   double *);
+#if defined(__x86_64__) && defined(__GNUC__)
+#define FT_X86 1
+void ft_cross_avx2(const double *, ptrdiff_t, ptrdiff_t, const double *, ptrdiff_t, ptrdiff_t,
+                   double *);
+void ft_cross_avx512(const double *, ptrdiff_t, ptrdiff_t, const double *, ptrdiff_t,
+                     ptrdiff_t, double *);
+#endif
+
+struct ft_path {
+    const char *name;
+    ft_cross_fn fn;
+};
+
+/* In order of preference; the baseline last. */
+static const struct ft_path ft_paths[] = {
+#ifdef FT_X86
+    {"avx2", ft_cross_avx2},
+    {"avx512", ft_cross_avx512},
+    {"sse2", ft_cross_base},
+#else
+    {"baseline", ft_cross_base},
+#endif
+};
+#define FT_N_PATHS ((int)(sizeof ft_paths / sizeof ft_paths[0]))
+
+static const struct ft_path *ft_current = &ft_paths[FT_N_PATHS - 1];
+
+static int ft_supported(const struct ft_path *p)
+{
+#ifdef FT_X86
+    /* libgcc's checks include the OS saving the wider registers (XCR0). */
+    __builtin_cpu_init();
+    if (p->fn == ft_cross_avx512)
+        return __builtin_cpu_supports("avx512f");
+    if (p->fn == ft_cross_avx2)
+        return __builtin_cpu_supports("avx2");
+#endif
+    (void)p;
+    return 1;
+}
+
+void ft_cross_init(void)
+{
+    for (int k = 0; k < FT_N_PATHS; k++)
+        if (ft_supported(&ft_paths[k])) {
+            ft_current = &ft_paths[k];
+            return;
+        }
+}
+
+void ft_cross_rows(const double *tmpl, ptrdiff_t wu, ptrdiff_t wv, const double *vals,
+                   ptrdiff_t stride, ptrdiff_t count, double *out)
+{
+    ft_current->fn(tmpl, wu, wv, vals, stride, count, out);
+}
+
+const char *ft_cross_isa(void)
+{
+    return ft_current->name;
+}
+
+/* The k-th path this CPU can run (in order of preference), NULL past the last. */
+const char *ft_cross_available(int k)
+{
+    for (int p = 0; p < FT_N_PATHS; p++)
+        if (ft_supported(&ft_paths[p]) && k-- == 0)
+            return ft_paths[p].name;
+    return NULL;
+}
+
+/* Use the named path (for tests and comparisons; not while a step runs): 0
+ * when this CPU cannot. */
+int ft_cross_select(const char *name)
+{
+    for (int p = 0; p < FT_N_PATHS; p++)
+        if (strcmp(ft_paths[p].name, name) == 0 && ft_supported(&ft_paths[p])) {
+            ft_current = &ft_paths[p];
+            return 1;
+        }
+    return 0;
+}

@@ -1,0 +1,119 @@
+"""The kernel's instruction-set paths: every one gives the bits the baseline gives."""
+import os
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+import fantrack
+from fantrack import _ncc, simd, synthetic
+from fantrack.metrics import point_errors
+from fantrack.matching import CompiledMatcher, StepOutcome
+
+PATHS = simd.paths()
+
+
+@pytest.fixture
+def restore_path():
+    before = simd.path()
+    yield
+    simd.use_path(before)
+
+
+def test_the_paths_this_cpu_runs():
+    assert simd.path() in PATHS
+    assert PATHS[-1] in ("sse2", "baseline")
+    if sys.platform == "linux" and "avx2" in open("/proc/cpuinfo").read().split():
+        # x86-64 with AVX2 (this project's machines): it is the default.
+        assert PATHS[0] == "avx2" and "sse2" in PATHS
+
+
+def _step_case(seed, half, dtype, n_points=40):
+    """A step of ``n_points`` with varied speeds (fans from narrow wedges to
+    whole discs: rows of 1 to 25 candidates, so every path's full blocks and
+    short tails run), windows of ``half``, frames of ``dtype``, anchor on."""
+    rng = np.random.default_rng(seed)
+    tex = cv2.GaussianBlur(rng.uniform(0, 255, (160, 200)), (0, 0), 1.2)
+    if dtype == np.uint16:
+        tex = tex * 250.0
+    elif dtype in (np.float32, np.float64):
+        tex = tex * 3.7 - 200.0
+    tex = tex.astype(dtype)
+    before, after = np.ascontiguousarray(tex[:, 3:]), np.ascontiguousarray(tex[:, :-3])
+    m = CompiledMatcher(fantrack.Params(u=half, v=half, v_max=12.0))
+    lo = half + 14
+    pts = np.column_stack([rng.uniform(lo, before.shape[1] - lo, n_points),
+                           rng.uniform(lo, before.shape[0] - lo, n_points)])
+    cuts = [m.placed_windows(before, p, contexts=False) for p in pts]
+    windows, offsets, refs = (np.stack([c[i] for c in cuts]) for i in range(3))
+    speed = rng.uniform(0.0, 8.0, (n_points, 1))
+    angle = rng.uniform(0, 2 * np.pi, (n_points, 1))
+    step = speed * np.hstack([np.cos(angle), np.sin(angle)])
+    hist = np.stack([pts - 2 * step, pts - step, pts], axis=1)
+    depth = rng.integers(1, 4, n_points).astype(np.intp)
+    searched = np.ones(n_points, dtype=np.uint8)
+    return m, (windows, windows, offsets, refs, after, hist, depth, searched)
+
+
+def _run(matcher, args):
+    windows, anchors, offsets, refs, frame, hist, depth, searched = args
+    out = StepOutcome.blank(len(windows), matcher.params.n_max, windows.shape[1:])
+    out.rows[:] = np.nan
+    out.fresh[:] = np.nan
+    _ncc.step_points(matcher._config, windows, anchors, offsets, refs, frame, hist, depth,
+                     searched, **out.kernel_arrays())
+    return out
+
+
+@pytest.mark.parametrize("path", PATHS)
+@pytest.mark.parametrize("seed, half, dtype", [(0, 4, np.uint8), (1, 1, np.uint8),
+                                               (2, 7, np.uint16), (3, 2, np.float32),
+                                               (4, 10, np.float64), (5, 3, np.uint8)])
+def test_every_path_gives_the_baselines_bits(restore_path, path, seed, half, dtype):
+    m, args = _step_case(seed, half, dtype)
+    simd.use_path(PATHS[-1])
+    base = _run(m, args)
+    simd.use_path(path)
+    got = _run(m, args)
+    assert np.count_nonzero(base.n_keep) > 20      # most points found: a real test
+    assert base.n_region.max() > 200 and base.n_region.min() < 40   # discs and wedges
+    for name, a, b in zip(base._fields, base, got):
+        np.testing.assert_array_equal(a, b, err_msg=name)
+
+
+@pytest.mark.parametrize("path", PATHS)
+def test_every_path_tracks_the_same(restore_path, path):
+    seq = synthetic.runner(length=25, seed=3)
+    simd.use_path(PATHS[-1])
+    base = fantrack.track(seq.frames, seq.points[:3])
+    simd.use_path(path)
+    got = fantrack.track(seq.frames, seq.points[:3])
+    np.testing.assert_array_equal(base.points, got.points)
+    np.testing.assert_array_equal(base.confidence, got.confidence)
+    errors = point_errors(got.points, seq.points)
+    assert np.mean(errors <= 4.0) > 0.8             # and it tracks
+
+
+def test_use_path_names_what_is_allowed(restore_path):
+    with pytest.raises(ValueError, match=r"name='avx1024' must be one of"):
+        simd.use_path("avx1024")
+    with pytest.raises(TypeError, match="name=2 must be a str"):
+        simd.use_path(2)
+    assert simd.path() in PATHS                   # unchanged by the refusals
+
+
+def _path_in_fresh_process(value):
+    return subprocess.run([sys.executable, "-c", "import fantrack; print(fantrack.simd.path())"],
+                          capture_output=True, text=True,
+                          env={**os.environ, "FANTRACK_SIMD": value})
+
+
+def test_the_environment_picks_a_path_and_a_wrong_name_warns():
+    for name in PATHS:
+        run = _path_in_fresh_process(name)
+        assert run.returncode == 0 and run.stdout.strip() == name
+    bad = _path_in_fresh_process("neon9")
+    assert bad.returncode == 0 and bad.stdout.strip() == PATHS[0]
+    assert "FANTRACK_SIMD='neon9' is not a path this CPU runs" in bad.stderr
