@@ -98,6 +98,12 @@ cdef class StepConfig:
     """
 
     cdef StepSettings s
+    # step_points' scratch space, kept between calls (a tracker's matcher
+    # steps with one config frame after frame): its shape, and whether a call
+    # is using it now (another call at the same time gets space of its own).
+    cdef tuple _scratch
+    cdef Py_ssize_t _chunks, _wv, _wu, _side, _rows, _cols
+    cdef bint _busy
 
     def __init__(self, *, double threshold, double theta, double v_max, double beta_min,
                  double beta_max, double r_min, double w1, double w2, double w3, double v0,
@@ -132,6 +138,40 @@ cdef class StepConfig:
     def n_max(self):
         """How many N-set rows a point can get: ``rows.shape[1]``."""
         return self.s.n_max
+
+    cdef tuple _take_scratch(self, Py_ssize_t chunks, Py_ssize_t wv, Py_ssize_t wu,
+                             Py_ssize_t side, Py_ssize_t rows, Py_ssize_t cols):
+        """Scratch space for ``chunks`` chunks of a step: the kept space when
+        it fits and no other call holds it (then held until
+        :meth:`_give_back`), else new space, kept for the next calls when no
+        other call holds the old. Boxes are (rows, cols) at least; the other
+        buffers exactly their size."""
+        fits = (self._scratch is not None and chunks == self._chunks and wv == self._wv
+                and wu == self._wu and side == self._side and rows <= self._rows
+                and cols <= self._cols)
+        if fits and not self._busy:
+            self._busy = True
+            return self._scratch
+        if self._scratch is not None and chunks == self._chunks and wv == self._wv \
+                and wu == self._wu and side == self._side:
+            rows = max(rows, self._rows)       # grow, never shrink: no churn
+            cols = max(cols, self._cols)
+        n = self.s.n_max
+        scratch = (np.empty((chunks, wv, wu)), np.empty((chunks, rows, cols)),
+                   np.empty((chunks, rows, cols)), np.empty((chunks, rows, cols)),
+                   np.empty((chunks, side, side)), np.empty((chunks, n, 2), dtype=np.intp),
+                   np.empty((chunks, n)), np.empty((chunks, n, 4)), np.empty((chunks, cols)),
+                   np.empty((chunks, rows, cols)), np.empty((chunks, rows, 2), dtype=np.intp))
+        if not self._busy:
+            self._scratch = scratch
+            self._chunks, self._wv, self._wu, self._side = chunks, wv, wu, side
+            self._rows, self._cols = rows, cols
+            self._busy = True
+        return scratch
+
+    cdef void _give_back(self, tuple scratch):
+        if scratch is self._scratch:
+            self._busy = False
 
 
 # ------------------------------------------------------------------- checks
@@ -832,6 +872,7 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
     cdef Py_ssize_t[:, :, ::1] top_xy
     cdef double[:, ::1] top_phi
     cdef Py_ssize_t n_chunks = max(1, min(<Py_ssize_t>threads, n_points)), chunk
+    cdef tuple scratch = None
     try:
         # The fans are quick: laid out holding the GIL, so that a step lets
         # other threads run once (for its search), not twice.
@@ -844,17 +885,8 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
                 bw_max = max(bw_max, bw)
                 bh_max = max(bh_max, bh)
         # Scratch space per chunk of points (chunks run at once).
-        tmpl = np.empty((n_chunks, wv, wu))
-        isum = np.empty((n_chunks, bh_max + 1, bw_max + 1))
-        isq = np.empty((n_chunks, bh_max + 1, bw_max + 1))
-        vals = np.empty((n_chunks, bh_max + 1, bw_max + 1))
-        grid = np.empty((n_chunks, side, side))
-        top_xy = np.empty((n_chunks, s.n_max, 2), dtype=np.intp)
-        top_phi = np.empty((n_chunks, s.n_max))
-        neigh = np.empty((n_chunks, s.n_max, 4))
-        cross = np.empty((n_chunks, bw_max + 1))
-        scanned = np.empty((n_chunks, bh_max + 1, bw_max + 1))
-        runs = np.empty((n_chunks, bh_max + 1, 2), dtype=np.intp)
+        scratch = config._take_scratch(n_chunks, wv, wu, side, bh_max + 1, bw_max + 1)
+        tmpl, isum, isq, vals, grid, top_xy, top_phi, neigh, cross, scanned, runs = scratch
         with nogil:
             if n_chunks == 1:
                 _step_all(s, templates, anchors, anchor_offsets, references, frame, history,
@@ -875,6 +907,8 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
             _chosen_fields(s, rows, best, reference_phi, u, v, frame.shape[1], frame.shape[0],
                            tracked, reported, phi, score, confidence, near_edge)
     finally:
+        if scratch is not None:
+            config._give_back(scratch)
         free(fans)
         free(previous)
 

@@ -155,3 +155,40 @@ def test_threads_from_the_command_line_and_omp_num_threads():
     assert f"up to {cores} thread" in _version(env={"OMP_NUM_THREADS": "many"}).stdout
     bad = _version("--threads", "0")
     assert bad.returncode == 2 and "'0' is not a thread count (1 or more)" in bad.stderr
+
+
+def test_a_step_does_not_depend_on_the_steps_before_it_with_the_same_config():
+    # The config keeps its scratch space between calls (grown to the largest
+    # box): a step after a larger or smaller one gives what a fresh one gives.
+    m, small = _many_points_step(5, 6)
+    _, large = _many_points_step(6, 40)
+    first = _kernel_step(m, small, 1)
+    _kernel_step(m, large, 2)
+    again = _kernel_step(m, small, 1)
+    fresh = CompiledMatcher(fantrack.Params())
+    for other in (again, _kernel_step(fresh, small, 1)):
+        for name, a, b in zip(first._fields, first, other):
+            np.testing.assert_array_equal(a, b, err_msg=name)
+
+
+def test_steps_with_one_config_in_two_threads_at_once_give_their_own_results():
+    import threading
+    m, args = _many_points_step(7, 30)
+    alone = _kernel_step(m, args, 1)
+    results, errors = [], []
+
+    def worker():
+        try:
+            for _ in range(30):
+                results.append(_kernel_step(m, args, 1))
+        except Exception as exc:            # (reported below, not lost in the thread)
+            errors.append(exc)
+    workers = [threading.Thread(target=worker) for _ in range(2)]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join()
+    assert not errors and len(results) == 60
+    for got in results:
+        for name, a, b in zip(alone._fields, alone, got):
+            np.testing.assert_array_equal(a, b, err_msg=name)
