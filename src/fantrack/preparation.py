@@ -124,6 +124,12 @@ class MatchedFrame:
         self._sigma = float(sigma)
         self._whole = kernel_frame(grey) if self._sigma <= 0.0 else None
 
+    @property
+    def has_whole(self):
+        """Whether :meth:`whole` is made (always, with no smoothing): then
+        :meth:`around` gives it too, whatever the points."""
+        return self._whole is not None
+
     def whole(self):
         """The whole frame, smoothed (made on the first call), shape (H, W)."""
         if self._whole is None:

@@ -200,8 +200,9 @@ class Tracker:
         try:
             # One step for every point (those lost or out of frame not searched).
             outcome, hist, depth, ok = self._match(frames)
-            record = self._record_of(outcome, ok)
-            if ok.all():                        # the common case: every point matched
+            every = bool(ok.all())
+            record = self._record_of(outcome, ok, every)
+            if every:                           # the common case: every point matched
                 pts.matched(slice(None), outcome.fresh, self.params.template_blend)
                 self._judge(self._every, outcome, None, _own_history(hist, depth), frames,
                             record)
@@ -230,7 +231,8 @@ class Tracker:
         self._history.append(record)
         self._grey, self._frame = grey, current
         self._recent.append(grey)
-        if _MANUAL in record.status:
+        # (Only a person's answer places a point by hand.)
+        if self._recovery.on_lost is not None and _MANUAL in record.status:
             for j in np.flatnonzero(record.status == _MANUAL).tolist():
                 self._backtrack(j, index)
         self._smooth(final=False)
@@ -305,7 +307,9 @@ class Tracker:
         depth = pts.depths(frames.index)
         hist = self._history.recent(self._every, 3)
         # The frame presmoothed only around the points searched (what the step reads).
-        current = frames.current_frame.around(hist[pts.active, -1], self._matcher.reach)
+        matched = frames.current_frame
+        current = matched.whole() if matched.has_whole else matched.around(
+            hist[pts.active, -1], self._matcher.reach)
         outcome = self._matcher.step(pts.templates, pts.anchors, pts.anchor_offsets,
                                      pts.references, current, hist, depth, pts.active)
         ok = outcome.n_keep > 0
@@ -314,21 +318,23 @@ class Tracker:
                 ok[a] = self._matcher.consistent(outcome.fresh[a], frames.previous, hist[a, -1])
         return outcome, hist, depth, ok
 
-    def _record_of(self, outcome, ok):
+    def _record_of(self, outcome, ok, every):
         """This frame's record from the step of every point: the step's own
-        arrays, not copied. Points that matched (``ok``) are TRACKED; the others
-        have no position and keep the status of the frame before, for
-        recovery to settle."""
-        if ok.all():
+        arrays, not copied. Points that matched (``ok``; ``every``: all of
+        them) are TRACKED; the others have no position and keep the status of
+        the frame before, for recovery to settle."""
+        if every:
             status = _tracked_status(len(ok))
         else:
             before = self._history.last().status
             status = np.where(ok, np.int8(Status.TRACKED), before)
         record = FrameRecord(outcome.tracked, outcome.reported, status, outcome.phi,
                              outcome.score, outcome.nsets(), outcome.best, outcome.reference_phi)
-        refused = ~ok & (outcome.n_keep > 0)       # found, but refused by the check
-        if refused.any():
-            record.clear_point(np.flatnonzero(refused), status[refused])
+        if not every and self.params.fb_tolerance > 0:
+            # (Without the check, ok is exactly "found a candidate".)
+            refused = ~ok & (outcome.n_keep > 0)       # found, but refused by the check
+            if refused.any():
+                record.clear_point(np.flatnonzero(refused), status[refused])
         return record
 
     def _accept(self, points, outcome, rows, hists, frames, record):
@@ -347,7 +353,8 @@ class Tracker:
         ``hists(k)`` is the motion history (m, 2) of ``points[k]``."""
         pick = slice(None) if rows is None else rows
         gone = outcome.near_edge[pick]
-        if gone.any():
+        any_gone = bool(gone.any())
+        if any_gone:
             tracked = outcome.tracked[pick]
             gone = np.array([bool(near) and bool(motion.leaving_frame(
                 hists(k)[None], tracked[k][None], self._prep.shape, self.params.u,
@@ -358,9 +365,11 @@ class Tracker:
         if self.params.doubt_below <= 0:
             return
         sure = outcome.confidence[pick]
-        doubtful = ~gone & (sure < self.params.doubt_below)
+        doubtful = sure < self.params.doubt_below
         if self._recovery.groups.any:
-            doubtful |= ~gone & self._recovery.groups.off(points, record)
+            doubtful |= self._recovery.groups.off(points, record)
+        if any_gone:
+            doubtful &= ~gone             # (a point gone is not doubted)
         if self._points.doubted.any():
             self._points.doubted[points[~doubtful]] = False
         if not doubtful.any():
