@@ -200,7 +200,7 @@ class Tracker:
         try:
             # One step for every point (those lost or out of frame not searched).
             outcome, hist, depth, ok = self._match(frames)
-            every = bool(ok.all())
+            every = np.count_nonzero(ok) == len(ok)     # (quicker than .all())
             record = self._record_of(outcome, ok, every)
             if every:                           # the common case: every point matched
                 pts.matched(slice(None), outcome.fresh, self.params.template_blend)
@@ -220,7 +220,7 @@ class Tracker:
                 # Points lost before this frame whose next search is due (those
                 # that went in this frame were searched for in it).
                 due = ~pts.active & (index - pts.searched_at >= pts.search_gap)
-                if due.any():
+                if np.count_nonzero(due):
                     self._recovery.look_for_lost(np.flatnonzero(due), frames, record)
         except BaseException:
             # TrackingLost, an error in on_lost, Ctrl-C: the frame still gets its
@@ -353,7 +353,7 @@ class Tracker:
         ``hists(k)`` is the motion history (m, 2) of ``points[k]``."""
         pick = slice(None) if rows is None else rows
         gone = outcome.near_edge[pick]
-        any_gone = bool(gone.any())
+        any_gone = np.count_nonzero(gone) > 0
         if any_gone:
             tracked = outcome.tracked[pick]
             gone = np.array([bool(near) and bool(motion.leaving_frame(
@@ -370,9 +370,9 @@ class Tracker:
             doubtful |= self._recovery.groups.off(points, record)
         if any_gone:
             doubtful &= ~gone             # (a point gone is not doubted)
-        if self._points.doubted.any():
+        if np.count_nonzero(self._points.doubted):
             self._points.doubted[points[~doubtful]] = False
-        if not doubtful.any():
+        if not np.count_nonzero(doubtful):
             return
         for k in np.flatnonzero(doubtful).tolist():
             self._recovery.doubt(int(points[k]), hists(k), outcome, k if rows is None else
