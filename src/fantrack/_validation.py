@@ -199,13 +199,14 @@ def check_start_points(placed, shape, u, v, names):
         Points whose window fits in every start frame.
     """
     height, width = shape
-    fits = np.ones(placed.shape[1], dtype=bool)
-    for t, pts in enumerate(placed):
-        for j, (x, y) in enumerate(pts):
-            if not (-0.5 <= x <= width - 0.5 and -0.5 <= y <= height - 0.5):
-                raise InputError(f"init point {names[j]!r} in frame {t} at ({x:g}, {y:g}) is "
-                                 f"outside the {width}x{height} frame")
-            fits[j] &= bool(u <= x <= width - 1 - u and v <= y <= height - 1 - v)
+    x, y = placed[..., 0], placed[..., 1]
+    inside = (-0.5 <= x) & (x <= width - 0.5) & (-0.5 <= y) & (y <= height - 0.5)
+    if not inside.all():
+        t, j = np.argwhere(~inside)[0]          # the first, frame by frame
+        px, py = placed[t, j]
+        raise InputError(f"init point {names[j]!r} in frame {t} at ({px:g}, {py:g}) is "
+                         f"outside the {width}x{height} frame")
+    fits = ((u <= x) & (x <= width - 1 - u) & (v <= y) & (y <= height - 1 - v)).all(axis=0)
     need = (f"its {2 * u + 1}x{2 * v + 1} window needs x in [{u}, {width - 1 - u}] and y in "
             f"[{v}, {height - 1 - v}]")
     if not fits.any():

@@ -7,6 +7,8 @@ stops looking like any of them, which frame-to-frame similarity cannot tell.
 """
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -47,13 +49,31 @@ def reference_bank(frame, window, centre, rotations=ROTATIONS):
     v, u = wv // 2, wu // 2
     cx, cy = float(centre[0]), float(centre[1])
     src = frame if frame.dtype in (np.uint8, np.float32) else frame.astype(np.float32)
-    out = [np.asarray(window, dtype=np.float64)]
-    for angle in rotations:
-        m = cv2.getRotationMatrix2D((cx, cy), float(angle), 1.0)
-        m[:, 2] += (u - cx, v - cy)         # the centre lands on the window's centre
-        out.append(cv2.warpAffine(src, m, (wu, wv), flags=cv2.INTER_LINEAR,
-                                  borderMode=cv2.BORDER_REFLECT_101).astype(np.float64))
-    return np.stack(out)
+    out = np.empty((1 + len(rotations), wv, wu))
+    out[0] = window
+    for k, angle in enumerate(rotations, start=1):
+        out[k] = cv2.warpAffine(src, _rotation_about(cx, cy, float(angle), u, v), (wu, wv),
+                                flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
+    return out
+
+
+def _rotation_about(cx, cy, angle, u, v):
+    """``cv2.getRotationMatrix2D((cx, cy), angle, 1)`` bit for bit (it takes the
+    centre as float32), shifted so that the centre lands on the window's
+    centre (u, v): made here, a call's overhead is most of its cost."""
+    alpha, beta = _cos_sin(angle)
+    fx, fy = float(np.float32(cx)), float(np.float32(cy))
+    return np.array([[alpha, beta, ((1.0 - alpha) * fx - beta * fy) + (u - cx)],
+                     [-beta, alpha, (beta * fx + (1.0 - alpha) * fy) + (v - cy)]])
+
+
+def _cos_sin(angle, _cache={}):
+    """cos and sin of ``angle`` degrees as OpenCV computes them (libm, CV_PI)."""
+    found = _cache.get(angle)
+    if found is None:
+        radians = angle * (math.pi / 180.0)
+        found = _cache[angle] = (math.cos(radians), math.sin(radians))
+    return found
 
 
 def context_shape(u, v):
