@@ -304,7 +304,15 @@ def test_any_body_to_any_action_is_answered_never_500(served, action, body):
 def test_fantrack_review_serves_until_ctrl_c(made_run, tmp_path):
     run = str(tmp_path / "run")
     shutil.copytree(made_run[0], run)
-    proc = subprocess.Popen([sys.executable, "-m", "fantrack", "review", run, "--no-browser"],
+    # Ctrl-C as a terminal sends it: with SIGINT handled, even where this test
+    # runs with SIGINT ignored (a job started in the background, as CI may be),
+    # which a child would inherit, and Python then leaves ignored.
+    as_from_a_terminal = ("import runpy, signal, sys; "
+                          "signal.signal(signal.SIGINT, signal.default_int_handler); "
+                          "sys.argv = ['fantrack'] + sys.argv[1:]; "
+                          "runpy.run_module('fantrack', run_name='__main__', alter_sys=True)")
+    proc = subprocess.Popen([sys.executable, "-c", as_from_a_terminal, "review", run,
+                             "--no-browser"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         lines = [proc.stdout.readline() for _ in range(2)]
