@@ -19,6 +19,12 @@
 
 #include <stddef.h>
 
+/* The x86-64 paths need GCC's per-file target pragma (clang would ignore it
+ * and then refuse the intrinsics): elsewhere only the baseline is built. */
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define FT_X86 1
+#endif
+
 typedef void (*ft_cross_fn)(const double *tmpl, ptrdiff_t wu, ptrdiff_t wv,
                             const double *vals, ptrdiff_t stride, ptrdiff_t count,
                             double *out);

@@ -1,7 +1,8 @@
 /* The AVX2 path (four lanes), compiled for AVX2 by this file's own target
  * pragma, so the rest of the extension stays baseline; chosen at run time only
  * on a CPU that has it (dispatch.c). */
-#if defined(__x86_64__) && defined(__GNUC__)
+#include "cross.h"
+#ifdef FT_X86
 #pragma GCC target("avx2")
 #include <immintrin.h>
 #define LANES 4

@@ -1,5 +1,6 @@
 /* The AVX-512 path (eight lanes), as cross_avx2.c. */
-#if defined(__x86_64__) && defined(__GNUC__)
+#include "cross.h"
+#ifdef FT_X86
 #pragma GCC target("avx512f")
 #include <immintrin.h>
 #define LANES 8

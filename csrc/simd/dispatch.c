@@ -9,8 +9,7 @@
 
 void ft_cross_base(const double *, ptrdiff_t, ptrdiff_t, const double *, ptrdiff_t, ptrdiff_t,
                    double *);
-#if defined(__x86_64__) && defined(__GNUC__)
-#define FT_X86 1
+#ifdef FT_X86
 void ft_cross_avx2(const double *, ptrdiff_t, ptrdiff_t, const double *, ptrdiff_t, ptrdiff_t,
                    double *);
 void ft_cross_avx512(const double *, ptrdiff_t, ptrdiff_t, const double *, ptrdiff_t,
