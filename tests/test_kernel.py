@@ -446,3 +446,13 @@ def test_step_points_skips_points_not_searched_and_reads_only_their_depth():
     assert kernel.n_keep[2] > 0
     assert np.allclose(ours.tracked, kernel.tracked, equal_nan=True)
     assert np.allclose(ours.confidence, kernel.confidence, equal_nan=True)
+
+
+def test_the_step_outcome_lists_the_kernels_outputs_in_its_order():
+    # CompiledMatcher.step passes the outcome's arrays by position.
+    from fantrack import _ncc
+    code = _ncc.step_points.__code__
+    parameters = code.co_varnames[:code.co_argcount]
+    start = parameters.index("rows")
+    assert parameters[start:start + len(StepOutcome._fields)] == StepOutcome._fields
+    assert parameters[start + len(StepOutcome._fields):] == ("threads",)

@@ -262,9 +262,12 @@ class CompiledMatcher(Matcher):
             for a in (templates, anchors, anchor_offsets, references, history))
         depth, searched = _depth_and_searched(n, history, depth, searched)
         out = StepOutcome.blank(n, self.params.n_max, templates.shape[1:])
+        # The outputs by position (StepOutcome's fields are step_points' output
+        # parameters in order): quicker than kernel_arrays' keywords.
         _ncc.step_points(self._config, templates, anchors, anchor_offsets, references,
                          np.ascontiguousarray(frame), history, depth, searched.view(np.uint8),
-                         threads=threads.step_threads(n), **out.kernel_arrays())
+                         *out[:-1], out.near_edge.view(np.uint8),
+                         threads=threads.step_threads(n))
         return out
 
     def phi(self, template, frame, pixels):
