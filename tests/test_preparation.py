@@ -97,3 +97,14 @@ def test_a_step_reads_the_frame_only_within_the_matchers_reach(matcher_class):
         for name in ("tracked", "reported", "phi", "score", "reference_phi", "confidence"):
             np.testing.assert_array_equal(getattr(part, name), getattr(whole, name), err_msg=name)
         np.testing.assert_array_equal(part.fresh[kept], whole.fresh[kept])
+
+
+def test_only_the_points_among_those_read_set_the_box():
+    grey = np.random.default_rng(3).integers(0, 256, (120, 160)).astype(np.uint8)
+    frame = MatchedFrame(grey, 0.7)
+    points = np.array([(40.0, 50.0), (np.nan, np.nan), (150.0, 110.0)])
+    part = frame.around(points, 6, among=np.array([True, False, False]))
+    whole = frame.whole()
+    assert part is not whole                          # a box around (40, 50) alone
+    np.testing.assert_array_equal(part[44:57, 34:47], whole[44:57, 34:47])
+    assert frame.around(points, 6, among=np.zeros(3, bool)) is whole   # none read

@@ -124,28 +124,25 @@ class MatchedFrame:
         self._sigma = float(sigma)
         self._whole = kernel_frame(grey) if self._sigma <= 0.0 else None
 
-    @property
-    def has_whole(self):
-        """Whether :meth:`whole` is made (always, with no smoothing): then
-        :meth:`around` gives it too, whatever the points."""
-        return self._whole is not None
-
     def whole(self):
         """The whole frame, smoothed (made on the first call), shape (H, W)."""
         if self._whole is None:
             self._whole = kernel_frame(prefilter.smooth_frame(self._grey, self._sigma))
         return self._whole
 
-    def around(self, points, reach):
+    def around(self, points, reach, among=None):
         """The frame, smoothed as :meth:`whole` at least within ``reach`` px
         (a square) of each of ``points``; other pixels may be unset.
 
         Parameters
         ----------
         points : ndarray, shape (K, 2)
-            Finite (x, y) positions.
+            (x, y) positions, finite where read.
         reach : int
             How far from them (px) anything will be read.
+        among : ndarray of bool, shape (K,), optional
+            Only these of ``points`` are read from (picked out only when the
+            whole frame is not made already: a step's every frame asks).
 
         Returns
         -------
@@ -154,7 +151,11 @@ class MatchedFrame:
         # Float frames are smoothed whole: OpenCV's float filters round a
         # pixel differently by where it falls in a vector, so a box would
         # differ from the whole frame in the last bit. Integer ones are exact.
-        if self._whole is not None or len(points) == 0 or self._grey.dtype.kind == "f":
+        if self._whole is not None or self._grey.dtype.kind == "f":
+            return self.whole()
+        if among is not None:
+            points = points[among]
+        if len(points) == 0:
             return self.whole()
         height, width = self.shape
         lo = np.floor(points.min(axis=0)) - reach

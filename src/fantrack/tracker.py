@@ -307,9 +307,7 @@ class Tracker:
         depth = pts.depths(frames.index)
         hist = self._history.recent(self._every, 3)
         # The frame presmoothed only around the points searched (what the step reads).
-        matched = frames.current_frame
-        current = matched.whole() if matched.has_whole else matched.around(
-            hist[pts.active, -1], self._matcher.reach)
+        current = frames.current_frame.around(hist[:, -1], self._matcher.reach, pts.active)
         outcome = self._matcher.step(pts.templates, pts.anchors, pts.anchor_offsets,
                                      pts.references, current, hist, depth, pts.active)
         ok = outcome.n_keep > 0
