@@ -146,14 +146,12 @@ cdef class StepConfig:
         :meth:`_give_back`), else new space, kept for the next calls when no
         other call holds the old. Boxes are (rows, cols) at least; the other
         buffers exactly their size."""
-        fits = (self._scratch is not None and chunks == self._chunks and wv == self._wv
-                and wu == self._wu and side == self._side and rows <= self._rows
-                and cols <= self._cols)
-        if fits and not self._busy:
+        same_layout = (self._scratch is not None and chunks == self._chunks
+                       and wv == self._wv and wu == self._wu and side == self._side)
+        if same_layout and rows <= self._rows and cols <= self._cols and not self._busy:
             self._busy = True
             return self._scratch
-        if self._scratch is not None and chunks == self._chunks and wv == self._wv \
-                and wu == self._wu and side == self._side:
+        if same_layout:
             rows = max(rows, self._rows)       # grow, never shrink: no churn
             cols = max(cols, self._cols)
         n = self.s.n_max
