@@ -6,6 +6,7 @@ than 1e-9 px, or any status, fails the tests. When a change is meant to move
 them, regenerate on purpose and say in the commit why the numbers moved::
 
     python tests/golden.py          # from the repository root, package installed
+    python tests/golden.py body     # only the scenarios named
 """
 from __future__ import annotations
 
@@ -23,16 +24,19 @@ HERE = pathlib.Path(__file__).resolve().parent / "golden"
 # questions with the forward-backward check, as the benchmark's does.
 PERSON = dict(fb_tolerance=3.0)
 
-#: name -> (runner options, Params, whether a simulated person answers on_lost).
-#: Between them: presmoothing on and off, correction, prediction, loss,
-#: re-acquisition, asking (when lost and when doubtful), tracking back from
-#: answers and the smoothing around them.
+#: name -> (runner options, Params, whether a simulated person answers on_lost,
+#: the sequence's maker). Between them: presmoothing on and off, correction,
+#: prediction, loss, re-acquisition, asking (when lost and when doubtful),
+#: tracking back from answers and the smoothing around them, and a group
+#: followed as one turning body.
 SCENARIOS = {
-    "default": (dict(seed=21), Params(), False),
-    "default-person": (dict(seed=23, clutter=False), Params(), True),
-    "literal": (dict(seed=24, illumination=0.3), Params.literal(), False),
-    "person": (dict(seed=24, illumination=0.3), Params(**PERSON), True),
-    "noise-person": (dict(seed=22, noise=12.0), Params(**PERSON), True),
+    "default": (dict(seed=21), Params(), False, synthetic.runner),
+    "default-person": (dict(seed=23, clutter=False), Params(), True, synthetic.runner),
+    "literal": (dict(seed=24, illumination=0.3), Params.literal(), False, synthetic.runner),
+    "person": (dict(seed=24, illumination=0.3), Params(**PERSON), True, synthetic.runner),
+    "noise-person": (dict(seed=22, noise=12.0), Params(**PERSON), True, synthetic.runner),
+    "body": (dict(seed=7, turn=120.0), Params(groups=(tuple(synthetic.BODY_POINTS),)), False,
+             synthetic.turning_body),
 }
 LENGTH = 60
 
@@ -48,8 +52,8 @@ def answer_with(truth, names):
 
 def run(name, backend="compiled"):
     """Track scenario ``name`` with ``backend``: the :class:`fantrack.Result`."""
-    options, params, asks = SCENARIOS[name]
-    seq = synthetic.runner(length=LENGTH, **options)
+    options, params, asks, make = SCENARIOS[name]
+    seq = make(length=LENGTH, **options)
     on_lost = answer_with(seq.points, seq.names) if asks else None
     return fantrack.track(seq.frames, seq.points[:3], params=params.replace(backend=backend),
                           names=seq.names, on_lost=on_lost)
@@ -59,9 +63,9 @@ def path(name):
     return HERE / f"{name}.npz"
 
 
-def write():
+def write(names=()):
     HERE.mkdir(exist_ok=True)
-    for name in SCENARIOS:
+    for name in names or SCENARIOS:
         r = run(name)
         np.savez_compressed(path(name), points=r.points, status=r.status, phi=r.phi,
                             score=r.score, reference_phi=r.reference_phi,
@@ -70,4 +74,4 @@ def write():
 
 
 if __name__ == "__main__":
-    sys.exit(write())
+    sys.exit(write(sys.argv[1:]))

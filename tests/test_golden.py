@@ -33,3 +33,4 @@ def test_the_scenarios_cover_every_path_they_are_meant_to():
     assert counts["person"][manual] > 21 and counts["person"][recovered] > 0
     assert counts["noise-person"][manual] > 21 and counts["noise-person"][corrected] > 10
     assert counts["default-person"][manual] > 21
+    assert counts["body"][tracked] > 200 and counts["body"][predicted] > 0

@@ -16,6 +16,7 @@ from .confidence import confidence
 from ._validation import InputError
 
 __all__ = ["similarity_transform", "predict_member", "on_segment", "check_groups", "check_links",
+           "group_members",
            "Groups",
            "GROUP_CONFIDENT", "GROUP_TOLERANCE"]
 
@@ -128,6 +129,23 @@ def check_links(links, names):
     return [np.array(sorted(p), dtype=np.intp) for p in partners]
 
 
+def group_members(groups, names):
+    """Each group's point indices, in the order of ``names``' groups.
+
+    Raises
+    ------
+    ValueError
+        When a group names an unknown point.
+
+    Examples
+    --------
+    >>> [m.tolist() for m in group_members((("c", "a"),), ("a", "b", "c"))]
+    [[2, 0]]
+    """
+    index = _index(names, [n for group in groups for n in group], "groups")
+    return [np.array([index[n] for n in group], dtype=np.intp) for group in groups]
+
+
 def check_groups(groups, names):
     """Member indices per point: for each of the J ``names``, the indices of the
     other points of its group (an empty array where it has none).
@@ -142,10 +160,8 @@ def check_groups(groups, names):
     >>> [m.tolist() for m in check_groups((("a", "b"),), ("a", "b", "c"))]
     [[1], [0], []]
     """
-    index = _index(names, [n for group in groups for n in group], "groups")
     others = [np.empty(0, dtype=np.intp) for _ in names]
-    for group in groups:
-        members = np.array([index[n] for n in group], dtype=np.intp)
+    for members in group_members(groups, names):
         for j in members:
             others[j] = members[members != j]
     return others
@@ -183,11 +199,12 @@ class Groups:
     [8.0, 9.0]
     """
 
-    def __init__(self, groups, names, points, history, links=()):
+    def __init__(self, groups, names, points, history, links=(), bodies=None):
         self._others = check_groups(groups, names)
         self._partners = check_links(links, names)
         self._points = points
         self._history = history
+        self._bodies = bodies
         #: Whether any point has a group or a link.
         self.any = any(len(m) for m in self._others + self._partners)
 
@@ -210,6 +227,10 @@ class Groups:
         then = self._history.frame(self._points.placed_at[j]).reported
         if not np.isfinite(then[j]).all():
             return None
+        if self._bodies is not None:
+            by_body = self._bodies.prediction(j)
+            if by_body is not None:
+                return by_body
         if len(members):
             sure = self._sure(members, record, then)
             if np.count_nonzero(sure) >= 2:

@@ -99,6 +99,15 @@ class Params:
         placed, so a doubtful or lost point is searched for at that distance
         from a confident partner, and a match much nearer or further is
         doubtful (``fantrack.groups``). Empty: no links.
+    body_size : float
+        With groups, each group is also matched as one body that moves and
+        turns as a whole (``fantrack.bodies``): its template, cut where the
+        group was placed, reaches ``body_size`` times the largest distance of
+        a member from the group's centre. The body's pose puts each member
+        where its group predicts it, turns the member's references as the
+        body turns, and holds a member that slid inside a uniform region to
+        the body. 0 turns it off (groups then predict from their confident
+        members only).
     backtrack_window : int
         After a person places a point, it is tracked backwards through up to
         this many earlier frames, and the earlier trajectory takes the
@@ -157,6 +166,7 @@ class Params:
     reacquire_margin: float = 0.1
     groups: tuple = ()
     links: tuple = ()
+    body_size: float = 0.75
     backtrack_window: int = 30
     smooth_window: int = 10
     smooth_w1: float = 0.5
@@ -192,6 +202,7 @@ class Params:
         "smooth_w1": _range(0.0, 1.0),
         "smooth_w2": _range(0.0, 1.0),
         "presmooth": _range(0.0, 10.0),
+        "body_size": _range(0.0, 4.0),
     }
     _CHOICES = {"policy": POLICIES, "subpixel": SUBPIXEL_MODES, "backend": BACKENDS}
 

@@ -6,6 +6,8 @@ which they are part of.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["PointStates"]
@@ -76,6 +78,7 @@ class PointStates:
         self.templates = np.array(windows, dtype=np.float64)
         self.anchors = self.templates.copy()
         self.anchor_offsets = np.array(offsets, dtype=np.float64)
+        self._placed_offsets = self.anchor_offsets.copy()
         self.references = np.array(references, dtype=np.float64)
         self.contexts = np.array(contexts, dtype=np.float64)
         n = len(self.templates)
@@ -95,6 +98,9 @@ class PointStates:
         self.searched_at = np.zeros(n, dtype=np.intp)
         self.search_gap = np.ones(n, dtype=np.intp)
         self.placed_at = np.zeros(n, dtype=np.intp)
+        #: How far (degrees) each point's anchor and references are turned
+        #: from the window where it was placed (``turned``).
+        self.turn = np.zeros(n)
         self.last_seen = np.full((n, 2), np.nan)
 
     def active_points(self):
@@ -159,11 +165,25 @@ class PointStates:
         self.templates[j] = window
         self.anchors[j] = window
         self.anchor_offsets[j] = offset
+        self._placed_offsets[j] = offset
         self.references[j] = references
         self.contexts[j] = contexts
         self._unmade[j] = False
         self.n_predicted[j] = 0
         self.doubted[j] = False
+        self.turn[j] = 0.0
+
+    def turned(self, j, turn, references):
+        """Point j's body turned by ``turn`` degrees since it was placed: its
+        anchor and references become the placed ones turned alike
+        (``references``, the anchor first), the anchor's offset from the
+        point turned too."""
+        self.turn[j] = turn
+        self.anchors[j] = references[0]
+        self.references[j] = references
+        c, s = math.cos(math.radians(turn)), math.sin(math.radians(turn))
+        dx, dy = self._placed_offsets[j]
+        self.anchor_offsets[j] = (c * dx + s * dy, -s * dx + c * dy)
 
     def recovered(self, j, window, frame_index):
         """Point j found again in frame ``frame_index``: matched next with

@@ -14,7 +14,7 @@ from typing import NamedTuple, Optional
 import cv2
 import numpy as np
 
-__all__ = ["Match", "search", "SAME_PEAK", "COARSE_PEAKS", "COARSE_RADIUS"]
+__all__ = ["Match", "search", "nearest_alike", "SAME_PEAK", "COARSE_PEAKS", "COARSE_RADIUS"]
 
 #: A second peak closer than this (px) to the best is the same peak.
 SAME_PEAK = 3
@@ -153,3 +153,53 @@ def search(frame, references, centre, radius, contexts=None) -> Optional[Match]:
     second = max((s for s, x, y in refined if max(abs(x - bx), abs(y - by)) >= SAME_PEAK),
                  default=-1.0)
     return Match(np.array([bx, by]), best, second)
+
+
+def nearest_alike(frame, references, centre, radius, margin):
+    """Of the places within ``radius`` px (a square) of ``centre`` whose NCC
+    with the references is within ``margin`` of the best there, the nearest
+    to ``centre``: where a point belongs when its window cannot tell places
+    apart (a uniform region, an edge) and ``centre`` is where something
+    else (its body) puts it.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W)
+    references : ndarray, shape (K, 2v+1, 2u+1)
+    centre : array_like, shape (2,)
+        (x, y).
+    radius : int
+    margin : float
+
+    Returns
+    -------
+    (point, score) or None
+        ``point`` (x, y) float64 whole pixels and its NCC; None when no window
+        of the box fits the frame or none correlates positively (a flat box).
+
+    Examples
+    --------
+    >>> f = np.zeros((40, 60), np.float32); f[20, :] = 1.0     # a horizontal line
+    >>> ref = f[None, 16:25, 26:35].astype(np.float64)        # matches all along it
+    >>> point, score = nearest_alike(f, ref, (20.4, 23.0), 6, 0.05)
+    >>> point.tolist(), round(score, 3)                        # onto the line, at x 20
+    ([20.0, 20.0], 1.0)
+    """
+    k, wv, wu = references.shape
+    v, u = wv // 2, wu // 2
+    height, width = frame.shape
+    cx, cy = float(centre[0]), float(centre[1])
+    ix, iy = int(round(cx)), int(round(cy))
+    x0, x1 = max(ix - radius, u), min(ix + radius, width - 1 - u)
+    y0, y1 = max(iy - radius, v), min(iy + radius, height - 1 - v)
+    if x0 > x1 or y0 > y1:
+        return None
+    box = np.ascontiguousarray(frame[y0 - v:y1 + v + 1, x0 - u:x1 + u + 1], dtype=np.float32)
+    scores = _scores(box, np.ascontiguousarray(references, dtype=np.float32))
+    best = float(scores.max())
+    if not best > 0.0:
+        return None
+    rows, cols = np.nonzero(scores >= best - margin)
+    nearest = int(np.argmin(np.hypot(x0 + cols - cx, y0 + rows - cy)))
+    row, col = int(rows[nearest]), int(cols[nearest])
+    return np.array([x0 + col, y0 + row], dtype=np.float64), float(scores[row, col])

@@ -190,11 +190,11 @@ class Recovery:
     (4, 'manual')
     """
 
-    def __init__(self, params, names, on_lost, matcher, points, history, schedule):
+    def __init__(self, params, names, on_lost, matcher, points, history, schedule, bodies=None):
         self.params = params
         self.names = names
         #: Points that belong together (``fantrack.groups``).
-        self.groups = Groups(params.groups, names, points, history, params.links)
+        self.groups = Groups(params.groups, names, points, history, params.links, bodies)
         self.on_lost = on_lost
         self._matcher = matcher
         self._points = points

@@ -12,7 +12,7 @@ import math
 import cv2
 import numpy as np
 
-__all__ = ["ROTATIONS", "reference_bank", "context_bank", "context_shape"]
+__all__ = ["ROTATIONS", "reference_bank", "context_bank", "context_shape", "turned_bank"]
 
 #: Rotations (degrees) of the placed window kept besides the window itself.
 ROTATIONS = (-40.0, -20.0, 20.0, 40.0)
@@ -122,3 +122,38 @@ def context_bank(frame, centre, u, v, rotations=ROTATIONS):
         out.append(cv2.warpAffine(src, m, (cols, rows), flags=cv2.INTER_LINEAR,
                                   borderMode=cv2.BORDER_REFLECT_101).astype(np.float64))
     return np.stack(out)
+
+
+def turned_bank(context, turn, u, v, rotations=ROTATIONS):
+    """A point's references as they look once its body turned by ``turn``
+    degrees (counter-clockwise as seen): its unrotated context turned about
+    its centre by ``turn`` and by ``turn`` plus each of ``rotations``, the
+    window's size cut from the middle.
+
+    Parameters
+    ----------
+    context : ndarray, shape (4v+1, 4u+1)
+        The point's unrotated context (:func:`context_bank`'s first); a
+        window's corners stay inside it at any angle.
+    turn : float
+    u, v : int
+
+    Returns
+    -------
+    ndarray, shape (1 + len(rotations), 2v+1, 2u+1)
+
+    Examples
+    --------
+    >>> c = np.zeros((17, 17)); c[8, 4:13] = 1.0                # a horizontal bar
+    >>> bank = turned_bank(c, 90.0, 4, 4, rotations=())
+    >>> bank.shape, bool(bank[0][:, 4].sum() > 8)               # stands upright
+    ((1, 9, 9), True)
+    """
+    src = np.ascontiguousarray(context, dtype=np.float32)
+    out = np.empty((1 + len(rotations), 2 * v + 1, 2 * u + 1))
+    for k, angle in enumerate((0.0,) + tuple(rotations)):
+        m = cv2.getRotationMatrix2D((2.0 * u, 2.0 * v), float(turn + angle), 1.0)
+        m[:, 2] -= (u, v)
+        out[k] = cv2.warpAffine(src, m, (2 * u + 1, 2 * v + 1), flags=cv2.INTER_LINEAR,
+                                borderMode=cv2.BORDER_REFLECT_101)
+    return out

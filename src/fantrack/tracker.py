@@ -14,6 +14,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from . import motion
+from .bodies import Bodies
 from .history import PHI, FrameRecord, History
 from .matching import make_matcher
 from .params import Params
@@ -140,8 +141,14 @@ class Tracker:
         # placed: kept only when a person can be asked.
         keep = p.backtrack_window + 1 if self.on_lost is not None else 1
         self._recent = collections.deque(grey, maxlen=keep)
+        # Each group matched also as one body (``fantrack.bodies``).
+        self._bodies = None
+        if p.groups and p.body_size > 0:
+            self._bodies = Bodies(p.groups, self.names, p, self._points, self._history,
+                                  self._matcher)
+            self._bodies.start(grey[-1], placed[-1], fits, len(self._history) - 1)
         self._recovery = Recovery(p, self.names, self.on_lost, self._matcher, self._points,
-                                  self._history, self._schedule)
+                                  self._history, self._schedule, self._bodies)
         self._started = True
         return self._latest()
 
@@ -198,6 +205,8 @@ class Tracker:
         pts = self._points
         record = None
         try:
+            if self._bodies is not None:
+                self._bodies.follow(grey, index)
             # One step for every point (those lost or out of frame not searched).
             outcome, hist, depth, ok = self._match(frames)
             every = np.count_nonzero(ok) == len(ok)     # (quicker than .all())
@@ -216,6 +225,8 @@ class Tracker:
                 m = hist.shape[1]
                 for j in failed.tolist():
                     self._recover(j, hist[j, m - depth[j]:], outcome, j, frames, record)
+            if self._bodies is not None:
+                self._bodies.hold(frames.current, record)
             if not pts.all_active() and self.params.reacquire_radius > 0:
                 # Points lost before this frame whose next search is due (those
                 # that went in this frame were searched for in it).

@@ -1,0 +1,346 @@
+"""A group's whole body, followed frame by frame as one turning template.
+
+A group's points (one animal, one body) move together, but each point's own
+window sees only a little of it: when the body turns, those windows stop
+matching their references, and a window inside a uniform region (a fly's
+thorax or abdomen) slides within it. The body as a whole is far larger and
+keeps its look while it turns, so it is matched as one: the region around the
+group's points where they were placed is cut from that frame, turned in steps
+of ANGLE_STEP degrees, and searched each frame around where the body's motion
+puts it, over the angles within TURN_PER_FRAME of the last. Its pose (centre,
+angle) then says
+
+- where each member should lie: its group prediction (``fantrack.groups``),
+  which judges doubt, seeds re-acquisition and carries points;
+- how far each member's anchor and references must turn: they are cut again,
+  turned, from the point's context where it was placed;
+- where, among the places that match a member's references about equally
+  well, it should be: a matched point more than HOLD_FROM px from its body's
+  prediction moves to the nearest place to it whose likeness is within
+  HOLD_MARGIN of the best nearby.
+
+The pose is the body's own: it never takes its members' matches, so a member
+that drifts cannot turn the body with it.
+"""
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from .groups import group_members
+from .reacquire import nearest_alike
+from .references import turned_bank
+from .status import Status
+
+__all__ = ["Body", "Bodies", "ANGLE_STEP", "TURN_PER_FRAME", "BODY_REACH", "BODY_SURE",
+           "REFIND_STEP", "REFERENCE_TURN", "HOLD_FROM", "HOLD_MARGIN", "HOLD_REACH"]
+
+#: Angles (degrees) between the body's turned templates.
+ANGLE_STEP = 2.0
+#: How far (degrees) the body may turn from one frame to the next.
+TURN_PER_FRAME = 6.0
+#: How far (px) the body's centre may lie from where its motion puts it.
+BODY_REACH = 16
+#: A pose whose NCC is below this says nothing about where the points are
+#: (on the fly clips the body's pose scores 0.69 or more throughout; the
+#: template turned 90 degrees from the body's angle still scores ~0.55).
+BODY_SURE = 0.65
+#: A body not found is looked for at every this many degrees, twice as far
+#: away, at doubling gaps of frames.
+REFIND_STEP = 10.0
+#: A member's anchor and references are turned again once its body has turned
+#: this many degrees (half the spacing of ``fantrack.references.ROTATIONS``)
+#: from the angle they were cut at.
+REFERENCE_TURN = 10.0
+#: A matched member further than this (px) from its body's prediction is
+#: moved to the nearest place to it that matches about as well.
+HOLD_FROM = 3.0
+#: "About as well": an NCC with the member's references within this of the
+#: best of the places searched.
+HOLD_MARGIN = 0.05
+#: The places searched: within the member's distance from the prediction
+#: plus this many px of it.
+HOLD_REACH = 2
+
+
+def _turn(angle):
+    """The 2x2 matrix turning (dx, dy) by ``angle`` degrees counter-clockwise as
+    the image is seen (y down), as OpenCV's ``getRotationMatrix2D`` does."""
+    c, s = math.cos(math.radians(angle)), math.sin(math.radians(angle))
+    return np.array([[c, s], [-s, c]])
+
+
+class Body:
+    """One group's body: its look where it was placed and its pose since.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W)
+        The frame the group's points were placed in.
+    points : ndarray, shape (K, 2)
+        Their (x, y) positions there, K >= 1.
+    frame_index : int
+        That frame's index.
+    size : float
+        The template's half-size is ``size`` times the largest distance of a
+        point from the points' centre (at least 4 px).
+
+    Attributes
+    ----------
+    half : int
+        The template's half-size (px); it is (2 half + 1) square.
+    latest : int
+        The frame the body was last followed into.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(1)
+    >>> f = cv2.GaussianBlur(rng.uniform(0, 255, (120, 120)), (0, 0), 2).astype(np.float32)
+    >>> b = Body(f, np.array([(50.0, 60.0), (70.0, 60.0)]), 0, 0.75)
+    >>> b.follow(np.roll(f, 3, axis=1), 1)                 # moved 3 px right
+    >>> b.where(0, (50.0, 60.0)).tolist()
+    [53.0, 60.0]
+    """
+
+    def __init__(self, frame, points, frame_index, size):
+        points = np.asarray(points, dtype=np.float64)
+        centre = points.mean(axis=0)
+        spread = float(np.max(np.hypot(*(points - centre).T)))
+        self.half = max(int(math.ceil(size * spread)), 4)
+        # The frame around the body, wide enough for the template at any angle.
+        reach = int(math.ceil(self.half * math.sqrt(2.0))) + 2
+        cx, cy = int(round(centre[0])), int(round(centre[1]))
+        self._source = _crop(frame, cx - reach, cy - reach, 2 * reach + 1)
+        self._source_centre = centre - (cx - reach, cy - reach)
+        self._turned = {}
+        self._poses = {frame_index: (float(centre[0]), float(centre[1]), 0.0, 1.0)}
+        self.latest = frame_index
+        self._centre, self._angle, self._velocity = centre.copy(), 0.0, np.zeros(2)
+        # Frames since the body was last found, and the gap to its next wide search.
+        self._missing, self._refind_gap = 0, 1
+
+    def template(self, angle):
+        """The body turned by ``angle`` degrees (counter-clockwise as seen,
+        rounded to ANGLE_STEP): float32, shape (2 half + 1, 2 half + 1), the
+        placed points' centre at its centre."""
+        k = int(round(angle / ANGLE_STEP)) % int(round(360.0 / ANGLE_STEP))
+        if k not in self._turned:
+            side = 2 * self.half + 1
+            m = cv2.getRotationMatrix2D(tuple(map(float, self._source_centre)),
+                                        k * ANGLE_STEP, 1.0)
+            m[:, 2] += self.half - self._source_centre
+            self._turned[k] = cv2.warpAffine(self._source, m, (side, side),
+                                             flags=cv2.INTER_LINEAR,
+                                             borderMode=cv2.BORDER_REFLECT_101)
+        return self._turned[k]
+
+    def follow(self, frame, frame_index):
+        """Find the body in ``frame`` (H, W) and record its pose there.
+
+        Searched within BODY_REACH px of where its motion puts it, at the
+        angles within TURN_PER_FRAME of the last; a body not found there
+        (best NCC below BODY_SURE) is searched at every REFIND_STEP degrees
+        within twice that reach, one frame, two, four... after it was last
+        found. Until it is found again its poses are unsure."""
+        self.latest = frame_index
+        guess = self._centre + self._velocity
+        steps = int(round(TURN_PER_FRAME / ANGLE_STEP))
+        score, centre, angle = self._search(frame, guess, BODY_REACH,
+                                            self._angle + ANGLE_STEP * np.arange(-steps, steps + 1))
+        if score < BODY_SURE:
+            self._missing += 1
+            if self._missing >= self._refind_gap:
+                self._refind_gap *= 2
+                score, centre, angle = self._search(
+                    frame, guess, 2 * BODY_REACH, np.arange(0.0, 360.0, REFIND_STEP))
+        if score < BODY_SURE:
+            # Not found: unsure, left where it was last found.
+            self._poses[frame_index] = (float(guess[0]), float(guess[1]), self._angle, score)
+            self._velocity = np.zeros(2)
+            return
+        if self._missing:
+            self._velocity = np.zeros(2)
+        else:
+            self._velocity = 0.5 * self._velocity + 0.5 * (centre - self._centre)
+        self._missing, self._refind_gap = 0, 1
+        self._centre, self._angle = centre, angle
+        self._poses[frame_index] = (float(centre[0]), float(centre[1]), angle, score)
+
+    def _search(self, frame, guess, reach, angles):
+        """The best (NCC, centre (x, y), angle) of the template at ``angles``
+        within ``reach`` px of (x, y) ``guess`` (NCC -2 where the template does
+        not fit the frame)."""
+        side = 2 * self.half + 1
+        height, width = frame.shape
+        reach = min(reach, (width - side) // 2, (height - side) // 2)
+        if reach < 0:
+            return -2.0, guess, self._angle
+        x0 = min(max(int(round(guess[0])) - self.half - reach, 0), width - side - 2 * reach)
+        y0 = min(max(int(round(guess[1])) - self.half - reach, 0), height - side - 2 * reach)
+        box = np.ascontiguousarray(frame[y0:y0 + side + 2 * reach, x0:x0 + side + 2 * reach],
+                                   dtype=np.float32)
+        best = (-2.0, guess, self._angle)
+        for angle in angles.tolist():
+            _, score, _, (ix, iy) = cv2.minMaxLoc(
+                cv2.matchTemplate(box, self.template(angle), cv2.TM_CCOEFF_NORMED))
+            if np.isfinite(score) and score <= 1.0 + 1e-6 and score > best[0]:
+                best = (float(score), np.array([x0 + ix + self.half, y0 + iy + self.half],
+                                               dtype=np.float64), angle)
+        return best
+
+    def pose(self, frame_index):
+        """(x, y, angle, score) in frame ``frame_index``, or None where it is
+        not kept (:meth:`forget`) or the body was not followed there."""
+        return self._poses.get(frame_index)
+
+    def forget(self, keep):
+        """Drop the poses of frames other than the latest and those in ``keep``."""
+        if len(self._poses) > len(keep) + 1:
+            self._poses = {k: v for k, v in self._poses.items()
+                           if k == self.latest or k in keep}
+
+    def turn(self, since):
+        """How far (degrees, counter-clockwise as seen) the body turned from frame
+        ``since`` to the latest; None where either pose is unknown or unsure."""
+        a, b = self.pose(since), self.pose(self.latest)
+        if a is None or b is None or not (a[3] >= BODY_SURE and b[3] >= BODY_SURE):
+            return None
+        return b[2] - a[2]
+
+    def where(self, since, point):
+        """Where the (x, y) ``point`` of frame ``since`` lies in the latest frame
+        when it moved with the body; None where either pose is unknown or unsure."""
+        turn = self.turn(since)
+        if turn is None:
+            return None
+        a, b = self.pose(since), self.pose(self.latest)
+        offset = np.asarray(point, dtype=np.float64) - (a[0], a[1])
+        return np.array([b[0], b[1]]) + _turn(turn) @ offset
+
+
+def _crop(frame, x0, y0, side):
+    """frame[y0:y0+side, x0:x0+side] as float32, mirrored where it leaves the frame."""
+    height, width = frame.shape
+    inner = frame[max(y0, 0):min(y0 + side, height), max(x0, 0):min(x0 + side, width)]
+    inner = np.ascontiguousarray(inner, dtype=np.float32)
+    return cv2.copyMakeBorder(inner, max(-y0, 0), max(y0 + side - height, 0), max(-x0, 0),
+                              max(x0 + side - width, 0), cv2.BORDER_REFLECT_101)
+
+
+class Bodies:
+    """The bodies of a run's groups and what they do to their members.
+
+    Parameters
+    ----------
+    groups : tuple of tuple of str
+        ``Params.groups``.
+    names : tuple of str
+    params : Params
+        ``body_size`` and the window's half-sizes u, v.
+    points : fantrack.pointstate.PointStates
+    history : fantrack.history.History
+        For where each member was placed.
+    matcher : fantrack.matching.Matcher
+        Cuts a moved member's template.
+
+    Examples
+    --------
+    A tracker given groups holds them (``Params.body_size`` > 0):
+
+    >>> from fantrack import Params, Tracker, synthetic
+    >>> seq = synthetic.turning_body(length=30, seed=1, turn=60.0)
+    >>> tracker = Tracker(Params(groups=(seq.names,)), names=seq.names)
+    >>> _ = tracker.start(seq.frames[:3], seq.points[:3])
+    >>> for frame in seq.frames[3:]:
+    ...     _ = tracker.update(frame)
+    >>> bodies = tracker._bodies
+    >>> bodies.of(0).turn(2)                  # degrees since frame 2: 60 * 27 / 29
+    56.0
+    >>> bool(np.hypot(*(bodies.prediction(0) - seq.points[-1, 0])) < 2)
+    True
+    """
+
+    def __init__(self, groups, names, params, points, history, matcher):
+        self._groups = group_members(groups, names)
+        self._of = np.full(len(names), -1, dtype=np.intp)
+        for b, members in enumerate(self._groups):
+            self._of[members] = b
+        self._grouped = np.flatnonzero(self._of >= 0)
+        self._bodies = [None] * len(self._groups)
+        self._params, self._points, self._history = params, points, history
+        self._matcher = matcher
+
+    def start(self, frame, placed, fits, frame_index):
+        """Bodies from the (J, 2) ``placed`` points in ``frame`` (as given);
+        a group none of whose points ``fit`` has none."""
+        for b, members in enumerate(self._groups):
+            members = members[fits[members]]
+            self._bodies[b] = Body(frame, placed[members], frame_index,
+                                   self._params.body_size) if len(members) else None
+
+    def of(self, j):
+        """Point j's body, or None."""
+        b = self._of[j]
+        return None if b < 0 else self._bodies[b]
+
+    def follow(self, frame, frame_index):
+        """Every body found in ``frame`` (H, W, as given); members whose body
+        turned REFERENCE_TURN degrees from their references' angle get their
+        anchor and references turned anew."""
+        pts, p = self._points, self._params
+        for members, body in zip(self._groups, self._bodies):
+            if body is not None:
+                body.follow(frame, frame_index)
+                body.forget(set(pts.placed_at[members].tolist()))
+        for j in self._grouped.tolist():
+            turn = self.of(j).turn(int(pts.placed_at[j])) if self.of(j) is not None else None
+            if turn is not None and abs(turn - pts.turn[j]) >= REFERENCE_TURN:
+                pts.turned(j, turn, turned_bank(pts.context(j)[0], turn, p.u, p.v))
+
+    def prediction(self, j):
+        """Where point j's body puts it in the latest frame: its position where
+        it was last placed, moved with the body since; None where it has no
+        body, no position there, or an unsure pose then or now."""
+        body = self.of(j)
+        if body is None:
+            return None
+        since = int(self._points.placed_at[j])
+        then = self._history.frame(since).reported[j]
+        if not np.isfinite(then).all():
+            return None
+        return body.where(since, then)
+
+    def hold(self, frame, record):
+        """Matched members in ``record`` further than HOLD_FROM px from their
+        body's prediction move to the nearest place to it that matches their
+        references within HOLD_MARGIN of the best around
+        (``fantrack.reacquire.nearest_alike``); they stay TRACKED, matched on
+        from the window there.
+
+        Parameters
+        ----------
+        frame : ndarray, shape (H, W)
+            The frame as matched, whole.
+        record : fantrack.history.FrameRecord
+            This frame's record, changed in place.
+        """
+        pts = self._points
+        for j in self._grouped.tolist():
+            if record.status[j] not in (Status.TRACKED, Status.CORRECTED):
+                continue
+            predicted = self.prediction(j)
+            if predicted is None:
+                continue
+            distance = float(np.hypot(*(record.tracked[j] - predicted)))
+            if not distance > HOLD_FROM:
+                continue
+            found = nearest_alike(frame, pts.references[j], predicted,
+                                  int(math.ceil(distance)) + HOLD_REACH, HOLD_MARGIN)
+            if found is None:
+                continue
+            point, score = found
+            record.tracked[j] = record.reported[j] = point
+            record.reference_phi[j] = score
+            pts.templates[j] = self._matcher.cut(frame, point)[0]
