@@ -317,7 +317,8 @@ class Bodies:
         body's prediction move to the nearest place to it that matches their
         references within HOLD_MARGIN of the best around
         (``fantrack.reacquire.nearest_alike``); they stay TRACKED, matched on
-        from the window there.
+        from the window there, their likeness unmeasured (NaN: the confidence
+        ``fantrack.confidence.UNMEASURED``).
 
         Parameters
         ----------
@@ -340,7 +341,10 @@ class Bodies:
                                   int(math.ceil(distance)) + HOLD_REACH, HOLD_MARGIN)
             if found is None:
                 continue
-            point, score = found
+            point, _ = found
             record.tracked[j] = record.reported[j] = point
-            record.reference_phi[j] = score
+            # Moved by the body, not by its own match: the confidence model's
+            # evidence was not measured there (even odds; on the fly clip 46%
+            # of the positions held are within 4 px).
+            record.reference_phi[j] = np.nan
             pts.templates[j] = self._matcher.cut(frame, point)[0]
