@@ -9,7 +9,8 @@ for predicted, re-acquired, and matched points whose likeness was not measured.
 Each constant is the fraction of such point-frames within 4 px.
 Fitted on seeds 0-2 of every synthetic condition (the tuning seeds); reported
 as AUROC (confidence against "more than 4 px off") and a reliability curve on
-the report seeds 10-12 and on both fly clips, none of which it saw.
+the report seeds 10-12 and on both fly clips (also with one group per fly),
+none of which it saw.
 """
 from __future__ import annotations
 
@@ -36,8 +37,8 @@ def evidence(case, params=None):
     return [c[keep] for c in cols]
 
 
-def gather(cases):
-    parts = [evidence(c) for c in cases]
+def gather(cases, params=None):
+    parts = [evidence(c, params) for c in cases]
     return [np.concatenate([p[k] for p in parts]) for k in range(5)]
 
 
@@ -96,6 +97,9 @@ def main(argv=None):
         for label, case in (("fly clip", suite.flies_case()), ("second fly clip", suite.pair_case())):
             if case is not None:
                 report(label, gather([case]))
+                # As the accuracy benchmark runs them too: one group per fly.
+                groups = fantrack.Params(groups=suite.animal_groups(case[2]))
+                report(f"{label}, one group per fly", gather([case], groups))
 
 
 if __name__ == "__main__":

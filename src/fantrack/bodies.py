@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 
 from .groups import group_members
-from .reacquire import nearest_alike
+from .reacquire import crop_mirrored, nearest_alike
 from .references import turned_bank
 from .status import Status
 
@@ -112,7 +112,7 @@ class Body:
         # The frame around the body, wide enough for the template at any angle.
         reach = int(math.ceil(self.half * math.sqrt(2.0))) + 2
         cx, cy = int(round(centre[0])), int(round(centre[1]))
-        self._source = _crop(frame, cx - reach, cy - reach, 2 * reach + 1)
+        self._source = crop_mirrored(frame, cx - reach, cx + reach, cy - reach, cy + reach)
         self._source_centre = centre - (cx - reach, cy - reach)
         self._turned = {}
         self._poses = {frame_index: (float(centre[0]), float(centre[1]), 0.0, 1.0)}
@@ -218,15 +218,6 @@ class Body:
         a, b = self.pose(since), self.pose(self.latest)
         offset = np.asarray(point, dtype=np.float64) - (a[0], a[1])
         return np.array([b[0], b[1]]) + _turn(turn) @ offset
-
-
-def _crop(frame, x0, y0, side):
-    """frame[y0:y0+side, x0:x0+side] as float32, mirrored where it leaves the frame."""
-    height, width = frame.shape
-    inner = frame[max(y0, 0):min(y0 + side, height), max(x0, 0):min(x0 + side, width)]
-    inner = np.ascontiguousarray(inner, dtype=np.float32)
-    return cv2.copyMakeBorder(inner, max(-y0, 0), max(y0 + side - height, 0), max(-x0, 0),
-                              max(x0 + side - width, 0), cv2.BORDER_REFLECT_101)
 
 
 class Bodies:

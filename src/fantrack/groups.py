@@ -1,9 +1,12 @@
 """Points that belong together: one body, one animal, one limb.
 
-A point whose match is doubtful, or that has none, is looked for where the
-confident points of its group put it: the similarity transform (rotation,
-uniform scale, shift) that carries them from where they were when the point
-was last placed to where they are now, applied to the point's position then.
+A point whose match is doubtful, or that has none, is looked for where its
+group puts it: where the group's body (``fantrack.bodies``, matched as a whole)
+has carried it since the point was last placed, or, where the body's pose is
+unsure or bodies are off, where the confident points of its group put it: the
+similarity transform (rotation, uniform scale, shift) that carries them from
+where they were when the point was last placed to where they are now, applied
+to the point's position then.
 Without such a group, a point linked to confident partners (joints joined by
 a segment) is looked for at the segment's length from each, in the direction
 its own estimate lies.
@@ -181,6 +184,8 @@ class Groups:
         For the positions in that frame.
     links : tuple of tuple of str
         ``Params.links``.
+    bodies : fantrack.bodies.Bodies, optional
+        The groups' bodies, followed into the frame of the record asked about.
 
     Examples
     --------
@@ -218,9 +223,10 @@ class Groups:
         return sure & np.isfinite(then[members]).all(axis=1)
 
     def prediction(self, j, record):
-        """Where point j's group puts it in the frame of ``record``, or else
-        its links (None without either, or without confident members and
-        partners that had a position where j was last placed)."""
+        """Where point j's group puts it in the frame of ``record``: by its body
+        (``bodies``) where that is sure, else by the group's confident members,
+        or else its links (None without either, or without confident members
+        and partners that had a position where j was last placed)."""
         members = self._others[j]
         if len(members) == 0 and len(self._partners[j]) == 0:
             return None                 # (before reading the frame it was placed in)

@@ -14,7 +14,7 @@ from typing import NamedTuple, Optional
 import cv2
 import numpy as np
 
-__all__ = ["Match", "search", "nearest_alike", "SAME_PEAK", "COARSE_PEAKS", "COARSE_RADIUS"]
+__all__ = ["Match", "search", "nearest_alike", "crop_mirrored", "SAME_PEAK", "COARSE_PEAKS", "COARSE_RADIUS"]
 
 #: A second peak closer than this (px) to the best is the same peak.
 SAME_PEAK = 3
@@ -62,8 +62,15 @@ def _peaks(scores, count, apart):
     return found
 
 
-def _crop(frame, x0, x1, y0, y1):
-    """frame[y0:y1+1, x0:x1+1] as float32, mirrored where it leaves the frame."""
+def crop_mirrored(frame, x0, x1, y0, y1):
+    """frame[y0:y1+1, x0:x1+1] as float32, mirrored where it leaves the frame.
+
+    Examples
+    --------
+    >>> f = np.arange(16.0).reshape(4, 4)
+    >>> crop_mirrored(f, -1, 1, 2, 3).tolist()          # one column left of the frame
+    [[9.0, 8.0, 9.0], [13.0, 12.0, 13.0]]
+    """
     height, width = frame.shape
     inner = frame[max(y0, 0):min(y1, height - 1) + 1, max(x0, 0):min(x1, width - 1) + 1]
     inner = np.ascontiguousarray(inner, dtype=np.float32)
@@ -77,7 +84,7 @@ def _coarse_guesses(frame, contexts, x0, x1, y0, y1):
     guesses at full resolution, best first."""
     rows, cols = contexts.shape[1:]
     cv_, cu = rows // 2, cols // 2
-    coarse = cv2.pyrDown(_crop(frame, x0 - cu, x1 + cu, y0 - cv_, y1 + cv_))
+    coarse = cv2.pyrDown(crop_mirrored(frame, x0 - cu, x1 + cu, y0 - cv_, y1 + cv_))
     refs = [cv2.pyrDown(np.ascontiguousarray(c, dtype=np.float32)) for c in contexts]
     if coarse.shape[0] < refs[0].shape[0] or coarse.shape[1] < refs[0].shape[1]:
         return []

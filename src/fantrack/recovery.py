@@ -178,6 +178,8 @@ class Recovery:
     history : fantrack.history.History
     schedule : fantrack.smoothing.SmoothingSchedule
         Told about every point a person places.
+    bodies : fantrack.bodies.Bodies, optional
+        The groups' bodies: where they put their members.
 
     Examples
     --------
