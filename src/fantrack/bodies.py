@@ -35,7 +35,7 @@ from .references import turned_bank
 from .status import Status
 
 __all__ = ["Body", "Bodies", "ANGLE_STEP", "TURN_PER_FRAME", "BODY_REACH", "BODY_SURE",
-           "REFIND_STEP", "REFERENCE_TURN", "HOLD_FROM", "HOLD_MARGIN", "HOLD_REACH"]
+           "REFIND_STEP", "COARSE_SLACK", "REFERENCE_TURN", "HOLD_FROM", "HOLD_MARGIN", "HOLD_REACH"]
 
 #: Angles (degrees) between the body's turned templates.
 ANGLE_STEP = 2.0
@@ -43,6 +43,8 @@ ANGLE_STEP = 2.0
 TURN_PER_FRAME = 6.0
 #: How far (px) the body's centre may lie from where its motion puts it.
 BODY_REACH = 16
+#: How far (px) from the place found at half resolution the whole templates look.
+COARSE_SLACK = 2
 #: A pose whose NCC is below this says nothing about where the points are
 #: (on the fly clips the body's pose scores 0.69 or more throughout; the
 #: template turned 90 degrees from the body's angle still scores ~0.55).
@@ -63,6 +65,11 @@ HOLD_MARGIN = 0.05
 #: The places searched: within the member's distance from the prediction
 #: plus this many px of it.
 HOLD_REACH = 2
+
+
+def _valid(score):
+    """Whether an NCC from OpenCV is one (flat windows give NaN or out of range)."""
+    return bool(np.isfinite(score)) and score <= 1.0 + 1e-6
 
 
 def _turn(angle):
@@ -114,7 +121,7 @@ class Body:
         cx, cy = int(round(centre[0])), int(round(centre[1]))
         self._source = crop_mirrored(frame, cx - reach, cx + reach, cy - reach, cy + reach)
         self._source_centre = centre - (cx - reach, cy - reach)
-        self._turned = {}
+        self._turned, self._halved = {}, {}
         self._poses = {frame_index: (float(centre[0]), float(centre[1]), 0.0, 1.0)}
         self.latest = frame_index
         self._centre, self._angle, self._velocity = centre.copy(), 0.0, np.zeros(2)
@@ -171,7 +178,13 @@ class Body:
     def _search(self, frame, guess, reach, angles):
         """The best (NCC, centre (x, y), angle) of the template at ``angles``
         within ``reach`` px of (x, y) ``guess`` (NCC -2 where the template does
-        not fit the frame)."""
+        not fit the frame).
+
+        Coarse to fine: the box and the templates halved (``cv2.pyrDown``)
+        find the angle and the place to a pixel or two; the whole templates
+        at that angle and its two neighbours then settle both within
+        COARSE_SLACK px. A large body costs a few per cent of what matching
+        it whole at every angle would."""
         side = 2 * self.half + 1
         height, width = frame.shape
         reach = min(reach, (width - side) // 2, (height - side) // 2)
@@ -181,14 +194,36 @@ class Body:
         y0 = min(max(int(round(guess[1])) - self.half - reach, 0), height - side - 2 * reach)
         box = np.ascontiguousarray(frame[y0:y0 + side + 2 * reach, x0:x0 + side + 2 * reach],
                                    dtype=np.float32)
-        best = (-2.0, guess, self._angle)
+        coarse_box = cv2.pyrDown(box)
+        coarse = (-2.0, 0, 0, self._angle)
         for angle in angles.tolist():
             _, score, _, (ix, iy) = cv2.minMaxLoc(
-                cv2.matchTemplate(box, self.template(angle), cv2.TM_CCOEFF_NORMED))
-            if np.isfinite(score) and score <= 1.0 + 1e-6 and score > best[0]:
-                best = (float(score), np.array([x0 + ix + self.half, y0 + iy + self.half],
-                                               dtype=np.float64), angle)
+                cv2.matchTemplate(coarse_box, self._coarse(angle), cv2.TM_CCOEFF_NORMED))
+            if _valid(score) and score > coarse[0]:
+                coarse = (score, 2 * ix, 2 * iy, angle)
+        if coarse[0] <= -2.0:
+            return -2.0, guess, self._angle
+        _, cx, cy, angle = coarse
+        # The whole templates, within COARSE_SLACK px of the coarse place.
+        fx0, fy0 = max(cx - COARSE_SLACK, 0), max(cy - COARSE_SLACK, 0)
+        fx1, fy1 = min(cx + COARSE_SLACK, 2 * reach), min(cy + COARSE_SLACK, 2 * reach)
+        near = box[fy0:fy1 + side, fx0:fx1 + side]
+        best = (-2.0, guess, self._angle)
+        for turn in (angle - ANGLE_STEP, angle, angle + ANGLE_STEP):
+            _, score, _, (ix, iy) = cv2.minMaxLoc(
+                cv2.matchTemplate(near, self.template(turn), cv2.TM_CCOEFF_NORMED))
+            if _valid(score) and score > best[0]:
+                best = (float(score), np.array([x0 + fx0 + ix + self.half,
+                                                y0 + fy0 + iy + self.half], dtype=np.float64),
+                        turn)
         return best
+
+    def _coarse(self, angle):
+        """:meth:`template` halved (``cv2.pyrDown``)."""
+        k = int(round(angle / ANGLE_STEP)) % int(round(360.0 / ANGLE_STEP))
+        if k not in self._halved:
+            self._halved[k] = cv2.pyrDown(self.template(angle))
+        return self._halved[k]
 
     def pose(self, frame_index):
         """(x, y, angle, score) in frame ``frame_index``, or None where it is
