@@ -9,7 +9,7 @@ import pytest
 
 import fantrack
 from fantrack import Params, synthetic, track
-from fantrack.bodies import BODY_SURE, Body
+from fantrack.bodies import BODY_SURE, TEMPLATES_KEPT, Body
 from fantrack.metrics import point_errors
 from fantrack.reacquire import nearest_alike
 from fantrack.references import context_bank, reference_bank, turned_bank
@@ -66,6 +66,16 @@ def test_a_body_larger_than_the_frame_is_never_sure():
     body = Body(f, np.array([(2.0, 20.0), (38.0, 20.0)]), 0, 2.0)
     body.follow(f, 1)
     assert body.pose(1)[3] < BODY_SURE and body.where(0, (20.0, 20.0)) is None
+
+
+def test_a_body_that_turns_round_and_round_keeps_a_bounded_set_of_templates():
+    seq = synthetic.turning_body(length=120, seed=3, turn=540.0)   # 4.5 degrees a frame
+    body = Body(seq.frames[0], seq.points[0], 0, 0.75)
+    for t in range(1, len(seq.frames)):
+        body.follow(seq.frames[t], t)
+        assert len(body._turned) <= TEMPLATES_KEPT and len(body._halved) <= TEMPLATES_KEPT
+    _, true_angle = _truth_pose(seq, len(seq.frames) - 1)
+    assert abs((body.pose(len(seq.frames) - 1)[2] - true_angle + 180.0) % 360.0 - 180.0) <= 3.0
 
 
 def test_a_body_keeps_only_the_poses_asked_for():

@@ -35,7 +35,7 @@ from .references import turned_bank
 from .status import Status
 
 __all__ = ["Body", "Bodies", "ANGLE_STEP", "TURN_PER_FRAME", "BODY_REACH", "BODY_SURE",
-           "REFIND_STEP", "COARSE_SLACK", "REFERENCE_TURN", "HOLD_FROM", "HOLD_MARGIN", "HOLD_REACH"]
+           "REFIND_STEP", "COARSE_SLACK", "TEMPLATES_KEPT", "REFERENCE_TURN", "HOLD_FROM", "HOLD_MARGIN", "HOLD_REACH"]
 
 #: Angles (degrees) between the body's turned templates.
 ANGLE_STEP = 2.0
@@ -45,6 +45,8 @@ TURN_PER_FRAME = 6.0
 BODY_REACH = 16
 #: How far (px) from the place found at half resolution the whole templates look.
 COARSE_SLACK = 2
+#: Turned templates kept at once (a wide search needs 36, a frame 7 + 3).
+TEMPLATES_KEPT = 64
 #: A pose whose NCC is below this says nothing about where the points are
 #: (on the fly clips the body's pose scores 0.69 or more throughout; the
 #: template turned 90 degrees from the body's angle still scores ~0.55).
@@ -134,6 +136,11 @@ class Body:
         placed points' centre at its centre."""
         k = int(round(angle / ANGLE_STEP)) % int(round(360.0 / ANGLE_STEP))
         if k not in self._turned:
+            if len(self._turned) >= TEMPLATES_KEPT:
+                # A body that turned far: the angles it left behind go (memory
+                # stays bounded however large the body).
+                self._turned.clear()
+                self._halved.clear()
             side = 2 * self.half + 1
             m = cv2.getRotationMatrix2D(tuple(map(float, self._source_centre)),
                                         k * ANGLE_STEP, 1.0)
