@@ -116,6 +116,7 @@ def test_nearest_alike_finds_nothing_in_a_flat_box_or_off_the_frame():
     ref = np.random.default_rng(1).uniform(0, 1, (1, 9, 9))
     assert nearest_alike(flat, ref, (20.0, 20.0), 5, 0.05) is None
     assert nearest_alike(flat, ref, (-50.0, 20.0), 5, 0.05) is None
+    assert nearest_alike(flat, ref, (np.nan, 20.0), 5, 0.05) is None
 
 
 def _within_4(seq, params):
@@ -136,6 +137,14 @@ def test_a_group_followed_as_a_body_tracks_a_turning_animal_better():
             without.append(_within_4(seq, params.replace(body_size=0.0)))
     assert np.mean(with_body) >= 0.9, with_body
     assert np.mean(with_body) >= np.mean(without) + 0.08, (with_body, without)
+
+
+@pytest.mark.parametrize("bad, message", [(dict(length=0), "length=0"),
+                                          (dict(noise=-1.0), "noise=-1.0"),
+                                          (dict(size=(50, 240)), r"size=\(50, 240\)")])
+def test_the_turning_animal_refuses_bad_options(bad, message):
+    with pytest.raises(ValueError, match=message):
+        synthetic.turning_body(**bad)
 
 
 def test_body_size_is_validated_and_zero_turns_bodies_off():

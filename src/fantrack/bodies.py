@@ -35,7 +35,8 @@ from .references import turned_bank
 from .status import Status
 
 __all__ = ["Body", "Bodies", "ANGLE_STEP", "TURN_PER_FRAME", "BODY_REACH", "BODY_SURE",
-           "REFIND_STEP", "COARSE_SLACK", "TEMPLATES_KEPT", "REFERENCE_TURN", "HOLD_FROM", "HOLD_MARGIN", "HOLD_REACH"]
+           "REFIND_STEP", "COARSE_SLACK", "TEMPLATES_KEPT", "REFERENCE_TURN", "HOLD_FROM",
+           "HOLD_MARGIN", "HOLD_REACH"]
 
 #: Angles (degrees) between the body's turned templates.
 ANGLE_STEP = 2.0
@@ -161,8 +162,8 @@ class Body:
         self.latest = frame_index
         guess = self._centre + self._velocity
         steps = int(round(TURN_PER_FRAME / ANGLE_STEP))
-        score, centre, angle = self._search(frame, guess, BODY_REACH,
-                                            self._angle + ANGLE_STEP * np.arange(-steps, steps + 1))
+        near = self._angle + ANGLE_STEP * np.arange(-steps, steps + 1)
+        score, centre, angle = self._search(frame, guess, BODY_REACH, near)
         if score < BODY_SURE:
             self._missing += 1
             if self._missing >= self._refind_gap:
@@ -328,7 +329,8 @@ class Bodies:
                 body.follow(frame, frame_index)
                 body.forget(set(pts.placed_at[members].tolist()))
         for j in self._grouped.tolist():
-            turn = self.of(j).turn(int(pts.placed_at[j])) if self.of(j) is not None else None
+            body = self.of(j)
+            turn = None if body is None else body.turn(int(pts.placed_at[j]))
             if turn is not None and abs(turn - pts.turn[j]) >= REFERENCE_TURN:
                 pts.turned(j, turn, turned_bank(pts.context(j)[0], turn, p.u, p.v))
 
@@ -349,8 +351,9 @@ class Bodies:
         """Matched members in ``record`` further than HOLD_FROM px from their
         body's prediction move to the nearest place to it that matches their
         references within HOLD_MARGIN of the best around
-        (``fantrack.reacquire.nearest_alike``); they stay TRACKED, matched on
-        from the window there, their likeness unmeasured (NaN: the confidence
+        (``fantrack.reacquire.nearest_alike``), unless that is where they
+        are; those moved stay TRACKED, matched on from the window there, their
+        likeness unmeasured (NaN: the confidence
         ``fantrack.confidence.UNMEASURED``).
 
         Parameters
@@ -375,9 +378,11 @@ class Bodies:
             if found is None:
                 continue
             point, _ = found
+            if np.hypot(*(point - record.tracked[j])) < 0.5:
+                continue                    # its own match is the place: it stands
             record.tracked[j] = record.reported[j] = point
             # Moved by the body, not by its own match: the confidence model's
-            # evidence was not measured there (even odds; on the fly clip 46%
-            # of the positions held are within 4 px).
+            # evidence was not measured there (even odds; on the fly clip
+            # 45% of the positions moved are within 4 px).
             record.reference_phi[j] = np.nan
             pts.templates[j] = self._matcher.cut(frame, point)[0]

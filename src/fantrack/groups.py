@@ -133,7 +133,8 @@ def check_links(links, names):
 
 
 def group_members(groups, names):
-    """Each group's point indices, in the order of ``names``' groups.
+    """Each group's point indices (into ``names``), the groups and their
+    members in the order given.
 
     Raises
     ------

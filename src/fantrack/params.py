@@ -91,8 +91,9 @@ class Params:
     groups : tuple of tuple of str
         Points that belong together (one body, one animal), by name: a
         doubtful or lost point is searched for where its group puts it (its
-        body, see ``body_size``, else its confident points; ``fantrack.groups``). Each group holds two or more
-        names; a point belongs to one group at most. Empty: no groups.
+        body, see ``body_size``, else its confident points;
+        ``fantrack.groups``). Each group holds two or more names; a point
+        belongs to one group at most. Empty: no groups.
     links : tuple of tuple of str
         Pairs of points joined by a segment (a limb: knee and ankle), by
         name: the segment keeps the length it had where the two were last

@@ -9,12 +9,14 @@ never wins. OpenCV's normalised correlation does the matching.
 """
 from __future__ import annotations
 
+import math
 from typing import NamedTuple, Optional
 
 import cv2
 import numpy as np
 
-__all__ = ["Match", "search", "nearest_alike", "crop_mirrored", "SAME_PEAK", "COARSE_PEAKS", "COARSE_RADIUS"]
+__all__ = ["Match", "search", "nearest_alike", "crop_mirrored", "SAME_PEAK", "COARSE_PEAKS",
+           "COARSE_RADIUS"]
 
 #: A second peak closer than this (px) to the best is the same peak.
 SAME_PEAK = 3
@@ -181,8 +183,9 @@ def nearest_alike(frame, references, centre, radius, margin):
     Returns
     -------
     (point, score) or None
-        ``point`` (x, y) float64 whole pixels and its NCC; None when no window
-        of the box fits the frame or none correlates positively (a flat box).
+        ``point`` (x, y) float64 whole pixels and its NCC; None when ``centre``
+        is not finite, no window of the box fits the frame or none correlates
+        positively (a flat box).
 
     Examples
     --------
@@ -196,6 +199,8 @@ def nearest_alike(frame, references, centre, radius, margin):
     v, u = wv // 2, wu // 2
     height, width = frame.shape
     cx, cy = float(centre[0]), float(centre[1])
+    if not (math.isfinite(cx) and math.isfinite(cy)):
+        return None
     ix, iy = int(round(cx)), int(round(cy))
     x0, x1 = max(ix - radius, u), min(ix + radius, width - 1 - u)
     y0, y1 = max(iy - radius, v), min(iy + radius, height - 1 - v)

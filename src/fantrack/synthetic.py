@@ -187,7 +187,18 @@ def turning_body(length=120, seed=0, turn=180.0, speed=1.5, size=(320, 240), noi
     >>> seq.frames.shape, seq.points.shape, seq.names[0]
     ((3, 240, 320), (3, 6, 2), 'front')
     """
+    checks = {"length": (length, 1, 10**6), "turn": (turn, -10**4, 10**4),
+              "speed": (speed, 0, 50), "noise": (noise, 0, 255)}
+    for name, (value, lo, hi) in checks.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not math.isfinite(value) or not lo <= value <= hi:
+            raise ValueError(f"{name}={value!r} must be a number in [{lo}, {hi}]")
+    if isinstance(length, float) and not length.is_integer():
+        raise ValueError(f"length={length!r} must be a whole number of frames")
     width, height = size
+    if not (100 <= width <= 8192 and 100 <= height <= 8192):
+        raise ValueError(f"size={size!r} must be (W, H) with each in [100, 8192]")
+    length = int(length)
     rng = np.random.default_rng(seed)
     floor = 0.35 * _background(rng, height, width, True) + 10.0
     half = 48
