@@ -39,7 +39,7 @@ def test_a_body_is_followed_through_a_half_turn(seed):
 
 
 def test_a_body_that_jumped_beyond_its_search_is_found_again_by_the_wide_search():
-    # Frame 40 of a slow walk: 90 degrees turned, about 12 px away; the local
+    # Frame 40 of a slow walk: 90 degrees turned, about 11 px away; the local
     # search (6 degrees a frame) cannot reach it, the wide one (every 10 degrees) does.
     seq = synthetic.turning_body(length=81, seed=5, turn=180.0, speed=0.3)
     body = Body(seq.frames[0], seq.points[0], 0, 0.75)
