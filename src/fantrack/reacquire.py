@@ -15,8 +15,8 @@ from typing import NamedTuple, Optional
 import cv2
 import numpy as np
 
-__all__ = ["Match", "search", "nearest_alike", "crop_mirrored", "SAME_PEAK", "COARSE_PEAKS",
-           "COARSE_RADIUS"]
+__all__ = ["Match", "search", "nearest_alike", "crop_mirrored", "ncc_scores", "SAME_PEAK",
+           "COARSE_PEAKS", "COARSE_RADIUS"]
 
 #: A second peak closer than this (px) to the best is the same peak.
 SAME_PEAK = 3
@@ -42,9 +42,40 @@ class Match(NamedTuple):
     second: float
 
 
-def _scores(box, references):
+def _box(frame, wv, wu, cx, cy, radius):
+    """The frame around every (wv, wu) window centred within ``radius`` px (a
+    square) of whole pixel (cx, cy) that fits the frame, float32, and the
+    range of those centres: (box, x0, x1, y0, y1); None where none fits."""
+    v, u = wv // 2, wu // 2
+    height, width = frame.shape
+    x0, x1 = max(cx - radius, u), min(cx + radius, width - 1 - u)
+    y0, y1 = max(cy - radius, v), min(cy + radius, height - 1 - v)
+    if x0 > x1 or y0 > y1:
+        return None
+    box = np.ascontiguousarray(frame[y0 - v:y1 + v + 1, x0 - u:x1 + u + 1], dtype=np.float32)
+    return box, x0, x1, y0, y1
+
+
+def ncc_scores(box, references):
     """Best NCC over the references at every window position of ``box``; flat
-    windows (NaN or out-of-range values in OpenCV) score -1."""
+    windows (NaN or out-of-range values in OpenCV) score -1.
+
+    Parameters
+    ----------
+    box : ndarray of float32, shape (H, W)
+    references : sequence of ndarray of float32, each shape (h, w)
+
+    Returns
+    -------
+    ndarray, shape (H - h + 1, W - w + 1)
+
+    Examples
+    --------
+    >>> box = np.zeros((5, 5), np.float32); box[2, 2] = 1.0
+    >>> s = ncc_scores(box, [box[1:4, 1:4].copy()])
+    >>> s.shape, float(s[1, 1])
+    ((3, 3), 1.0)
+    """
     scores = np.max([cv2.matchTemplate(box, r, cv2.TM_CCOEFF_NORMED) for r in references], axis=0)
     return np.where(np.isfinite(scores) & (np.abs(scores) <= 1.0 + 1e-6), scores, -1.0)
 
@@ -93,7 +124,7 @@ def _coarse_guesses(frame, contexts, x0, x1, y0, y1):
     # Coarse pixel i is full pixel 2i, and a context's centre 2u its coarse
     # pixel u: a coarse window at (ix, iy) puts the point at (x0 + 2 ix, y0 + 2 iy).
     return [(x0 + 2 * ix, y0 + 2 * iy)
-            for iy, ix in _peaks(_scores(coarse, refs), COARSE_PEAKS, 2)]
+            for iy, ix in _peaks(ncc_scores(coarse, refs), COARSE_PEAKS, 2)]
 
 
 def search(frame, references, centre, radius, contexts=None) -> Optional[Match]:
@@ -130,17 +161,14 @@ def search(frame, references, centre, radius, contexts=None) -> Optional[Match]:
     ([20, 40], 1.0, True)
     """
     k, wv, wu = references.shape
-    v, u = wv // 2, wu // 2
-    height, width = frame.shape
     cx, cy = int(round(float(centre[0]))), int(round(float(centre[1])))
-    x0, x1 = max(cx - radius, u), min(cx + radius, width - 1 - u)
-    y0, y1 = max(cy - radius, v), min(cy + radius, height - 1 - v)
-    if x0 > x1 or y0 > y1:
+    found = _box(frame, wv, wu, cx, cy, radius)
+    if found is None:
         return None
-    box = np.ascontiguousarray(frame[y0 - v:y1 + v + 1, x0 - u:x1 + u + 1], dtype=np.float32)
+    box, x0, x1, y0, y1 = found
     refs = np.ascontiguousarray(references, dtype=np.float32)
     if contexts is None or radius <= COARSE_RADIUS:
-        scores = _scores(box, refs)
+        scores = ncc_scores(box, refs)
         peaks = _peaks(scores, 2, SAME_PEAK)
         iy, ix = peaks[0] if peaks else (cy - y0, cx - x0)
         return Match(np.array([x0 + ix, y0 + iy]), float(scores[iy, ix]) if peaks else -1.0,
@@ -153,7 +181,7 @@ def search(frame, references, centre, radius, contexts=None) -> Optional[Match]:
         # Full-resolution scores around the guess: its own peak and any nearby.
         rx0, rx1 = max(gx - reach, x0), min(gx + reach, x1)
         ry0, ry1 = max(gy - reach, y0), min(gy + reach, y1)
-        scores = _scores(box[ry0 - y0:ry1 - y0 + wv, rx0 - x0:rx1 - x0 + wu], refs)
+        scores = ncc_scores(box[ry0 - y0:ry1 - y0 + wv, rx0 - x0:rx1 - x0 + wu], refs)
         refined += [(float(scores[iy, ix]), rx0 + ix, ry0 + iy)
                     for iy, ix in _peaks(scores, 2, SAME_PEAK)]
     if not refined:
@@ -196,18 +224,14 @@ def nearest_alike(frame, references, centre, radius, margin):
     ([20.0, 20.0], 1.0)
     """
     k, wv, wu = references.shape
-    v, u = wv // 2, wu // 2
-    height, width = frame.shape
     cx, cy = float(centre[0]), float(centre[1])
     if not (math.isfinite(cx) and math.isfinite(cy)):
         return None
-    ix, iy = int(round(cx)), int(round(cy))
-    x0, x1 = max(ix - radius, u), min(ix + radius, width - 1 - u)
-    y0, y1 = max(iy - radius, v), min(iy + radius, height - 1 - v)
-    if x0 > x1 or y0 > y1:
+    found = _box(frame, wv, wu, int(round(cx)), int(round(cy)), radius)
+    if found is None:
         return None
-    box = np.ascontiguousarray(frame[y0 - v:y1 + v + 1, x0 - u:x1 + u + 1], dtype=np.float32)
-    scores = _scores(box, np.ascontiguousarray(references, dtype=np.float32))
+    box, x0, _, y0, _ = found
+    scores = ncc_scores(box, np.ascontiguousarray(references, dtype=np.float32))
     best = float(scores.max())
     if not best > 0.0:
         return None
