@@ -30,8 +30,8 @@ import cv2
 import numpy as np
 
 from .groups import group_members
-from .reacquire import crop_mirrored, nearest_alike
-from .references import turned_bank
+from .reacquire import crop_mirrored, ncc_scores, nearest_alike
+from .references import turn_matrix, turned_bank
 from .status import Status
 
 __all__ = ["Body", "Bodies", "ANGLE_STEP", "TURN_PER_FRAME", "BODY_REACH", "BODY_SURE",
@@ -70,16 +70,12 @@ HOLD_MARGIN = 0.05
 HOLD_REACH = 2
 
 
-def _valid(score):
-    """Whether an NCC from OpenCV is one (flat windows give NaN or out of range)."""
-    return bool(np.isfinite(score)) and score <= 1.0 + 1e-6
-
-
-def _turn(angle):
-    """The 2x2 matrix turning (dx, dy) by ``angle`` degrees counter-clockwise as
-    the image is seen (y down), as OpenCV's ``getRotationMatrix2D`` does."""
-    c, s = math.cos(math.radians(angle)), math.sin(math.radians(angle))
-    return np.array([[c, s], [-s, c]])
+def _best(scores):
+    """The best of ``ncc_scores``' map: (NCC, column, row); NCC -2 where no
+    window has one (all flat)."""
+    iy, ix = np.unravel_index(int(np.argmax(scores)), scores.shape)
+    score = float(scores[iy, ix])
+    return (score if score > -1.0 else -2.0), int(ix), int(iy)
 
 
 class Body:
@@ -205,9 +201,8 @@ class Body:
         coarse_box = cv2.pyrDown(box)
         coarse = (-2.0, 0, 0, self._angle)
         for angle in angles.tolist():
-            _, score, _, (ix, iy) = cv2.minMaxLoc(
-                cv2.matchTemplate(coarse_box, self._coarse(angle), cv2.TM_CCOEFF_NORMED))
-            if _valid(score) and score > coarse[0]:
+            score, ix, iy = _best(ncc_scores(coarse_box, (self._coarse(angle),)))
+            if score > coarse[0]:
                 coarse = (score, 2 * ix, 2 * iy, angle)
         if coarse[0] <= -2.0:
             return -2.0, guess, self._angle
@@ -218,10 +213,9 @@ class Body:
         near = box[fy0:fy1 + side, fx0:fx1 + side]
         best = (-2.0, guess, self._angle)
         for turn in (angle - ANGLE_STEP, angle, angle + ANGLE_STEP):
-            _, score, _, (ix, iy) = cv2.minMaxLoc(
-                cv2.matchTemplate(near, self.template(turn), cv2.TM_CCOEFF_NORMED))
-            if _valid(score) and score > best[0]:
-                best = (float(score), np.array([x0 + fx0 + ix + self.half,
+            score, ix, iy = _best(ncc_scores(near, (self.template(turn),)))
+            if score > best[0]:
+                best = (score, np.array([x0 + fx0 + ix + self.half,
                                                 y0 + fy0 + iy + self.half], dtype=np.float64),
                         turn)
         return best
@@ -260,7 +254,7 @@ class Body:
             return None
         a, b = self.pose(since), self.pose(self.latest)
         offset = np.asarray(point, dtype=np.float64) - (a[0], a[1])
-        return np.array([b[0], b[1]]) + _turn(turn) @ offset
+        return np.array([b[0], b[1]]) + turn_matrix(turn) @ offset
 
 
 class Bodies:
@@ -305,6 +299,7 @@ class Bodies:
         self._bodies = [None] * len(self._groups)
         self._params, self._points, self._history = params, points, history
         self._matcher = matcher
+        self._placed = {}
 
     def start(self, frame, placed, fits, frame_index):
         """Bodies from the (J, 2) ``placed`` points in ``frame`` (as given);
@@ -324,6 +319,7 @@ class Bodies:
         turned REFERENCE_TURN degrees from their references' angle get their
         anchor and references turned anew."""
         pts, p = self._points, self._params
+        self._placed = {}
         for members, body in zip(self._groups, self._bodies):
             if body is not None:
                 body.follow(frame, frame_index)
@@ -342,12 +338,22 @@ class Bodies:
         if body is None:
             return None
         since = int(self._points.placed_at[j])
-        then = self._history.frame(since).reported[j]
+        then = self._placed_positions(since)[j]
         if not np.isfinite(then).all():
             return None
         return body.where(since, then)
 
-    def hold(self, frame, record):
+    def _placed_positions(self, since):
+        """Frame ``since``'s reported positions (J, 2), read once per frame
+        followed: every member's prediction, several times a frame (doubt,
+        hold), reads the frame it was placed in, and a settled frame comes
+        back as a fresh copy each time."""
+        found = self._placed.get(since)
+        if found is None:
+            found = self._placed[since] = self._history.frame(since).reported
+        return found
+
+    def hold(self, frames, record):
         """Matched members in ``record`` further than HOLD_FROM px from their
         body's prediction move to the nearest place to it that matches their
         references within HOLD_MARGIN of the best around
@@ -358,8 +364,9 @@ class Bodies:
 
         Parameters
         ----------
-        frame : ndarray, shape (H, W)
-            The frame as matched, whole.
+        frames : fantrack.recovery.FramePair
+            Its ``current`` (the frame as matched, whole: presmoothed where
+            the run is) is made only when a member is that far.
         record : fantrack.history.FrameRecord
             This frame's record, changed in place.
         """
@@ -373,6 +380,7 @@ class Bodies:
             distance = float(np.hypot(*(record.tracked[j] - predicted)))
             if not distance > HOLD_FROM:
                 continue
+            frame = frames.current
             found = nearest_alike(frame, pts.references[j], predicted,
                                   int(math.ceil(distance)) + HOLD_REACH, HOLD_MARGIN)
             if found is None:

@@ -231,13 +231,13 @@ class Groups:
         members = self._others[j]
         if len(members) == 0 and len(self._partners[j]) == 0:
             return None                 # (before reading the frame it was placed in)
-        then = self._history.frame(self._points.placed_at[j]).reported
-        if not np.isfinite(then[j]).all():
-            return None
         if self._bodies is not None:
             by_body = self._bodies.prediction(j)
             if by_body is not None:
                 return by_body
+        then = self._history.frame(self._points.placed_at[j]).reported
+        if not np.isfinite(then[j]).all():
+            return None
         if len(members):
             sure = self._sure(members, record, then)
             if np.count_nonzero(sure) >= 2:

@@ -6,9 +6,9 @@ which they are part of.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
+
+from .references import turn_matrix
 
 __all__ = ["PointStates"]
 
@@ -181,9 +181,7 @@ class PointStates:
         self.turn[j] = turn
         self.anchors[j] = references[0]
         self.references[j] = references
-        c, s = math.cos(math.radians(turn)), math.sin(math.radians(turn))
-        dx, dy = self._placed_offsets[j]
-        self.anchor_offsets[j] = (c * dx + s * dy, -s * dx + c * dy)
+        self.anchor_offsets[j] = turn_matrix(turn) @ self._placed_offsets[j]
 
     def recovered(self, j, window, frame_index):
         """Point j found again in frame ``frame_index``: matched next with

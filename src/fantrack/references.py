@@ -12,7 +12,8 @@ import math
 import cv2
 import numpy as np
 
-__all__ = ["ROTATIONS", "reference_bank", "context_bank", "context_shape", "turned_bank"]
+__all__ = ["ROTATIONS", "reference_bank", "context_bank", "context_shape", "turned_bank",
+           "turn_matrix"]
 
 #: Rotations (degrees) of the placed window kept besides the window itself.
 ROTATIONS = (-40.0, -20.0, 20.0, 40.0)
@@ -157,3 +158,17 @@ def turned_bank(context, turn, u, v, rotations=ROTATIONS):
         out[k] = cv2.warpAffine(src, m, (2 * u + 1, 2 * v + 1), flags=cv2.INTER_LINEAR,
                                 borderMode=cv2.BORDER_REFLECT_101)
     return out
+
+
+def turn_matrix(angle):
+    """The 2x2 matrix turning (dx, dy) by ``angle`` degrees counter-clockwise as
+    the image is seen (y down), as OpenCV's ``getRotationMatrix2D`` turns a
+    picture: the way :func:`turned_bank` turns a point's references.
+
+    Examples
+    --------
+    >>> (turn_matrix(90.0) @ (1.0, 0.0)).round(12).tolist()     # right turns to up
+    [0.0, -1.0]
+    """
+    c, s = math.cos(math.radians(angle)), math.sin(math.radians(angle))
+    return np.array([[c, s], [-s, c]])

@@ -226,7 +226,7 @@ class Tracker:
                 for j in failed.tolist():
                     self._recover(j, hist[j, m - depth[j]:], outcome, j, frames, record)
             if self._bodies is not None:
-                self._bodies.hold(frames.current, record)
+                self._bodies.hold(frames, record)
             if not pts.all_active() and self.params.reacquire_radius > 0:
                 # Points lost before this frame whose next search is due (those
                 # that went in this frame were searched for in it).
