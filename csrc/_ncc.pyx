@@ -23,7 +23,17 @@ cdef extern from "simd/cross.h" nogil:
                         Py_ssize_t stride)
     void ft_cross_rows(const double* tmpl, Py_ssize_t wu, Py_ssize_t wv, const double* vals,
                        Py_ssize_t stride, Py_ssize_t count, double* out)
+    struct ft_norm:
+        double n, shift, residue, ssq
+    void ft_normalise_rows(const double* cross, const double* sum_top, const double* sum_bottom,
+                           const double* sq_top, const double* sq_bottom, Py_ssize_t wu,
+                           Py_ssize_t count, const ft_norm* k, double* t, double* var,
+                           double* mean)
     void ft_cross_init()
+
+cdef extern from *:
+    # GCC's and Clang's: a hint to load a cache line, never a fault.
+    void __builtin_prefetch(const void* address) nogil
     const char* ft_cross_isa()
     int ft_cross_select(const char* name)
     const char* ft_cross_available(int k)
@@ -159,7 +169,8 @@ cdef class StepConfig:
                    np.empty((chunks, rows, cols)), np.empty((chunks, rows, cols)),
                    np.empty((chunks, side, side)), np.empty((chunks, n, 2), dtype=np.intp),
                    np.empty((chunks, n)), np.empty((chunks, n, 4)), np.empty((chunks, cols)),
-                   np.empty((chunks, rows, cols)), np.empty((chunks, rows, 2), dtype=np.intp))
+                   np.empty((chunks, rows, cols)), np.empty((chunks, rows, 2), dtype=np.intp),
+                   np.empty((chunks, 3, cols)))
         if not self._busy:
             self._scratch = scratch
             self._chunks, self._wv, self._wu, self._side = chunks, wv, wu, side
@@ -310,6 +321,35 @@ cdef inline double _ncc_given(double cross_sum, const Template* a, const double[
     return t
 
 
+cdef void _ncc_row(const double* cross, const Template* a, const double[:, ::1] vals,
+                   const double[:, ::1] isum, const double[:, ::1] isq, double trust,
+                   Py_ssize_t x, Py_ssize_t y, Py_ssize_t wu, Py_ssize_t wv, Py_ssize_t count,
+                   double[:, ::1] norm, double* out) noexcept nogil:
+    """:func:`_ncc_given` for the ``count`` windows with corners (x, y) to
+    (x + count - 1, y), their cross sums ``cross``, into ``out`` (which may be
+    ``cross``): the vector normalisation of the whole run (cross.h), then
+    each window as _ncc_given decides it, the rare one near the rounding
+    summed again. The same bits as _ncc_given window by window. ``norm``:
+    (3, >= count) scratch."""
+    cdef ft_norm k
+    cdef Py_ssize_t c
+    cdef double n = <double>(wu * wv), t
+    k.n = n
+    k.shift = a.mean
+    k.residue = a.residue
+    k.ssq = a.ssq
+    ft_normalise_rows(cross, &isum[y, x], &isum[y + wv, x], &isq[y, x], &isq[y + wv, x], wu,
+                      count, &k, &norm[0, 0], &norm[1, 0], &norm[2, 0])
+    for c in range(count):
+        if not norm[1, c] > trust:
+            out[c] = _ncc_given(cross[c], a, vals, isum, isq, trust, x + c, y, wu, wv)
+        elif _flat(norm[1, c], norm[2, c], n):
+            out[c] = 0.0
+        else:
+            t = norm[0, c]
+            out[c] = 1.0 if t > 1.0 else (-1.0 if t < -1.0 else t)
+
+
 cdef double _ncc_one(const double[:, ::1] tmpl, const Template* a, const double[:, ::1] vals,
                      const double[:, ::1] isum, const double[:, ::1] isq, double trust,
                      Py_ssize_t x0, Py_ssize_t y0, Py_ssize_t cx, Py_ssize_t cy) noexcept nogil:
@@ -321,42 +361,79 @@ cdef double _ncc_one(const double[:, ::1] tmpl, const Template* a, const double[
                       isum, isq, trust, x, y, wu, wv)
 
 
+cdef inline double _clamped_ncc(double cross, double ssq_r, double mean_r, double ssq_w,
+                                double mean_w, double n) noexcept nogil:
+    """A reference's zero-mean NCC against a window from their centred sums."""
+    cdef double t
+    if _flat(ssq_w, mean_w, n) or _flat(ssq_r, mean_r, n):
+        return 0.0
+    t = cross / sqrt(ssq_r * ssq_w)
+    return 1.0 if t > 1.0 else (-1.0 if t < -1.0 else t)
+
+
+cdef inline double _higher(double best, double t) noexcept nogil:
+    return t if t > best else best
+
+
 cdef double _best_window_ncc(const double[:, :, ::1] references,
                              const double[:, ::1] window) noexcept nogil:
     """The highest zero-mean NCC of any reference against ``window`` (same
     size); a flat reference or window correlates 0. Each is centred on its
-    own mean before its sums (two passes: no cancellation however bright)."""
-    cdef Py_ssize_t wv = window.shape[0], wu = window.shape[1], i, j, k
-    cdef double n = <double>(wu * wv), mean_w = 0.0, ssq_w = 0.0, d, best = -INFINITY
-    cdef double mean_r, ssq_r, cross, t
-    for j in range(wv):
-        for i in range(wu):
-            mean_w += window[j, i]
+    own mean before its sums (two passes: no cancellation however bright).
+
+    Every sum runs over the pixels in row order, one reference at a time as
+    written; four references are summed side by side (four independent
+    chains of additions, each in that order: the same bits, four at a
+    time)."""
+    cdef Py_ssize_t npx = window.shape[0] * window.shape[1], p, k = 0, K = references.shape[0]
+    cdef const double* w = &window[0, 0]
+    cdef const double* r0
+    cdef const double* r1
+    cdef const double* r2
+    cdef const double* r3
+    cdef double n = <double>npx, mean_w = 0.0, ssq_w = 0.0, d, dw, best = -INFINITY
+    cdef double m0, m1, m2, m3, q0, q1, q2, q3, c0, c1, c2, c3, d0, d1, d2, d3
+    for p in range(npx):
+        mean_w += w[p]
     mean_w /= n
-    for j in range(wv):
-        for i in range(wu):
-            d = window[j, i] - mean_w
-            ssq_w += d * d
-    for k in range(references.shape[0]):
-        mean_r = 0.0
-        for j in range(wv):
-            for i in range(wu):
-                mean_r += references[k, j, i]
-        mean_r /= n
-        ssq_r = 0.0
-        cross = 0.0
-        for j in range(wv):
-            for i in range(wu):
-                d = references[k, j, i] - mean_r
-                ssq_r += d * d
-                cross += d * (window[j, i] - mean_w)
-        if _flat(ssq_w, mean_w, n) or _flat(ssq_r, mean_r, n):
-            t = 0.0
-        else:
-            t = cross / sqrt(ssq_r * ssq_w)
-            t = 1.0 if t > 1.0 else (-1.0 if t < -1.0 else t)
-        if t > best:
-            best = t
+    for p in range(npx):
+        d = w[p] - mean_w
+        ssq_w += d * d
+    while k + 4 <= K:
+        r0 = &references[k, 0, 0]
+        r1 = &references[k + 1, 0, 0]
+        r2 = &references[k + 2, 0, 0]
+        r3 = &references[k + 3, 0, 0]
+        m0 = 0.0; m1 = 0.0; m2 = 0.0; m3 = 0.0
+        for p in range(npx):
+            m0 += r0[p]; m1 += r1[p]; m2 += r2[p]; m3 += r3[p]
+        m0 /= n; m1 /= n; m2 /= n; m3 /= n
+        q0 = 0.0; q1 = 0.0; q2 = 0.0; q3 = 0.0
+        c0 = 0.0; c1 = 0.0; c2 = 0.0; c3 = 0.0
+        for p in range(npx):
+            dw = w[p] - mean_w
+            d0 = r0[p] - m0; d1 = r1[p] - m1; d2 = r2[p] - m2; d3 = r3[p] - m3
+            q0 += d0 * d0; q1 += d1 * d1; q2 += d2 * d2; q3 += d3 * d3
+            c0 += d0 * dw; c1 += d1 * dw; c2 += d2 * dw; c3 += d3 * dw
+        best = _higher(best, _clamped_ncc(c0, q0, m0, ssq_w, mean_w, n))
+        best = _higher(best, _clamped_ncc(c1, q1, m1, ssq_w, mean_w, n))
+        best = _higher(best, _clamped_ncc(c2, q2, m2, ssq_w, mean_w, n))
+        best = _higher(best, _clamped_ncc(c3, q3, m3, ssq_w, mean_w, n))
+        k += 4
+    while k < K:
+        r0 = &references[k, 0, 0]
+        m0 = 0.0
+        for p in range(npx):
+            m0 += r0[p]
+        m0 /= n
+        q0 = 0.0
+        c0 = 0.0
+        for p in range(npx):
+            d0 = r0[p] - m0
+            q0 += d0 * d0
+            c0 += d0 * (w[p] - mean_w)
+        best = _higher(best, _clamped_ncc(c0, q0, m0, ssq_w, mean_w, n))
+        k += 1
     return best
 
 
@@ -496,14 +573,15 @@ cdef Search _search_fan(const double[:, ::1] template, const pixel_t[:, ::1] fra
                         double[::1] top_phi, double[:, ::1] top_neighbours,
                         double[:, ::1] tmpl, double[:, ::1] isum, double[:, ::1] isq,
                         double[:, ::1] vals, double[::1] cross, double[:, ::1] scanned,
-                        Py_ssize_t[:, ::1] runs) noexcept nogil:
+                        Py_ssize_t[:, ::1] runs, double[:, ::1] norm) noexcept nogil:
     """One point's search: NCC at every pixel of the fan (and the vertex, when
     the fan does not hold it, first), the best above ``threshold`` into the
     top list, highest first, and Phi at their left, right, upper and lower
     neighbours (NaN where that window leaves the frame). Buffers: isum/isq at
     least :func:`_search_box` + 1 in each direction, ``cross`` its width,
-    ``scanned`` as isum (Phi of the fan's pixels by box position) and ``runs``
-    (its height, 2: each fan row's first and last pixel, x)."""
+    ``scanned`` as isum (Phi of the fan's pixels by box position), ``runs``
+    (its height, 2: each fan row's first and last pixel, x) and ``norm`` (3,
+    its width)."""
     cdef Py_ssize_t wv = template.shape[0], wu = template.shape[1]
     cdef Py_ssize_t v = wv // 2, u = wu // 2
     cdef Py_ssize_t height = frame.shape[0], width = frame.shape[1]
@@ -548,13 +626,14 @@ cdef Search _search_fan(const double[:, ::1] template, const pixel_t[:, ::1] fra
         if not flat:
             ft_cross_rows(&tmpl[0, 0], wu, wv, &vals[y - v - y0, xa - u - x0], vals.shape[1],
                           xb - xa + 1, &cross[0])
+            _ncc_row(&cross[0], &a, vals, isum, isq, trust, xa - u - x0, y - v - y0, wu, wv,
+                     xb - xa + 1, norm, &cross[0])
         for x in range(xa, xb + 1):
             if x != xa and x != xb and not _in_fan(fan, x - fan.px, y - fan.py):
                 scanned[y - y0, x - x0] = NAN
                 continue
             found.n_region += 1
-            phi = 0.0 if flat else _ncc_given(cross[x - xa], &a, vals, isum, isq, trust,
-                                              x - u - x0, y - v - y0, wu, wv)
+            phi = 0.0 if flat else cross[x - xa]
             scanned[y - y0, x - x0] = phi
             _keep(phi, x, y, threshold, top_xy, top_phi, &found)
     for k in range(found.n_kept):
@@ -618,10 +697,10 @@ cdef bint _anchor_one(const double[:, ::1] anchor, const pixel_t[:, ::1] frame, 
                       double py, Py_ssize_t radius, double threshold, bint refine,
                       double* found, double* fine, double[:, ::1] tmpl,
                       double[:, ::1] isum, double[:, ::1] isq, double[:, ::1] vals,
-                      double[:, ::1] g) noexcept nogil:
+                      double[:, ::1] g, double[:, ::1] norm) noexcept nogil:
     """Drift correction for one point: the anchor's best match on the
     (2r+1)^2 pixels around the point's nearest pixel (buffers: isum/isq
-    (2r+2v+2, 2r+2u+2), g (2r+1, 2r+1)).
+    (2r+2v+2, 2r+2u+2), g (2r+1, 2r+1), norm (3, 2r+1)).
 
     True where that grid fits the frame, the best NCC reaches ``threshold``
     and the match (refined by a parabola per axis when ``refine`` and the
@@ -646,9 +725,9 @@ cdef bint _anchor_one(const double[:, ::1] anchor, const pixel_t[:, ::1] frame, 
         # A grid row's cross sums at once, then each one's NCC in place.
         ft_cross_rows(&tmpl[0, 0], 2 * u + 1, 2 * v + 1, &vals[j, 0], vals.shape[1], side,
                       &g[j, 0])
+        _ncc_row(&g[j, 0], &a, vals, isum, isq, trust, 0, j, 2 * u + 1, 2 * v + 1, side, norm,
+                 &g[j, 0])
         for i in range(side):
-            g[j, i] = _ncc_given(g[j, i], &a, vals, isum, isq, trust, i, j, 2 * u + 1,
-                                 2 * v + 1)
             if g[j, i] > best:
                 best = g[j, i]
                 bi = i
@@ -702,6 +781,22 @@ cdef double[:, ::1] _alloc2(Py_ssize_t rows, Py_ssize_t cols):
 
 
 # ------------------------------------------------------------- frame step
+cdef void _prefetch_box(const pixel_t[:, ::1] frame, Py_ssize_t x0, Py_ssize_t y0,
+                        Py_ssize_t bw, Py_ssize_t bh) noexcept nogil:
+    """Ask for the cache lines of a box of the frame ahead of reading it: a
+    frame just handed over is mostly not in cache, and the box's rows lie a
+    frame's width apart, so each would otherwise be a miss of its own, one
+    after the other. Asked for every point of a step at once, the misses
+    overlap."""
+    cdef Py_ssize_t j, i, last = (bw - 1) * sizeof(pixel_t)
+    cdef const char* row
+    for j in range(bh):
+        row = <const char*>&frame[y0 + j, x0]
+        for i in range(0, last, 64):
+            __builtin_prefetch(row + i)
+        __builtin_prefetch(row + last)
+
+
 cdef Fan _predicted_fan(const double[:, ::1] history, const StepSettings* s, Py_ssize_t u,
                         Py_ssize_t v, Py_ssize_t width, Py_ssize_t height,
                         double* previous) noexcept nogil:
@@ -865,7 +960,7 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
     cdef Py_ssize_t x0, y0, bw, bh, bw_max = side + 2 * u, bh_max = side + 2 * v
     cdef double[:, :, ::1] tmpl, isum, isq, vals, grid, neigh
     cdef double[:, ::1] cross
-    cdef double[:, :, ::1] scanned
+    cdef double[:, :, ::1] scanned, norm
     cdef Py_ssize_t[:, :, ::1] runs
     cdef Py_ssize_t[:, :, ::1] top_xy
     cdef double[:, ::1] top_phi
@@ -882,16 +977,17 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
             if _search_box(&fans[a], u, v, frame.shape[1], frame.shape[0], &x0, &y0, &bw, &bh):
                 bw_max = max(bw_max, bw)
                 bh_max = max(bh_max, bh)
+                _prefetch_box(frame, x0, y0, bw, bh)
         # Scratch space per chunk of points (chunks run at once).
         scratch = config._take_scratch(n_chunks, wv, wu, side, bh_max + 1, bw_max + 1)
-        tmpl, isum, isq, vals, grid, top_xy, top_phi, neigh, cross, scanned, runs = scratch
+        tmpl, isum, isq, vals, grid, top_xy, top_phi, neigh, cross, scanned, runs, norm = scratch
         with nogil:
             if n_chunks == 1:
                 _step_all(s, templates, anchors, anchor_offsets, references, frame, history,
                           searched, fans, previous, 0, n_points, rows, n_keep, best, fresh,
                           n_region, phi_max, reference_phi, tmpl[0], isum[0], isq[0], vals[0],
                           grid[0], top_xy[0], top_phi[0], neigh[0], cross[0], scanned[0],
-                          runs[0])
+                          runs[0], norm[0])
             else:
                 for chunk in prange(n_chunks, num_threads=n_chunks, schedule="static",
                                     chunksize=1):
@@ -901,7 +997,7 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
                               n_region, phi_max, reference_phi, tmpl[chunk], isum[chunk],
                               isq[chunk], vals[chunk], grid[chunk], top_xy[chunk],
                               top_phi[chunk], neigh[chunk], cross[chunk], scanned[chunk],
-                              runs[chunk])
+                              runs[chunk], norm[chunk])
             _chosen_fields(s, rows, best, reference_phi, u, v, frame.shape[1], frame.shape[0],
                            tracked, reported, phi, score, confidence, near_edge)
     finally:
@@ -922,10 +1018,10 @@ cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
                     double[:, ::1] isum, double[:, ::1] isq, double[:, ::1] vals,
                     double[:, ::1] grid, Py_ssize_t[:, ::1] top_xy, double[::1] top_phi,
                     double[:, ::1] neigh, double[::1] cross, double[:, ::1] scanned,
-                    Py_ssize_t[:, ::1] runs) noexcept nogil:
+                    Py_ssize_t[:, ::1] runs, double[:, ::1] norm) noexcept nogil:
     """step_points' work for points lo..hi-1 on arrays it has checked (buffers as
     :func:`_search_fan`'s and :func:`_anchor_one`'s; grid (2r+1, 2r+1), top_xy
-    (n_max, 2), neigh (n_max, 4), cross, scanned, runs as _search_fan's); it
+    (n_max, 2), neigh (n_max, 4), cross, scanned, runs, norm as _search_fan's); it
     writes only those points' outputs."""
     cdef Py_ssize_t a, k, chosen, depth = history.shape[1]
     cdef Py_ssize_t u = templates.shape[2] // 2, v = templates.shape[1] // 2
@@ -943,7 +1039,7 @@ cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
             reference_phi[a] = NAN
             continue
         found = _search_fan(templates[a], frame, &fans[a], s.threshold, top_xy, top_phi,
-                            neigh, tmpl, isum, isq, vals, cross, scanned, runs)
+                            neigh, tmpl, isum, isq, vals, cross, scanned, runs, norm)
         n_region[a] = found.n_region
         phi_max[a] = found.phi_max
         # N = 1 + floor(theta / Phi_max^4), at most n_max (SPEC B).
@@ -980,7 +1076,7 @@ cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
         if s.anchor_threshold < 1.0 and _anchor_one(
                 anchors[a], frame, rows[a, chosen, _TX], rows[a, chosen, _TY],
                 s.anchor_radius, s.anchor_threshold, s.subpixel != SUBPIXEL_OFF, spot, fine,
-                tmpl, isum, isq, vals, grid):
+                tmpl, isum, isq, vals, grid, norm):
             rows[a, chosen, _TX] = fine[0] if s.subpixel == SUBPIXEL_TRACK else spot[0]
             rows[a, chosen, _TY] = fine[1] if s.subpixel == SUBPIXEL_TRACK else spot[1]
             # The anchor locates its centre pixel; the placed point lay

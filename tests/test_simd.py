@@ -10,6 +10,7 @@ import pytest
 import fantrack
 from fantrack import _ncc, simd, synthetic
 from fantrack.metrics import point_errors
+from fantrack.confidence import COEFFICIENTS
 from fantrack.matching import CompiledMatcher, StepOutcome
 
 PATHS = simd.paths()
@@ -117,3 +118,44 @@ def test_the_environment_picks_a_path_and_a_wrong_name_warns():
     bad = _path_in_fresh_process("neon9")
     assert bad.returncode == 0 and bad.stdout.strip() == PATHS[0]
     assert "FANTRACK_SIMD='neon9' is not a path this CPU runs" in bad.stderr
+
+
+@pytest.mark.parametrize("path", PATHS)
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float64])
+def test_every_fan_pixel_scores_as_the_single_window_ncc(restore_path, path, dtype):
+    """The step scores a fan's pixels a row at a time (the vector normalisation
+    of cross.h, then each window as the single-window NCC decides it): every
+    kept pixel's Phi against ncc_patch at that pixel, over a frame holding
+    plain texture, a bright faint texture (window variances near the integral
+    images' rounding: summed again) and a flat patch (Phi 0)."""
+    from fantrack.similarity import phi_patch
+    rng = np.random.default_rng(11)
+    tex = cv2.GaussianBlur(rng.uniform(0, 255, (80, 80)), (0, 0), 1.0)
+    high = {np.uint8: 200.0, np.uint16: 65000.0, np.float64: 1e9}[dtype]
+    frame = tex.copy()
+    frame[:, 40:] = high + (tex[:, 40:] - tex[:, 40:].min()) * 0.02   # bright and faint
+    frame[30:50, 20:40] = 77.0                                           # flat
+    if dtype != np.float64:
+        frame = np.round(frame)
+    frame = np.ascontiguousarray(frame.astype(dtype))
+    half, n_max = 3, 700
+    from fantrack import _ncc
+    config = _ncc.StepConfig(
+        threshold=-1.0, theta=1e9, v_max=14.0, beta_min=10.0, beta_max=360.0, r_min=1.0,
+        w1=0.15, w2=0.15, w3=0.7, v0=5.0, anchor_threshold=1.0, n_max=n_max,
+        anchor_radius=1, subpixel="off", confidence=COEFFICIENTS)
+    simd.use_path(path)
+    for centre in [(30, 30), (40, 40), (50, 25)]:
+        template = np.ascontiguousarray(frame[centre[1] - half:centre[1] + half + 1,
+                                              centre[0] - half + 1:centre[0] + half + 2],
+                                        dtype=np.float64)[None]
+        hist = np.array([[centre]], dtype=np.float64)
+        out = StepOutcome.blank(1, n_max, template.shape[1:])
+        _ncc.step_points(config, template, template, np.zeros((1, 2)), template[:, None], frame,
+                         hist, np.ones(1, np.intp), np.ones(1, np.uint8), **out.kernel_arrays())
+        k = int(out.n_keep[0])
+        assert k == out.n_region[0] > 300            # the whole disc kept
+        pixels = out.rows[0, :k, :2].astype(np.intp)
+        expect = phi_patch(template[0], frame, pixels)
+        np.testing.assert_allclose(out.rows[0, :k, 4], expect, rtol=0, atol=1e-12)
+        assert np.any(out.rows[0, :k, 4] == 0.0) or centre != (30, 30)   # flat windows: 0

@@ -49,12 +49,53 @@ static inline double ft_cross_one(const double *tmpl, ptrdiff_t wu, ptrdiff_t wv
     return (s0 + s1) + (s2 + s3);
 }
 
+/* What normalising a window's cross sum takes besides the window's own sums:
+ * its pixel count, the template's mean (the shift of the box's values), the
+ * rounding residue of the zero-mean template's sum and its centred sum of
+ * squares (fantrack._ncc's Template). */
+struct ft_norm {
+    double n, shift, residue, ssq;
+};
+
+typedef void (*ft_norm_fn)(const double *cross, const double *sum_top,
+                           const double *sum_bottom, const double *sq_top,
+                           const double *sq_bottom, ptrdiff_t wu, ptrdiff_t count,
+                           const struct ft_norm *k, double *t, double *var, double *mean);
+
 /* The run-time choice (dispatch.c). */
 void ft_cross_init(void);
+/* For windows c = 0..count-1 with corners in one row of the integral images
+ * (sum_top/sq_top at the window's top row, sum_bottom/sq_bottom wv rows
+ * below, both at the first window's left column; window c reads columns c
+ * and c + wu): t[c] = the unclamped NCC of the cross sum cross[c], var[c] =
+ * the centred square sum and mean[c] = the mean of window c, exactly as
+ * ft_norm_one gives them (IEEE division and square root are correctly
+ * rounded in every lane). The caller decides which of them stand (a
+ * variance too near the images' rounding, a flat window). */
+void ft_normalise_rows(const double *cross, const double *sum_top, const double *sum_bottom,
+                       const double *sq_top, const double *sq_bottom, ptrdiff_t wu,
+                       ptrdiff_t count, const struct ft_norm *k, double *t, double *var,
+                       double *mean);
 void ft_cross_rows(const double *tmpl, ptrdiff_t wu, ptrdiff_t wv, const double *vals,
                    ptrdiff_t stride, ptrdiff_t count, double *out);
 const char *ft_cross_isa(void);
 int ft_cross_select(const char *name);
 const char *ft_cross_available(int k);
+
+/* One window's part of ft_normalise_rows (scalar; the order every path keeps,
+ * and fantrack._ncc's _ncc_given's): the window sum and square sum from the
+ * integral images' four corners, the variance term, the mean and the
+ * unclamped NCC. */
+static inline void ft_norm_one(double cross, const double *sum_top, const double *sum_bottom,
+                               const double *sq_top, const double *sq_bottom, ptrdiff_t wu,
+                               const struct ft_norm *k, double *t, double *var, double *mean)
+{
+    double s = ((sum_bottom[wu] - sum_top[wu]) - sum_bottom[0]) + sum_top[0];
+    double s2 = ((sq_bottom[wu] - sq_top[wu]) - sq_bottom[0]) + sq_top[0];
+    double v = s2 - (s * s) / k->n, m = s / k->n;
+    *var = v;
+    *mean = m + k->shift;
+    *t = (cross - m * k->residue) / __builtin_sqrt(k->ssq * v);
+}
 
 #endif

@@ -7,6 +7,8 @@
 #include <immintrin.h>
 #define LANES 4
 #define CROSS_NAME ft_cross_avx2
+#define NORM_NAME ft_normalise_avx2
+#define FT_SQRT(v) ((ft_vec)_mm256_sqrt_pd((__m256d)(v)))
 
 /* Lanes k < n of p; a masked-off lane is not read. */
 static inline __m256d ft_load_part(const double *p, ptrdiff_t n)

@@ -1,5 +1,6 @@
-/* The body of one vector path of cross.h's sums, for a lane count LANES and a
- * function name CROSS_NAME defined by the including file; FT_LOAD_PART(p, n),
+/* The body of one vector path of cross.h's sums and normalisation, for a lane
+ * count LANES and function names CROSS_NAME and NORM_NAME defined by the
+ * including file; FT_LOAD_PART(p, n),
  * when defined, loads the first n < LANES lanes from p and zeros the others
  * without reading past p + n (a masked load), else a short last block is
  * summed one window at a time. */
@@ -20,6 +21,13 @@ static inline ft_vec ft_splat(double x)
     ft_vec v;
     for (int k = 0; k < LANES; k++)
         v[k] = x;
+    return v;
+}
+
+static inline ft_vec ft_sqrt_lanes(ft_vec v)
+{
+    for (int k = 0; k < LANES; k++)
+        v[k] = __builtin_sqrt(v[k]);
     return v;
 }
 
@@ -83,4 +91,30 @@ void CROSS_NAME(const double *tmpl, ptrdiff_t wu, ptrdiff_t wv, const double *va
     for (; c < count; c++)
         out[c] = ft_cross_one(tmpl, wu, wv, vals + c, stride);
 #endif
+}
+
+/* ft_normalise_rows' body (cross.h): LANES windows at a time, the rest one by
+ * one; FT_SQRT(v) is the vector square root. */
+void NORM_NAME(const double *cross, const double *sum_top, const double *sum_bottom,
+               const double *sq_top, const double *sq_bottom, ptrdiff_t wu, ptrdiff_t count,
+               const struct ft_norm *k, double *t, double *var, double *mean)
+{
+    const ft_vec n = ft_splat(k->n), shift = ft_splat(k->shift);
+    const ft_vec residue = ft_splat(k->residue), ssq = ft_splat(k->ssq);
+    ptrdiff_t c = 0;
+    for (; c + LANES <= count; c += LANES) {
+        ft_vec s = ((ft_load(sum_bottom + c + wu) - ft_load(sum_top + c + wu))
+                    - ft_load(sum_bottom + c)) + ft_load(sum_top + c);
+        ft_vec s2 = ((ft_load(sq_bottom + c + wu) - ft_load(sq_top + c + wu))
+                     - ft_load(sq_bottom + c)) + ft_load(sq_top + c);
+        ft_vec v = s2 - (s * s) / n, m = s / n;
+        ft_vec r = (ft_load(cross + c) - m * residue) / FT_SQRT(ssq * v);
+        m = m + shift;
+        memcpy(var + c, &v, sizeof v);
+        memcpy(mean + c, &m, sizeof m);
+        memcpy(t + c, &r, sizeof r);
+    }
+    for (; c < count; c++)
+        ft_norm_one(cross[c], sum_top + c, sum_bottom + c, sq_top + c, sq_bottom + c, wu, k,
+                    t + c, var + c, mean + c);
 }

@@ -7,28 +7,32 @@
 #include <string.h>
 #include "cross.h"
 
-void ft_cross_base(const double *, ptrdiff_t, ptrdiff_t, const double *, ptrdiff_t, ptrdiff_t,
-                   double *);
+#define FT_PATH_FUNCTIONS(SUFFIX)                                                       \
+    void ft_cross_##SUFFIX(const double *, ptrdiff_t, ptrdiff_t, const double *, ptrdiff_t, \
+                           ptrdiff_t, double *);                                            \
+    void ft_normalise_##SUFFIX(const double *, const double *, const double *,              \
+                               const double *, const double *, ptrdiff_t, ptrdiff_t,        \
+                               const struct ft_norm *, double *, double *, double *);
+FT_PATH_FUNCTIONS(base)
 #ifdef FT_X86
-void ft_cross_avx2(const double *, ptrdiff_t, ptrdiff_t, const double *, ptrdiff_t, ptrdiff_t,
-                   double *);
-void ft_cross_avx512(const double *, ptrdiff_t, ptrdiff_t, const double *, ptrdiff_t,
-                     ptrdiff_t, double *);
+FT_PATH_FUNCTIONS(avx2)
+FT_PATH_FUNCTIONS(avx512)
 #endif
 
 struct ft_path {
     const char *name;
     ft_cross_fn fn;
+    ft_norm_fn normalise;
 };
 
 /* In order of preference; the baseline last. */
 static const struct ft_path ft_paths[] = {
 #ifdef FT_X86
-    {"avx2", ft_cross_avx2},
-    {"avx512", ft_cross_avx512},
-    {"sse2", ft_cross_base},
+    {"avx2", ft_cross_avx2, ft_normalise_avx2},
+    {"avx512", ft_cross_avx512, ft_normalise_avx512},
+    {"sse2", ft_cross_base, ft_normalise_base},
 #else
-    {"baseline", ft_cross_base},
+    {"baseline", ft_cross_base, ft_normalise_base},
 #endif
 };
 #define FT_N_PATHS ((int)(sizeof ft_paths / sizeof ft_paths[0]))
@@ -62,6 +66,15 @@ void ft_cross_rows(const double *tmpl, ptrdiff_t wu, ptrdiff_t wv, const double 
                    ptrdiff_t stride, ptrdiff_t count, double *out)
 {
     ft_current->fn(tmpl, wu, wv, vals, stride, count, out);
+}
+
+void ft_normalise_rows(const double *cross, const double *sum_top, const double *sum_bottom,
+                       const double *sq_top, const double *sq_bottom, ptrdiff_t wu,
+                       ptrdiff_t count, const struct ft_norm *k, double *t, double *var,
+                       double *mean)
+{
+    ft_current->normalise(cross, sum_top, sum_bottom, sq_top, sq_bottom, wu, count, k, t, var,
+                          mean);
 }
 
 const char *ft_cross_isa(void)
