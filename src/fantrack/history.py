@@ -16,10 +16,56 @@ from .params import Params
 from .result import Result
 from .status import Status
 
-__all__ = ["TX", "TY", "RX", "RY", "PHI", "SCORE", "FrameRecord", "History"]
+__all__ = ["TX", "TY", "RX", "RY", "PHI", "SCORE", "FrameRecord", "History", "NSets"]
 
 #: Columns of an N-set row: tracking x, y; reported x, y; Phi; F.
 TX, TY, RX, RY, PHI, SCORE = range(6)
+
+
+class NSets:
+    """A frame's N-sets, one per point, as a step kept them: point a's is
+    ``rows[a, :n_keep[a]]``, or None where it kept none. Made into a list of
+    those views when first read or written (most frames never are: their
+    N-sets are dropped unread once smoothing cannot reach them).
+
+    Parameters
+    ----------
+    rows : ndarray, shape (J, n_max, 6)
+    n_keep : ndarray of int, shape (J,)
+        Neither is changed afterwards (a step's own output arrays).
+
+    Examples
+    --------
+    >>> rows = np.arange(24.0).reshape(2, 2, 6)
+    >>> ns = NSets(rows, np.array([1, 0]))
+    >>> len(ns), ns[0].tolist(), ns[1] is None
+    (2, [[0.0, 1.0, 2.0, 3.0, 4.0, 5.0]], True)
+    >>> ns[0] = None; [n is None for n in ns]
+    [True, True]
+    """
+
+    __slots__ = ("_rows", "_keep", "_made")
+
+    def __init__(self, rows, n_keep):
+        self._rows, self._keep, self._made = rows, n_keep, None
+
+    def _list(self):
+        if self._made is None:
+            rows = self._rows
+            self._made = [rows[a, :k] if k else None for a, k in enumerate(self._keep.tolist())]
+        return self._made
+
+    def __len__(self):
+        return len(self._keep)
+
+    def __getitem__(self, j):
+        return self._list()[j]
+
+    def __setitem__(self, j, nset):
+        self._list()[j] = nset
+
+    def __iter__(self):
+        return iter(self._list())
 
 
 #: FrameRecord.empty's blank arrays, by number of points (copied, never handed out).
@@ -35,7 +81,7 @@ class FrameRecord(NamedTuple):
         (x, y) tracking and reported positions, NaN where there is none.
     status : ndarray of int8, shape (J,)
     phi, score : ndarray, shape (J,)
-    nsets : list of (ndarray of shape (n, 6) or None), length J
+    nsets : list or NSets of (ndarray of shape (n, 6) or None), length J
     chosen : ndarray of intp, shape (J,)
         The N-set row each point took, -1 where it has no N-set.
     reference_phi : ndarray, shape (J,)
@@ -55,7 +101,7 @@ class FrameRecord(NamedTuple):
     status: np.ndarray
     phi: np.ndarray
     score: np.ndarray
-    nsets: list
+    nsets: list            # (or NSets, or History's shared tuple of Nones once dropped)
     chosen: np.ndarray
     reference_phi: np.ndarray
 
@@ -196,7 +242,9 @@ class History:
         old = len(self._frames) - 1 - self._keep
         if old >= 0:
             nsets, chosen = self._pruned
-            self._frames[old] = self._frames[old]._replace(nsets=nsets, chosen=chosen)
+            f = self._frames[old]
+            # (FrameRecord's fields in order: quicker than _replace)
+            self._frames[old] = FrameRecord(f[0], f[1], f[2], f[3], f[4], nsets, chosen, f[7])
         if len(self._frames) > self._horizon:
             self._settled.append(self._frames.pop(0))
 
@@ -241,7 +289,7 @@ class History:
         rec = self._revisable(t)
         rec.set_point(j, status, position)
         rec.phi[j], rec.score[j], rec.reference_phi[j] = phi, score, reference_phi
-        if isinstance(rec.nsets, list):
+        if not isinstance(rec.nsets, tuple):       # (dropped ones are a shared tuple)
             rec.nsets[j] = None
             rec.chosen[j] = -1
 
