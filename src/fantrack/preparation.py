@@ -73,6 +73,11 @@ class FramePreparation:
 
     def prepare(self, frame, index):
         """Frame ``index`` as given (grey) and as matched (presmoothed, kernel layout)."""
+        if type(frame) is np.ndarray and frame.dtype == self.dtype and frame.shape == self.shape \
+                and self.dtype.kind == "u":
+            # The common case, a grey frame of the run's integer type (every
+            # check below passes for it): nothing to convert.
+            return frame, MatchedFrame(frame, self.sigma)
         grey = as_gray_frame(frame, f"frame {index}")
         self.check(grey, index)
         return self.prepare_grey(grey)

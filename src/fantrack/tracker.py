@@ -246,7 +246,8 @@ class Tracker:
         if self._recovery.on_lost is not None and _MANUAL in record.status:
             for j in np.flatnonzero(record.status == _MANUAL).tolist():
                 self._backtrack(j, index)
-        self._smooth(final=False)
+        if self._schedule.pending:
+            self._smooth(final=False)
         return self._latest()
 
     def close(self):
