@@ -109,6 +109,62 @@ def test_kernel_matchtemplate_bbox_7_points(benchmark, half):
     benchmark(seven)
 
 
+@pytest.fixture(scope="module")
+def runner_steps(runner300):
+    """The kernel calls of tracking the 7-joint runner (anchor on, the run's own
+    fans, doubts and all), captured as made: each frame a new array, so the
+    replay reads frames out of cache as tracking does."""
+    from fantrack import matching
+    frames, truth = runner300
+    calls, kernel = [], matching._ncc.step_points
+
+    def capture(config, *args, **kwargs):
+        calls.append((config, [a.copy() if isinstance(a, np.ndarray) and a.ndim < 4 and
+                               a.size < 10_000 else a for a in args], kwargs))
+        return kernel(config, *args, **kwargs)
+    matching._ncc.step_points = capture
+    try:
+        fantrack.track(frames, truth[:3])
+    finally:
+        matching._ncc.step_points = kernel
+    return calls
+
+
+def test_kernel_a_runs_own_steps(benchmark, runner_steps):
+    """The 7-joint run's 297 steps replayed: what the tracker's kernel call costs on
+    cold frames (the rows above reuse one frame, in cache)."""
+    from fantrack import _ncc
+    benchmark.group = "kernel, a run's own steps"
+    benchmark.extra_info.update(role="ours", point_frames=sum(
+        int(np.count_nonzero(args[7])) for _, args, _ in runner_steps))
+
+    def replay():
+        for config, args, kwargs in runner_steps:
+            _ncc.step_points(config, *args, **kwargs)
+    benchmark.pedantic(replay, rounds=5, iterations=1)
+
+
+def test_kernel_matchtemplate_a_runs_own_boxes(benchmark, runner_steps):
+    """The box tracker's share of the same frames: each searched point's window
+    matched over its own +-12 px box (made float32, as the box tracker does)."""
+    half = runner_steps[0][1][0].shape[1] // 2
+    work = []
+    for _, args, _ in runner_steps:
+        templates, frame, history, searched = args[0], args[4], args[5], args[7]
+        for a in np.flatnonzero(searched):
+            x, y = np.rint(history[a, -1]).astype(int)
+            work.append((frame, max(y - 12 - half, 0), max(x - 12 - half, 0),
+                         templates[a].astype(np.float32)))
+    benchmark.group = "kernel, a run's own steps"
+    benchmark.extra_info.update(role="peer", point_frames=len(work))
+
+    def boxes():
+        for frame, y0, x0, tmpl in work:
+            box = frame[y0:y0 + 25 + 2 * half, x0:x0 + 25 + 2 * half].astype(np.float32)
+            cv2.matchTemplate(box, tmpl, cv2.TM_CCOEFF_NORMED)
+    benchmark.pedantic(boxes, rounds=5, iterations=1)
+
+
 @pytest.mark.parametrize("half", [4, 7, 10], ids=["9x9", "15x15", "21x21"])
 def test_kernel_matchtemplate_bbox(benchmark, half):
     frame, region, template = _fan_case(half)

@@ -17,8 +17,9 @@ from cython.parallel cimport prange, threadid
 import numpy as np
 
 cdef extern from "simd/cross.h" nogil:
-    # The template-window cross sums, one C file per instruction set, chosen
-    # at import for this CPU (csrc/simd).
+    # The template-window cross sums and the NCC's last step over a row of
+    # windows, one C file per instruction set, chosen at import for this CPU
+    # (csrc/simd).
     double ft_cross_one(const double* tmpl, Py_ssize_t wu, Py_ssize_t wv, const double* vals,
                         Py_ssize_t stride)
     void ft_cross_rows(const double* tmpl, Py_ssize_t wu, Py_ssize_t wv, const double* vals,
@@ -30,15 +31,15 @@ cdef extern from "simd/cross.h" nogil:
                            Py_ssize_t count, const ft_norm* k, double* t, double* var,
                            double* mean)
     void ft_cross_init()
-
-cdef extern from *:
-    # GCC's and Clang's: a hint to load a cache line, never a fault.
-    void __builtin_prefetch(const void* address) nogil
     const char* ft_cross_isa()
     int ft_cross_select(const char* name)
     const char* ft_cross_available(int k)
 
 ft_cross_init()
+
+cdef extern from *:
+    # GCC's and Clang's: a hint to load a cache line, never a fault.
+    void __builtin_prefetch(const void* address) nogil
 
 ctypedef fused pixel_t:
     unsigned char

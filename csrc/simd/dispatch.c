@@ -1,9 +1,9 @@
-/* Picks a path of cross.h's sums for this CPU, once, at import: the first of
- * ft_paths the CPU runs. AVX2 comes before AVX-512: in float64 without fused
- * multiply-adds (they would change the bits) a 512-bit vector does no more
- * work per cycle than two 256-bit ones on the Xeons measured (one 512-bit
- * multiply-add unit), and its masked tails cover more empty lanes (README,
- * "Speed", has the figures). */
+/* Picks a path of cross.h's sums and normalisation for this CPU, once, at
+ * import: the first of ft_paths the CPU runs. AVX2 comes before AVX-512: in
+ * float64 without fused multiply-adds (they would change the bits) a 512-bit
+ * vector does no more work per cycle than two 256-bit ones on the Xeons
+ * measured (one 512-bit multiply-add unit), and its masked tails cover more
+ * empty lanes (README, "Speed", has the figures). */
 #include <string.h>
 #include "cross.h"
 
