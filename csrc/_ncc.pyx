@@ -37,6 +37,9 @@ cdef extern from "simd/cross.h" nogil:
 
 ft_cross_init()
 
+cdef extern from "luma.h" nogil:
+    void ft_full_range_row(const unsigned char* src, unsigned char* dst, Py_ssize_t n)
+
 cdef extern from *:
     # GCC's and Clang's: a hint to load a cache line, never a fault.
     void __builtin_prefetch(const void* address) nogil
@@ -1176,3 +1179,20 @@ def use_simd_path(str name):
         raise ValueError(f"use_simd_path: name={name!r} must be one of "
                          f"{', '.join(simd_paths())} (the paths this CPU runs)")
     return before
+
+
+
+
+
+def full_range_luma(const unsigned char[:, ::1] rows, unsigned char[:, ::1] out):
+    """Limited-range ("TV", 16-235) 8-bit luma stretched to full range
+    (0-255) over ``out``'s shape, as ``fantrack.sources`` defines the stretch
+    (``csrc/luma.h``). ``rows`` may be wider and taller than ``out`` (a
+    decoded plane, rows a line size apart)."""
+    cdef Py_ssize_t h = out.shape[0], w = out.shape[1], j
+    if rows.shape[0] < h or rows.shape[1] < w:
+        raise ValueError(f"rows ({rows.shape[0]}, {rows.shape[1]}) must hold out's ({h}, {w})")
+    if h == 0 or w == 0:
+        return
+    for j in range(h):
+        ft_full_range_row(&rows[j, 0], &out[j, 0], w)

@@ -169,3 +169,47 @@ def test_a_video_cut_short_says_where_decoding_stopped(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert len(list(short.grey_frames())) == 10
+
+
+def test_the_luma_stretch_is_the_full_range_table():
+    """The compiled stretch of limited-range luma (vector lanes and the
+    scalar tail) gives _FULL_RANGE for every input, in rows a line size apart."""
+    from fantrack import _ncc
+    from fantrack.sources import _FULL_RANGE
+    every = np.tile(np.arange(256, dtype=np.uint8), 3)[None]       # 768: lanes and a tail
+    out = np.empty((1, 768 - 5), np.uint8)
+    _ncc.full_range_luma(every, out)
+    np.testing.assert_array_equal(out[0], _FULL_RANGE[every[0, :763]])
+    rng = np.random.default_rng(4)
+    rows = rng.integers(0, 256, (37, 64), dtype=np.uint8)           # line size 64, width 41
+    out = np.empty((35, 41), np.uint8)
+    _ncc.full_range_luma(rows, out)
+    np.testing.assert_array_equal(out, _FULL_RANGE[rows[:35, :41]])
+    with pytest.raises(ValueError, match="must hold"):
+        _ncc.full_range_luma(rows[:10], out)
+
+
+def test_a_limited_range_video_reads_as_its_luma_stretched(tmp_path):
+    """Lossless yuv420p (limited range, as most cameras write): each frame as
+    read is _FULL_RANGE of the luma that was written."""
+    import av
+    from fantrack.sources import _FULL_RANGE
+    rng = np.random.default_rng(2)
+    lumas = [rng.integers(0, 256, (48, 70), dtype=np.uint8) for _ in range(4)]
+    path = str(tmp_path / "limited.mkv")
+    with av.open(path, "w") as container:
+        stream = container.add_stream("ffv1", rate=25)
+        stream.width, stream.height, stream.pix_fmt = 70, 48, "yuv420p"
+        for k, luma in enumerate(lumas):
+            yuv = np.full((72, 70), 128, np.uint8)
+            yuv[:48] = luma
+            picture = av.VideoFrame.from_ndarray(yuv, format="yuv420p")
+            picture.pts = k
+            for packet in stream.encode(picture):
+                container.mux(packet)
+        for packet in stream.encode():
+            container.mux(packet)
+    got = list(open_frames(path).grey_frames())
+    assert len(got) == 4
+    for frame, luma in zip(got, lumas):
+        np.testing.assert_array_equal(frame, _FULL_RANGE[luma])

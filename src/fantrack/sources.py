@@ -22,6 +22,7 @@ import av
 import cv2
 import numpy as np
 
+from . import _ncc
 from ._validation import InputError, as_gray_frame
 
 __all__ = ["FrameSource", "Damage", "open_frames", "input_kind", "IMAGE_EXTENSIONS"]
@@ -395,10 +396,16 @@ def _pixels(frame, grey):
         # line_size apart; limited-range luma is stretched to full range.
         plane = frame.planes[0]
         rows = np.frombuffer(plane, np.uint8).reshape(-1, plane.line_size)
-        luma = rows[:frame.height, :frame.width]
         full = frame.format.name.startswith("yuvj") or frame.format.name == "gray" \
             or frame.color_range == 2
-        return np.ascontiguousarray(luma) if full else cv2.LUT(luma, _FULL_RANGE)
+        if full:
+            return np.ascontiguousarray(rows[:frame.height, :frame.width])
+        # _FULL_RANGE, computed (one thread, vector lanes, the GIL held for
+        # its ~40 us a 512x512 frame): cv2.LUT's threads cost a decoding +
+        # tracking run 15-20% on two cores.
+        stretched = np.empty((frame.height, frame.width), np.uint8)
+        _ncc.full_range_luma(rows, stretched)
+        return stretched
     deep = max(c.bits for c in frame.format.components) > 8
     if grey:
         return frame.to_ndarray(format="gray16le" if deep else "gray")
