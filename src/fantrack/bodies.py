@@ -70,6 +70,11 @@ HOLD_MARGIN = 0.05
 HOLD_REACH = 2
 
 
+def _angle_key(angle):
+    """The turned template's key: ``angle`` (degrees) in ANGLE_STEPs, modulo a turn."""
+    return int(round(angle / ANGLE_STEP)) % int(round(360.0 / ANGLE_STEP))
+
+
 def _best(scores):
     """The best of ``ncc_scores``' map: (NCC, column, row); NCC -2 where no
     window has one (all flat)."""
@@ -131,7 +136,7 @@ class Body:
         """The body turned by ``angle`` degrees (counter-clockwise as seen,
         rounded to ANGLE_STEP): float32, shape (2 half + 1, 2 half + 1), the
         placed points' centre at its centre."""
-        k = int(round(angle / ANGLE_STEP)) % int(round(360.0 / ANGLE_STEP))
+        k = _angle_key(angle)
         if k not in self._turned:
             if len(self._turned) >= TEMPLATES_KEPT:
                 # A body that turned far: the angles it left behind go (memory
@@ -222,7 +227,7 @@ class Body:
 
     def _coarse(self, angle):
         """:meth:`template` halved (``cv2.pyrDown``)."""
-        k = int(round(angle / ANGLE_STEP)) % int(round(360.0 / ANGLE_STEP))
+        k = _angle_key(angle)
         if k not in self._halved:
             self._halved[k] = cv2.pyrDown(self.template(angle))
         return self._halved[k]

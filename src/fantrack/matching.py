@@ -17,7 +17,7 @@ import numpy as np
 
 from . import _ncc, motion, threads
 from .confidence import COEFFICIENTS, point_confidence
-from .history import PHI, RX, RY, SCORE, TX, TY
+from .history import PHI, RX, RY, SCORE, TX, TY, NSets
 from ._reference import cut_patch_reference, ncc_patch_reference, step_point_reference
 from .params import Params
 from .references import context_bank, reference_bank
@@ -98,11 +98,12 @@ class StepOutcome(NamedTuple):
         return arrays
 
     def nsets(self, rows=None):
-        """The N-sets of points ``rows`` (all when None), as a list: None for
-        a point that kept no candidate."""
-        keep = self.n_keep.tolist()
+        """The N-sets of points ``rows`` as a list, None for a point that kept
+        no candidate; of every point when ``rows`` is None, as an
+        :class:`~fantrack.history.NSets` (made when read)."""
         if rows is None:
-            return [r[:k] if k else None for r, k in zip(self.rows, keep)]
+            return NSets(self.rows, self.n_keep)
+        keep = self.n_keep.tolist()
         return [self.rows[a, :keep[a]] if keep[a] else None for a in rows.tolist()]
 
     def nset(self, a):

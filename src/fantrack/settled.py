@@ -72,10 +72,10 @@ class SettledFrames:
                                      for name, dtype, _ in FIELDS})
                 self._starts.append(self._count)
                 self._filled = 0
-            chunk, row = self._chunks[-1], self._filled
+            chunk = self._chunks[-1]
             for name, _, _ in FIELDS:
-                chunk[name][row] = getattr(record, name)
-            self._filled = row + 1
+                chunk[name][self._filled] = getattr(record, name)
+            self._filled += 1
         else:
             for name, _, _ in FIELDS:
                 self._files[name].write(np.ascontiguousarray(

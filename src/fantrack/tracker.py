@@ -15,7 +15,7 @@ import numpy as np
 
 from . import motion
 from .bodies import Bodies
-from .history import PHI, FrameRecord, History, NSets
+from .history import PHI, FrameRecord, History
 from .matching import make_matcher
 from .params import Params
 from .pointstate import PointStates
@@ -339,8 +339,7 @@ class Tracker:
             before = self._history.last().status
             status = np.where(ok, np.int8(Status.TRACKED), before)
         record = FrameRecord(outcome.tracked, outcome.reported, status, outcome.phi,
-                             outcome.score, NSets(outcome.rows, outcome.n_keep), outcome.best,
-                             outcome.reference_phi)
+                             outcome.score, outcome.nsets(), outcome.best, outcome.reference_phi)
         if not every and self.params.fb_tolerance > 0:
             # (Without the check, ok is exactly "found a candidate".)
             refused = ~ok & (outcome.n_keep > 0)       # found, but refused by the check
