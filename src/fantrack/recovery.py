@@ -18,6 +18,7 @@ from ._validation import InputError, InputTypeError
 from .groups import GROUP_TOLERANCE, Groups
 from .similarity import window_inside
 from .history import RX, RY, TX, TY
+from ._reference import window_ncc_reference
 from .status import Status
 
 __all__ = ["LostEvent", "TrackingLost", "FramePair", "Retry", "Recovery", "REACQUIRE_EVERY"]
@@ -266,7 +267,11 @@ class Recovery:
         if np.all(np.isfinite(here)) and np.hypot(*(match.point - here)) <= 1.0:
             return False, match           # the same place: the match stands
         self._restart_at(j, match.point.astype(np.float64), Status.RECOVERED, frames, record)
-        record.reference_phi[j] = match.phi
+        # Its likeness as a step measures a match's: the window at the point
+        # against the references, in float64 (matchTemplate's float32 score
+        # differs in its last bits from one instruction set to another).
+        window = pts.templates[j]
+        record.reference_phi[j] = max(window_ncc_reference(r, window) for r in pts.references[j])
         return True, match
 
     def look_for_lost(self, lost, frames, record):
