@@ -32,6 +32,7 @@ import numpy as np
 from .groups import group_members
 from .reacquire import crop_mirrored, ncc_scores, nearest_alike
 from .references import turn_matrix, turned_bank
+from .similarity import phi_patch
 from .status import Status
 
 __all__ = ["Body", "Bodies", "ANGLE_STEP", "TURN_PER_FRAME", "BODY_REACH", "BODY_SURE",
@@ -212,13 +213,17 @@ class Body:
         if coarse[0] <= -2.0:
             return -2.0, guess, self._angle
         _, cx, cy, angle = coarse
-        # The whole templates, within COARSE_SLACK px of the coarse place.
+        # The whole templates, within COARSE_SLACK px of the coarse place: a
+        # few positions of a large template, where the compiled NCC at those
+        # centres costs a third of matchTemplate's transforms.
         fx0, fy0 = max(cx - COARSE_SLACK, 0), max(cy - COARSE_SLACK, 0)
         fx1, fy1 = min(cx + COARSE_SLACK, 2 * reach), min(cy + COARSE_SLACK, 2 * reach)
-        near = box[fy0:fy1 + side, fx0:fx1 + side]
+        cols, rows = np.meshgrid(np.arange(fx0, fx1 + 1), np.arange(fy0, fy1 + 1))
+        centres = np.stack([cols.ravel(), rows.ravel()], axis=1) + self.half
         best = (-2.0, guess, self._angle)
         for turn in (angle - ANGLE_STEP, angle, angle + ANGLE_STEP):
-            score, ix, iy = _best(ncc_scores(near, (self.template(turn),)))
+            scores = phi_patch(self.template(turn).astype(np.float64), box, centres)
+            score, ix, iy = _best(scores.reshape(cols.shape))
             if score > best[0]:
                 best = (score, np.array([x0 + fx0 + ix + self.half,
                                                 y0 + fy0 + iy + self.half], dtype=np.float64),
