@@ -336,3 +336,24 @@ def test_contexts_are_made_when_first_needed_from_the_start_frame_as_it_was():
         tracker.update(frame)
     assert np.array_equal(tracker._points.context(3), eager)
     assert eager.shape[1:] == references.context_shape(p.u, p.v) and eager.std() > 0
+
+
+def test_a_point_no_window_can_follow_is_asked_about_at_doubling_gaps(backend):
+    # Fresh noise every frame: no match ever passes T, however often the
+    # point is placed. A person is asked again at once three times, then
+    # after 2, 4, 8... frames, never every frame; in between it is held.
+    rng = np.random.default_rng(5)
+    frames = rng.uniform(0, 255, (60, 80, 100))
+    asked = []
+
+    def person(event):
+        asked.append(event.frame_index)
+        return (50.0, 40.0)
+    r = track(frames, [(50.0, 40.0)], params=Params(presmooth=0.0, backend=backend),
+              on_lost=person)
+    assert asked == [1, 2, 3, 4, 6, 10, 18, 34]
+    status = r.status[1:, 0]
+    manual = np.flatnonzero(status == Status.MANUAL) + 1
+    assert manual.tolist() == asked
+    assert np.all((status == Status.MANUAL) | (status == Status.PREDICTED)), status
+    assert np.allclose(r.points[1:, 0], (50.0, 40.0))

@@ -60,6 +60,10 @@ class PointStates:
         stretch of doubt).
     placed_at : ndarray of int, shape (J,)
         The frame each point was last placed in (by hand, or at the start).
+    answered_at, ask_gap, ask_streak : ndarray of int, shape (J,)
+        The frame a person last placed each point in (far in the past when
+        never), how many frames after it they may be asked again, and how
+        many answers in a row the point failed again soon after.
     last_seen : ndarray, shape (J, 2)
         Where each lost point was last seen (x, y): where it is looked for.
     searched_at, search_gap : ndarray of int, shape (J,)
@@ -98,6 +102,11 @@ class PointStates:
         self.searched_at = np.zeros(n, dtype=np.intp)
         self.search_gap = np.ones(n, dtype=np.intp)
         self.placed_at = np.zeros(n, dtype=np.intp)
+        # The frame a person last placed each point in, and the frames until
+        # they may be asked about it again (``fantrack.recovery``).
+        self.answered_at = np.full(n, -(2 ** 40), dtype=np.int64)
+        self.ask_gap = np.ones(n, dtype=np.int64)
+        self.ask_streak = np.zeros(n, dtype=np.int64)
         #: How far (degrees) each point's anchor and references are turned
         #: from the window where it was placed (``turned``).
         self.turn = np.zeros(n)

@@ -29,6 +29,14 @@ LOST_BOX = 4
 #: While a point stays doubtful it is searched for again after this many
 #: frames, then after twice as many each time nothing was found.
 REACQUIRE_EVERY = 8
+#: A person is asked about a point again at once, ASK_STREAK times in a row
+#: that it fails again within a frame of the answer; after that the gap
+#: before the next question doubles each time it fails again within the gap,
+#: up to ASK_GAP_MAX frames, so that a point its window cannot follow (a flat
+#: patch, say) is not asked about every frame. Meanwhile it is held where it
+#: was.
+ASK_STREAK = 3
+ASK_GAP_MAX = 32
 
 
 @dataclass(frozen=True)
@@ -363,7 +371,7 @@ class Recovery:
         if taken:
             return
         asked_already, pts.doubted[j] = pts.doubted[j], True
-        if self.on_lost is None or asked_already:
+        if asked_already or not self._may_ask(j, frames.index):
             self.carry(j, frames, record)
             return
         here = record.tracked[j].copy()
@@ -387,6 +395,12 @@ class Recovery:
                          previous_frame=frames.previous_grey, frame=frames.grey, reason=reason,
                          position=position, confidence=confidence, candidates=candidates)
 
+    def _may_ask(self, j, frame_index):
+        """Whether a person may be asked about point j now: ``on_lost`` is
+        given and the point's asking gap since the last answer is over."""
+        pts = self._points
+        return self.on_lost is not None and frame_index - pts.answered_at[j] >= pts.ask_gap[j]
+
     def _answer(self, j, event, frames, record):
         """Ask ``on_lost``; a point it returns is placed (status MANUAL). Returns
         whether it answered."""
@@ -394,6 +408,14 @@ class Recovery:
         if answer is None:
             return False
         point = self._check_answer(answer, event, frames.current.shape)
+        pts = self._points
+        # Failed again within the gap: once the streak is long, the next
+        # question waits twice as long.
+        soon = frames.index - pts.answered_at[j] <= pts.ask_gap[j]
+        pts.ask_streak[j] = pts.ask_streak[j] + 1 if soon else 0
+        pts.ask_gap[j] = 1 if pts.ask_streak[j] < ASK_STREAK else min(
+            2 ** (pts.ask_streak[j] - ASK_STREAK + 1), ASK_GAP_MAX)
+        pts.answered_at[j] = frames.index
         self._points.placed(j, *self._matcher.placed_windows(frames.current, point), frames.index)
         self._schedule.add(j, frames.index)
         record.clear_point(j, Status.MANUAL)
@@ -426,7 +448,15 @@ class Recovery:
             return
         offered = np.empty((0, 2)) if match is None else match.point[None].astype(np.float64)
         event = self._event(j, hist, frames, best_phi, "lost", np.full(2, np.nan), 0.0, offered)
-        if self._answer(j, event, frames, record) or self.carry(j, frames, record):
+        asking = self._may_ask(j, frames.index)
+        if (asking and self._answer(j, event, frames, record)) or self.carry(j, frames, record):
+            return
+        if self.on_lost is not None and not asking:
+            # Its next question waits for the gap: held where it was until
+            # then, whatever the policy (which is for no answer). Not moved
+            # by its motion: the jumps of a person's corrections are in it.
+            self._points.n_predicted[j] += 1
+            record.set_point(j, Status.PREDICTED, hist[-1])
             return
         if p.policy == "raise":
             raise TrackingLost(event)
