@@ -102,8 +102,9 @@ class PointStates:
         self.searched_at = np.zeros(n, dtype=np.intp)
         self.search_gap = np.ones(n, dtype=np.intp)
         self.placed_at = np.zeros(n, dtype=np.intp)
-        # The frame a person last placed each point in, and the frames until
-        # they may be asked about it again (``fantrack.recovery``).
+        # When a person last placed each point, the frames until they may be
+        # asked about it again, and the answers in a row it failed again soon
+        # after (``fantrack.recovery``).
         self.answered_at = np.full(n, -(2 ** 40), dtype=np.int64)
         self.ask_gap = np.ones(n, dtype=np.int64)
         self.ask_streak = np.zeros(n, dtype=np.int64)

@@ -29,12 +29,13 @@ LOST_BOX = 4
 #: While a point stays doubtful it is searched for again after this many
 #: frames, then after twice as many each time nothing was found.
 REACQUIRE_EVERY = 8
-#: A person is asked about a point again at once, ASK_STREAK times in a row
-#: that it fails again within a frame of the answer; after that the gap
-#: before the next question doubles each time it fails again within the gap,
-#: up to ASK_GAP_MAX frames, so that a point its window cannot follow (a flat
-#: patch, say) is not asked about every frame. Meanwhile it is held where it
-#: was.
+#: A point that fails again right after an answer is asked about again at
+#: once until ASK_STREAK answers in a row were each followed by a failure
+#: within the gap (at first 1 frame); from then on the gap before the next
+#: question doubles (2, 4, 8 ... up to ASK_GAP_MAX frames) each time, so that
+#: a point its window cannot follow (a flat patch, say) is not asked about
+#: every frame. Meanwhile it is held where it was. A failure after a longer
+#: stretch starts again at once.
 ASK_STREAK = 3
 ASK_GAP_MAX = 32
 
