@@ -25,7 +25,8 @@ FLAT_DEVIATION = 1e-12
 NEIGHBOURS = np.array([(-1, 0), (1, 0), (0, -1), (0, 1)], dtype=np.intp)
 
 __all__ = ["is_flat", "ncc_reference", "ncc_patch_reference", "cut_patch_reference", "neighbour_phi",
-           "anchor_pull_reference", "window_ncc_reference", "PointStep", "step_point_reference"]
+           "anchor_pull_reference", "window_ncc_reference", "best_reference_ncc", "PointStep",
+           "step_point_reference"]
 
 
 def is_flat(window):
@@ -125,6 +126,20 @@ def window_ncc_reference(a, b):
     da, db = a - a.mean(), b - b.mean()
     saa, sbb = float(np.sum(da * da)), float(np.sum(db * db))
     return float(np.clip(np.sum(da * db) / np.sqrt(saa * sbb), -1.0, 1.0))
+
+
+def best_reference_ncc(references, window):
+    """The highest :func:`window_ncc_reference` of any of ``references``
+    (K, h, w) against ``window`` (h, w): how much a match looks like its
+    point's references (``StepOutcome.reference_phi``).
+
+    Examples
+    --------
+    >>> w = np.arange(9.0).reshape(3, 3) ** 2
+    >>> best_reference_ncc(np.stack([np.ones((3, 3)), 2 * w]), w)
+    1.0
+    """
+    return max(window_ncc_reference(r, window) for r in references)
 
 
 def _fits(x, y, u, v, shape):
@@ -281,5 +296,5 @@ def step_point_reference(params, template, anchor, anchor_offset, references, fr
             rows[best, 2:4] = fine + (anchor_offset if p.subpixel == "report" else 0.0)
     where = rows[best, 0:2] if p.subpixel == "track" else np.rint(rows[best, 0:2])
     fresh = cut_patch_reference(frame, float(where[0]), float(where[1]), u, v)
-    likeness = max(window_ncc_reference(r, fresh) for r in references)
+    likeness = best_reference_ncc(references, fresh)
     return PointStep(rows, best, fresh, len(region), phi_max, likeness)

@@ -18,7 +18,7 @@ from ._validation import InputError, InputTypeError
 from .groups import GROUP_TOLERANCE, Groups
 from .similarity import window_inside
 from .history import RX, RY, TX, TY
-from ._reference import window_ncc_reference
+from ._reference import best_reference_ncc
 from .status import Status
 
 __all__ = ["LostEvent", "TrackingLost", "FramePair", "Retry", "Recovery", "REACQUIRE_EVERY"]
@@ -279,8 +279,7 @@ class Recovery:
         # Its likeness as a step measures a match's: the window at the point
         # against the references, in float64 (matchTemplate's float32 score
         # differs in its last bits from one instruction set to another).
-        window = pts.templates[j]
-        record.reference_phi[j] = max(window_ncc_reference(r, window) for r in pts.references[j])
+        record.reference_phi[j] = best_reference_ncc(pts.references[j], pts.templates[j])
         return True, match
 
     def look_for_lost(self, lost, frames, record):
