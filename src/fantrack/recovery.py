@@ -446,17 +446,18 @@ class Recovery:
                                             LOST_BOX * p.reacquire_radius)
         if taken:
             return
+        if self.on_lost is not None and not self._may_ask(j, frames.index):
+            # Its next question waits for the gap: carried by its group, else
+            # held where it was until then, whatever the policy (which is for
+            # no answer). Not moved by its motion: the jumps of a person's
+            # corrections are in it.
+            if not self.carry(j, frames, record):
+                self._points.n_predicted[j] += 1
+                record.set_point(j, Status.PREDICTED, hist[-1])
+            return
         offered = np.empty((0, 2)) if match is None else match.point[None].astype(np.float64)
         event = self._event(j, hist, frames, best_phi, "lost", np.full(2, np.nan), 0.0, offered)
-        asking = self._may_ask(j, frames.index)
-        if (asking and self._answer(j, event, frames, record)) or self.carry(j, frames, record):
-            return
-        if self.on_lost is not None and not asking:
-            # Its next question waits for the gap: held where it was until
-            # then, whatever the policy (which is for no answer). Not moved
-            # by its motion: the jumps of a person's corrections are in it.
-            self._points.n_predicted[j] += 1
-            record.set_point(j, Status.PREDICTED, hist[-1])
+        if self._answer(j, event, frames, record) or self.carry(j, frames, record):
             return
         if p.policy == "raise":
             raise TrackingLost(event)
