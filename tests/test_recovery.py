@@ -76,6 +76,41 @@ def _morphing(n=14, seed=3):
     return np.stack(frames), truth
 
 
+def _fading(change, n=30, seed=4):
+    """A still patch, nearly noiseless (its windows look just like their
+    references), whose texture turns by ``change`` towards another one from
+    frame 14 to 22, too smoothly for frame-to-frame matching to notice."""
+    rng = np.random.default_rng(seed)
+    a, b = patch(0), patch(99)
+    return np.stack([frame_with(rng, [(70, 40)], noise=1.0,
+                                tex=(1 - w) * a + w * b)
+                     for w in (change * float(np.clip((t - 14) / 8.0, 0.0, 1.0))
+                               for t in range(n))])
+
+
+def test_a_point_that_stops_looking_as_it_did_when_placed_is_asked_about(backend):
+    # Half-way to the other texture the likeness falls from 1.0 to ~0.77 while
+    # the confidence stays ~0.77-0.95, above doubt_below: only the fall from
+    # the level of the frames after placement says the point changed.
+    asked = []
+
+    def person(event):
+        asked.append(event)
+        return (70.0, 40.0)
+    p = Params(presmooth=0.0, backend=backend)
+    track(_fading(0.5), [(70.0, 40.0)], params=p, on_lost=person)
+    assert [e.reason for e in asked] == ["doubtful"], [(e.frame_index, e.reason) for e in asked]
+    e = asked[0]
+    assert 14 < e.frame_index <= 22 and e.confidence > p.doubt_below
+    alone = track(_fading(0.5), [(70.0, 40.0)], params=p)
+    assert np.all(alone.confidence[1:, 0] > p.doubt_below)
+    assert alone.reference_phi[e.frame_index, 0] < 0.95 < np.min(alone.reference_phi[1:11, 0])
+    # a quarter of the way (likeness ~0.96, within 0.05 of its level): not asked
+    asked.clear()
+    track(_fading(0.25), [(70.0, 40.0)], params=p, on_lost=person)
+    assert asked == []
+
+
 def test_a_doubtful_match_is_asked_about_once_with_candidates(backend):
     frames, truth = _morphing()
     events = []

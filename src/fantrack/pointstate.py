@@ -66,6 +66,10 @@ class PointStates:
         many answers in a row the point failed again soon after.
     last_seen : ndarray, shape (J, 2)
         Where each lost point was last seen (x, y): where it is looked for.
+    likeness_sum, likeness_count : ndarray, shape (J,)
+        The sum and number of each point's likenesses to its references
+        (``reference_phi``) in the frames just after it was placed: its level
+        when surely right (``fantrack.recovery.fell_from_likeness``).
     searched_at, search_gap : ndarray of int, shape (J,)
         The frame a doubtful point was last searched for (re-acquisition), and
         the frames until the next search.
@@ -112,6 +116,8 @@ class PointStates:
         #: from the window where it was placed (``turned``).
         self.turn = np.zeros(n)
         self.last_seen = np.full((n, 2), np.nan)
+        self.likeness_sum = np.zeros(n)
+        self.likeness_count = np.zeros(n, dtype=np.intp)
 
     def active_points(self):
         """Indices of the points still searched, ascending."""
@@ -182,6 +188,8 @@ class PointStates:
         self.n_predicted[j] = 0
         self.doubted[j] = False
         self.turn[j] = 0.0
+        self.likeness_sum[j] = 0.0
+        self.likeness_count[j] = 0
 
     def turned(self, j, turn, references):
         """Point j's body turned by ``turn`` degrees since it was placed: its

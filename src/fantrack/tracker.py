@@ -20,7 +20,7 @@ from .matching import make_matcher
 from .params import Params
 from .pointstate import PointStates
 from .preparation import FramePreparation
-from .recovery import FramePair, LostEvent, Recovery, TrackingLost
+from .recovery import FramePair, LostEvent, Recovery, TrackingLost, fell_from_likeness
 from .references import ROTATIONS, context_shape
 from .result import Result
 from .smoothing import SmoothingSchedule, join_backwards
@@ -359,7 +359,9 @@ class Tracker:
     def _judge(self, points, outcome, rows, hists, frames, record):
         """Matched ``points`` (outcome rows ``rows``, None for all in order) that
         are leaving the frame go out of it; those whose confidence is below
-        ``doubt_below`` are doubted (re-acquisition, then a person).
+        ``doubt_below``, or whose likeness fell from its level just after they
+        were placed (:func:`~fantrack.recovery.fell_from_likeness`), are
+        doubted (re-acquisition, then a person).
         ``hists(k)`` is the motion history (m, 2) of ``points[k]``."""
         pick = slice(None) if rows is None else rows
         gone = outcome.near_edge[pick]
@@ -376,6 +378,8 @@ class Tracker:
             return
         sure = outcome.confidence[pick]
         doubtful = sure < self.params.doubt_below
+        doubtful |= fell_from_likeness(self._points, points, outcome.reference_phi[pick],
+                                       frames.index)
         if self._recovery.groups.any:
             doubtful |= self._recovery.groups.off(points, record)
         if any_gone:
