@@ -103,6 +103,8 @@ def test_a_point_that_stops_looking_as_it_did_when_placed_is_asked_about(backend
     e = asked[0]
     assert 14 < e.frame_index <= 22 and e.confidence > p.doubt_below
     alone = track(_fading(0.5), [(70.0, 40.0)], params=p)
+    # (without a person the rule is not applied: the point is simply tracked)
+    assert np.all(alone.status[1:, 0] == Status.TRACKED)
     assert np.all(alone.confidence[1:, 0] > p.doubt_below)
     assert alone.reference_phi[e.frame_index, 0] < 0.95 < np.min(alone.reference_phi[1:11, 0])
     # a quarter of the way (likeness ~0.96, within 0.05 of its level): not asked

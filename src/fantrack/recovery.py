@@ -45,7 +45,9 @@ ASK_GAP_MAX = 32
 #: rigid marker, an insect filmed from above) a fall of more than
 #: LIKENESS_DROP below it makes the point doubtful whatever its confidence,
 #: which was fitted on footage whose right points vary far more (on the fly
-#: clip wrong points kept a median confidence of 0.82). Chosen on the
+#: clip wrong points kept a median confidence of 0.82); only when a person can
+#: be asked (``on_lost``): without one, searching for such points found none
+#: and cost a third more time per frame on the speed benchmark. Chosen on the
 #: benchmark's tuning seeds with a simulated person (0.95 against 0.9 and
 #: 0.97: the most accuracy within 10 questions per 1,000 point-frames).
 LIKENESS_FRAMES = 10

@@ -359,9 +359,10 @@ class Tracker:
     def _judge(self, points, outcome, rows, hists, frames, record):
         """Matched ``points`` (outcome rows ``rows``, None for all in order) that
         are leaving the frame go out of it; those whose confidence is below
-        ``doubt_below``, or whose likeness fell from its level just after they
-        were placed (:func:`~fantrack.recovery.fell_from_likeness`), are
-        doubted (re-acquisition, then a person).
+        ``doubt_below``, or (when a person can be asked) whose likeness fell
+        from its level just after they were placed
+        (:func:`~fantrack.recovery.fell_from_likeness`), are doubted
+        (re-acquisition, then a person).
         ``hists(k)`` is the motion history (m, 2) of ``points[k]``."""
         pick = slice(None) if rows is None else rows
         gone = outcome.near_edge[pick]
@@ -378,8 +379,11 @@ class Tracker:
             return
         sure = outcome.confidence[pick]
         doubtful = sure < self.params.doubt_below
-        doubtful |= fell_from_likeness(self._points, points, outcome.reference_phi[pick],
-                                       frames.index)
+        if self._recovery.on_lost is not None:
+            # (Only worth a question: without a person, searching for such
+            # points cost a third more time per frame and found none of them.)
+            doubtful |= fell_from_likeness(self._points, points, outcome.reference_phi[pick],
+                                           frames.index)
         if self._recovery.groups.any:
             doubtful |= self._recovery.groups.off(points, record)
         if any_gone:
