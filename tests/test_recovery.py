@@ -63,29 +63,31 @@ def test_a_look_alike_in_the_box_is_not_taken():
     assert not np.any(r.status[6:, 0] == Status.RECOVERED)
 
 
-def _morphing(n=14, seed=3):
+def _turning_texture(centres, start, stop, change=1.0, noise=5.0, seed=3):
+    """Frames with the patch at integer (x, y) ``centres[t]`` whose texture turns
+    by ``change`` (1: wholly) towards another one, evenly from frame ``start``
+    to ``stop``: too smoothly for frame-to-frame matching to notice."""
+    rng = np.random.default_rng(seed)
+    a, b = patch(0), patch(99)
+    frames = []
+    for t, centre in enumerate(centres):
+        w = change * float(np.clip((t - start) / (stop - start), 0.0, 1.0))
+        frames.append(frame_with(rng, [centre], noise=noise, tex=(1 - w) * a + w * b))
+    return np.stack(frames)
+
+
+def _morphing(n=14):
     """A patch moving 3 px/frame whose texture turns into another one from frame
     4 to 10: frame to frame it matches well, but it stops looking as placed."""
-    rng = np.random.default_rng(seed)
-    a, b = patch(0), patch(99)
     truth = [(30 + 3 * t, 40) for t in range(n)]
-    frames = []
-    for t, (x, y) in enumerate(truth):
-        w = float(np.clip((t - 4) / 6.0, 0.0, 1.0))
-        frames.append(frame_with(rng, [(x, y)], noise=5.0, tex=(1 - w) * a + w * b))
-    return np.stack(frames), truth
+    return _turning_texture(truth, 4, 10), truth
 
 
-def _fading(change, n=30, seed=4):
+def _fading(change, n=30):
     """A still patch, nearly noiseless (its windows look just like their
-    references), whose texture turns by ``change`` towards another one from
-    frame 14 to 22, too smoothly for frame-to-frame matching to notice."""
-    rng = np.random.default_rng(seed)
-    a, b = patch(0), patch(99)
-    return np.stack([frame_with(rng, [(70, 40)], noise=1.0,
-                                tex=(1 - w) * a + w * b)
-                     for w in (change * float(np.clip((t - 14) / 8.0, 0.0, 1.0))
-                               for t in range(n))])
+    references), turning by ``change`` towards another texture from frame 14
+    to 22."""
+    return _turning_texture([(70, 40)] * n, 14, 22, change, noise=1.0, seed=4)
 
 
 def test_a_point_that_stops_looking_as_it_did_when_placed_is_asked_about(backend):
