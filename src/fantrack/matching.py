@@ -83,12 +83,12 @@ class StepOutcome(NamedTuple):
     near_edge: np.ndarray
 
     @classmethod
-    def blank(cls, n, n_max, window_shape):
+    def blank(cls, n, n_max, window_shape, _empty=np.empty, _intp=np.intp, _bool=np.bool_):
         """Arrays for A = ``n`` points, to be written by a step."""
-        return cls(np.empty((n, n_max, 6)), np.empty(n, np.intp), np.empty(n, np.intp),
-                   np.empty((n,) + tuple(window_shape)), np.empty(n, np.intp), np.empty(n),
-                   np.empty(n), np.empty((n, 2)), np.empty((n, 2)), np.empty(n), np.empty(n),
-                   np.empty(n), np.empty(n, np.bool_))
+        # (Every frame makes one: names bound once, no lookups.)
+        e = _empty
+        return cls(e((n, n_max, 6)), e(n, _intp), e(n, _intp), e((n, *window_shape)),
+                   e(n, _intp), e(n), e(n), e((n, 2)), e((n, 2)), e(n), e(n), e(n), e(n, _bool))
 
     def kernel_arrays(self):
         """The fields as ``_ncc.step_points`` writes them, by its argument names
@@ -254,21 +254,24 @@ class CompiledMatcher(Matcher):
             beta_max=p.beta_max, r_min=p.r_min, w1=p.w1, w2=p.w2, w3=p.w3, v0=p.speed_scale,
             anchor_threshold=p.anchor_threshold, n_max=p.n_max, anchor_radius=p.anchor_radius,
             subpixel=p.subpixel, confidence=COEFFICIENTS)
+        self._n_max = p.n_max
 
     def step(self, templates, anchors, anchor_offsets, references, frame, history, depth=None,
              searched=None) -> StepOutcome:
         n = len(templates)
-        templates, anchors, anchor_offsets, references, history = (
-            np.ascontiguousarray(a, dtype=np.float64)
-            for a in (templates, anchors, anchor_offsets, references, history))
+        # (Written out, not a loop: this runs every frame.)
+        f64, contiguous = np.float64, np.ascontiguousarray
+        templates = contiguous(templates, dtype=f64)
+        history = contiguous(history, dtype=f64)
         depth, searched = _depth_and_searched(n, history, depth, searched)
-        out = StepOutcome.blank(n, self.params.n_max, templates.shape[1:])
+        out = StepOutcome.blank(n, self._n_max, templates.shape[1:])
         # The outputs by position (StepOutcome's fields are step_points' output
         # parameters in order): quicker than kernel_arrays' keywords.
-        _ncc.step_points(self._config, templates, anchors, anchor_offsets, references,
-                         np.ascontiguousarray(frame), history, depth, searched.view(np.uint8),
-                         *out[:-1], out.near_edge.view(np.uint8),
-                         threads=threads.step_threads(n))
+        _ncc.step_points(self._config, templates, contiguous(anchors, dtype=f64),
+                         contiguous(anchor_offsets, dtype=f64),
+                         contiguous(references, dtype=f64), contiguous(frame), history, depth,
+                         searched.view(np.uint8), *out[:-1], out.near_edge.view(np.uint8),
+                         threads.step_threads(n))
         return out
 
     def phi(self, template, frame, pixels):
