@@ -194,12 +194,18 @@ class Tracker:
             (x, y) per point in this frame; NaN where it has none.
         status : ndarray of int8, shape (J,)
         """
+        self._advance(frame)
+        return self._latest()
+
+    def _advance(self, frame):
+        """:meth:`update` without making its return value (the batch call
+        reads only the result at the end)."""
         if not self._started:
             raise RuntimeError("call start(frames, init) before update(frame)")
         index = len(self._history)
         if frame is None:
             self._skip()
-            return self._latest()
+            return
         grey, current = self._prep.prepare(frame, index)     # a bad frame is refused whole
         frames = FramePair(index, self._grey, self._frame, grey, current)
         pts = self._points
@@ -248,7 +254,6 @@ class Tracker:
                 self._backtrack(j, index)
         if self._schedule.pending:
             self._smooth(final=False)
-        return self._latest()
 
     def close(self):
         """Close the files of a ``store`` folder (the frames so far stay there);
@@ -489,7 +494,7 @@ def track(frames, init, *, params=None, names=None, on_lost=None, progress=None,
     done = n_start
     try:
         for frame in iterator:
-            tracker.update(frame)
+            tracker._advance(frame)
             done += 1
             if progress is not None:
                 progress(done)
