@@ -206,6 +206,23 @@ cdef _check_stack(str name, const double[:, :, ::1] arr, Py_ssize_t n, Py_ssize_
                          f"({arr.shape[0]}, {arr.shape[1]}, {arr.shape[2]})")
 
 
+cdef _check_earlier(const double[:, :, :, ::1] anchors, const double[:, :, ::1] offsets,
+                    const Py_ssize_t[::1] counts, Py_ssize_t n, Py_ssize_t wv, Py_ssize_t wu):
+    cdef Py_ssize_t a, slots = anchors.shape[1]
+    if anchors.shape[0] != n or anchors.shape[2] != wv or anchors.shape[3] != wu:
+        raise ValueError(f"earlier_anchors must have shape ({n}, E, {wv}, {wu}), got "
+                         f"({anchors.shape[0]}, {anchors.shape[1]}, {anchors.shape[2]}, "
+                         f"{anchors.shape[3]})")
+    if offsets.shape[0] != n or offsets.shape[1] != slots or offsets.shape[2] != 2:
+        raise ValueError(f"earlier_offsets must have shape ({n}, {slots}, 2), got "
+                         f"({offsets.shape[0]}, {offsets.shape[1]}, {offsets.shape[2]})")
+    _check_length("earlier_counts", counts.shape[0], n)
+    for a in range(n):
+        if not 0 <= counts[a] <= slots:
+            raise ValueError(f"earlier_counts[{a}] = {counts[a]} must be within 0..{slots}, "
+                             f"the slots earlier_anchors has")
+
+
 cdef bint _window_fits(double x, double y, Py_ssize_t u, Py_ssize_t v, Py_ssize_t width,
                        Py_ssize_t height) noexcept nogil:
     return u <= x <= width - 1 - u and v <= y <= height - 1 - v
@@ -697,19 +714,20 @@ def cut_patch(const pixel_t[:, ::1] frame, double x, double y, double[:, ::1] ou
         _cut_one(frame, x, y, out)
 
 
-cdef bint _anchor_one(const double[:, ::1] anchor, const pixel_t[:, ::1] frame, double px,
-                      double py, Py_ssize_t radius, double threshold, bint refine,
-                      double* found, double* fine, double[:, ::1] tmpl,
-                      double[:, ::1] isum, double[:, ::1] isq, double[:, ::1] vals,
-                      double[:, ::1] g, double[:, ::1] norm) noexcept nogil:
+cdef double _anchor_best(const double[:, ::1] anchor, const pixel_t[:, ::1] frame, double px,
+                         double py, Py_ssize_t radius, bint refine, double* found, double* fine,
+                         double[:, ::1] tmpl, double[:, ::1] isum, double[:, ::1] isq,
+                         double[:, ::1] vals, double[:, ::1] g,
+                         double[:, ::1] norm) noexcept nogil:
     """Drift correction for one point: the anchor's best match on the
     (2r+1)^2 pixels around the point's nearest pixel (buffers: isum/isq
     (2r+2v+2, 2r+2u+2), g (2r+1, 2r+1), norm (3, 2r+1)).
 
-    True where that grid fits the frame, the best NCC reaches ``threshold``
-    and the match (refined by a parabola per axis when ``refine`` and the
-    peak is not on the grid's edge) lies within ``radius`` px of the point;
-    ``found`` (pixel) and ``fine`` (refined) then hold (x, y).
+    Returns its NCC, -inf where that grid does not fit the frame or the
+    anchor is flat; ``found`` (pixel) and ``fine`` (refined by a parabola per
+    axis when ``refine`` and the peak is not on the grid's edge) then hold
+    (x, y). Whether the point moves there is the caller's test
+    (:func:`_anchor_taken`).
     """
     cdef Py_ssize_t side = 2 * radius + 1
     cdef Py_ssize_t u = anchor.shape[1] // 2, v = anchor.shape[0] // 2
@@ -719,10 +737,10 @@ cdef bint _anchor_one(const double[:, ::1] anchor, const pixel_t[:, ::1] frame, 
     cdef Template a
     if not (u + radius <= cx <= frame.shape[1] - 1 - u - radius
             and v + radius <= cy <= frame.shape[0] - 1 - v - radius):
-        return False
+        return -INFINITY
     a = _zero_mean(anchor, tmpl)
     if _flat(a.ssq, a.mean, <double>((2 * u + 1) * (2 * v + 1))):
-        return False
+        return -INFINITY
     trust = _integrals(frame, a.mean, cx - radius - u, cy - radius - v, side + 2 * u,
                        side + 2 * v, <double>((2 * u + 1) * (2 * v + 1)), isum, isq, vals)
     for j in range(side):
@@ -736,8 +754,6 @@ cdef bint _anchor_one(const double[:, ::1] anchor, const pixel_t[:, ::1] frame, 
                 best = g[j, i]
                 bi = i
                 bj = j
-    if best < threshold:
-        return False
     found[0] = cx - radius + bi
     found[1] = cy - radius + bj
     if refine and 0 < bi < side - 1 and 0 < bj < side - 1:
@@ -745,6 +761,15 @@ cdef bint _anchor_one(const double[:, ::1] anchor, const pixel_t[:, ::1] frame, 
         fy = _parabola(g[bj - 1, bi], best, g[bj + 1, bi])
     fine[0] = found[0] + fx
     fine[1] = found[1] + fy
+    return best
+
+
+cdef inline bint _anchor_taken(double best, const double* fine, double px, double py,
+                               Py_ssize_t radius, double threshold) noexcept nogil:
+    """Whether an anchor's best match (NCC ``best`` at ``fine``) pulls the point
+    at (px, py): it reaches ``threshold`` and lies within ``radius`` px."""
+    if not best >= threshold:
+        return False
     return sqrt((fine[0] - px) ** 2 + (fine[1] - py) ** 2) <= radius
 
 
@@ -840,7 +865,10 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
                 Py_ssize_t[::1] best, double[:, :, ::1] fresh, Py_ssize_t[::1] n_region,
                 double[::1] phi_max, double[::1] reference_phi, double[:, ::1] tracked,
                 double[:, ::1] reported, double[::1] phi, double[::1] score,
-                double[::1] confidence, unsigned char[::1] near_edge, int threads=1):
+                double[::1] confidence, unsigned char[::1] near_edge, int threads=1,
+                const double[:, :, :, ::1] earlier_anchors=None,
+                const double[:, :, ::1] earlier_offsets=None,
+                const Py_ssize_t[::1] earlier_counts=None):
     """One frame's step for A points in one call, as ``fantrack._reference``
     spells it out: prediction, fan, search, adaptive N, sub-pixel refinement,
     evaluation F, choice, anchor pull, the next window; and the chosen
@@ -875,8 +903,9 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
     n_region, phi_max : (A,), written
         Pixels in each fan; highest Phi in it (-inf when empty).
     reference_phi : (A,), written
-        The highest NCC of a reference window against ``fresh`` (NaN where
-        n_keep is 0): how much the point still looks as where it was placed.
+        The highest NCC of a reference window (or of an earlier anchor)
+        against ``fresh`` (NaN where n_keep is 0): how much the point still
+        looks as where it was placed.
     tracked, reported : (A, 2), written
         The chosen row's tracking and reported (x, y) (NaN where n_keep is 0).
     phi, score : (A,), written
@@ -888,6 +917,11 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
     near_edge : (A,) uint8, written
         1 where the chosen tracking position lies within 1 px of the border of
         where windows fit (where a point leaving the frame is pinned), else 0.
+    earlier_anchors : (A, E, 2v+1, 2u+1) float64, optional
+        Windows where a person placed each point before its anchor, in
+        ``earlier_counts`` (A,) intp (each 0..E) of the E slots, the placed
+        points less their centres in ``earlier_offsets`` (A, E, 2): the pull
+        takes the best match of the anchor and these. All three or none.
     threads : int, >= 1
         The points are split into this many chunks of consecutive points
         (at most A), searched at once in OpenMP threads, each with scratch
@@ -942,6 +976,12 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
                          f"{wu}x{wv} window")
     if threads < 1:
         raise ValueError(f"threads must be 1 or more, got {threads}")
+    cdef bint has_earlier = earlier_anchors is not None
+    if has_earlier != (earlier_offsets is not None) or has_earlier != (earlier_counts is not None):
+        raise ValueError("earlier_anchors, earlier_offsets and earlier_counts go together: "
+                         "give all three or none")
+    if has_earlier:
+        _check_earlier(earlier_anchors, earlier_offsets, earlier_counts, n_points, wv, wu)
     for a in range(n_points):
         if not searched[a]:
             continue
@@ -991,7 +1031,8 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
                           searched, fans, previous, 0, n_points, rows, n_keep, best, fresh,
                           n_region, phi_max, reference_phi, tmpl[0], isum[0], isq[0], vals[0],
                           grid[0], top_xy[0], top_phi[0], neigh[0], cross[0], scanned[0],
-                          runs[0], norm[0])
+                          runs[0], norm[0], earlier_anchors, earlier_offsets, earlier_counts,
+                          has_earlier)
             else:
                 for chunk in prange(n_chunks, num_threads=n_chunks, schedule="static",
                                     chunksize=1):
@@ -1001,7 +1042,8 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
                               n_region, phi_max, reference_phi, tmpl[chunk], isum[chunk],
                               isq[chunk], vals[chunk], grid[chunk], top_xy[chunk],
                               top_phi[chunk], neigh[chunk], cross[chunk], scanned[chunk],
-                              runs[chunk], norm[chunk])
+                              runs[chunk], norm[chunk], earlier_anchors, earlier_offsets,
+                              earlier_counts, has_earlier)
             _chosen_fields(s, rows, best, reference_phi, u, v, frame.shape[1], frame.shape[0],
                            tracked, reported, phi, score, confidence, near_edge)
     finally:
@@ -1022,17 +1064,24 @@ cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
                     double[:, ::1] isum, double[:, ::1] isq, double[:, ::1] vals,
                     double[:, ::1] grid, Py_ssize_t[:, ::1] top_xy, double[::1] top_phi,
                     double[:, ::1] neigh, double[::1] cross, double[:, ::1] scanned,
-                    Py_ssize_t[:, ::1] runs, double[:, ::1] norm) noexcept nogil:
+                    Py_ssize_t[:, ::1] runs, double[:, ::1] norm,
+                    const double[:, :, :, ::1] earlier, const double[:, :, ::1] earlier_offsets,
+                    const Py_ssize_t[::1] n_earlier, bint has_earlier) noexcept nogil:
     """step_points' work for points lo..hi-1 on arrays it has checked (buffers as
-    :func:`_search_fan`'s and :func:`_anchor_one`'s; grid (2r+1, 2r+1), top_xy
-    (n_max, 2), neigh (n_max, 4), cross, scanned, runs, norm as _search_fan's); it
-    writes only those points' outputs."""
+    :func:`_search_fan`'s and :func:`_anchor_best`'s; grid (2r+1, 2r+1), top_xy
+    (n_max, 2), neigh (n_max, 4), cross, scanned, runs, norm as _search_fan's;
+    ``earlier`` etc. as step_points' ``earlier_anchors`` etc., read only when
+    ``has_earlier``); it writes only those points' outputs."""
     cdef Py_ssize_t a, k, chosen, depth = history.shape[1]
     cdef Py_ssize_t u = templates.shape[2] // 2, v = templates.shape[1] // 2
     cdef Py_ssize_t width = frame.shape[1], height = frame.shape[0]
     cdef double q4, n_adaptive, top_f, ox, oy, qx, qy, pkx, pky
+    cdef double px, py, pull, other, offset_x, offset_y
+    cdef Py_ssize_t e
     cdef double[2] spot
     cdef double[2] fine
+    cdef double[2] spot_e
+    cdef double[2] fine_e
     cdef Search found
     for a in range(lo, hi):
         if not searched[a]:
@@ -1077,18 +1126,39 @@ cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
         chosen = best[a]
         if chosen < 0:
             continue
-        if s.anchor_threshold < 1.0 and _anchor_one(
-                anchors[a], frame, rows[a, chosen, _TX], rows[a, chosen, _TY],
-                s.anchor_radius, s.anchor_threshold, s.subpixel != SUBPIXEL_OFF, spot, fine,
-                tmpl, isum, isq, vals, grid, norm):
-            rows[a, chosen, _TX] = fine[0] if s.subpixel == SUBPIXEL_TRACK else spot[0]
-            rows[a, chosen, _TY] = fine[1] if s.subpixel == SUBPIXEL_TRACK else spot[1]
-            # The anchor locates its centre pixel; the placed point lay
-            # anchor_offsets[a] off it.
-            rows[a, chosen, _RX] = fine[0] + (anchor_offsets[a, 0]
-                                              if s.subpixel == SUBPIXEL_REPORT else 0.0)
-            rows[a, chosen, _RY] = fine[1] + (anchor_offsets[a, 1]
-                                              if s.subpixel == SUBPIXEL_REPORT else 0.0)
+        if s.anchor_threshold < 1.0:
+            px = rows[a, chosen, _TX]
+            py = rows[a, chosen, _TY]
+            pull = _anchor_best(anchors[a], frame, px, py, s.anchor_radius,
+                                s.subpixel != SUBPIXEL_OFF, spot, fine, tmpl, isum, isq, vals,
+                                grid, norm)
+            offset_x = anchor_offsets[a, 0]
+            offset_y = anchor_offsets[a, 1]
+            if has_earlier:
+                # Windows where a person placed the point before, each with its
+                # own offset: the best match of all of them pulls (on a tie the
+                # anchor, the latest placement, then the oldest).
+                for e in range(n_earlier[a]):
+                    other = _anchor_best(earlier[a, e], frame, px, py, s.anchor_radius,
+                                         s.subpixel != SUBPIXEL_OFF, spot_e, fine_e, tmpl,
+                                         isum, isq, vals, grid, norm)
+                    if other > pull:
+                        pull = other
+                        spot[0] = spot_e[0]
+                        spot[1] = spot_e[1]
+                        fine[0] = fine_e[0]
+                        fine[1] = fine_e[1]
+                        offset_x = earlier_offsets[a, e, 0]
+                        offset_y = earlier_offsets[a, e, 1]
+            if _anchor_taken(pull, fine, px, py, s.anchor_radius, s.anchor_threshold):
+                rows[a, chosen, _TX] = fine[0] if s.subpixel == SUBPIXEL_TRACK else spot[0]
+                rows[a, chosen, _TY] = fine[1] if s.subpixel == SUBPIXEL_TRACK else spot[1]
+                # The anchor locates its centre pixel; the placed point lay
+                # its offset off it.
+                rows[a, chosen, _RX] = fine[0] + (offset_x if s.subpixel == SUBPIXEL_REPORT
+                                                  else 0.0)
+                rows[a, chosen, _RY] = fine[1] + (offset_y if s.subpixel == SUBPIXEL_REPORT
+                                                  else 0.0)
         qx = rows[a, chosen, _TX]
         qy = rows[a, chosen, _TY]
         if s.subpixel != SUBPIXEL_TRACK:
@@ -1100,6 +1170,11 @@ cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
         qy = min(max(qy, <double>v), <double>(height - 1 - v))
         _cut_one(frame, qx, qy, fresh[a])
         reference_phi[a] = _best_window_ncc(references[a], fresh[a])
+        if has_earlier and n_earlier[a] > 0:
+            # (Where a person placed it before counts as where it was placed.)
+            other = _best_window_ncc(earlier[a, :n_earlier[a]], fresh[a])
+            if other > reference_phi[a]:
+                reference_phi[a] = other
 
 
 cdef void _chosen_fields(const StepSettings* s, const double[:, :, ::1] rows,

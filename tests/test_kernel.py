@@ -386,6 +386,66 @@ def test_step_points_checks_what_it_indexes(name, bad, match):
     _ncc.step_points(_config(), **_good_step_arrays())      # and the good case runs
 
 
+def _earlier(n=2, slots=2, side=5, counts=(1, 2)):
+    rng = np.random.default_rng(2)
+    return dict(earlier_anchors=rng.random((n, slots, side, side)),
+                earlier_offsets=np.zeros((n, slots, 2)),
+                earlier_counts=np.array(counts, np.intp))
+
+
+@pytest.mark.parametrize("name, bad, match", [
+    ("earlier_anchors", np.zeros((2, 2, 5, 3)), "earlier_anchors must have shape"),
+    ("earlier_anchors", np.zeros((1, 2, 5, 5)), "earlier_anchors must have shape"),
+    ("earlier_offsets", np.zeros((2, 3, 2)), "earlier_offsets must have shape"),
+    ("earlier_offsets", np.zeros((2, 2, 3)), "earlier_offsets must have shape"),
+    ("earlier_counts", np.array([1], np.intp), "earlier_counts"),
+    ("earlier_counts", np.array([0, 3], np.intp), r"earlier_counts\[1\] = 3"),
+    ("earlier_counts", np.array([-1, 0], np.intp), r"earlier_counts\[0\] = -1"),
+    ("earlier_offsets", None, "all three or none"),
+])
+def test_step_points_checks_the_earlier_anchors(name, bad, match):
+    from fantrack import _ncc
+    earlier = _earlier()
+    earlier[name] = bad
+    with pytest.raises(ValueError, match=match):
+        _ncc.step_points(_config(), **_good_step_arrays(), **earlier)
+    _ncc.step_points(_config(), **_good_step_arrays(), **_earlier())   # the good case runs
+
+
+def test_an_earlier_anchor_that_matches_best_pulls_with_its_own_offset():
+    """A point placed twice: its window from the first placement matches this
+    frame exactly, the anchor (the second's) does not; the pull lands on the
+    match, moved by that window's own offset, and the likeness counts it."""
+    from fantrack import _ncc
+    import cv2
+    rng = np.random.default_rng(5)
+    frame = cv2.GaussianBlur(rng.uniform(0, 255, (40, 40)), (0, 0), 1.2)
+    here = frame[18:23, 18:23].copy()                # the window at (20, 20)
+    other = np.ascontiguousarray(here[::-1, ::-1])   # what the anchor looks like: not this
+    config = _config(subpixel="report", anchor_threshold=0.6)
+
+    def step(anchor, earlier=None):
+        arrays = _good_step_arrays(n=1, half=2)
+        arrays.update(templates=here[None], anchors=anchor[None], frame=frame,
+                      anchor_offsets=np.array([[0.1, 0.1]]), references=other[None, None],
+                      history=np.array([[(20.0, 20.0)] * 3]))
+        _ncc.step_points(config, **arrays, **(earlier or {}))
+        return arrays["reported"][0].copy(), arrays["reference_phi"][0]
+
+    alone, phi_alone = step(other)
+    pulled_by_anchor, _ = step(here)
+    earlier = dict(earlier_anchors=np.stack([here, other])[None],
+                   earlier_offsets=np.array([[(0.3, -0.2), (0.0, 0.0)]]),
+                   earlier_counts=np.array([1], np.intp))   # the second slot unused
+    pulled, phi = step(other, earlier)
+    assert np.allclose(pulled - pulled_by_anchor, [0.3 - 0.1, -0.2 - 0.1], atol=1e-12)
+    assert not np.allclose(alone, pulled)
+    assert phi == pytest.approx(1.0) and phi_alone < 0.9
+    # An earlier window no better than the anchor leaves the pull to the anchor.
+    same = dict(earlier, earlier_anchors=np.stack([here, here])[None])
+    assert np.array_equal(step(here, same)[0], pulled_by_anchor)
+
+
 def test_ncc_patch_and_cut_patch_check_what_they_index():
     from fantrack import _ncc
     f = np.random.default_rng(1).random((20, 20))
@@ -455,4 +515,5 @@ def test_the_step_outcome_lists_the_kernels_outputs_in_its_order():
     parameters = code.co_varnames[:code.co_argcount]
     start = parameters.index("rows")
     assert parameters[start:start + len(StepOutcome._fields)] == StepOutcome._fields
-    assert parameters[start + len(StepOutcome._fields):] == ("threads",)
+    assert parameters[start + len(StepOutcome._fields):] == (
+        "threads", "earlier_anchors", "earlier_offsets", "earlier_counts")

@@ -139,6 +139,15 @@ def test_step_points_never_crashes(frame, data):
         tracked=np.zeros((count("tracked"), 2)), reported=np.zeros((count("reported"), 2)),
         phi=np.zeros(count("phi")), score=np.zeros(count("score")),
         confidence=np.zeros(count("confidence")), near_edge=np.zeros(count("near_edge"), np.uint8))
+    if data.draw(st.booleans()):
+        # Earlier placed windows too, their counts sometimes beyond the slots.
+        slots = data.draw(st.integers(0, 2))
+        args.update(
+            earlier_anchors=rng.uniform(0, 255, (count("earlier_anchors"), slots, wv, wu)),
+            earlier_offsets=np.zeros((count("earlier_offsets"), slots, 2)),
+            earlier_counts=np.array([data.draw(st.integers(-1, slots + 1))
+                                     for _ in range(count("earlier_counts"))],
+                                    dtype=np.intp).reshape(-1))
     if not _ran(_ncc.step_points, config, **args):
         return
     keep = args["n_keep"]
@@ -149,7 +158,7 @@ def test_step_points_never_crashes(frame, data):
 _ARRAYS = ("templates", "anchors", "anchor_offsets", "references", "depth", "searched", "rows",
            "n_keep", "best",
            "fresh", "n_region", "phi_max", "reference_phi", "tracked", "reported", "phi", "score",
-           "confidence", "near_edge")
+           "confidence", "near_edge", "earlier_anchors", "earlier_offsets", "earlier_counts")
 
 
 def test_step_config_refuses_what_it_cannot_use():

@@ -9,8 +9,8 @@ import fantrack
 from fantrack import _ncc, motion
 from fantrack.confidence import COEFFICIENTS
 from fantrack.matching import StepOutcome
-from fantrack._reference import (FLAT_DEVIATION, cut_patch_reference, ncc_patch_reference,
-                                 step_point_reference)
+from fantrack._reference import (FLAT_DEVIATION, anchor_match_reference, cut_patch_reference,
+                                 ncc_patch_reference, step_point_reference)
 
 DTYPES = ("uint8", "uint16", "float32", "float64")
 # Reproducible in CI; each test runs its examples in a few seconds.
@@ -105,9 +105,9 @@ def _config(params):
         anchor_radius=params.anchor_radius, subpixel=params.subpixel, confidence=COEFFICIENTS)
 
 
-@SETTINGS
-@given(frame=frames(min_side=24, max_side=48), data=st.data())
-def test_step_points_matches_the_reference_step(frame, data):
+def _step_case(frame, data):
+    """A drawn one-point step: (params, history (1, 3, 2), template, references
+    (1, 2, 2v+1, 2u+1)), the template cut at or next to the last position."""
     h, w = frame.shape
     half = data.draw(st.integers(1, 4))
     mode = data.draw(st.sampled_from(["off", "report", "track"]))
@@ -125,29 +125,90 @@ def test_step_points_matches_the_reference_step(frame, data):
                                    half)
     assume(_clearly_flat_or_not(template))
     references = np.ascontiguousarray(np.stack([template, template[::-1]])[None])
-    ref = step_point_reference(params, template, template, np.zeros(2), references[0], frame,
-                               history[0])
-    # Near-ties could rightly go either way: Phi values at the threshold or
-    # next to each other anywhere in the fan, F values among those kept.
+    return params, history, template, references
+
+
+def _assume_no_near_ties(params, frame, history, template, ref):
+    """Near-ties could rightly go either way: Phi values at the threshold or
+    next to each other anywhere in the fan, F values among those kept."""
     geometry = motion.fan_geometry(history[0], params.v_max, params.beta_min,
                                    params.beta_max, params.r_min)
     phis = np.sort(ncc_patch_reference(template, frame,
-                                       motion.fan_region(*geometry, frame.shape, half, half)))
+                                       motion.fan_region(*geometry, frame.shape, params.u,
+                                                         params.v)))
     assume(not np.any(np.abs(phis - params.threshold) < 1e-6))
     assume(not np.any(np.diff(phis) < 1e-6))
     if len(ref.rows) > 1:
         assume(np.min(np.diff(np.sort(ref.rows[:, 5]))) > 1e-6)
-    n = 1
-    out = StepOutcome.blank(n, params.n_max, template.shape).kernel_arrays()
-    _ncc.step_points(_config(params), np.ascontiguousarray(template[None]),
-                     np.ascontiguousarray(template[None]), np.zeros((1, 2)), references, frame,
-                     history, np.array([3], np.intp), np.ones(1, np.uint8), **out)
+
+
+def _assert_same_step(out, ref):
     k = len(ref.rows)
     assert out["n_region"][0] == ref.n_region
     assert out["n_keep"][0] == k and out["best"][0] == ref.best
     if k:
         assert np.allclose(out["rows"][0, :k], ref.rows, rtol=0, atol=TOLERANCE)
         assert abs(out["reference_phi"][0] - ref.reference_phi) <= TOLERANCE
+
+
+@SETTINGS
+@given(frame=frames(min_side=24, max_side=48), data=st.data())
+def test_step_points_matches_the_reference_step(frame, data):
+    params, history, template, references = _step_case(frame, data)
+    ref = step_point_reference(params, template, template, np.zeros(2), references[0], frame,
+                               history[0])
+    _assume_no_near_ties(params, frame, history, template, ref)
+    out = StepOutcome.blank(1, params.n_max, template.shape).kernel_arrays()
+    _ncc.step_points(_config(params), np.ascontiguousarray(template[None]),
+                     np.ascontiguousarray(template[None]), np.zeros((1, 2)), references, frame,
+                     history, np.array([3], np.intp), np.ones(1, np.uint8), **out)
+    _assert_same_step(out, ref)
+
+
+@SETTINGS
+@given(frame=frames(min_side=24, max_side=48), data=st.data())
+def test_step_points_with_earlier_anchors_matches_the_reference_step(frame, data):
+    """Windows where the point was placed before pull when they match best,
+    with their own offsets, and count towards the likeness."""
+    params, history, template, references = _step_case(frame, data)
+    u, p = params.u, history[0, -1]
+    slots = data.draw(st.integers(1, 3))
+    count = data.draw(st.integers(0, slots))
+    windows = np.zeros((1, slots, 2 * u + 1, 2 * u + 1))
+    # The point's window as it looked at other placements: one exact cut
+    # near it, others turned (they match less well); the anchor flipped.
+    turns = (lambda w: w, np.transpose, np.fliplr)
+    for e in range(count):
+        shift = [data.draw(st.integers(-2, 2)), data.draw(st.integers(-2, 2))]
+        windows[0, e] = turns[e](cut_patch_reference(frame, *(np.rint(p) + shift), u, u))
+    offsets = np.ascontiguousarray(data.draw(st.lists(st.floats(-0.5, 0.5), min_size=2 * slots,
+                                                      max_size=2 * slots)), float)
+    offsets = offsets.reshape(1, slots, 2)
+    anchor = np.flipud(cut_patch_reference(frame, *(np.rint(p) + (1, -1)), u, u)).copy()
+    assume(all(map(_clearly_flat_or_not, [anchor] + list(windows[0, :count]))))
+    earlier = list(zip(windows[0, :count], offsets[0, :count]))
+    ref = step_point_reference(params, template, anchor, np.array([0.25, -0.25]),
+                               references[0], frame, history[0], earlier)
+    _assume_no_near_ties(params, frame, history, template, ref)
+    if params.anchor_threshold < 1.0 and ref.best >= 0:
+        # Which anchor pulls must not hang on rounding: their best NCCs apart
+        # and away from the threshold.
+        unpulled = step_point_reference(params.replace(anchor_threshold=1.0), template, anchor,
+                                        np.zeros(2), references[0], frame, history[0])
+        at = unpulled.rows[unpulled.best, 0:2]
+        bests = [anchor_match_reference(w, frame, at, params.anchor_radius,
+                                        params.subpixel != "off")[0]
+                 for w in [anchor] + list(windows[0, :count])]
+        finite = np.sort([b for b in bests if np.isfinite(b)])
+        assume(not np.any(np.diff(finite) < 1e-6))
+        assume(not np.any(np.abs(finite - params.anchor_threshold) < 1e-6))
+    out = StepOutcome.blank(1, params.n_max, template.shape).kernel_arrays()
+    _ncc.step_points(_config(params), np.ascontiguousarray(template[None]),
+                     np.ascontiguousarray(anchor[None]), np.array([[0.25, -0.25]]), references,
+                     frame, history, np.array([3], np.intp), np.ones(1, np.uint8), **out,
+                     earlier_anchors=windows, earlier_offsets=offsets,
+                     earlier_counts=np.array([count], np.intp))
+    _assert_same_step(out, ref)
 
 
 def test_the_precision_findings_are_answered():

@@ -232,6 +232,36 @@ def test_a_link_finds_a_point_its_own_motion_lost(backend):
     assert np.all(err[-2:] < 1.0), err
 
 
+def test_a_point_placed_again_keeps_its_earlier_windows_newest_last():
+    from fantrack.pointstate import EARLIER_ANCHORS, PointStates
+    start = np.stack([np.full((3, 3), 1.0), np.full((3, 3), 2.0)])
+    pts = PointStates(start, np.array([(0.1, 0.2), (0.0, 0.0)]), np.zeros((2, 1, 3, 3)),
+                      np.zeros((2, 1, 5, 5)))
+    assert pts.earlier is None and pts.earlier_of(0) is None      # nobody placed twice yet
+    placed = []
+    for k in range(EARLIER_ANCHORS + 2):
+        window = np.full((3, 3), 10.0 + k)
+        pts.placed(1, window, np.array([0.01 * k, 0.0]), np.zeros((1, 3, 3)),
+                   np.zeros((1, 5, 5)), frame_index=5 * (k + 1))
+        placed.append(window)
+    anchors, offsets, counts = pts.earlier
+    assert counts.tolist() == [0, EARLIER_ANCHORS]
+    # The start window and the first answers were dropped, oldest first; the
+    # latest answer is the anchor, not an earlier window.
+    kept = [np.full((3, 3), 2.0)] + placed[:-1]
+    assert np.array_equal(anchors[1], np.stack(kept[-EARLIER_ANCHORS:]))
+    kept_offsets = [0.0] + [0.01 * k for k in range(EARLIER_ANCHORS + 1)]
+    assert np.allclose(offsets[1, :, 0], kept_offsets[-EARLIER_ANCHORS:])
+    assert np.array_equal(pts.anchors[1], placed[-1])
+    one = pts.earlier_of(1)
+    assert [a.shape[0] for a in one] == [1, 1, 1] and one[2].tolist() == [EARLIER_ANCHORS]
+    # The first placement of point 0 keeps its start window and offset.
+    pts.placed(0, np.full((3, 3), 7.0), np.zeros(2), np.zeros((1, 3, 3)), np.zeros((1, 5, 5)),
+               frame_index=3)
+    assert counts[0] == 1 and np.all(anchors[0, 0] == 1.0)
+    assert offsets[0, 0].tolist() == [0.1, 0.2]
+
+
 def test_a_match_off_its_segment_length_is_doubtful():
     from fantrack.history import FrameRecord, History
     from fantrack.pointstate import PointStates

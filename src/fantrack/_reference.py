@@ -25,7 +25,8 @@ FLAT_DEVIATION = 1e-12
 NEIGHBOURS = np.array([(-1, 0), (1, 0), (0, -1), (0, 1)], dtype=np.intp)
 
 __all__ = ["is_flat", "ncc_reference", "ncc_patch_reference", "cut_patch_reference", "neighbour_phi",
-           "anchor_pull_reference", "window_ncc_reference", "best_reference_ncc", "PointStep",
+           "anchor_pull_reference", "anchor_match_reference", "anchor_taken_reference",
+           "window_ncc_reference", "best_reference_ncc", "PointStep",
            "step_point_reference"]
 
 
@@ -192,12 +193,28 @@ def anchor_pull_reference(anchor, frame, point, radius, threshold, refine):
     >>> taken, spot.tolist()
     (True, [12.0, 10.0])
     """
+    best, spot, fine = anchor_match_reference(anchor, frame, point, radius, refine)
+    if spot is None:
+        return False, None, None
+    return anchor_taken_reference(best, fine, point, radius, threshold), spot, fine
+
+
+def anchor_taken_reference(best, fine, point, radius, threshold):
+    """Whether an anchor's best match (NCC ``best`` at ``fine``) pulls ``point``:
+    it reaches ``threshold`` and lies within ``radius`` px."""
+    return bool(best >= threshold and np.hypot(*(fine - np.asarray(point))) <= radius)
+
+
+def anchor_match_reference(anchor, frame, point, radius, refine):
+    """The anchor's best match around the point's nearest pixel, as
+    :func:`anchor_pull_reference` finds it: (NCC, spot, fine); (-inf, None,
+    None) when the grid does not fit the frame."""
     v, u = anchor.shape[0] // 2, anchor.shape[1] // 2
     height, width = frame.shape
     cx, cy = int(np.rint(point[0])), int(np.rint(point[1]))
     if not (u + radius <= cx <= width - 1 - u - radius
             and v + radius <= cy <= height - 1 - v - radius):
-        return False, None, None
+        return -np.inf, None, None
     d = np.arange(-radius, radius + 1)
     grid = np.array([(cx + i, cy + j) for j in d for i in d], dtype=np.intp)
     phi = ncc_patch_reference(anchor, frame, grid).reshape(2 * radius + 1, 2 * radius + 1)
@@ -207,8 +224,7 @@ def anchor_pull_reference(anchor, frame, point, radius, threshold, refine):
     if refine and 0 < ix < 2 * radius and 0 < iy < 2 * radius:
         fine += [parabola_offset(phi[iy, ix - 1], phi[iy, ix], phi[iy, ix + 1]),
                  parabola_offset(phi[iy - 1, ix], phi[iy, ix], phi[iy + 1, ix])]
-    taken = phi[iy, ix] >= threshold and np.hypot(*(fine - np.asarray(point))) <= radius
-    return bool(taken), spot, fine
+    return float(phi[iy, ix]), spot, fine
 
 
 class PointStep(NamedTuple):
@@ -237,7 +253,8 @@ class PointStep(NamedTuple):
     reference_phi: float
 
 
-def step_point_reference(params, template, anchor, anchor_offset, references, frame, history):
+def step_point_reference(params, template, anchor, anchor_offset, references, frame, history,
+                         earlier=()):
     """One point's frame step, stage by stage (what ``_ncc.step_points`` does for many).
 
     Parameters
@@ -251,6 +268,10 @@ def step_point_reference(params, template, anchor, anchor_offset, references, fr
     frame : ndarray, shape (H, W)
     history : ndarray, shape (m, 2), m = 1..3
         Last tracking positions (x, y), oldest first.
+    earlier : sequence of (window, offset)
+        Windows (2v+1, 2u+1) where a person placed the point before ``anchor``,
+        each with its offset (2,): the pull takes the best match of all of
+        them (``anchor`` first, so it wins ties; flat ones never pull).
 
     Returns
     -------
@@ -287,14 +308,26 @@ def step_point_reference(params, template, anchor, anchor_offset, references, fr
     rows = np.column_stack([use, refined, cphi, score])
     best = int(np.argmax(score))
     if p.anchor_threshold < 1.0:
-        taken, spot, fine = anchor_pull_reference(anchor, frame, use[best], p.anchor_radius,
-                                                  p.anchor_threshold, p.subpixel != "off")
-        if taken:
+        refine = p.subpixel != "off"
+        pull, spot, fine = anchor_match_reference(anchor, frame, use[best], p.anchor_radius,
+                                                  refine)
+        offset = anchor_offset
+        for window, window_offset in earlier:
+            if is_flat(window):
+                continue
+            other = anchor_match_reference(window, frame, use[best], p.anchor_radius, refine)
+            if other[0] > pull:
+                (pull, spot, fine), offset = other, window_offset
+        if spot is not None and anchor_taken_reference(pull, fine, use[best], p.anchor_radius,
+                                                       p.anchor_threshold):
             rows[best, 0:2] = fine if p.subpixel == "track" else spot
             # The anchor locates its centre pixel; the placed point lay
-            # anchor_offset off it.
-            rows[best, 2:4] = fine + (anchor_offset if p.subpixel == "report" else 0.0)
+            # its offset off it.
+            rows[best, 2:4] = fine + (offset if p.subpixel == "report" else 0.0)
     where = rows[best, 0:2] if p.subpixel == "track" else np.rint(rows[best, 0:2])
     fresh = cut_patch_reference(frame, float(where[0]), float(where[1]), u, v)
     likeness = best_reference_ncc(references, fresh)
+    if len(earlier):
+        # (Where a person placed it before counts as where it was placed.)
+        likeness = max(likeness, best_reference_ncc(np.array([w for w, _ in earlier]), fresh))
     return PointStep(rows, best, fresh, len(region), phi_max, likeness)

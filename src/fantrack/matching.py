@@ -133,7 +133,7 @@ class Matcher:
         self.params = params
 
     def step(self, templates, anchors, anchor_offsets, references, frame, history, depth=None,
-             searched=None) -> StepOutcome:
+             searched=None, earlier=None) -> StepOutcome:
         """Predict, search, choose, anchor and re-cut the window of A points.
 
         Parameters
@@ -152,6 +152,12 @@ class Matcher:
         searched : ndarray of bool, shape (A,), optional
             The points to search (all when None); the others get nothing
             (n_keep 0) and their history is not read.
+        earlier : tuple, optional
+            The windows where a person placed each point before its anchor:
+            ``(anchors, offsets, counts)`` of shapes (A, E, 2v+1, 2u+1),
+            (A, E, 2) and (A,), point a's in its first ``counts[a]`` slots
+            (``PointStates.earlier``). The anchor pull takes the best match of
+            the anchor and these, with that window's offset.
         """
         raise NotImplementedError
 
@@ -257,7 +263,7 @@ class CompiledMatcher(Matcher):
         self._n_max = p.n_max
 
     def step(self, templates, anchors, anchor_offsets, references, frame, history, depth=None,
-             searched=None) -> StepOutcome:
+             searched=None, earlier=None) -> StepOutcome:
         n = len(templates)
         # (Written out, not a loop: this runs every frame.)
         f64, contiguous = np.float64, np.ascontiguousarray
@@ -271,7 +277,10 @@ class CompiledMatcher(Matcher):
                          contiguous(anchor_offsets, dtype=f64),
                          contiguous(references, dtype=f64), contiguous(frame), history, depth,
                          searched.view(np.uint8), *out[:-1], out.near_edge.view(np.uint8),
-                         threads.step_threads(n))
+                         threads.step_threads(n),
+                         *(() if earlier is None else (contiguous(earlier[0], dtype=f64),
+                                                       contiguous(earlier[1], dtype=f64),
+                                                       contiguous(earlier[2], dtype=np.intp))))
         return out
 
     def phi(self, template, frame, pixels):
@@ -299,7 +308,7 @@ class ReferenceMatcher(Matcher):
     """
 
     def step(self, templates, anchors, anchor_offsets, references, frame, history, depth=None,
-             searched=None) -> StepOutcome:
+             searched=None, earlier=None) -> StepOutcome:
         n = len(templates)
         history = np.asarray(history, dtype=np.float64)
         depth, searched = _depth_and_searched(n, history, depth, searched)
@@ -311,9 +320,11 @@ class ReferenceMatcher(Matcher):
                 out.n_keep[a], out.best[a], out.n_region[a] = 0, -1, 0
                 out.phi_max[a], out.reference_phi[a] = -np.inf, np.nan
                 continue
+            before = () if earlier is None else tuple(
+                zip(earlier[0][a, :earlier[2][a]], earlier[1][a, :earlier[2][a]]))
             found = step_point_reference(self.params, templates[a], anchors[a],
                                          anchor_offsets[a], references[a], frame,
-                                         history[a, history.shape[1] - depth[a]:])
+                                         history[a, history.shape[1] - depth[a]:], before)
             k = len(found.rows)
             out.rows[a, :k] = found.rows
             out.n_keep[a], out.best[a] = k, found.best

@@ -10,7 +10,11 @@ import numpy as np
 
 from .references import turn_matrix
 
-__all__ = ["PointStates"]
+__all__ = ["PointStates", "EARLIER_ANCHORS"]
+
+#: How many windows of its earlier placements a point keeps besides its
+#: anchor (the oldest go first): ``PointStates.earlier``.
+EARLIER_ANCHORS = 8
 
 
 class PointStates:
@@ -44,6 +48,16 @@ class PointStates:
     anchor_offsets : ndarray, shape (J, 2)
         That placed point less the anchor's centre (x, y): non-zero when the
         anchor was cut on the nearest whole pixel.
+    earlier : tuple or None
+        The windows where a person placed each point before its anchor was cut
+        (at the start, or by an earlier answer), each with its offset, up to
+        EARLIER_ANCHORS a point, newest last: ``(anchors, offsets, counts)``
+        of shapes (J, EARLIER_ANCHORS, 2v+1, 2u+1), (J, EARLIER_ANCHORS, 2)
+        and (J,), point j's in its first ``counts[j]`` slots; None while no
+        point was placed twice. A body's limb looks different at each phase
+        of its movement, and its window's best match slides off the joint as
+        it bends: each placed window is exact at its own phase, so the anchor
+        pull takes the best match of them all (``Matcher.step``).
     references : ndarray, shape (J, K, 2v+1, 2u+1)
         The windows a match is compared against to judge it.
     contexts : ndarray, shape (J, K, 4v+1, 4u+1)
@@ -87,6 +101,7 @@ class PointStates:
         self.anchors = self.templates.copy()
         self.anchor_offsets = np.array(offsets, dtype=np.float64)
         self._placed_offsets = self.anchor_offsets.copy()
+        self.earlier = None
         self.references = np.array(references, dtype=np.float64)
         self.contexts = np.array(contexts, dtype=np.float64)
         n = len(self.templates)
@@ -178,6 +193,7 @@ class PointStates:
         """Point j placed by a person in frame ``frame_index``: its template and
         anchor become ``window``, its references and contexts the ones given."""
         self.placed_at[j] = frame_index
+        self._keep_earlier(j)
         self.templates[j] = window
         self.anchors[j] = window
         self.anchor_offsets[j] = offset
@@ -190,6 +206,25 @@ class PointStates:
         self.turn[j] = 0.0
         self.likeness_sum[j] = 0.0
         self.likeness_count[j] = 0
+
+    def earlier_of(self, j):
+        """:attr:`earlier` of point j alone (shapes with A = 1), or None."""
+        return None if self.earlier is None else tuple(e[j:j + 1] for e in self.earlier)
+
+    def _keep_earlier(self, j):
+        """Point j's anchor and offset join its earlier windows (the oldest
+        dropped beyond EARLIER_ANCHORS)."""
+        if self.earlier is None:
+            n, wv, wu = self.anchors.shape
+            self.earlier = (np.zeros((n, EARLIER_ANCHORS, wv, wu)),
+                            np.zeros((n, EARLIER_ANCHORS, 2)), np.zeros(n, dtype=np.intp))
+        anchors, offsets, counts = self.earlier
+        k = counts[j]
+        if k == EARLIER_ANCHORS:
+            anchors[j, :-1], offsets[j, :-1] = anchors[j, 1:].copy(), offsets[j, 1:].copy()
+            k -= 1
+        anchors[j, k], offsets[j, k] = self.anchors[j], self.anchor_offsets[j]
+        counts[j] = k + 1
 
     def turned(self, j, turn, references):
         """Point j's body turned by ``turn`` degrees since it was placed: its

@@ -307,7 +307,8 @@ class Recovery:
             template, _ = self._matcher.cut(frames.previous, alt_hist[-1])
             outcome = self._matcher.step(template[None], pts.anchors[j:j + 1],
                                          pts.anchor_offsets[j:j + 1], pts.references[j:j + 1],
-                                         frames.current, alt_hist[None])
+                                         frames.current, alt_hist[None],
+                                         earlier=pts.earlier_of(j))
             best_phi = max(best_phi, float(outcome.phi_max[0]))
             if outcome.n_keep[0] > 0:
                 self._history.take_row(len(self._history) - 1, j, r, Status.CORRECTED)

@@ -326,7 +326,8 @@ class Tracker:
         # The frame presmoothed only around the points searched (what the step reads).
         current = frames.current_frame.around(hist[:, -1], self._matcher.reach, pts.active)
         outcome = self._matcher.step(pts.templates, pts.anchors, pts.anchor_offsets,
-                                     pts.references, current, hist, depth, pts.active)
+                                     pts.references, current, hist, depth, pts.active,
+                                     pts.earlier)
         ok = outcome.n_keep > 0
         if self.params.fb_tolerance > 0:
             for a in np.flatnonzero(ok):
