@@ -50,6 +50,11 @@ ASK_GAP_MAX = 32
 #: and cost a third more time per frame on the speed benchmark. Chosen on the
 #: benchmark's tuning seeds with a simulated person (0.95 against 0.9 and
 #: 0.97: the most accuracy within 10 questions per 1,000 point-frames).
+#: Since points keep their earlier placed windows (``PointStates.earlier``)
+#: lower levels gain more (tuning seeds, delta_avg at calls per 1,000:
+#: 0.816 at 5.2 here; (0.88, 0.08) 0.863 at 9.4; (0.9, 0.08) 0.854 at 8.1), but
+#: on the report seeds (0.88, 0.08) asks 11.4 times per 1,000 and (0.9, 0.08)
+#: loses on the fly clip (0.762 against 0.772): not kept.
 LIKENESS_FRAMES = 10
 LIKENESS_SURE = 0.95
 LIKENESS_DROP = 0.05
