@@ -917,16 +917,16 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
     near_edge : (A,) uint8, written
         1 where the chosen tracking position lies within 1 px of the border of
         where windows fit (where a point leaving the frame is pinned), else 0.
-    earlier_anchors : (A, E, 2v+1, 2u+1) float64, optional
-        Windows where a person placed each point before its anchor, in
-        ``earlier_counts`` (A,) intp (each 0..E) of the E slots, the placed
-        points less their centres in ``earlier_offsets`` (A, E, 2): the pull
-        takes the best match of the anchor and these. All three or none.
     threads : int, >= 1
         The points are split into this many chunks of consecutive points
         (at most A), searched at once in OpenMP threads, each with scratch
         space of its own. A point's search reads only its own inputs and
         writes only its own outputs: the results do not depend on it.
+    earlier_anchors : (A, E, 2v+1, 2u+1) float64, optional
+        Windows where a person placed each point before its anchor, in
+        ``earlier_counts`` (A,) intp (each 0..E) of the E slots, the placed
+        points less their centres in ``earlier_offsets`` (A, E, 2): the pull
+        takes the best match of the anchor and these. All three or none.
 
     Raises
     ------

@@ -211,6 +211,40 @@ def test_step_points_with_earlier_anchors_matches_the_reference_step(frame, data
     _assert_same_step(out, ref)
 
 
+def test_a_flat_anchor_never_pulls_in_either_engine():
+    """At anchor_threshold 0 a flat anchor's best NCC (0 everywhere) would reach
+    the threshold: neither engine takes it, so the step is the unpulled one;
+    an earlier window that does match still pulls, in both."""
+    import cv2
+    rng = np.random.default_rng(5)
+    frame = np.ascontiguousarray(cv2.GaussianBlur(rng.uniform(0, 255, (40, 40)), (0, 0), 1.2))
+    params = fantrack.Params(u=3, v=3, anchor_threshold=0.0, anchor_radius=2, subpixel="report")
+    history = np.array([[(14.0, 20.0), (17.0, 20.0), (20.0, 20.0)]])
+    template = cut_patch_reference(frame, 23.0, 20.0, 3, 3)
+    references = np.ascontiguousarray(template[None, None])
+    flat = np.full_like(template, 100.0)
+    match = cut_patch_reference(frame, 24.0, 21.0, 3, 3)       # one pixel off the best spot
+    unpulled = step_point_reference(params.replace(anchor_threshold=1.0), template, flat,
+                                    np.zeros(2), references[0], frame, history[0])
+    for earlier in ([], [(match, np.array([0.25, 0.0]))]):
+        ref = step_point_reference(params, template, flat, np.zeros(2), references[0], frame,
+                                   history[0], earlier)
+        out = StepOutcome.blank(1, params.n_max, template.shape).kernel_arrays()
+        extra = {} if not earlier else dict(
+            earlier_anchors=np.ascontiguousarray(match[None, None]),
+            earlier_offsets=np.array([[[0.25, 0.0]]]), earlier_counts=np.array([1], np.intp))
+        _ncc.step_points(_config(params), np.ascontiguousarray(template[None]),
+                         np.ascontiguousarray(flat[None]), np.zeros((1, 2)), references, frame,
+                         history, np.array([3], np.intp), np.ones(1, np.uint8), **out, **extra)
+        _assert_same_step(out, ref)
+        chosen = ref.rows[ref.best]
+        if not earlier:
+            assert np.array_equal(ref.rows, unpulled.rows)
+        else:         # pulled to the earlier window's spot, reported with its offset
+            assert chosen[2:4] == pytest.approx((24.25, 21.0), abs=0.3)
+            assert not np.allclose(ref.rows[ref.best], unpulled.rows[unpulled.best])
+
+
 def test_the_precision_findings_are_answered():
     """The two cases found by hand: a faint texture at a high level, and a
     bright block inside the searched box."""

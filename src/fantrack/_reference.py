@@ -184,7 +184,7 @@ def anchor_pull_reference(anchor, frame, point, radius, threshold, refine):
     taken : bool
     spot, fine : ndarray, shape (2,), or None
         The matched pixel and its refined position (x, y); None when the grid
-        does not fit.
+        does not fit or the anchor is flat.
 
     Examples
     --------
@@ -208,7 +208,10 @@ def anchor_taken_reference(best, fine, point, radius, threshold):
 def anchor_match_reference(anchor, frame, point, radius, refine):
     """The anchor's best match around the point's nearest pixel, as
     :func:`anchor_pull_reference` finds it: (NCC, spot, fine); (-inf, None,
-    None) when the grid does not fit the frame."""
+    None) when the grid does not fit the frame or the anchor is flat (a flat
+    window never pulls, whatever the threshold: the kernel's rule)."""
+    if is_flat(anchor):
+        return -np.inf, None, None
     v, u = anchor.shape[0] // 2, anchor.shape[1] // 2
     height, width = frame.shape
     cx, cy = int(np.rint(point[0])), int(np.rint(point[1]))
@@ -313,8 +316,6 @@ def step_point_reference(params, template, anchor, anchor_offset, references, fr
                                                   refine)
         offset = anchor_offset
         for window, window_offset in earlier:
-            if is_flat(window):
-                continue
             other = anchor_match_reference(window, frame, use[best], p.anchor_radius, refine)
             if other[0] > pull:
                 (pull, spot, fine), offset = other, window_offset
