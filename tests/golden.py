@@ -26,7 +26,8 @@ PERSON = dict(fb_tolerance=3.0)
 
 #: name -> (runner options, Params, whether a simulated person answers on_lost,
 #: the sequence's maker). Between them: presmoothing on and off, correction,
-#: prediction, loss, re-acquisition, asking (when lost and when doubtful),
+#: prediction, loss, re-acquisition, asking (when lost, when doubtful and when
+#: strayed from the neighbours),
 #: tracking back from answers and the smoothing around them, and a group
 #: followed as one turning body.
 SCENARIOS = {
@@ -34,6 +35,10 @@ SCENARIOS = {
     "default-person": (dict(seed=23, clutter=False), Params(), True, synthetic.runner),
     "literal": (dict(seed=24, illumination=0.3), Params.literal(), False, synthetic.runner),
     "person": (dict(seed=24, illumination=0.3), Params(**PERSON), True, synthetic.runner),
+    # The same without the neighbours' check (stray_ratio=0): there the
+    # wrist's stray is not asked about, and re-acquisition finds a point.
+    "person-no-neighbours": (dict(seed=24, illumination=0.3),
+                             Params(**PERSON, stray_ratio=0.0), True, synthetic.runner),
     "noise-person": (dict(seed=22, noise=12.0), Params(**PERSON), True, synthetic.runner),
     "body": (dict(seed=7, turn=120.0), Params(groups=(tuple(synthetic.BODY_POINTS),)), False,
              synthetic.turning_body),

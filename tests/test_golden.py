@@ -30,7 +30,8 @@ def test_the_scenarios_cover_every_path_they_are_meant_to():
     manual, tracked, corrected, predicted, lost, _, recovered = range(7)
     assert counts["default"][corrected] > 0 and counts["default"][predicted] > 0
     assert counts["literal"][corrected] > 0 and counts["literal"][lost] > 0
-    assert counts["person"][manual] > 21 and counts["person"][recovered] > 0
+    assert counts["person"][manual] > counts["person-no-neighbours"][manual] > 21
+    assert counts["person-no-neighbours"][recovered] > 0
     assert counts["noise-person"][manual] > 21 and counts["noise-person"][corrected] > 10
     assert counts["default-person"][manual] > 21
     assert counts["body"][tracked] > 200 and counts["body"][predicted] > 0

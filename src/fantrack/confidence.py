@@ -11,12 +11,14 @@ maps the evidence to a probability; its coefficients below are fitted by
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .status import Status
 
 __all__ = ["COEFFICIENTS", "PREDICTED", "UNMEASURED", "RECOVERED", "point_confidence",
-           "confidence"]
+           "confidence", "confidence_of"]
 
 #: Logistic model for matched points: intercept, reference_phi, phi
 #: (``python benchmarks/fit_confidence.py``, tuning seeds 0-2, every condition).
@@ -31,6 +33,14 @@ PREDICTED = 0.059
 UNMEASURED = 0.5
 #: Fraction of re-acquired positions within 4 px on the same runs.
 RECOVERED = 0.698
+
+# The statuses as plain ints: comparing an array with an IntEnum member takes
+# NumPy ~10 times as long (the tracker asks about a few points per frame).
+_TRACKED, _CORRECTED, _PREDICTED, _RECOVERED, _MANUAL = (
+    int(Status.TRACKED), int(Status.CORRECTED), int(Status.PREDICTED), int(Status.RECOVERED),
+    int(Status.MANUAL))
+_LARGEST = np.finfo(np.float64).max
+_LARGEST_FLOAT = float(_LARGEST)
 
 
 def point_confidence(reference_phi, phi):
@@ -67,13 +77,48 @@ def confidence(status, phi, reference_phi):
     """
     status = np.asarray(status)
     ref = np.asarray(reference_phi, dtype=np.float64)
-    matched = np.isin(status, [Status.TRACKED, Status.CORRECTED])
+    matched = (status == _TRACKED) | (status == _CORRECTED)
     with np.errstate(invalid="ignore"):
-        model = np.where(np.isfinite(ref), point_confidence(np.nan_to_num(ref), np.nan_to_num(phi)),
+        model = np.where(np.isfinite(ref), point_confidence(_finite(ref), _finite(phi)),
                          UNMEASURED)
     out = np.zeros(status.shape)
     out[matched] = model[matched]
-    out[status == Status.PREDICTED] = PREDICTED
-    out[status == Status.RECOVERED] = RECOVERED
-    out[status == Status.MANUAL] = 1.0
+    out[status == _PREDICTED] = PREDICTED
+    out[status == _RECOVERED] = RECOVERED
+    out[status == _MANUAL] = 1.0
     return out
+
+
+def confidence_of(status, phi, reference_phi):
+    """:func:`confidence` of one point from Python numbers (the same rules,
+    without NumPy's per-call cost: for the few points a frame asks about).
+
+    Examples
+    --------
+    >>> confidence_of(int(Status.MANUAL), float("nan"), float("nan"))
+    1.0
+    >>> round(confidence_of(int(Status.TRACKED), 0.9, 0.9), 6) == round(float(
+    ...     confidence(np.array([Status.TRACKED]), np.array([0.9]), np.array([0.9]))[0]), 6)
+    True
+    """
+    if status == _MANUAL:
+        return 1.0
+    if status == _PREDICTED:
+        return PREDICTED
+    if status == _RECOVERED:
+        return RECOVERED
+    if status != _TRACKED and status != _CORRECTED:
+        return 0.0
+    if not math.isfinite(reference_phi):
+        return UNMEASURED
+    phi = 0.0 if math.isnan(phi) else min(max(phi, -_LARGEST_FLOAT), _LARGEST_FLOAT)
+    b0, b_ref, b_phi = COEFFICIENTS
+    z = b0 + b_ref * reference_phi + b_phi * phi
+    return 1.0 / (1.0 + math.exp(-z)) if z > -700.0 else 0.0
+
+
+def _finite(values):
+    """``np.nan_to_num`` of float64 ``values`` (NaN to 0, infinities to the
+    largest finite values) without its Python-side overhead."""
+    values = np.asarray(values, dtype=np.float64)
+    return np.where(np.isnan(values), 0.0, np.clip(values, -_LARGEST, _LARGEST))

@@ -211,8 +211,11 @@ class Groups:
         self._points = points
         self._history = history
         self._bodies = bodies
+        #: (J,) bool: which points have a group or a link.
+        self.joined = np.array([len(m) > 0 or len(k) > 0
+                                for m, k in zip(self._others, self._partners)], dtype=bool)
         #: Whether any point has a group or a link.
-        self.any = any(len(m) for m in self._others + self._partners)
+        self.any = bool(self.joined.any())
 
     def _sure(self, members, record, then):
         """Which ``members`` are confident in ``record`` and had a position

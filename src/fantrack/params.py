@@ -88,6 +88,13 @@ class Params:
     reacquire_margin : float
         By how much that match must beat the best separate peak in the box:
         a look-alike within the margin is not taken.
+    stray_ratio : float
+        A matched point more than this many times as far from each of its
+        two nearest confident neighbours as it was where tracking started
+        has strayed (``fantrack.neighbours``): it is doubtful (searched for
+        again and, with ``on_lost`` given, asked about; not with
+        ``doubt_below=0``). Points with a group or links are checked by
+        those instead. 0 turns it off; else above 1.
     groups : tuple of tuple of str
         Points that belong together (one body, one animal), by name: a
         doubtful or lost point is searched for where its group puts it (its
@@ -165,6 +172,7 @@ class Params:
     reacquire_radius: int = 24
     reacquire_threshold: float = 0.8
     reacquire_margin: float = 0.1
+    stray_ratio: float = 2.0
     groups: tuple = ()
     links: tuple = ()
     body_size: float = 0.75
@@ -198,6 +206,7 @@ class Params:
         "reacquire_radius": _range(0, 512, integer=True),
         "reacquire_threshold": _range(-1.0, 1.0),
         "reacquire_margin": _range(0.0, 2.0),
+        "stray_ratio": _range(0.0, 100.0),
         "backtrack_window": _range(0, 10**4, integer=True),
         "smooth_window": _range(0, 10**6, integer=True),
         "smooth_w1": _range(0.0, 1.0),
@@ -229,6 +238,10 @@ class Params:
             raise ValueError(
                 f"w1 + w2 + w3 must be 1, got {self.w1!r} + {self.w2!r} + {self.w3!r} = {total!r}"
             )
+        if 0.0 < self.stray_ratio <= 1.0:
+            raise ValueError(f"stray_ratio={self.stray_ratio!r} must be 0 (off) or above 1: a "
+                             f"point is doubted when further than that many times its start "
+                             f"distance from its neighbours")
         if self.smooth_w1 + self.smooth_w2 <= 0:
             raise ValueError("smooth_w1 + smooth_w2 must be positive, got "
                              f"{self.smooth_w1!r} + {self.smooth_w2!r}")
@@ -285,6 +298,8 @@ class Params:
                 out[f.name] = "groups of two or more point names, each point in one group at most"
             elif f.name == "links":
                 out[f.name] = "pairs of two different point names, each pair once"
+            elif f.name == "stray_ratio":
+                out[f.name] = "0 (off) or a number in (1.0, 100.0]"
             else:
                 out[f.name] = _range_text(cls._RANGES[f.name])
         return out

@@ -16,6 +16,7 @@ import numpy as np
 from . import motion, reacquire
 from ._validation import InputError, InputTypeError
 from .groups import GROUP_TOLERANCE, Groups
+from .neighbours import Neighbours
 from .similarity import window_inside
 from .history import RX, RY, TX, TY
 from ._reference import best_reference_ncc
@@ -277,6 +278,10 @@ class Recovery:
         self.names = names
         #: Points that belong together (``fantrack.groups``).
         self.groups = Groups(params.groups, names, points, history, params.links, bodies)
+        #: The points nearest each where tracking starts (``fantrack.neighbours``),
+        #: for the points without a group or links.
+        self.neighbours = Neighbours(history.last().reported, params.stray_ratio,
+                                     checked=~self.groups.joined)
         self.on_lost = on_lost
         self._matcher = matcher
         self._points = points
@@ -412,6 +417,7 @@ class Recovery:
         record.clear_point(j, status)
         record.set_point(j, status, point)
         self._points.recovered(j, self._matcher.cut(frames.current, point)[0], frames.index)
+        self.neighbours.forget(j)
         self._points.doubted[j] = False
 
     def _reacquire_near(self, j, fallback, frames, record, radius=None):
@@ -488,6 +494,7 @@ class Recovery:
             2 ** (pts.ask_streak[j] - ASK_STREAK + 1), ASK_GAP_MAX)
         pts.answered_at[j] = frames.index
         self._points.placed(j, *self._matcher.placed_windows(frames.current, point), frames.index)
+        self.neighbours.forget(j)
         self._schedule.add(j, frames.index)
         record.clear_point(j, Status.MANUAL)
         record.set_point(j, Status.MANUAL, point)

@@ -367,7 +367,8 @@ class Tracker:
         are leaving the frame go out of it; those whose confidence is below
         ``doubt_below``, or (when a person can be asked) whose likeness fell
         from its level just after they were placed
-        (:func:`~fantrack.recovery.fell_from_likeness`), are doubted
+        (:func:`~fantrack.recovery.fell_from_likeness`), or that left their
+        group or their neighbours (``fantrack.neighbours``), are doubted
         (re-acquisition, then a person).
         ``hists(k)`` is the motion history (m, 2) of ``points[k]``."""
         pick = slice(None) if rows is None else rows
@@ -392,6 +393,8 @@ class Tracker:
                                            frames.index)
         if self._recovery.groups.any:
             doubtful |= self._recovery.groups.off(points, record)
+        if self._recovery.neighbours.any:
+            doubtful |= self._recovery.neighbours.strayed(points, record, frames.index)
         if any_gone:
             doubtful &= ~gone             # (a point gone is not doubted)
         if np.count_nonzero(self._points.doubted):
