@@ -34,8 +34,8 @@ NEIGHBOUR_CONFIDENT = 0.5
 SAME_PLACE = 1.0
 #: The points are tested every this many frames: a point strays over tens of
 #: frames (the long runner's wrist took about 20 to double its distance), and
-#: testing every frame through NumPy cost 10-15% of the speed benchmark's
-#: frame step (this way, 3%).
+#: a test through NumPy every frame took the speed benchmark's frame step to
+#: 1.7 times its time, every 4th frame to 1.15 times (this way, 1.03).
 CHECK_EVERY = 8
 
 
