@@ -36,11 +36,11 @@ RECOVERED = 0.698
 
 # The statuses as plain ints: comparing an array with an IntEnum member takes
 # NumPy ~10 times as long (the tracker asks about a few points per frame).
-_TRACKED, _CORRECTED, _PREDICTED, _RECOVERED, _MANUAL = (
-    int(Status.TRACKED), int(Status.CORRECTED), int(Status.PREDICTED), int(Status.RECOVERED),
-    int(Status.MANUAL))
+_TRACKED, _CORRECTED = int(Status.TRACKED), int(Status.CORRECTED)
+#: Statuses whose confidence is fixed, whatever the evidence.
+_FIXED = {int(Status.PREDICTED): PREDICTED, int(Status.RECOVERED): RECOVERED,
+          int(Status.MANUAL): 1.0}
 _LARGEST = np.finfo(np.float64).max
-_LARGEST_FLOAT = float(_LARGEST)
 
 
 def point_confidence(reference_phi, phi):
@@ -83,9 +83,8 @@ def confidence(status, phi, reference_phi):
                          UNMEASURED)
     out = np.zeros(status.shape)
     out[matched] = model[matched]
-    out[status == _PREDICTED] = PREDICTED
-    out[status == _RECOVERED] = RECOVERED
-    out[status == _MANUAL] = 1.0
+    for fixed, value in _FIXED.items():
+        out[status == fixed] = value
     return out
 
 
@@ -101,19 +100,15 @@ def confidence_of(status, phi, reference_phi):
     ...     confidence(np.array([Status.TRACKED]), np.array([0.9]), np.array([0.9]))[0]), 6)
     True
     """
-    if status == _MANUAL:
-        return 1.0
-    if status == _PREDICTED:
-        return PREDICTED
-    if status == _RECOVERED:
-        return RECOVERED
+    if status in _FIXED:
+        return _FIXED[status]
     if status != _TRACKED and status != _CORRECTED:
         return 0.0
     if not math.isfinite(reference_phi):
         return UNMEASURED
-    phi = 0.0 if math.isnan(phi) else min(max(phi, -_LARGEST_FLOAT), _LARGEST_FLOAT)
     b0, b_ref, b_phi = COEFFICIENTS
-    z = b0 + b_ref * reference_phi + b_phi * phi
+    # (An infinite phi gives an infinite z, as nan_to_num's largest float does.)
+    z = b0 + b_ref * reference_phi + b_phi * (0.0 if math.isnan(phi) else phi)
     return 1.0 / (1.0 + math.exp(-z)) if z > -700.0 else 0.0
 
 
