@@ -130,21 +130,23 @@ def test_what_cannot_be_opened_says_why(tmp_path):
 
 
 def test_a_long_large_video_opens_and_seeks_without_being_read_whole(tmp_path):
-    """10,000 frames of 1024x1024 (10 GB as grey frames): opening it and
-    going anywhere in it reads a few keyframe intervals, not the file."""
-    n, size = 10_000, 1024
+    """10,000 frames of 512x512 (2.6 GB as grey frames, 6.5 times the memory
+    allowed to grow): opening it and going anywhere in it reads a few
+    keyframe intervals, not the file. (At 1024x1024 making the file took
+    45 s of the suite's time; what is tested is the same.)"""
+    n, size = 10_000, 512
     path = str(tmp_path / "long.mp4")
     with av.open(path, "w") as container:
         stream = container.add_stream("libx264", rate=100)
         stream.width = stream.height = size
         stream.pix_fmt = "yuv420p"
         stream.options = {"g": "250", "preset": "ultrafast", "crf": "40", "tune": "zerolatency"}
-        # a bright block that steps down 8 px every 25 frames: the frame tells its index
+        # a bright block that steps down 4 px every 25 frames: the frame tells its index
         pictures = []
         for k in range(125):
             yuv = np.full((size * 3 // 2, size), 128, np.uint8)
             yuv[:size] = 30
-            yuv[8 * k:8 * k + 24, 480:540] = 230
+            yuv[4 * k:4 * k + 12, 224:284] = 230
             pictures.append(av.VideoFrame.from_ndarray(yuv, format="yuv420p"))
         for t in range(n):
             picture = pictures[(t // 25) % 125]
@@ -158,10 +160,10 @@ def test_a_long_large_video_opens_and_seeks_without_being_read_whole(tmp_path):
     assert store.n_frames == n and store.shape == (size, size)
 
     def block_row(t):
-        column = store.frame(t)[:, 500:520].mean(axis=1)
+        column = store.frame(t)[:, 244:264].mean(axis=1)
         return int(np.argmax(column > 130))
     for t in (9_999, 5_012, 7, 3_125, 3_126, 9_998, 0):
-        assert block_row(t) == 8 * ((t // 25) % 125), t
+        assert block_row(t) == 4 * ((t // 25) % 125), t
     grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss_before) / 1024
     assert grown_mb < 400, f"{grown_mb:.0f} MB"
     store.close()
