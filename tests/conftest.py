@@ -33,3 +33,22 @@ def runner_seq():
 def backend(request):
     """Each tracker scenario runs on both engines: the kernel and the NumPy reference."""
     return request.param
+
+
+#: The compiled kernel's entry points the engines call.
+KERNEL_ENTRY_POINTS = ("step_points", "ncc_patch", "cut_patch", "StepConfig")
+
+
+@pytest.fixture
+def refuse_kernel(monkeypatch):
+    """Call ``refuse_kernel()`` to make every kernel entry point fail (from then
+    on, in this test): whatever still runs calls nothing compiled."""
+    from fantrack import _ncc
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the NumPy backend called the compiled kernel")
+
+    def apply():
+        for name in KERNEL_ENTRY_POINTS:
+            monkeypatch.setattr(_ncc, name, refuse)
+    return apply

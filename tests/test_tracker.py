@@ -375,23 +375,14 @@ def test_a_person_is_shown_the_frames_as_given_not_as_presmoothed(backend):
     assert np.array_equal(events[0].previous_frame, frames[4])
 
 
-def test_the_numpy_backend_calls_nothing_compiled(monkeypatch):
-    """backend='numpy' is an independent implementation: with every kernel entry point
-    made to fail, a run with correction, the forward-backward check, asking and
-    smoothing still completes, and gives the compiled backend's result."""
+def test_refusing_the_kernel_stops_a_compiled_run(refuse_kernel):
+    """What the NumPy goldens run under (tests/test_golden.py): with the kernel's
+    entry points refused, the compiled backend cannot run, so a NumPy run that
+    completes there called nothing compiled."""
     import golden
-    from fantrack import _ncc
-    expected = golden.run("person", "compiled")
-
-    def refuse(*args, **kwargs):
-        raise AssertionError("the NumPy backend called the compiled kernel")
-    for name in ("step_points", "ncc_patch", "cut_patch", "StepConfig"):
-        monkeypatch.setattr(_ncc, name, refuse)
-    got = golden.run("person", "numpy")
-    assert np.array_equal(got.status, expected.status)
-    assert np.allclose(got.points, expected.points, atol=1e-9, equal_nan=True)
+    refuse_kernel()
     with pytest.raises(AssertionError, match="compiled kernel"):
-        golden.run("person", "compiled")
+        golden.run("literal", "compiled")
 
 
 # ------------------------------------------------------- stopped midway, nothing lost

@@ -98,6 +98,10 @@ class Body:
     size : float
         The template's half-size is ``size`` times the largest distance of a
         point from the points' centre (at least 4 px).
+    phi : callable, optional
+        The engine's NCC at whole pixels, ``phi(template, frame, pixels)`` as
+        ``fantrack.matching.Matcher.phi`` (default: the compiled kernel's), so
+        that the NumPy engine follows bodies without the kernel.
 
     Attributes
     ----------
@@ -116,7 +120,8 @@ class Body:
     [53.0, 60.0]
     """
 
-    def __init__(self, frame, points, frame_index, size):
+    def __init__(self, frame, points, frame_index, size, phi=phi_patch):
+        self._phi = phi
         points = np.asarray(points, dtype=np.float64)
         centre = points.mean(axis=0)
         spread = float(np.max(np.hypot(*(points - centre).T)))
@@ -222,7 +227,7 @@ class Body:
         centres = np.stack([cols.ravel(), rows.ravel()], axis=1) + self.half
         best = (-2.0, guess, self._angle)
         for turn in (angle - ANGLE_STEP, angle, angle + ANGLE_STEP):
-            scores = phi_patch(self.template(turn).astype(np.float64), box, centres)
+            scores = self._phi(self.template(turn).astype(np.float64), box, centres)
             score, ix, iy = _best(scores.reshape(cols.shape))
             if score > best[0]:
                 best = (score, np.array([x0 + fx0 + ix + self.half,
@@ -281,7 +286,7 @@ class Bodies:
     history : fantrack.history.History
         For where each member was placed.
     matcher : fantrack.matching.Matcher
-        Cuts a moved member's template.
+        Cuts a moved member's template; its NCC matches the bodies.
 
     Examples
     --------
@@ -317,7 +322,8 @@ class Bodies:
         for b, members in enumerate(self._groups):
             members = members[fits[members]]
             self._bodies[b] = Body(frame, placed[members], frame_index,
-                                   self._params.body_size) if len(members) else None
+                                   self._params.body_size,
+                                   self._matcher.phi) if len(members) else None
 
     def of(self, j):
         """Point j's body, or None."""
