@@ -35,14 +35,14 @@ def backend(request):
     return request.param
 
 
-#: The compiled kernel's entry points the engines call.
+#: The compiled kernel's entry points the engines match with.
 KERNEL_ENTRY_POINTS = ("step_points", "ncc_patch", "cut_patch", "StepConfig")
 
 
 @pytest.fixture
 def refuse_kernel(monkeypatch):
-    """Call ``refuse_kernel()`` to make every kernel entry point fail (from then
-    on, in this test): whatever still runs calls nothing compiled."""
+    """Call ``refuse_kernel()`` to make the kernel's KERNEL_ENTRY_POINTS fail (from
+    then on, in this test): whatever still runs matches with nothing compiled."""
     from fantrack import _ncc
 
     def refuse(*args, **kwargs):

@@ -11,8 +11,8 @@ def test_golden_result_is_reproduced(name, backend, refuse_kernel):
     with np.load(golden.path(name)) as stored:
         expect = {key: stored[key] for key in stored.files}
     if backend == "numpy":
-        # An independent implementation: with every kernel entry point made
-        # to fail, it still gives the stored result, the compiled one's.
+        # An independent implementation: with the kernel's matching entry
+        # points made to fail, it still gives the stored result, the compiled one's.
         refuse_kernel()
     r = golden.run(name, backend)
     assert np.array_equal(r.status, expect["status"]), name
