@@ -52,3 +52,23 @@ def test_metrics_on_a_hand_made_case():
     assert s["delta_avg"] == pytest.approx((3 + 4 + 5 + 5 + 5) / 35)
     # point 0 drifts past 10 px in its 4th frame, point 1 in its 3rd (no position)
     assert s["survival"] == pytest.approx((3 / 4 + 2 / 3) / 2)
+
+
+@pytest.mark.parametrize("codec", ["mp4v", "h264"])
+def test_the_compression_benchmark_reads_back_every_frame_in_place(codec, tmp_path):
+    """benchmarks/compression.py's encoders: every frame comes back through
+    open_frames, each nearer its own raw frame than either neighbour."""
+    import compression
+    from fantrack.sources import open_frames
+    frames, _, _ = suite.runner_case("plain", 10)
+    frames = frames[:12]
+    path = str(tmp_path / f"clip-{codec}.mp4")
+    compression.WRITERS[codec](frames, path)
+    decoded = [np.asarray(f, float) for f in open_frames(path).grey_frames()]
+    assert len(decoded) == len(frames)
+    for t, d in enumerate(decoded):
+        own = np.abs(d - frames[t]).mean()
+        assert own < 4.0, (t, own)
+        for n in (t - 1, t + 1):
+            if 0 <= n < len(frames):
+                assert own < np.abs(d - frames[n]).mean(), (t, n)
