@@ -1,5 +1,6 @@
 import csv
 
+import cv2
 import numpy as np
 import pytest
 
@@ -362,6 +363,36 @@ def test_presmoothing_is_chosen_from_the_noise_and_recorded(backend):
     blurred = np.stack([prefilter.smooth_frame(f, 1.5) for f in noisy.frames])
     d = track(blurred, noisy.points[:3], params=Params(presmooth=0.0, backend=backend))
     assert np.allclose(c.points, d.points, equal_nan=True)
+
+
+def test_presmoothing_decides_from_contrast_to_noise_and_faint_windows():
+    """auto_sigma's two reasons to blur, each alone, and frames with neither:
+    noise of a few grey levels on a contrasty texture is left as it is (README,
+    "Noisy footage": blurring that lost on the turning-body sequences)."""
+    from fantrack import prefilter
+    rng = np.random.default_rng(11)
+    blobs = cv2.resize(rng.uniform(0, 255, (12, 12)), (120, 120),
+                       interpolation=cv2.INTER_CUBIC)           # smooth, contrasty texture
+
+    def frame(texture_scale, noise):
+        f = 128 + texture_scale * (blobs - 128) + rng.normal(0, noise, blobs.shape)
+        return np.clip(f, 0, 255).round().astype(np.uint8)
+
+    points = [(40, 40), (60, 70), (80, 50)]
+    cases = {                       # (texture scale, noise sigma): expected sigma
+        (1.0, 1.0): 0.0,            # contrasty, little noise (ratio ~43)
+        (1.0, 4.0): 0.0,            # contrasty, 4 grey levels of noise (ratio ~11)
+        (1.0, 30.0): prefilter.AUTO_SIGMA,  # the noise drowns the texture (ratio < 5)
+        (0.1, 0.5): prefilter.AUTO_SIGMA,   # clean but faint windows (< 11 grey levels)
+    }
+    for (scale, noise), expected in cases.items():
+        assert prefilter.auto_sigma(frame(scale, noise), points, 4, 4) == expected, (scale, noise)
+    # The 8-bit scale of the faint-window test: the same frame as uint16 (x 257)
+    # or as float in [0, 1] decides the same.
+    faint = frame(0.1, 0.5)
+    assert prefilter.auto_sigma(faint.astype(np.uint16) * 257, points, 4, 4) == prefilter.AUTO_SIGMA
+    assert prefilter.window_spread(faint.astype(np.uint16) * 257, points, 4, 4) == pytest.approx(
+        prefilter.window_spread(faint, points, 4, 4))
 
 
 def test_a_person_is_shown_the_frames_as_given_not_as_presmoothed(backend):
