@@ -18,6 +18,7 @@ The recovery issue asks each condition within 0.03 of its raw frames.
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import sys
 import tempfile
@@ -94,6 +95,7 @@ def main(argv=None):
             ap.error(f"--codecs: {c!r} is not one of {', '.join(WRITERS)}")
     print(f"fantrack {fantrack.__version__}; seeds {seeds}; H.264 CRF {args.crf}; "
           "delta_avg (presmooth sigma chosen)\n")
+    writers = dict(WRITERS, h264=functools.partial(write_h264, crf=args.crf))
     trackers = ["fantrack"] + (["klt"] if args.klt else [])
     print("| tracker | condition | raw | " + " | ".join(f"{c} | {c} − raw" for c in codecs) + " |")
     print("|---|---|---|" + "---|---|" * len(codecs))
@@ -109,10 +111,7 @@ def main(argv=None):
                 decoded = {}
                 for c in codecs:
                     path = os.path.join(tmp, f"{cond}-{seed}-{c}.mp4")
-                    if c == "h264":
-                        write_h264(frames, path, args.crf)
-                    else:
-                        WRITERS[c](frames, path)
+                    writers[c](frames, path)
                     decoded[c] = list(open_frames(path).grey_frames())
                     if len(decoded[c]) != len(frames):
                         raise RuntimeError(f"{path}: {len(decoded[c])} frames read back of "

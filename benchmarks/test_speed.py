@@ -14,6 +14,7 @@ import fantrack
 from fantrack import motion
 from fantrack.similarity import cut_template, phi_patch
 
+import compression
 import peers
 
 
@@ -237,10 +238,7 @@ def test_tracker_box_predict(benchmark, runner300):
 def runner_video(tmp_path_factory, runner300):
     frames, truth = runner300
     path = str(tmp_path_factory.mktemp("video") / "runner.mp4")
-    w = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"mp4v"), 100.0, (512, 512))
-    for f in frames:
-        w.write(cv2.cvtColor(f, cv2.COLOR_GRAY2BGR))
-    w.release()
+    compression.write_mp4v(frames, path)        # (100 fps, the frames' 512x512)
     return path, truth
 
 

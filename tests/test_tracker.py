@@ -388,7 +388,7 @@ def test_presmoothing_decides_from_contrast_to_noise_and_faint_windows():
     for (scale, noise), expected in cases.items():
         assert prefilter.auto_sigma(frame(scale, noise), points, 4, 4) == expected, (scale, noise)
     # The 8-bit scale of the faint-window test: the same frame as uint16 (x 257)
-    # or as float in [0, 1] decides the same.
+    # decides the same.
     faint = frame(0.1, 0.5)
     assert prefilter.auto_sigma(faint.astype(np.uint16) * 257, points, 4, 4) == prefilter.AUTO_SIGMA
     assert prefilter.window_spread(faint.astype(np.uint16) * 257, points, 4, 4) == pytest.approx(
