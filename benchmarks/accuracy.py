@@ -34,7 +34,8 @@ def fmt_row(name, s):
     cells = []
     for c in COLUMNS:
         v = s[c]
-        cells.append(f"{v:7.2f}" if np.isfinite(v) else "    inf")
+        # NaN: not defined for this table (survival pooled over the suite).
+        cells.append(f"{v:7.2f}" if np.isfinite(v) else "    n/a" if np.isnan(v) else "    inf")
     return f"| {name:<23} |" + "|".join(cells) + "|"
 
 
