@@ -365,28 +365,42 @@ def test_presmoothing_is_chosen_from_the_noise_and_recorded(backend):
     assert np.allclose(c.points, d.points, equal_nan=True)
 
 
-def test_presmoothing_decides_from_contrast_to_noise_and_faint_windows():
-    """auto_sigma's two reasons to blur, each alone, and frames with neither:
-    noise of a few grey levels on a contrasty texture is left as it is (README,
-    "Noisy footage": blurring that lost on the turning-body sequences)."""
+def test_presmoothing_decides_from_contrast_to_noise_faint_windows_and_coarse_noise():
+    """auto_sigma's three reasons to blur, each alone, and frames with none:
+    white noise of a few grey levels on a contrasty texture is left as it is
+    (README, "Noisy footage": blurring that lost on the turning-body
+    sequences); the same noise in 2 x 2 grains (what H.264 leaves of sensor
+    noise) is blurred."""
     from fantrack import prefilter
     rng = np.random.default_rng(11)
     blobs = cv2.resize(rng.uniform(0, 255, (12, 12)), (120, 120),
                        interpolation=cv2.INTER_CUBIC)           # smooth, contrasty texture
 
-    def frame(texture_scale, noise):
-        f = 128 + texture_scale * (blobs - 128) + rng.normal(0, noise, blobs.shape)
+    def frame(texture_scale, noise, grain=1):
+        grains = rng.normal(0, noise, (120 // grain, 120 // grain))
+        f = 128 + texture_scale * (blobs - 128) + np.kron(grains, np.ones((grain, grain)))
         return np.clip(f, 0, 255).round().astype(np.uint8)
 
     points = [(40, 40), (60, 70), (80, 50)]
-    cases = {                       # (texture scale, noise sigma): expected sigma
-        (1.0, 1.0): 0.0,            # contrasty, little noise (ratio ~43)
-        (1.0, 4.0): 0.0,            # contrasty, 4 grey levels of noise (ratio ~11)
-        (1.0, 30.0): prefilter.AUTO_SIGMA,  # the noise drowns the texture (ratio < 5)
-        (0.1, 0.5): prefilter.AUTO_SIGMA,   # clean but faint windows (< 11 grey levels)
+    cases = {                       # (texture scale, noise sigma, grain): expected sigma
+        (1.0, 1.0, 1): 0.0,         # contrasty, little noise (ratio ~43)
+        (1.0, 4.0, 1): 0.0,         # contrasty, 4 grey levels of noise (ratio ~11; 2 halved)
+        (1.0, 30.0, 1): prefilter.AUTO_SIGMA,   # the noise drowns the texture (ratio < 5)
+        (0.1, 0.5, 1): prefilter.AUTO_SIGMA,    # clean but faint windows (< 11 grey levels)
+        (1.0, 4.5, 2): prefilter.AUTO_SIGMA,    # coarse noise: ratio > 5, but 4.5 halved
     }
-    for (scale, noise), expected in cases.items():
-        assert prefilter.auto_sigma(frame(scale, noise), points, 4, 4) == expected, (scale, noise)
+    for (scale, noise, grain), expected in cases.items():
+        f = frame(scale, noise, grain)
+        assert prefilter.auto_sigma(f, points, 4, 4) == expected, (scale, noise, grain)
+        if expected == 0.0 or grain == 2:
+            # Each blurred case has one reason only: the coarse one passes the other two.
+            assert prefilter.contrast_to_noise(f, points, 4, 4) >= prefilter.AUTO_BELOW
+            assert prefilter.window_spread(f, points, 4, 4) >= prefilter.AUTO_SPREAD_BELOW
+    # The estimator itself: white noise halves at half resolution, 2 x 2 grains do not.
+    assert prefilter.coarse_noise(frame(0.0, 6.0), points) == pytest.approx(3.0, abs=0.4)
+    assert prefilter.coarse_noise(frame(0.0, 6.0, 2), points) == pytest.approx(6.0, abs=0.6)
+    # Frames too small to halve and measure read as noise-free, never fail.
+    assert prefilter.coarse_noise(np.zeros((5, 40), np.uint8), [(20, 2)]) == 0.0
     # The 8-bit scale of the faint-window test: the same frame as uint16 (x 257)
     # decides the same.
     faint = frame(0.1, 0.5)

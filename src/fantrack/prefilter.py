@@ -6,7 +6,8 @@ Gaussian blur (sigma 0.7 px) restores the match on such footage and costs
 accuracy on clean footage (runner suite, tuning seeds: noise 0.61 -> 0.76,
 low contrast 0.77 -> 0.81 delta_avg; plain 0.79 -> 0.78, long 0.72 -> 0.69),
 so by default it is applied only where the contrast-to-noise ratio at the
-hand-placed points is low.
+hand-placed points is low, or the windows are faint, or coarse-grained
+noise (what a video codec leaves of sensor noise) is strong.
 """
 from __future__ import annotations
 
@@ -15,8 +16,9 @@ import math
 import cv2
 import numpy as np
 
-__all__ = ["estimate_noise", "contrast_to_noise", "window_spread", "auto_sigma",
-           "smooth_frame", "AUTO_SIGMA", "AUTO_BELOW", "AUTO_SPREAD_BELOW", "NOISE_PATCH"]
+__all__ = ["estimate_noise", "contrast_to_noise", "window_spread", "coarse_noise",
+           "auto_sigma", "smooth_frame", "AUTO_SIGMA", "AUTO_BELOW", "AUTO_SPREAD_BELOW",
+           "AUTO_COARSE_NOISE_ABOVE", "NOISE_PATCH"]
 
 #: Gaussian sigma (px) applied when the automatic rule decides to smooth.
 AUTO_SIGMA = 0.7
@@ -27,6 +29,14 @@ AUTO_BELOW = 5.0
 #: shows how faint the texture is (runner suite, tuning seeds, mp4v: low
 #: contrast 6.3-10.3 grey levels, every other condition 12.4 or more).
 AUTO_SPREAD_BELOW = 11.0
+#: ... or where the noise at half resolution (:func:`coarse_noise`) is at least
+#: this many grey levels of an 8-bit scale. H.264 removes the pixel-fine part
+#: of sensor noise, so the ratio above passes, but leaves its coarser part,
+#: which is what a 9x9 window's NCC follows; white noise halves at half
+#: resolution. Runner suite, tuning seeds 0-2, raw, mp4v and H.264 CRF 23:
+#: the noise condition on H.264 4.3-5.4; every sequence the blur was off on
+#: 3.1 or less; the turning-body sequences (white noise sigma 3) 1.9-2.1.
+AUTO_COARSE_NOISE_ABOVE = 3.7
 
 # Second-difference mask: flat and linear ramps give 0, white noise of
 # standard deviation s gives a response of standard deviation 6 s.
@@ -99,22 +109,86 @@ def contrast_to_noise(frame, points, u, v):
     True
     """
     f = np.asarray(frame, dtype=np.float64)
-    height, width = f.shape
-    residuals = []
     placed = np.rint(np.asarray(points, dtype=np.float64)).astype(int)
-    # The noise from at most NOISE_POINTS of them, spread over the list: enough
-    # for its median, and a start with hundreds of points stays quick.
-    sampled = set(np.linspace(0, len(placed) - 1, min(len(placed), NOISE_POINTS)).round()
-                  .astype(int).tolist())
-    for k, (x, y) in enumerate(placed):
-        if k not in sampled:
-            continue
-        patch = f[max(y - NOISE_PATCH, 0):min(y + NOISE_PATCH + 1, height),
-                  max(x - NOISE_PATCH, 0):min(x + NOISE_PATCH + 1, width)]
-        residuals.append(_residuals(patch))
-    noise = float(np.median(np.abs(np.concatenate(residuals)))) * _MAD_TO_SIGMA
+    noise = _noise_near(f, placed, NOISE_PATCH)
     contrast = float(np.median(_window_stds(f, placed, u, v)))
     return math.inf if noise <= 0.0 else contrast / noise
+
+
+def _sampled(placed):
+    """At most NOISE_POINTS of the (J, 2) ``placed`` points, spread over the
+    list: enough for a median of the noise, and a start with hundreds of
+    points stays quick."""
+    keep = np.linspace(0, len(placed) - 1, min(len(placed), NOISE_POINTS)).round().astype(int)
+    return placed[np.unique(keep)]
+
+
+def _noise_near(f, placed, patch):
+    """The noise estimate of :func:`estimate_noise` pooled over the
+    (2 patch + 1)^2 patches of ``f`` around the (sampled) integer (x, y)
+    ``placed`` points, clipped to the frame; 0.0 where no patch has an
+    interior pixel."""
+    height, width = f.shape
+    residuals = [np.empty(0)]
+    for x, y in _sampled(placed):
+        cut = f[max(y - patch, 0):min(y + patch + 1, height),
+                max(x - patch, 0):min(x + patch + 1, width)]
+        if min(cut.shape) >= 3:
+            residuals.append(_residuals(cut))
+    pooled = np.concatenate(residuals)
+    return float(np.median(np.abs(pooled))) * _MAD_TO_SIGMA if pooled.size else 0.0
+
+
+def coarse_noise(frame, points):
+    """The noise around the points at half resolution, in grey levels of an
+    8-bit scale (as :func:`window_spread`).
+
+    The frame is halved by 2 x 2 means (what ``cv2.INTER_AREA`` does at half
+    size) and the noise measured as :func:`contrast_to_noise` does, on patches
+    of half its size around the halved points. White noise of standard
+    deviation s reads as s / 2 there; noise a codec has thinned to its coarse
+    grain reads as much as at full resolution or more.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W)
+    points : ndarray, shape (J, 2)
+        (x, y) positions inside the frame.
+
+    Returns
+    -------
+    float
+        0.0 for a frame too small to halve and measure (under 6 px a side).
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> grey = lambda f: np.clip(128 + f, 0, 255).round().astype(np.uint8)
+    >>> white = grey(rng.normal(0, 6, (100, 100)))                     # pixel-fine
+    >>> grain = grey(np.kron(rng.normal(0, 6, (50, 50)), np.ones((2, 2))))  # 2x2 blocks
+    >>> round(coarse_noise(white, [(50, 50)])), round(coarse_noise(grain, [(50, 50)]))
+    (3, 6)
+    """
+    f = _eight_bit(frame)
+    height, width = (f.shape[0] // 2) * 2, (f.shape[1] // 2) * 2
+    if min(height, width) < 6:
+        return 0.0
+    half = f[:height, :width].reshape(height // 2, 2, width // 2, 2).mean(axis=(1, 3))
+    placed = np.rint(np.asarray(points, dtype=np.float64)).astype(int) // 2
+    placed = np.clip(placed, 0, [half.shape[1] - 1, half.shape[0] - 1])
+    return _noise_near(half, placed, NOISE_PATCH // 2)
+
+
+def _eight_bit(frame):
+    """``frame`` as float64 on an 8-bit grey scale: uint8 as is, uint16
+    divided by 257, other types scaled so that their range spans 255."""
+    f = np.asarray(frame, dtype=np.float64)
+    if frame.dtype == np.uint16:
+        return f / 257.0
+    if frame.dtype != np.uint8:
+        span = float(f.max() - f.min())
+        return f * (255.0 / span) if span > 0 else f
+    return f
 
 
 def window_spread(frame, points, u, v):
@@ -128,13 +202,7 @@ def window_spread(frame, points, u, v):
     >>> float(window_spread(f, [(10, 10)], 2, 2))
     9.797958971132712
     """
-    f = np.asarray(frame, dtype=np.float64)
-    if frame.dtype == np.uint16:
-        f = f / 257.0
-    elif frame.dtype != np.uint8:
-        span = float(f.max() - f.min())
-        f = f * (255.0 / span) if span > 0 else f
-    return float(np.median(_window_stds(f, points, u, v)))
+    return float(np.median(_window_stds(_eight_bit(frame), points, u, v)))
 
 
 def _window_stds(f, points, u, v):
@@ -148,8 +216,9 @@ def _window_stds(f, points, u, v):
 
 def auto_sigma(frame, points, u, v):
     """The presmoothing sigma the default ``presmooth=None`` picks: AUTO_SIGMA
-    when :func:`contrast_to_noise` is below AUTO_BELOW or :func:`window_spread`
-    below AUTO_SPREAD_BELOW, else 0.
+    when :func:`contrast_to_noise` is below AUTO_BELOW, :func:`window_spread`
+    below AUTO_SPREAD_BELOW or :func:`coarse_noise` at least
+    AUTO_COARSE_NOISE_ABOVE, else 0.
 
     Examples
     --------
@@ -159,7 +228,8 @@ def auto_sigma(frame, points, u, v):
     (0.0, 0.7)
     """
     faint = (contrast_to_noise(frame, points, u, v) < AUTO_BELOW
-             or window_spread(frame, points, u, v) < AUTO_SPREAD_BELOW)
+             or window_spread(frame, points, u, v) < AUTO_SPREAD_BELOW
+             or coarse_noise(frame, points) >= AUTO_COARSE_NOISE_ABOVE)
     return AUTO_SIGMA if faint else 0.0
 
 
