@@ -252,7 +252,7 @@ def _track_options(p):
             if f.name == "v0":
                 help_text += " (default None: v_max)"
             if f.name == "presmooth":
-                help_text += " (default None: 0.7 on noisy footage, else 0)"
+                help_text += " (default None: 0.7 on noisy or faint footage, else 0)"
             params.add_argument(flag, dest=f.name, type=kind, default=f.default,
                                 metavar=kind.__name__.upper(), help=help_text)
     _common_outputs(p)

@@ -129,10 +129,12 @@ class Params:
         deviation.
     presmooth : float or None
         Gaussian sigma (px) every frame is blurred with before matching; 0
-        turns it off. None decides from the first tracked frame: 0.7 where the
-        median window contrast at the points is under 5 times the noise
-        (``fantrack.prefilter``), else 0. A :class:`Result` records the
-        value used.
+        turns it off. None decides from the start frame and the points placed
+        in it (:func:`fantrack.prefilter.auto_sigma`): 0.7 where their median
+        window contrast is under 5 times the noise around them or under 11
+        grey levels of an 8-bit scale, or the noise around them at half
+        resolution is 3.7 grey levels or more; else 0. A :class:`Result`
+        records the value used.
     backend : {'compiled', 'numpy'}
         NCC implementation: the compiled kernel, or the plain NumPy reference
         (slow; for checking).
