@@ -72,8 +72,8 @@ def estimate_noise(frame):
 
 
 def _residuals(image):
-    """The second-difference response at every interior pixel, flattened."""
-    return cv2.filter2D(image, -1, _MASK)[1:-1, 1:-1].ravel()
+    """The second-difference response at every interior pixel, (H - 2, W - 2)."""
+    return cv2.filter2D(image, -1, _MASK)[1:-1, 1:-1]
 
 
 #: Half-size (px) of the patch around each point the noise is measured on.
@@ -108,43 +108,65 @@ def contrast_to_noise(frame, points, u, v):
     >>> bool(contrast_to_noise(texture + rng.normal(0, 30, texture.shape), [(50, 50)], 4, 4) < 5)
     True
     """
-    f = np.asarray(frame, dtype=np.float64)
+    frame = np.asarray(frame)
     placed = np.rint(np.asarray(points, dtype=np.float64)).astype(int)
-    noise = _noise_near(f, placed, NOISE_PATCH)
-    contrast = float(np.median(_window_stds(f, placed, u, v)))
+    height, width = frame.shape
+    # Only the patches and windows are converted: a start on a large frame stays cheap.
+    noise = _pooled_noise((np.asarray(frame[y0:y1, x0:x1], dtype=np.float64)
+                           for y0, y1, x0, x1 in _patch_boxes(placed, NOISE_PATCH, height, width)),
+                          grid=1.0 if frame.dtype == np.uint8 else None)
+    contrast = float(np.median(_window_stds(frame, placed, u, v)))
     return math.inf if noise <= 0.0 else contrast / noise
 
 
-def _sampled(placed):
-    """At most NOISE_POINTS of the (J, 2) ``placed`` points, spread over the
-    list: enough for a median of the noise, and a start with hundreds of
-    points stays quick."""
+def _patch_boxes(placed, patch, height, width):
+    """(y0, y1, x0, x1), clipped to a height x width frame, of the
+    (2 patch + 1)^2 patches around at most NOISE_POINTS of the (J, 2) integer
+    (x, y) ``placed`` points, spread over the list: enough for a median of the
+    noise, and a start with hundreds of points stays quick."""
     keep = np.linspace(0, len(placed) - 1, min(len(placed), NOISE_POINTS)).round().astype(int)
-    return placed[np.unique(keep)]
+    return [(max(y - patch, 0), min(y + patch + 1, height), max(x - patch, 0),
+             min(x + patch + 1, width)) for x, y in placed[np.unique(keep)].tolist()]
 
 
-def _noise_near(f, placed, patch):
-    """The noise estimate of :func:`estimate_noise` pooled over the
-    (2 patch + 1)^2 patches of ``f`` around the (sampled) integer (x, y)
-    ``placed`` points, clipped to the frame; 0.0 where no patch has an
-    interior pixel."""
-    height, width = f.shape
-    residuals = [np.empty(0)]
-    for x, y in _sampled(placed):
-        cut = f[max(y - patch, 0):min(y + patch + 1, height),
-                max(x - patch, 0):min(x + patch + 1, width)]
-        if min(cut.shape) >= 3:
-            residuals.append(_residuals(cut))
-    pooled = np.concatenate(residuals)
-    return float(np.median(np.abs(pooled))) * _MAD_TO_SIGMA if pooled.size else 0.0
+def _pooled_noise(patches, grid=None):
+    """The noise estimate of :func:`estimate_noise` pooled over float64
+    ``patches`` (those with an interior pixel); 0.0 when none has one.
+    ``grid``: a step every residual is a whole multiple of (1 for an 8-bit
+    frame's pixels), for an exact median by counting instead of sorting."""
+    residuals = [_residuals(p) for p in patches if min(p.shape) >= 3]
+    if not residuals:
+        return 0.0
+    # Their absolute values written straight into one array (no temporaries:
+    # at many points they are megabytes).
+    pooled = np.empty(sum(r.size for r in residuals))
+    start = 0
+    for r in residuals:
+        np.abs(r, out=pooled[start:start + r.size].reshape(r.shape))
+        start += r.size
+    if grid is None:
+        return float(np.median(pooled, overwrite_input=True)) * _MAD_TO_SIGMA
+    return _median_on_grid(pooled, grid) * _MAD_TO_SIGMA
+
+
+def _median_on_grid(values, grid):
+    """``np.median(values)`` for non-negative ``values`` that are whole
+    multiples of ``grid``: from their counts (a smooth frame's residuals take
+    a few values, many times over, which sorting handles slowly)."""
+    steps = values if grid == 1.0 else values * (1.0 / grid)     # whole numbers, exactly
+    counts = np.cumsum(np.bincount(steps.astype(np.intp)))
+    n = int(counts[-1])
+    # The values of rank (n - 1) // 2 and n // 2 (0-based): one and the same when n is odd.
+    low, high = np.searchsorted(counts, [(n - 1) // 2, n // 2], side="right")
+    return float((low + high) * grid / 2.0)
 
 
 def coarse_noise(frame, points):
     """The noise around the points at half resolution, in grey levels of an
     8-bit scale (as :func:`window_spread`).
 
-    The frame is halved by 2 x 2 means (what ``cv2.INTER_AREA`` does at half
-    size) and the noise measured as :func:`contrast_to_noise` does, on patches
+    The frame is halved by 2 x 2 means (``cv2.INTER_AREA`` at half size)
+    and the noise measured as :func:`contrast_to_noise` does, on patches
     of half its size around the halved points. White noise of standard
     deviation s reads as s / 2 there; noise a codec has thinned to its coarse
     grain reads as much as at full resolution or more.
@@ -169,26 +191,35 @@ def coarse_noise(frame, points):
     >>> round(coarse_noise(white, [(50, 50)])), round(coarse_noise(grain, [(50, 50)]))
     (3, 6)
     """
-    f = _eight_bit(frame)
-    height, width = (f.shape[0] // 2) * 2, (f.shape[1] // 2) * 2
-    if min(height, width) < 6:
+    frame = np.asarray(frame)
+    height, width = frame.shape[0] // 2, frame.shape[1] // 2      # the halved frame's size
+    if min(height, width) < 3:
         return 0.0
-    half = f[:height, :width].reshape(height // 2, 2, width // 2, 2).mean(axis=(1, 3))
     placed = np.rint(np.asarray(points, dtype=np.float64)).astype(int) // 2
-    placed = np.clip(placed, 0, [half.shape[1] - 1, half.shape[0] - 1])
-    return _noise_near(half, placed, NOISE_PATCH // 2)
+    placed = np.clip(placed, 0, [width - 1, height - 1])
+    to_eight_bit = _eight_bit_scaling(frame)
+
+    def halved(y0, y1, x0, x1):
+        # The halved frame's [y0:y1, x0:x1], from the full-resolution pixels it averages.
+        return cv2.resize(to_eight_bit(frame[2 * y0:2 * y1, 2 * x0:2 * x1]), (x1 - x0, y1 - y0),
+                          interpolation=cv2.INTER_AREA)
+    # (Means of four 8-bit pixels are quarters, and so are their residuals.)
+    return _pooled_noise((halved(*box)
+                          for box in _patch_boxes(placed, NOISE_PATCH // 2, height, width)),
+                         grid=0.25 if frame.dtype == np.uint8 else None)
 
 
-def _eight_bit(frame):
-    """``frame`` as float64 on an 8-bit grey scale: uint8 as is, uint16
-    divided by 257, other types scaled so that their range spans 255."""
-    f = np.asarray(frame, dtype=np.float64)
+def _eight_bit_scaling(frame):
+    """A function that puts pixels of ``frame`` on an 8-bit grey scale as
+    float64: uint8 as they are, uint16 divided by 257, other types scaled by
+    the same factor that makes the whole frame's range span 255."""
+    if frame.dtype == np.uint8:
+        return lambda pixels: np.asarray(pixels, dtype=np.float64)
     if frame.dtype == np.uint16:
-        return f / 257.0
-    if frame.dtype != np.uint8:
-        span = float(f.max() - f.min())
-        return f * (255.0 / span) if span > 0 else f
-    return f
+        return lambda pixels: np.asarray(pixels, dtype=np.float64) / 257.0
+    span = float(np.max(frame)) - float(np.min(frame))
+    factor = 255.0 / span if span > 0 else 1.0
+    return lambda pixels: np.asarray(pixels, dtype=np.float64) * factor
 
 
 def window_spread(frame, points, u, v):
@@ -202,16 +233,20 @@ def window_spread(frame, points, u, v):
     >>> float(window_spread(f, [(10, 10)], 2, 2))
     9.797958971132712
     """
-    return float(np.median(_window_stds(_eight_bit(frame), points, u, v)))
+    frame = np.asarray(frame)
+    return float(np.median(_window_stds(frame, points, u, v, _eight_bit_scaling(frame))))
 
 
-def _window_stds(f, points, u, v):
-    """Standard deviation of the (2v+1) x (2u+1) window of ``f`` around each
-    of the (J, 2) (x, y) ``points`` (rounded to pixels), shape (J,): one NumPy
-    call for all, so that a start with hundreds of points stays quick."""
+def _window_stds(frame, points, u, v, scaling=None):
+    """Standard deviation of the (2v+1) x (2u+1) window of ``frame`` around
+    each of the (J, 2) (x, y) ``points`` (rounded to pixels), shape (J,), on
+    the pixels as float64 (or as ``scaling`` makes them): one NumPy call for
+    all, so that a start with hundreds of points stays quick."""
     placed = np.rint(np.asarray(points, dtype=np.float64)).astype(int)
     dy, dx = np.mgrid[-v:v + 1, -u:u + 1]
-    return f[placed[:, 1, None, None] + dy, placed[:, 0, None, None] + dx].std(axis=(1, 2))
+    windows = frame[placed[:, 1, None, None] + dy, placed[:, 0, None, None] + dx]
+    return (np.asarray(windows, dtype=np.float64) if scaling is None
+            else scaling(windows)).std(axis=(1, 2))
 
 
 def auto_sigma(frame, points, u, v):
