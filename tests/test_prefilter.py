@@ -1,6 +1,8 @@
 """The presmoothing decision's statistics against plain whole-frame
 computations of the same definitions (``fantrack.prefilter`` measures them on
 patches cut from the frame, for speed on large frames and many points)."""
+import math
+
 import cv2
 import numpy as np
 import pytest
@@ -46,7 +48,8 @@ def window_stds(f, placed, u, v):
 def reference_contrast_to_noise(frame, points, u, v):
     f = frame.astype(np.float64)
     placed = np.rint(points).astype(int)
-    return float(np.median(window_stds(f, placed, u, v))) / noise_on_patches(f, placed, 24)
+    noise = noise_on_patches(f, placed, 24)
+    return math.inf if noise == 0.0 else float(np.median(window_stds(f, placed, u, v))) / noise
 
 
 def reference_coarse_noise(frame, points):
@@ -87,3 +90,10 @@ def test_the_decisions_statistics_match_their_whole_frame_definitions(dtype):
             assert got == want
         else:
             np.testing.assert_allclose(got, want, rtol=1e-12)
+
+
+def test_a_noise_free_frame_reads_as_infinitely_clean():
+    flat = np.full((40, 50), 7, np.uint8)
+    assert prefilter.contrast_to_noise(flat, [(20, 20)], 4, 4) == math.inf
+    assert prefilter.coarse_noise(flat, [(20, 20)]) == 0.0
+    assert prefilter.auto_sigma(flat, [(20, 20)], 4, 4) == prefilter.AUTO_SIGMA   # faint windows
