@@ -76,6 +76,13 @@ def tracked_delta_avg(frames, truth, names, tracker="fantrack"):
     return summary(point_errors(points[3:], truth[3:]))["delta_avg"], sigma
 
 
+def pooled(runs):
+    """Of a list of (delta_avg, sigma) over seeds: their mean delta_avg, and
+    the sigmas as "s1/s2/..."."""
+    deltas, sigmas = zip(*runs)
+    return float(np.mean(deltas)), "/".join(f"{s:g}" for s in sigmas)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -102,36 +109,28 @@ def main(argv=None):
     worst = {(t, c): 0.0 for t in trackers for c in codecs}
     with tempfile.TemporaryDirectory() as tmp:
         for cond in conditions:
-            raw = {t: [] for t in trackers}
-            coded = {(t, c): [] for t in trackers for c in codecs}
-            sig_raw = {t: [] for t in trackers}
-            sig = {(t, c): [] for t in trackers for c in codecs}
+            # (delta_avg, presmoothing sigma) per seed, of each tracker on each input.
+            runs = {(t, source): [] for t in trackers for source in ["raw"] + codecs}
             for seed in seeds:
                 frames, truth, names = suite.runner_case(cond, seed)
-                decoded = {}
+                inputs = {"raw": frames}
                 for c in codecs:
                     path = os.path.join(tmp, f"{cond}-{seed}-{c}.mp4")
                     writers[c](frames, path)
-                    decoded[c] = list(open_frames(path).grey_frames())
-                    if len(decoded[c]) != len(frames):
-                        raise RuntimeError(f"{path}: {len(decoded[c])} frames read back of "
+                    inputs[c] = list(open_frames(path).grey_frames())
+                    if len(inputs[c]) != len(frames):
+                        raise RuntimeError(f"{path}: {len(inputs[c])} frames read back of "
                                            f"{len(frames)}")
                 for t in trackers:
-                    d, s = tracked_delta_avg(frames, truth, names, t)
-                    raw[t].append(d)
-                    sig_raw[t].append(s)
-                    for c in codecs:
-                        d, s = tracked_delta_avg(decoded[c], truth, names, t)
-                        coded[t, c].append(d)
-                        sig[t, c].append(s)
+                    for source, seen in inputs.items():
+                        runs[t, source].append(tracked_delta_avg(seen, truth, names, t))
             for t in trackers:
-                cells = [f"{np.mean(raw[t]):.3f} ({'/'.join(f'{s:g}' for s in sig_raw[t])})"]
+                raw, raw_sigmas = pooled(runs[t, "raw"])
+                cells = [f"{raw:.3f} ({raw_sigmas})"]
                 for c in codecs:
-                    diff = np.mean(coded[t, c]) - np.mean(raw[t])
-                    worst[t, c] = max(worst[t, c], abs(diff))
-                    cells.append(f"{np.mean(coded[t, c]):.3f} "
-                                 f"({'/'.join(f'{s:g}' for s in sig[t, c])})")
-                    cells.append(f"{diff:+.3f}")
+                    coded, sigmas = pooled(runs[t, c])
+                    worst[t, c] = max(worst[t, c], abs(coded - raw))
+                    cells += [f"{coded:.3f} ({sigmas})", f"{coded - raw:+.3f}"]
                 print(f"| {t} | {cond} | " + " | ".join(cells) + " |", flush=True)
     print()
     for (t, c), w in worst.items():

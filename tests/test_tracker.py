@@ -393,7 +393,7 @@ def test_presmoothing_decides_from_contrast_to_noise_faint_windows_and_coarse_no
         f = frame(scale, noise, grain)
         assert prefilter.auto_sigma(f, points, 4, 4) == expected, (scale, noise, grain)
         if expected == 0.0 or grain == 2:
-            # Each blurred case has one reason only: the coarse one passes the other two.
+            # The unblurred cases, and the coarse one (its only reason), pass the other two.
             assert prefilter.contrast_to_noise(f, points, 4, 4) >= prefilter.AUTO_BELOW
             assert prefilter.window_spread(f, points, 4, 4) >= prefilter.AUTO_SPREAD_BELOW
     # The estimator itself: white noise halves at half resolution, 2 x 2 grains do not.
