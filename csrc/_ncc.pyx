@@ -44,6 +44,10 @@ cdef extern from *:
     # GCC's and Clang's: a hint to load a cache line, never a fault.
     void __builtin_prefetch(const void* address) nogil
 
+cdef extern from "Python.h":
+    const Py_ssize_t PY_SSIZE_T_MAX
+    const Py_ssize_t PY_SSIZE_T_MIN
+
 ctypedef fused pixel_t:
     unsigned char
     unsigned short
@@ -937,8 +941,6 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
     cdef StepSettings* s = &config.s
     cdef Py_ssize_t n_points = templates.shape[0], wv = templates.shape[1]
     cdef Py_ssize_t wu = templates.shape[2], m = history.shape[1]
-    cdef Py_ssize_t u = wu // 2, v = wv // 2, a, k, c
-    cdef Py_ssize_t side = 2 * s.anchor_radius + 1
     _check_window_shape("templates", wv, wu)
     _check_stack("anchors", anchors, n_points, wv, wu)
     _check_stack("fresh", fresh, n_points, wv, wu)
@@ -982,7 +984,19 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
                          "give all three or none")
     if has_earlier:
         _check_earlier(earlier_anchors, earlier_offsets, earlier_counts, n_points, wv, wu)
-    for a in range(n_points):
+    _check_history(history, depth, searched)
+    _step_core(config, templates, anchors, anchor_offsets, references, frame, history, depth,
+               searched, rows, n_keep, best, fresh, n_region, phi_max, reference_phi, tracked,
+               reported, phi, score, confidence, near_edge, threads, earlier_anchors,
+               earlier_offsets, earlier_counts)
+
+
+cdef _check_history(const double[:, :, ::1] history, const Py_ssize_t[::1] depth,
+                    const unsigned char[::1] searched):
+    """Each searched point's depth is 1..m and its last ``depth`` positions are
+    finite, within MAX_COORDINATE (the fans are laid out from them)."""
+    cdef Py_ssize_t a, k, c, m = history.shape[1]
+    for a in range(history.shape[0]):
         if not searched[a]:
             continue
         if not 1 <= depth[a] <= m:
@@ -993,8 +1007,30 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
                     raise ValueError(f"history[{a}, {k}] = ({history[a, k, 0]!r}, "
                                      f"{history[a, k, 1]!r}) must be finite, within "
                                      f"{MAX_COORDINATE:g} px")
+
+
+cdef int _step_core(StepConfig config, const double[:, :, ::1] templates,
+                    const double[:, :, ::1] anchors, const double[:, ::1] anchor_offsets,
+                    const double[:, :, :, ::1] references, const pixel_t[:, ::1] frame,
+                    const double[:, :, ::1] history, const Py_ssize_t[::1] depth,
+                    const unsigned char[::1] searched, double[:, :, ::1] rows,
+                    Py_ssize_t[::1] n_keep, Py_ssize_t[::1] best, double[:, :, ::1] fresh,
+                    Py_ssize_t[::1] n_region, double[::1] phi_max, double[::1] reference_phi,
+                    double[:, ::1] tracked, double[:, ::1] reported, double[::1] phi,
+                    double[::1] score, double[::1] confidence, unsigned char[::1] near_edge,
+                    int threads, const double[:, :, :, ::1] earlier_anchors,
+                    const double[:, :, ::1] earlier_offsets,
+                    const Py_ssize_t[::1] earlier_counts) except -1:
+    """:func:`step_points`' work on arrays it (or :class:`LeanStep`) has
+    checked: the fans, then every point's search with the GIL released."""
+    cdef StepSettings* s = &config.s
+    cdef Py_ssize_t n_points = templates.shape[0], wv = templates.shape[1]
+    cdef Py_ssize_t wu = templates.shape[2], m = history.shape[1]
+    cdef Py_ssize_t u = wu // 2, v = wv // 2, a
+    cdef Py_ssize_t side = 2 * s.anchor_radius + 1
+    cdef bint has_earlier = earlier_anchors is not None
     if n_points == 0:
-        return
+        return 0
     cdef Fan* fans = <Fan*>malloc(n_points * sizeof(Fan))
     cdef double* previous = <double*>malloc(2 * n_points * sizeof(double))
     if fans == NULL or previous == NULL:
@@ -1051,6 +1087,7 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
             config._give_back(scratch)
         free(fans)
         free(previous)
+    return 0
 
 
 cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
@@ -1271,3 +1308,319 @@ def full_range_luma(const unsigned char[:, ::1] rows, unsigned char[:, ::1] out)
         return
     for j in range(h):
         ft_full_range_row(&rows[j, 0], &out[j, 0], w)
+
+
+# --------------------------------------------------------------- lean frame
+cdef inline Py_ssize_t _since(Py_ssize_t now, Py_ssize_t then) noexcept nogil:
+    """Frames from ``then`` to ``now``, saturated at Py_ssize_t's range (a
+    counter a caller spoilt must not overflow)."""
+    if then < 0 and now > PY_SSIZE_T_MAX + then:
+        return PY_SSIZE_T_MAX
+    if then > 0 and now < PY_SSIZE_T_MIN + then:
+        return PY_SSIZE_T_MIN
+    return now - then
+
+
+cdef class LeanStep:
+    """A tracker's frame step for the common frame, in one call.
+
+    :meth:`run` steps every point a tracker searches (as :func:`step_points`)
+    and, when the frame needs nothing of recovery (every searched point
+    matched, none by the frame's border, none newly doubtful or due a
+    search), also does what the tracker's Python would do next: the frame's
+    status, the points' new templates and counters, and the frame's record.
+    Otherwise it changes nothing and hands back the step's outcome for the
+    tracker's own judging. Made once per tracker: the point states' arrays are
+    read in place (their views re-taken only when the tracker replaces an
+    array), and a frame costs one call instead of ~100 small NumPy ones.
+
+    Parameters
+    ----------
+    config : StepConfig
+    n_points, wv, wu : int
+        J points, windows of wv rows by wu columns.
+    doubt_below : float
+        ``Params.doubt_below`` (0: matches are never doubted).
+    tracked_status : int
+        The status code of a matched point (``Status.TRACKED``).
+    record_type, nsets_type, outcome_type : type
+        ``fantrack.history.FrameRecord``, ``fantrack.history.NSets`` and
+        ``fantrack.matching.StepOutcome``, which it makes.
+    """
+
+    cdef StepConfig config
+    cdef Py_ssize_t n, wv, wu
+    cdef double doubt_below
+    cdef signed char tracked_status
+    cdef object record_type, nsets_type, outcome_type
+    # The point states' arrays as last seen (re-viewed when replaced).
+    cdef object _pts, _anchors_obj, _offsets_obj, _references_obj, _earlier_obj
+    cdef object _active_obj, _from_obj, _predicted_obj, _doubted_obj, _at_obj, _gap_obj
+    cdef const double[:, :, ::1] anchors
+    cdef const double[:, ::1] offsets
+    cdef const double[:, :, :, ::1] references
+    cdef const double[:, :, :, ::1] earlier_anchors
+    cdef const double[:, :, ::1] earlier_offsets
+    cdef const Py_ssize_t[::1] earlier_counts
+    cdef const unsigned char[::1] active
+    cdef const Py_ssize_t[::1] history_from
+    cdef Py_ssize_t[::1] n_predicted
+    cdef unsigned char[::1] doubted
+    cdef const Py_ssize_t[::1] searched_at, search_gap
+    # The motion history and depths of a frame (the last m <= 3 positions).
+    cdef object _hist_obj, _depth_obj
+    cdef double[:, :, ::1] hist
+    cdef Py_ssize_t[::1] depth
+
+    def __init__(self, StepConfig config, Py_ssize_t n_points, Py_ssize_t wv, Py_ssize_t wu,
+                 double doubt_below, int tracked_status, record_type, nsets_type,
+                 outcome_type):
+        if n_points < 1:
+            raise ValueError(f"LeanStep: n_points={n_points} must be >= 1")
+        _check_window_shape("LeanStep's window", wv, wu)
+        if not (isfinite(doubt_below) and doubt_below >= 0.0):
+            raise ValueError(f"LeanStep: doubt_below={doubt_below!r} must be finite and >= 0")
+        self.config = config
+        self.n, self.wv, self.wu = n_points, wv, wu
+        self.doubt_below = doubt_below
+        self.tracked_status = <signed char>tracked_status
+        self.record_type, self.nsets_type = record_type, nsets_type
+        self.outcome_type = outcome_type
+        # (No earlier windows until the states have some: pts.earlier None.)
+        self.earlier_anchors = None
+        self.earlier_offsets = None
+        self.earlier_counts = None
+        self._hist_obj = np.zeros((n_points, 3, 2))
+        self._depth_obj = np.ones(n_points, dtype=np.intp)
+        self.hist = self._hist_obj
+        self.depth = self._depth_obj
+
+    cdef _view_states(self, pts):
+        """(Re-)view the arrays of ``pts`` (a ``PointStates``) that it replaced
+        since the last frame, checking their shapes."""
+        cdef Py_ssize_t n = self.n
+        obj = pts.anchors
+        if obj is not self._anchors_obj:
+            self.anchors = obj
+            _check_stack("anchors", self.anchors, n, self.wv, self.wu)
+            self._anchors_obj = obj
+        obj = pts.anchor_offsets
+        if obj is not self._offsets_obj:
+            self.offsets = obj
+            _check_length("anchor_offsets", self.offsets.shape[0], n)
+            _check_length("anchor_offsets' second axis", self.offsets.shape[1], 2)
+            self._offsets_obj = obj
+        obj = pts.references
+        if obj is not self._references_obj:
+            self.references = obj
+            if (self.references.shape[0] != n or self.references.shape[1] < 1
+                    or self.references.shape[2] != self.wv
+                    or self.references.shape[3] != self.wu):
+                raise ValueError(f"references must have shape ({n}, K >= 1, {self.wv}, "
+                                 f"{self.wu})")
+            self._references_obj = obj
+        obj = pts.earlier
+        if obj is not self._earlier_obj:
+            if obj is None:
+                self.earlier_anchors = None
+                self.earlier_offsets = None
+                self.earlier_counts = None
+            else:
+                self.earlier_anchors, self.earlier_offsets, self.earlier_counts = obj
+                _check_earlier(self.earlier_anchors, self.earlier_offsets, self.earlier_counts,
+                               n, self.wv, self.wu)
+            self._earlier_obj = obj
+        obj = pts.active
+        if obj is not self._active_obj:
+            self.active = obj.view(np.uint8)
+            _check_length("active", self.active.shape[0], n)
+            self._active_obj = obj
+        obj = pts.history_from
+        if obj is not self._from_obj:
+            self.history_from = obj
+            _check_length("history_from", self.history_from.shape[0], n)
+            self._from_obj = obj
+        obj = pts.n_predicted
+        if obj is not self._predicted_obj:
+            self.n_predicted = obj
+            _check_length("n_predicted", self.n_predicted.shape[0], n)
+            self._predicted_obj = obj
+        obj = pts.doubted
+        if obj is not self._doubted_obj:
+            self.doubted = obj.view(np.uint8)
+            _check_length("doubted", self.doubted.shape[0], n)
+            self._doubted_obj = obj
+        obj = pts.searched_at
+        if obj is not self._at_obj:
+            self.searched_at = obj
+            _check_length("searched_at", self.searched_at.shape[0], n)
+            self._at_obj = obj
+        obj = pts.search_gap
+        if obj is not self._gap_obj:
+            self.search_gap = obj
+            _check_length("search_gap", self.search_gap.shape[0], n)
+            self._gap_obj = obj
+
+    def run(self, pts, list tracked, frame, Py_ssize_t index, int threads, last_status,
+            strayed):
+        """Step frame ``index`` and, when it is a common frame, settle it.
+
+        Parameters
+        ----------
+        pts : fantrack.pointstate.PointStates
+            Read; changed only for a common frame.
+        tracked : list of ndarray, each shape (J, 2)
+            The tracking positions (x, y) of the last m = 1..3 frames, oldest
+            first (``History.last_tracked``).
+        frame : ndarray, shape (H, W)
+            In the kernel's layout (``MatchedFrame.around``).
+        index : int
+            The frame's index.
+        threads : int
+            As :func:`step_points`'.
+        last_status : ndarray of int8, shape (J,)
+            The statuses of the frame before (a point not searched keeps its).
+        strayed : ndarray of uint8, shape (J,), or None
+            ``Neighbours.known(index)``: the points found strayed from their
+            neighbours in this frame without a test (doubtful as a match of
+            low confidence is), or None when this frame tests them (it is
+            then left to the tracker).
+
+        Returns
+        -------
+        (True, record) : a common frame, settled
+            ``record`` is its ``FrameRecord``; ``pts`` took the matches (new
+            templates, no predicted frames, doubt cleared where the match is
+            sure again).
+        (False, (outcome, hist, depth)) : a frame for the tracker to judge
+            The ``StepOutcome``, and the (J, m, 2) history and (J,) depths the
+            step ran from; nothing was changed.
+        """
+        cdef Py_ssize_t n = self.n, wv = self.wv, wu = self.wu, m = len(tracked), a, k, c
+        cdef Py_ssize_t n_max = self.config.s.n_max
+        cdef const double[:, ::1] t
+        cdef const signed char[::1] before = last_status
+        cdef double db = self.doubt_below
+        self._view_states(pts)
+        _check_length("last_status", before.shape[0], n)
+        templates_obj = pts.templates
+        cdef const double[:, :, ::1] templates = templates_obj
+        _check_stack("templates", templates, n, wv, wu)
+        if not 1 <= m <= 3:
+            raise ValueError(f"tracked must hold 1 to 3 frames' positions, got {m}")
+        for k in range(m):
+            t = tracked[k]
+            _check_length("tracked", t.shape[0], n)
+            _check_length("tracked's second axis", t.shape[1], 2)
+            for a in range(n):
+                self.hist[a, 3 - m + k, 0] = t[a, 0]
+                self.hist[a, 3 - m + k, 1] = t[a, 1]
+        cdef double[:, :, ::1] hist = self.hist[:, 3 - m:, :]
+        for a in range(n):
+            # (PointStates.depths: 1..3 positions since the history restarted.)
+            self.depth[a] = min(max(_since(index, self.history_from[a]), 1), 3)
+        _check_history(hist, self.depth, self.active)
+        if not isinstance(frame, np.ndarray) or frame.ndim != 2:
+            raise ValueError(f"frame must be a 2-dimensional array, got "
+                             f"{getattr(frame, 'shape', type(frame).__name__)}")
+        if frame.shape[0] < wv or frame.shape[1] < wu:
+            raise ValueError(f"the {frame.shape[1]}x{frame.shape[0]} frame is smaller than "
+                             f"the {wu}x{wv} window")
+        if threads < 1:
+            raise ValueError(f"threads must be 1 or more, got {threads}")
+        empty, intp = np.empty, np.intp
+        rows_obj, n_keep_obj, best_obj = empty((n, n_max, 6)), empty(n, intp), empty(n, intp)
+        fresh_obj, n_region_obj, phi_max_obj = empty((n, wv, wu)), empty(n, intp), empty(n)
+        reference_phi_obj, tracked_obj, reported_obj = empty(n), empty((n, 2)), empty((n, 2))
+        phi_obj, score_obj, confidence_obj = empty(n), empty(n), empty(n)
+        near_obj = empty(n, np.bool_)
+        cdef double[:, :, ::1] fresh = fresh_obj
+        cdef Py_ssize_t[::1] n_keep = n_keep_obj
+        cdef double[::1] confidence = confidence_obj
+        cdef unsigned char[::1] near_edge = near_obj.view(np.uint8)
+        self._kernel(frame, templates, hist, rows_obj, n_keep, best_obj, fresh, n_region_obj,
+                     phi_max_obj, reference_phi_obj, tracked_obj, reported_obj, phi_obj,
+                     score_obj, confidence, near_edge, threads)
+        # A common frame: every searched point matched, none by the border,
+        # none doubtful (of low confidence, or strayed) but those whose doubt
+        # goes on without a search due (Recovery.doubt then does nothing).
+        cdef bint common = strayed is not None
+        cdef const unsigned char[::1] off
+        if common:
+            off = strayed
+            _check_length("strayed", off.shape[0], n)
+        a = 0
+        while common and a < n:
+            if not self.active[a]:
+                pass
+            elif n_keep[a] == 0 or near_edge[a]:
+                common = False
+            elif db > 0.0 and (confidence[a] < db or off[a]) and not (
+                    self.doubted[a] and _since(index, self.searched_at[a]) < self.search_gap[a]):
+                common = False
+            a += 1
+        if not common:
+            outcome = self.outcome_type(rows_obj, n_keep_obj, best_obj, fresh_obj, n_region_obj,
+                                        phi_max_obj, reference_phi_obj, tracked_obj,
+                                        reported_obj, phi_obj, score_obj, confidence_obj,
+                                        near_obj)
+            return False, (outcome, np.array(hist), np.array(self.depth))
+        status_obj = empty(n, np.int8)
+        cdef signed char[::1] status = status_obj
+        for a in range(n):
+            if n_keep[a] > 0:
+                status[a] = self.tracked_status
+                self.n_predicted[a] = 0
+                if db > 0.0 and not (confidence[a] < db or off[a]):
+                    self.doubted[a] = 0
+            else:
+                # Not searched: its status and its template stay.
+                status[a] = before[a]
+                for k in range(wv):
+                    for c in range(wu):
+                        fresh[a, k, c] = templates[a, k, c]
+        pts.templates = fresh_obj
+        return True, self.record_type(tracked_obj, reported_obj, status_obj, phi_obj,
+                                      score_obj, self.nsets_type(rows_obj, n_keep_obj),
+                                      best_obj, reference_phi_obj)
+
+    cdef _kernel(self, frame, const double[:, :, ::1] templates, const double[:, :, ::1] hist,
+                 double[:, :, ::1] rows, Py_ssize_t[::1] n_keep, Py_ssize_t[::1] best,
+                 double[:, :, ::1] fresh, Py_ssize_t[::1] n_region, double[::1] phi_max,
+                 double[::1] reference_phi, double[:, ::1] tracked, double[:, ::1] reported,
+                 double[::1] phi, double[::1] score, double[::1] confidence,
+                 unsigned char[::1] near_edge, int threads):
+        """_step_core on ``frame`` by its pixel type."""
+        cdef const unsigned char[:, ::1] f8
+        cdef const unsigned short[:, ::1] f16
+        cdef const float[:, ::1] f32
+        cdef const double[:, ::1] f64
+        kind = frame.dtype.char
+        if kind == "B":
+            f8 = frame
+            _step_core(self.config, templates, self.anchors, self.offsets, self.references, f8,
+                       hist, self.depth, self.active, rows, n_keep, best, fresh, n_region,
+                       phi_max, reference_phi, tracked, reported, phi, score, confidence,
+                       near_edge, threads, self.earlier_anchors, self.earlier_offsets,
+                       self.earlier_counts)
+        elif kind == "H":
+            f16 = frame
+            _step_core(self.config, templates, self.anchors, self.offsets, self.references,
+                       f16, hist, self.depth, self.active, rows, n_keep, best, fresh,
+                       n_region, phi_max, reference_phi, tracked, reported, phi, score,
+                       confidence, near_edge, threads, self.earlier_anchors,
+                       self.earlier_offsets, self.earlier_counts)
+        elif kind == "f":
+            f32 = frame
+            _step_core(self.config, templates, self.anchors, self.offsets, self.references,
+                       f32, hist, self.depth, self.active, rows, n_keep, best, fresh,
+                       n_region, phi_max, reference_phi, tracked, reported, phi, score,
+                       confidence, near_edge, threads, self.earlier_anchors,
+                       self.earlier_offsets, self.earlier_counts)
+        else:
+            f64 = frame
+            _step_core(self.config, templates, self.anchors, self.offsets, self.references,
+                       f64, hist, self.depth, self.active, rows, n_keep, best, fresh,
+                       n_region, phi_max, reference_phi, tracked, reported, phi, score,
+                       confidence, near_edge, threads, self.earlier_anchors,
+                       self.earlier_offsets, self.earlier_counts)

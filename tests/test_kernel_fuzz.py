@@ -161,6 +161,87 @@ _ARRAYS = ("templates", "anchors", "anchor_offsets", "references", "depth", "sea
            "confidence", "near_edge", "earlier_anchors", "earlier_offsets", "earlier_counts")
 
 
+class _States:
+    """What a LeanStep reads of a tracker's point states, built as a bug might."""
+
+
+_STATE_ARRAYS = ("templates", "anchors", "anchor_offsets", "references", "active",
+                 "history_from", "n_predicted", "doubted", "searched_at", "search_gap")
+_COUNTERS = st.one_of(st.integers(-3, 60), st.sampled_from([2 ** 62, -(2 ** 62), 2 ** 63 - 1,
+                                                            -(2 ** 63)]))
+
+
+@SETTINGS
+@given(frame=frames(), data=st.data())
+def test_lean_step_never_crashes(frame, data):
+    from fantrack.history import FrameRecord, NSets
+    from fantrack.matching import StepOutcome
+    config = _config(data.draw)
+    spoil = _spoil(data, ["count", "window", "tracked", "depth", "status", "strayed", "dtype",
+                          "earlier", "references"])
+    n = data.draw(st.integers(1, 3))
+    half = data.draw(st.integers(0, 3))
+    wv = wu = 2 * half + 1
+    if spoil == "window":
+        wv, wu = data.draw(st.sampled_from([(2, 2), (0, 3), (3, 4), (1, 0)]))
+    odd = data.draw(st.sampled_from(_STATE_ARRAYS))
+    count = lambda name: n + data.draw(st.sampled_from([-1, 1])) if (
+        spoil == "count" and name == odd) else n
+    rng = np.random.default_rng(data.draw(st.integers(0, 2 ** 16)))
+    pts = _States()
+    pts.templates = rng.uniform(0, 255, (count("templates"), wv, wu))
+    pts.anchors = rng.uniform(0, 255, (count("anchors"), wv, wu))
+    pts.anchor_offsets = np.zeros((count("anchor_offsets"), 2))
+    k_refs = data.draw(st.integers(1, 2)) if spoil != "references" else 0
+    pts.references = rng.uniform(0, 255, (count("references"), k_refs, wv, wu))
+    pts.active = rng.random(count("active")) < 0.8
+    pts.history_from = np.array([data.draw(_COUNTERS) for _ in range(count("history_from"))],
+                                dtype=np.intp)
+    pts.n_predicted = np.zeros(count("n_predicted"), np.intp)
+    pts.doubted = rng.random(count("doubted")) < 0.5
+    pts.searched_at = np.array([data.draw(_COUNTERS) for _ in range(count("searched_at"))],
+                               dtype=np.intp)
+    pts.search_gap = np.array([data.draw(_COUNTERS) for _ in range(count("search_gap"))],
+                              dtype=np.intp)
+    if spoil == "dtype":
+        name = data.draw(st.sampled_from(_STATE_ARRAYS))
+        setattr(pts, name, getattr(pts, name).astype(np.float32))
+    pts.earlier = None
+    if data.draw(st.booleans()) or spoil == "earlier":
+        slots = data.draw(st.integers(0, 2))
+        pts.earlier = (rng.uniform(0, 255, (n, slots, wv, wu)), np.zeros((n, slots, 2)),
+                       np.array([data.draw(st.integers(-1, slots + 1) if spoil == "earlier"
+                                           else st.integers(0, slots)) for _ in range(n)],
+                                dtype=np.intp))
+    h, w = frame.shape
+    m = data.draw(st.integers(1, 3)) if spoil != "depth" else data.draw(st.sampled_from([0, 4]))
+    tracked = [np.array([(data.draw(st.floats(0, max(w - 1, 0))),
+                          data.draw(st.floats(0, max(h - 1, 0)))) for _ in range(n)])
+               for _ in range(m)]
+    if spoil == "tracked" and m:
+        tracked[-1][data.draw(st.integers(0, n - 1))] = [data.draw(HOSTILE), data.draw(HOSTILE)]
+    status = np.zeros(n if spoil != "status" else n + 1, np.int8)
+    strayed = None if data.draw(st.booleans()) else np.zeros(
+        n if spoil != "strayed" else n + 1, np.uint8)
+    doubt_below = data.draw(st.sampled_from([0.0, 0.5, 1.0]))
+    try:
+        lean = _ncc.LeanStep(config, n, wv, wu, doubt_below, 0, FrameRecord, NSets, StepOutcome)
+    except REFUSED:
+        event("refused")
+        return
+    index = data.draw(st.one_of(st.integers(-5, 100), st.sampled_from([2 ** 62, -(2 ** 62)])))
+    try:
+        common, got = lean.run(pts, tracked, frame, index, data.draw(st.integers(1, 3)), status,
+                               strayed)
+    except REFUSED:
+        event("refused")
+        return
+    event("ran")
+    record = got if common else got[0]
+    keep = record.nsets._keep if common else record.n_keep
+    assert np.all((keep >= 0) & (keep <= config.n_max))
+
+
 def test_step_config_refuses_what_it_cannot_use():
     good = dict(threshold=0.5, theta=0.99, v_max=12.0, beta_min=40.0, beta_max=360.0,
                 r_min=3.0, w1=0.15, w2=0.15, w3=0.7, v0=12.0, anchor_threshold=0.6, n_max=5,

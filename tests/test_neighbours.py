@@ -146,6 +146,31 @@ def test_between_tests_the_last_finding_holds_until_a_point_is_placed():
     assert not n.strayed(everyone, _record(START), 3 * CHECK_EVERY).any()
 
 
+def test_known_tells_what_strayed_finds_without_a_test():
+    """``known`` (what the compiled common frame reads) agrees with
+    ``strayed`` in every frame it answers, and answers none that tests."""
+    n = Neighbours(START, 2.0)
+    moved = START.copy()
+    moved[2] = (0.0, 30.0)
+    everyone, some = np.arange(4), np.array([2, 3])
+    for t in range(1, 4 * CHECK_EVERY):
+        record = _record(moved if t < 2 * CHECK_EVERY + 3 else START)
+        if t == 3 * CHECK_EVERY - 2:
+            n.forget(2)
+        known = n.known(t)
+        if t % CHECK_EVERY == 0:
+            assert known is None
+            n.strayed(everyone, record, t)
+            continue
+        assert known.dtype == np.uint8 and known.shape == (4,)
+        found = known.astype(bool).copy()
+        assert np.array_equal(n.strayed(everyone, record, t), found), t
+        assert np.array_equal(n.strayed(some, record, t), found[some]), t
+        assert found[2] == (CHECK_EVERY < t < 3 * CHECK_EVERY - 2), t
+    off = Neighbours(START, 0.0)
+    assert [off.known(t).tolist() for t in (0, 1)] == [[0, 0, 0, 0]] * 2
+
+
 def test_one_points_confidence_is_the_arrays_confidence():
     rng = np.random.default_rng(3)
     status = rng.integers(0, 8, 4000).astype(np.int8)

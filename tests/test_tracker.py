@@ -557,18 +557,27 @@ def test_memory_stays_flat_while_frames_stream_to_disk(tmp_path):
 @pytest.mark.parametrize("on_disk", [False, True])
 def test_settled_frames_read_back_across_chunks(tmp_path, on_disk):
     from fantrack.history import FrameRecord
-    from fantrack.settled import FIRST_CHUNK, SettledFrames
+    from fantrack.settled import FIELDS, FIRST_CHUNK, SettledFrames
     store = SettledFrames(3, tmp_path / "s" if on_disk else None)
     n = 4 * FIRST_CHUNK + 7                        # three chunks and a part (in memory)
+    records = []
     for t in range(n):
         rec = FrameRecord.placed([(t, 0.5), (t, 1.5), (t, 2.5)])
+        records.append(rec)
         rec.phi[:] = t / 1000
+        rec.score[:] = t / 100
+        rec.reference_phi[:] = -t / 1000
         rec.status[1] = Status.LOST
         store.append(rec)
     arrays = store.arrays()
     assert arrays["reported"].shape == (n, 3, 2) and arrays["status"].shape == (n, 3)
     assert np.array_equal(arrays["reported"][:, 0, 0], np.arange(n))
     assert np.allclose(arrays["phi"][:, 2], np.arange(n) / 1000)
+    # every field a settled frame keeps (FIELDS) is written, whatever it holds
+    assert sorted(arrays) == sorted(name for name, _, _ in FIELDS)
+    for name, _, _ in FIELDS:
+        kept = np.array([getattr(rec, name) for rec in records])
+        assert np.array_equal(arrays[name], kept), name
     for t in (0, FIRST_CHUNK - 1, FIRST_CHUNK, 3 * FIRST_CHUNK, n - 1):
         frame = store.frame(t)
         assert frame.reported[2].tolist() == [t, 2.5] and frame.status.tolist() == [0, 4, 0]

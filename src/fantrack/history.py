@@ -273,6 +273,11 @@ class History:
             stacked[:, k] = f.tracked
         return stacked if len(points) == self.n_points else stacked[points]
 
+    def last_tracked(self, depth=3):
+        """The tracking positions (J, 2) of the last ``depth`` frames (fewer
+        at the start), oldest first: the arrays themselves, to be read only."""
+        return [f.tracked for f in self._frames[-depth:]]
+
     def close(self, remove=False):
         """Close a store on disk (``remove``: delete it)."""
         self._settled.close(remove)

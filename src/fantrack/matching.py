@@ -17,11 +17,12 @@ import numpy as np
 
 from . import _ncc, motion, threads
 from .confidence import COEFFICIENTS, point_confidence
-from .history import PHI, RX, RY, SCORE, TX, TY, NSets
+from .history import PHI, RX, RY, SCORE, TX, TY, FrameRecord, NSets
 from ._reference import cut_patch_reference, ncc_patch_reference, step_point_reference
 from .params import Params
 from .references import context_bank, reference_bank
 from .similarity import cut_template, phi_patch
+from .status import Status
 
 __all__ = ["StepOutcome", "Matcher", "CompiledMatcher", "ReferenceMatcher", "make_matcher"]
 
@@ -161,6 +162,12 @@ class Matcher:
         """
         raise NotImplementedError
 
+    def lean_step(self, n_points):
+        """A ``_ncc.LeanStep`` for a tracker of ``n_points`` points: its common
+        frames in one compiled call; None where this engine has none (the
+        tracker then takes every frame through :meth:`step`)."""
+        return None
+
     def phi(self, template, frame, pixels):
         """NCC of ``template`` at integer (x, y) ``pixels`` (K, 2) whose windows fit."""
         raise NotImplementedError
@@ -282,6 +289,11 @@ class CompiledMatcher(Matcher):
                                                        contiguous(earlier[1], dtype=f64),
                                                        contiguous(earlier[2], dtype=np.intp))))
         return out
+
+    def lean_step(self, n_points):
+        p = self.params
+        return _ncc.LeanStep(self._config, n_points, 2 * p.v + 1, 2 * p.u + 1, p.doubt_below,
+                             int(Status.TRACKED), FrameRecord, NSets, StepOutcome)
 
     def phi(self, template, frame, pixels):
         return phi_patch(template, frame, pixels)

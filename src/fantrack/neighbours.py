@@ -90,8 +90,11 @@ class Neighbours:
         if checked is not None:
             has &= np.asarray(checked, dtype=bool)
         self._checked = has.tolist()
-        # Points found strayed when last tested.
+        # Points found strayed when last tested (and as bytes, for ``known``).
         self._strayed = np.zeros(n, dtype=bool)
+        self._strayed_bytes = self._strayed.view(np.uint8)
+        self._none = np.zeros(n, dtype=np.uint8)
+        self._none.flags.writeable = False
         #: Whether any point is checked at all.
         self.any = self.ratio > 0 and bool(has.any())
 
@@ -130,6 +133,14 @@ class Neighbours:
                 out[a] = len(far) > 0 and all(far)
         self._strayed[points] = out
         return out
+
+    def known(self, frame_index=0):
+        """What :meth:`strayed` finds of every point in frame ``frame_index``
+        without testing, as uint8 (J,) (1: strayed; read it only), or None in
+        a frame it tests."""
+        if not self.any:
+            return self._none
+        return None if frame_index % CHECK_EVERY == 0 else self._strayed_bytes
 
     def forget(self, j):
         """Point j was placed again (by a person, or found by re-acquisition):

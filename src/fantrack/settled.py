@@ -72,10 +72,14 @@ class SettledFrames:
                                      for name, dtype, _ in FIELDS})
                 self._starts.append(self._count)
                 self._filled = 0
-            chunk = self._chunks[-1]
-            for name, _, _ in FIELDS:
-                chunk[name][self._filled] = getattr(record, name)
-            self._filled += 1
+            # (FIELDS written out: this runs every frame.)
+            chunk, k = self._chunks[-1], self._filled
+            chunk["reported"][k] = record.reported
+            chunk["status"][k] = record.status
+            chunk["phi"][k] = record.phi
+            chunk["score"][k] = record.score
+            chunk["reference_phi"][k] = record.reference_phi
+            self._filled = k + 1
         else:
             for name, _, _ in FIELDS:
                 self._files[name].write(np.ascontiguousarray(

@@ -13,7 +13,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from . import motion
+from . import motion, threads
 from .bodies import Bodies
 from .history import PHI, FrameRecord, History
 from .matching import make_matcher
@@ -149,6 +149,13 @@ class Tracker:
             self._bodies.start(grey[-1], placed[-1], fits, len(self._history) - 1)
         self._recovery = Recovery(p, self.names, self.on_lost, self._matcher, self._points,
                                   self._history, self._schedule, self._bodies)
+        # The common frame in one compiled call, where nothing it skips applies:
+        # template blending, the forward-backward check, asking a person
+        # (and tracking back from an answer), groups and links.
+        self._lean = None
+        if p.template_blend >= 1.0 and p.fb_tolerance <= 0 and self.on_lost is None \
+                and self._bodies is None and not self._recovery.groups.any:
+            self._lean = self._matcher.lean_step(placed.shape[1])
         self._started = True
         return self._latest()
 
@@ -213,24 +220,18 @@ class Tracker:
         try:
             if self._bodies is not None:
                 self._bodies.follow(grey, index)
-            # One step for every point (those lost or out of frame not searched).
-            outcome, hist, depth, ok = self._match(frames)
-            every = np.count_nonzero(ok) == len(ok)     # (quicker than .all())
-            record = self._record_of(outcome, ok, every)
-            if every:                           # the common case: every point matched
-                pts.matched(slice(None), outcome.fresh, self.params.template_blend)
-                self._judge(self._every, outcome, None, _own_history(hist, depth), frames,
-                            record)
+            # One step for every point (those lost or out of frame not searched),
+            # a common frame settled by it in compiled code.
+            if self._lean is not None:
+                record, stepped = self._lean_match(frames)
             else:
-                failed = np.flatnonzero(pts.active & ~ok)     # (before any is judged away)
-                matched = np.flatnonzero(ok)
-                if len(matched):
-                    pts.matched(matched, outcome.fresh[matched], self.params.template_blend)
-                    self._judge(matched, outcome, matched, _own_history(hist, depth, matched),
-                                frames, record)
-                m = hist.shape[1]
-                for j in failed.tolist():
-                    self._recover(j, hist[j, m - depth[j]:], outcome, j, frames, record)
+                record, stepped = None, self._match(frames)
+            if record is None:
+                outcome, hist, depth, ok = stepped
+                every = np.count_nonzero(ok) == len(ok)     # (quicker than .all())
+                # (Made first: what recovery raises leaves the matches in it.)
+                record = self._record_of(outcome, ok, every)
+                self._take_step(frames, record, outcome, hist, depth, ok, every)
             if self._bodies is not None:
                 self._bodies.hold(frames, record)
             if not pts.all_active() and self.params.reacquire_radius > 0:
@@ -333,6 +334,41 @@ class Tracker:
             for a in np.flatnonzero(ok):
                 ok[a] = self._matcher.consistent(outcome.fresh[a], frames.previous, hist[a, -1])
         return outcome, hist, depth, ok
+
+    def _take_step(self, frames, record, outcome, hist, depth, ok, every):
+        """The step of every point (:meth:`_match`; ``every``: all matched) into
+        ``record`` (:meth:`_record_of`): the matches taken and judged, the
+        points without one recovered."""
+        pts = self._points
+        if every:                           # every point matched
+            pts.matched(slice(None), outcome.fresh, self.params.template_blend)
+            self._judge(self._every, outcome, None, _own_history(hist, depth), frames, record)
+        else:
+            failed = np.flatnonzero(pts.active & ~ok)     # (before any is judged away)
+            matched = np.flatnonzero(ok)
+            if len(matched):
+                pts.matched(matched, outcome.fresh[matched], self.params.template_blend)
+                self._judge(matched, outcome, matched, _own_history(hist, depth, matched),
+                            frames, record)
+            m = hist.shape[1]
+            for j in failed.tolist():
+                self._recover(j, hist[j, m - depth[j]:], outcome, j, frames, record)
+
+    def _lean_match(self, frames):
+        """The matcher's step of every point (:meth:`_match`) through its
+        compiled common frame (``_ncc.LeanStep``): ``(record, None)`` when that
+        settled the frame, else ``(None, (outcome, hist, depth, ok))`` as
+        :meth:`_match` returns them, nothing taken yet."""
+        pts, last = self._points, self._history.last()
+        # (The last tracking positions are the step's; presmoothed only around them.)
+        current = frames.current_frame.around(last.tracked, self._matcher.reach, pts.active)
+        common, got = self._lean.run(pts, self._history.last_tracked(3), current, frames.index,
+                                     threads.step_threads(len(last.status)), last.status,
+                                     self._recovery.neighbours.known(frames.index))
+        if common:
+            return got, None
+        outcome, hist, depth = got
+        return None, (outcome, hist, depth, outcome.n_keep > 0)
 
     def _record_of(self, outcome, ok, every):
         """This frame's record from the step of every point: the step's own

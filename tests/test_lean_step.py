@@ -1,0 +1,281 @@
+"""The compiled common frame (``_ncc.LeanStep``): the same step as
+``step_points``, the same decisions and state changes as the tracker's own
+judging of a frame, and the same tracking results with it as without it."""
+import numpy as np
+import pytest
+
+import fantrack
+from fantrack import Params, Status, Tracker, synthetic
+from fantrack.history import FrameRecord, NSets
+from fantrack.matching import StepOutcome, make_matcher
+from fantrack.pointstate import PointStates
+
+DTYPES = (np.uint8, np.uint16, np.float32, np.float64)
+
+
+def _frame(rng, shape, dtype):
+    import cv2
+    f = cv2.GaussianBlur(rng.uniform(0, 250, shape), (0, 0), 1.2)
+    return f.astype(dtype)
+
+
+def _case(rng, dtype, params):
+    """Random point states, the last m frames' positions and a frame, as a
+    tracker's step would see them (some points not searched, some doubted)."""
+    u, v = params.u, params.v
+    h, w = (int(s) for s in rng.integers(40, 90, 2))
+    frame = _frame(rng, (h, w), dtype)
+    n = int(rng.integers(1, 9))
+    m = int(rng.integers(1, 4))
+    last = rng.uniform([u + 2, v + 2], [w - 3 - u, h - 3 - v], (n, 2))
+    steps = rng.normal(0, 2, (n, m, 2))
+    steps[:, -1] = 0
+    history = last[:, None, :] - np.cumsum(steps[:, ::-1], axis=1)[:, ::-1]
+    history[:, -1] = np.rint(history[:, -1])
+    side = (2 * v + 1, 2 * u + 1)
+    # Windows cut where the points are (most match well), or noise (most fail).
+    x, y = np.rint(last).astype(int).T
+    windows = np.stack([frame[b - v:b + v + 1, a - u:a + u + 1] for a, b in zip(x, y)])
+    windows = windows.astype(np.float64) + rng.normal(0, 2, windows.shape)
+    lost = rng.random(n) < 0.1
+    windows[lost] = rng.uniform(0, 250, (int(lost.sum()),) + side)
+    references = np.stack([windows, rng.uniform(0, 250, (n,) + side)], axis=1)
+    pts = PointStates(windows, rng.uniform(-0.5, 0.5, (n, 2)), references,
+                      np.zeros((n, 2, 4 * v + 1, 4 * u + 1)))
+    pts.templates = np.ascontiguousarray(windows + rng.normal(0, 5, windows.shape))
+    index = 50
+    # Each point's motion history: its own last 1..m positions.
+    pts.history_from[:] = index - rng.integers(1, m + 1, n)
+    off = rng.random(n) < 0.2
+    pts.went(off)
+    history[off] = np.nan                # (not searched: never read)
+    pts.doubted[:] = rng.random(n) < 0.5
+    pts.searched_at[:] = index - rng.integers(0, 12, n)
+    pts.search_gap[:] = rng.choice([4, 8, 16], n)
+    pts.n_predicted[:] = rng.integers(0, 3, n)
+    tracked = [np.ascontiguousarray(history[:, k]) for k in range(m)]
+    last_status = rng.choice([int(s) for s in Status], n).astype(np.int8)
+    strayed = None if rng.random() < 0.1 else (rng.random(n) < 0.05).astype(np.uint8)
+    return pts, tracked, frame, index, last_status, strayed
+
+
+def _expected_step(matcher, pts, tracked, frame, index):
+    """step_points on the same inputs, through the matcher's own wrapper."""
+    history = np.stack(tracked, axis=1)
+    depth = np.clip(index - pts.history_from, 1, 3)
+    return matcher.step(pts.templates, pts.anchors, pts.anchor_offsets, pts.references, frame,
+                        history, depth, pts.active.copy(), pts.earlier), history, depth
+
+
+def _common(out, pts, index, strayed, doubt_below):
+    """The tracker's rule for a frame it need not judge, restated in NumPy."""
+    if strayed is None:
+        return False
+    act = pts.active
+    if (act & (out.n_keep == 0)).any() or (act & out.near_edge).any():
+        return False
+    doubtful = act & ((out.confidence < doubt_below) | (strayed > 0)) if doubt_below > 0 \
+        else np.zeros_like(act)
+    goes_on = pts.doubted & (index - pts.searched_at < pts.search_gap)
+    return not (doubtful & ~goes_on).any()
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_a_lean_step_steps_as_step_points_and_settles_as_the_tracker(threads):
+    rng = np.random.default_rng(41)
+    outcomes = {True: 0, False: 0}
+    for case in range(160):
+        dtype = DTYPES[case % 4]
+        params = Params(u=int(rng.integers(1, 5)), v=int(rng.integers(1, 5)),
+                        doubt_below=float(rng.choice([0.0, 0.5, 0.9])),
+                        subpixel=["off", "report", "track"][case % 3])
+        matcher = make_matcher(params)
+        pts, tracked, frame, index, last_status, strayed = _case(rng, dtype, params)
+        expected, history, depth = _expected_step(matcher, pts, tracked, frame, index)
+        before = {name: getattr(pts, name).copy() for name in
+                  ("templates", "n_predicted", "doubted", "searched_at", "search_gap")}
+        old_templates = pts.templates
+        lean = matcher.lean_step(len(last_status))
+        common, got = lean.run(pts, tracked, frame, index, threads, last_status, strayed)
+        assert common == _common(expected, pts, index, strayed, params.doubt_below), case
+        outcomes[common] += 1
+        act = pts.active
+        if not common:
+            outcome, hist, dep = got
+            for name in StepOutcome._fields:
+                a, b = getattr(outcome, name), getattr(expected, name)
+                if name == "fresh":             # (set only where a point kept rows)
+                    a, b = a[expected.n_keep > 0], b[expected.n_keep > 0]
+                if name != "rows":
+                    assert np.array_equal(a, b, equal_nan=True), (case, name)
+            for j in range(len(act)):           # (rows past n_keep are not set)
+                assert np.array_equal(outcome.nset(j), expected.nset(j)), case
+            assert np.array_equal(hist[act], history[act]) and np.array_equal(dep[act], depth[act])
+            assert pts.templates is old_templates        # nothing taken
+            for name, values in before.items():
+                assert np.array_equal(getattr(pts, name), values), (case, name)
+            continue
+        record = got
+        assert isinstance(record, FrameRecord) and isinstance(record.nsets, NSets)
+        for name in ("tracked", "reported", "phi", "score", "reference_phi"):
+            assert np.array_equal(getattr(record, name), getattr(expected, name),
+                                  equal_nan=True), (case, name)
+        assert np.array_equal(record.chosen, expected.best)
+        for j in range(len(act)):
+            assert (record.nsets[j] is None) == (expected.n_keep[j] == 0)
+            if expected.n_keep[j]:
+                assert np.array_equal(record.nsets[j], expected.nset(j))
+        # Matched points are TRACKED, with their new windows and no prediction;
+        # the others keep their status, template and count.
+        assert np.array_equal(record.status, np.where(act, np.int8(Status.TRACKED), last_status))
+        assert np.array_equal(pts.templates[act], expected.fresh[act])
+        assert np.array_equal(pts.templates[~act], before["templates"][~act])
+        assert np.array_equal(pts.n_predicted, np.where(act, 0, before["n_predicted"]))
+        # Doubt ends where a match is sure (not of low confidence, not strayed).
+        if params.doubt_below > 0:
+            sure = act & ~((expected.confidence < params.doubt_below) | (strayed > 0))
+            assert np.array_equal(pts.doubted, before["doubted"] & ~sure), case
+        else:
+            assert np.array_equal(pts.doubted, before["doubted"])
+    assert min(outcomes.values()) > 30, outcomes     # both kinds of frame, many times
+
+
+def test_a_lean_step_with_earlier_anchors_pulls_as_step_points():
+    rng = np.random.default_rng(5)
+    params = Params(u=3, v=3)
+    matcher = make_matcher(params)
+    for case in range(30):
+        pts, tracked, frame, index, last_status, strayed = _case(rng, np.uint8, params)
+        n = len(last_status)
+        pts.earlier = (rng.uniform(0, 250, (n, 2, 7, 7)), rng.uniform(-0.5, 0.5, (n, 2, 2)),
+                       rng.integers(0, 3, n).astype(np.intp))
+        expected, _, _ = _expected_step(matcher, pts, tracked, frame, index)
+        lean = matcher.lean_step(n)
+        common, got = lean.run(pts, tracked, frame, index, 1, last_status, None)
+        assert not common
+        assert np.array_equal(got[0].reference_phi, expected.reference_phi, equal_nan=True)
+        assert np.array_equal(got[0].tracked, expected.tracked, equal_nan=True)
+
+
+def _good_run(n=3):
+    rng = np.random.default_rng(0)
+    params = Params(u=2, v=2)
+    pts = PointStates(rng.random((n, 5, 5)), np.zeros((n, 2)), rng.random((n, 2, 5, 5)),
+                      np.zeros((n, 2, 9, 9)))
+    tracked = [np.tile([10.0 + k, 10.0], (n, 1)) for k in range(3)]
+    args = dict(pts=pts, tracked=tracked, frame=rng.integers(0, 255, (30, 30)).astype(np.uint8),
+                index=10, threads=1, last_status=np.zeros(n, np.int8),
+                strayed=np.zeros(n, np.uint8))
+    return make_matcher(params).lean_step(n), args
+
+
+@pytest.mark.parametrize("name, bad, error, match", [
+    ("tracked", [], ValueError, "1 to 3 frames"),
+    ("tracked", [np.zeros((3, 2))] * 4, ValueError, "1 to 3 frames"),
+    ("tracked", [np.zeros((2, 2))] * 3, ValueError, "tracked"),
+    ("tracked", [np.zeros((3, 3))] * 3, ValueError, "tracked's second axis"),
+    ("tracked", [np.full((3, 2), np.nan)] * 3, ValueError, "finite"),
+    ("tracked", [np.zeros((3, 2), np.float32)] * 3, ValueError, "dtype"),
+    ("tracked", (np.zeros((3, 2)),) * 3, TypeError, "list"),
+    ("frame", np.zeros((4, 30), np.uint8), ValueError, "smaller than"),
+    ("frame", np.zeros((30, 30), np.int32), ValueError, "dtype"),
+    ("frame", np.zeros((30, 30, 2), np.uint8), ValueError, "2-dimensional"),
+    ("frame", np.zeros(30, np.uint8), ValueError, "2-dimensional"),
+    ("frame", [[0] * 30] * 30, ValueError, "2-dimensional"),
+    ("threads", 0, ValueError, "threads"),
+    ("last_status", np.zeros(2, np.int8), ValueError, "last_status"),
+    ("last_status", np.zeros(3, np.int64), ValueError, "dtype"),
+    ("strayed", np.zeros(4, np.uint8), ValueError, "strayed"),
+    ("index", 2 ** 70, OverflowError, None),
+])
+def test_a_lean_step_checks_what_it_indexes(name, bad, error, match):
+    lean, args = _good_run()
+    pts = args["pts"]
+    templates = pts.templates
+    args[name] = bad
+    with pytest.raises(error, match=match):
+        lean.run(**args)
+    assert pts.templates is templates and not pts.n_predicted.any()     # nothing taken
+    lean, args = _good_run()
+    assert lean.run(**args)[0] in (True, False)          # and the good case runs
+
+
+def test_a_lean_step_checks_the_point_states_it_reads():
+    lean, args = _good_run()
+    pts = args["pts"]
+    pts.anchors = np.zeros((3, 7, 7))
+    with pytest.raises(ValueError, match="anchors must have shape"):
+        lean.run(**args)
+    lean, args = _good_run()
+    args["pts"].templates = np.zeros((3, 5, 3))
+    with pytest.raises(ValueError, match="templates"):
+        lean.run(**args)
+    lean, args = _good_run()
+    args["pts"].references = np.zeros((3, 0, 5, 5))
+    with pytest.raises(ValueError, match="references"):
+        lean.run(**args)
+    with pytest.raises(ValueError, match="n_points"):
+        make_matcher(Params()).lean_step(0)
+
+
+# ------------------------------------------------------------- whole runs
+def _scenarios():
+    runner = synthetic.runner(length=60, seed=3)
+    fast = synthetic.runner(length=60, seed=4, speed=9.0)
+    return {
+        "runner": (list(runner.frames), runner.points[:3], Params()),
+        "leaving the frame": (list(fast.frames), fast.points[:3], Params()),
+        "presmoothed": (list(runner.frames), runner.points[:3], Params(presmooth=1.0)),
+        "16-bit": ([f.astype(np.uint16) * 200 for f in runner.frames], runner.points[:3],
+                   Params()),
+        "float": ([f.astype(np.float32) / 255 for f in runner.frames], runner.points[:3],
+                  Params()),
+        "no doubt": (list(runner.frames), runner.points[:3], Params(doubt_below=0.0)),
+        "sub-pixel tracking": (list(runner.frames), runner.points[:3],
+                               Params(subpixel="track")),
+        "one start frame": (list(runner.frames), runner.points[0], Params()),
+    }
+
+
+@pytest.mark.parametrize("name", list(_scenarios()))
+def test_tracking_gives_the_same_with_and_without_the_lean_step(name):
+    frames, init, params = _scenarios()[name]
+    results, common = [], 0
+    for lean in (True, False):
+        tracker = Tracker(params=params)
+        tracker.start(frames[:len(init)] if init.ndim == 3 else frames[0], init)
+        if lean:
+            assert tracker._lean is not None
+            run = tracker._lean.run
+
+            class Counting:
+                def run(self, *args):
+                    nonlocal common
+                    settled, got = run(*args)
+                    common += settled
+                    return settled, got
+            tracker._lean = Counting()
+        else:
+            tracker._lean = None
+        start = len(init) if init.ndim == 3 else 1
+        for frame in frames[start:]:
+            tracker.update(frame)
+        results.append(tracker.result())
+    lean, judged = results
+    for field in ("points", "status", "phi", "score", "reference_phi"):
+        assert np.array_equal(getattr(lean, field), getattr(judged, field), equal_nan=True), field
+    assert common > len(frames) // 3, common         # the lean step settled that many frames
+
+
+@pytest.mark.parametrize("params", [
+    Params(template_blend=0.5), Params(fb_tolerance=1.0), Params(groups=(("a", "b"),)),
+    Params(backend="numpy")], ids=["blend", "forward-backward", "groups", "numpy"])
+def test_a_tracker_judges_every_frame_itself_where_the_lean_step_does_not_apply(params):
+    seq = synthetic.runner(length=8, seed=1)
+    names = ["a", "b"] + [f"p{k}" for k in range(seq.points.shape[1] - 2)]
+    tracker = Tracker(params=params, names=names)
+    tracker.start(list(seq.frames[:3]), seq.points[:3])
+    assert tracker._lean is None
+    tracker = Tracker(on_lost=lambda event: None, names=names)
+    tracker.start(list(seq.frames[:3]), seq.points[:3])
+    assert tracker._lean is None                     # a person may be asked
