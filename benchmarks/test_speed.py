@@ -114,7 +114,9 @@ def test_kernel_matchtemplate_bbox_7_points(benchmark, half):
 def runner_steps(runner300):
     """The kernel calls of tracking the 7-joint runner (anchor on, the run's own
     fans, doubts and all), captured as made: each frame a new array, so the
-    replay reads frames out of cache as tracking does."""
+    replay reads frames out of cache as tracking does. Captured with the
+    tracker judging every frame itself (``step_points`` each frame): its
+    compiled common frame (``_ncc.LeanStep``) runs the same steps."""
     from fantrack import matching
     frames, truth = runner300
     calls, kernel = [], matching._ncc.step_points
@@ -125,9 +127,14 @@ def runner_steps(runner300):
         return kernel(config, *args, **kwargs)
     matching._ncc.step_points = capture
     try:
-        fantrack.track(frames, truth[:3])
+        tracker = fantrack.Tracker()
+        tracker.start(frames[:3], truth[:3])
+        tracker._lean = None
+        for frame in frames[3:]:
+            tracker.update(frame)
     finally:
         matching._ncc.step_points = kernel
+    assert len(calls) >= len(frames) - 3
     return calls
 
 
@@ -198,6 +205,28 @@ def test_tracker_klt(benchmark, runner300):
     benchmark.pedantic(peers.klt, args=(frames, truth[:3]), rounds=3, iterations=1)
 
 
+def _track_judging_every_frame(frames, init):
+    """The tracker as it was before its compiled common frame: every frame
+    judged by its own Python (the same results, to the bit)."""
+    tracker = fantrack.Tracker()
+    tracker.start(frames[:3], init)
+    tracker._lean = None
+    for frame in frames[3:]:
+        tracker.update(frame)
+    return tracker.result()
+
+
+@pytest.mark.parametrize("lean", [True, False], ids=["common-frame-compiled", "judged-in-python"])
+def test_tracker_common_frame(benchmark, runner300, lean):
+    """What the compiled common frame (``_ncc.LeanStep``) saves: the same run
+    with the tracker judging every frame itself as the baseline."""
+    frames, truth = runner300
+    benchmark.group = "common frame, 7 joints x 300"
+    benchmark.extra_info.update(role="ours" if lean else "peer", point_frames=_pf(frames, truth))
+    run = fantrack.track if lean else _track_judging_every_frame
+    benchmark.pedantic(run, args=(frames, truth[:3]), rounds=5, iterations=1)
+
+
 def _two_trackers(frames, truth, threaded):
     """Two runs of the same tracking, in two threads at once or one after the other."""
     import threading
@@ -222,6 +251,32 @@ def test_two_trackers(benchmark, runner300, threaded):
     benchmark.extra_info.update(role="ours" if threaded else "peer",
                                 point_frames=2 * _pf(frames, truth))
     benchmark.pedantic(_two_trackers, args=(frames, truth, threaded), rounds=3, iterations=1)
+
+
+def _hash_twice(data, threaded):
+    """SHA-256 of ``data``, twice: work that runs without the GIL throughout."""
+    import hashlib
+    import threading
+    if not threaded:
+        for _ in range(2):
+            hashlib.sha256(data).digest()
+        return
+    workers = [threading.Thread(target=hashlib.sha256, args=(data,)) for _ in range(2)]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join()
+
+
+@pytest.mark.parametrize("threaded", [True, False], ids=["threads", "one-after-the-other"])
+def test_two_threads_without_the_gil(benchmark, threaded):
+    """What two threads gain on this machine when nothing holds the GIL: the
+    ceiling for the two trackers above (a shared host's two cores give less
+    than 2x)."""
+    data = np.random.default_rng(0).integers(0, 256, 32 << 20, dtype=np.uint8).tobytes()
+    benchmark.group = "two threads, GIL-free work"
+    benchmark.extra_info.update(role="ours" if threaded else "peer")
+    benchmark.pedantic(_hash_twice, args=(data, threaded), rounds=3, iterations=1)
 
 
 def test_tracker_box_predict(benchmark, runner300):

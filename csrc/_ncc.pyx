@@ -1462,7 +1462,7 @@ cdef class LeanStep:
             self._gap_obj = obj
 
     def run(self, pts, list tracked, frame, Py_ssize_t index, int threads, last_status,
-            strayed):
+            strayed, test=None):
         """Step frame ``index`` and, when it is a common frame, settle it.
 
         Parameters
@@ -1483,8 +1483,12 @@ cdef class LeanStep:
         strayed : ndarray of uint8, shape (J,), or None
             ``Neighbours.known(index)``: the points found strayed from their
             neighbours in this frame without a test (doubtful as a match of
-            low confidence is), or None when this frame tests them (it is
-            then left to the tracker).
+            low confidence is), or None when this frame tests them.
+        test : callable, optional
+            For a frame that tests them: ``test(record) -> strayed`` (as
+            above) from the frame's record, called once the frame is common
+            but for that finding (and only when ``doubt_below`` > 0); without
+            it such a frame is left to the tracker.
 
         Returns
         -------
@@ -1501,8 +1505,13 @@ cdef class LeanStep:
         cdef const double[:, ::1] t
         cdef const signed char[::1] before = last_status
         cdef double db = self.doubt_below
+        cdef signed char[::1] status
         self._view_states(pts)
         _check_length("last_status", before.shape[0], n)
+        cdef const unsigned char[::1] off
+        if strayed is not None:
+            off = strayed
+            _check_length("strayed", off.shape[0], n)
         templates_obj = pts.templates
         cdef const double[:, :, ::1] templates = templates_obj
         _check_stack("templates", templates, n, wv, wu)
@@ -1544,45 +1553,58 @@ cdef class LeanStep:
         # A common frame: every searched point matched, none by the border,
         # none doubtful (of low confidence, or strayed) but those whose doubt
         # goes on without a search due (Recovery.doubt then does nothing).
-        cdef bint common = strayed is not None
-        cdef const unsigned char[::1] off
-        if common:
-            off = strayed
-            _check_length("strayed", off.shape[0], n)
+        # First without the neighbours' finding, which may need this record.
+        cdef bint common = strayed is not None or (test is not None or db <= 0.0)
         a = 0
         while common and a < n:
             if not self.active[a]:
                 pass
             elif n_keep[a] == 0 or near_edge[a]:
                 common = False
-            elif db > 0.0 and (confidence[a] < db or off[a]) and not (
-                    self.doubted[a] and _since(index, self.searched_at[a]) < self.search_gap[a]):
+            elif db > 0.0 and confidence[a] < db and not self._goes_on(a, index):
                 common = False
             a += 1
+        if common:
+            status_obj = empty(n, np.int8)
+            record = self.record_type(tracked_obj, reported_obj, status_obj, phi_obj, score_obj,
+                                      self.nsets_type(rows_obj, n_keep_obj), best_obj,
+                                      reference_phi_obj)
+            status = status_obj
+            for a in range(n):
+                # (A point not searched keeps its status.)
+                status[a] = self.tracked_status if n_keep[a] > 0 else before[a]
+            if db > 0.0:
+                # (Without doubt, the tracker never asks the neighbours.)
+                if strayed is None:
+                    off = test(record)
+                    _check_length("strayed", off.shape[0], n)
+                for a in range(n):
+                    if self.active[a] and off[a] and not self._goes_on(a, index):
+                        common = False
+                        break
         if not common:
             outcome = self.outcome_type(rows_obj, n_keep_obj, best_obj, fresh_obj, n_region_obj,
                                         phi_max_obj, reference_phi_obj, tracked_obj,
                                         reported_obj, phi_obj, score_obj, confidence_obj,
                                         near_obj)
             return False, (outcome, np.array(hist), np.array(self.depth))
-        status_obj = empty(n, np.int8)
-        cdef signed char[::1] status = status_obj
         for a in range(n):
             if n_keep[a] > 0:
-                status[a] = self.tracked_status
                 self.n_predicted[a] = 0
                 if db > 0.0 and not (confidence[a] < db or off[a]):
                     self.doubted[a] = 0
             else:
-                # Not searched: its status and its template stay.
-                status[a] = before[a]
+                # Not searched: its template stays.
                 for k in range(wv):
                     for c in range(wu):
                         fresh[a, k, c] = templates[a, k, c]
         pts.templates = fresh_obj
-        return True, self.record_type(tracked_obj, reported_obj, status_obj, phi_obj,
-                                      score_obj, self.nsets_type(rows_obj, n_keep_obj),
-                                      best_obj, reference_phi_obj)
+        return True, record
+
+    cdef inline bint _goes_on(self, Py_ssize_t a, Py_ssize_t index):
+        """Point a is doubted already and no search for it is due in frame
+        ``index``: Recovery.doubt does nothing for it (no groups, no person)."""
+        return self.doubted[a] and _since(index, self.searched_at[a]) < self.search_gap[a]
 
     cdef _kernel(self, frame, const double[:, :, ::1] templates, const double[:, :, ::1] hist,
                  double[:, :, ::1] rows, Py_ssize_t[::1] n_keep, Py_ssize_t[::1] best,

@@ -231,8 +231,11 @@ def test_lean_step_never_crashes(frame, data):
         return
     index = data.draw(st.one_of(st.integers(-5, 100), st.sampled_from([2 ** 62, -(2 ** 62)])))
     try:
+        width = n if spoil != "strayed" else n + 1
+        test = None if strayed is not None or data.draw(st.booleans()) else (
+            lambda record: np.ones(width, np.uint8))
         common, got = lean.run(pts, tracked, frame, index, data.draw(st.integers(1, 3)), status,
-                               strayed)
+                               strayed, test)
     except REFUSED:
         event("refused")
         return

@@ -68,14 +68,17 @@ def _expected_step(matcher, pts, tracked, frame, index):
 
 
 def _common(out, pts, index, strayed, doubt_below):
-    """The tracker's rule for a frame it need not judge, restated in NumPy."""
-    if strayed is None:
-        return False
+    """The tracker's rule for a frame it need not judge, restated in NumPy
+    (``strayed`` None: the neighbours' finding is not known; without doubt
+    it is never asked)."""
     act = pts.active
     if (act & (out.n_keep == 0)).any() or (act & out.near_edge).any():
         return False
-    doubtful = act & ((out.confidence < doubt_below) | (strayed > 0)) if doubt_below > 0 \
-        else np.zeros_like(act)
+    if doubt_below <= 0:
+        return True
+    if strayed is None:
+        return False
+    doubtful = act & ((out.confidence < doubt_below) | (strayed > 0))
     goes_on = pts.doubted & (index - pts.searched_at < pts.search_gap)
     return not (doubtful & ~goes_on).any()
 
@@ -84,6 +87,7 @@ def _common(out, pts, index, strayed, doubt_below):
 def test_a_lean_step_steps_as_step_points_and_settles_as_the_tracker(threads):
     rng = np.random.default_rng(41)
     outcomes = {True: 0, False: 0}
+    tested = 0
     for case in range(160):
         dtype = DTYPES[case % 4]
         params = Params(u=int(rng.integers(1, 5)), v=int(rng.integers(1, 5)),
@@ -96,7 +100,22 @@ def test_a_lean_step_steps_as_step_points_and_settles_as_the_tracker(threads):
                   ("templates", "n_predicted", "doubted", "searched_at", "search_gap")}
         old_templates = pts.templates
         lean = matcher.lean_step(len(last_status))
-        common, got = lean.run(pts, tracked, frame, index, threads, last_status, strayed)
+        # A frame that tests the neighbours: their finding asked of its record
+        # (once it is common but for that), or left to the tracker.
+        asked, test = [], None
+        if strayed is None and case % 3:
+            found = (rng.random(len(last_status)) < 0.05).astype(np.uint8)
+
+            def test(record):
+                asked.append(record)
+                return found
+        common, got = lean.run(pts, tracked, frame, index, threads, last_status, strayed, test)
+        if asked:
+            assert asked == [got] if common else len(asked) == 1
+            strayed = found
+        elif test is not None:          # not asked: not common before the finding, or no doubt
+            assert not common or params.doubt_below <= 0
+            tested += 1
         assert common == _common(expected, pts, index, strayed, params.doubt_below), case
         outcomes[common] += 1
         act = pts.active
@@ -158,15 +177,25 @@ def test_a_lean_step_with_earlier_anchors_pulls_as_step_points():
 
 
 def _good_run(n=3):
+    """A LeanStep and run()'s arguments for a common frame: n points at rest on
+    a texture, their windows cut there."""
     rng = np.random.default_rng(0)
     params = Params(u=2, v=2)
-    pts = PointStates(rng.random((n, 5, 5)), np.zeros((n, 2)), rng.random((n, 2, 5, 5)),
+    frame = _frame(rng, (30, 30), np.uint8)
+    window = frame[8:13, 10:15].astype(np.float64)
+    windows = np.repeat(window[None], n, axis=0)
+    pts = PointStates(windows, np.zeros((n, 2)), np.stack([windows, windows], axis=1),
                       np.zeros((n, 2, 9, 9)))
-    tracked = [np.tile([10.0 + k, 10.0], (n, 1)) for k in range(3)]
-    args = dict(pts=pts, tracked=tracked, frame=rng.integers(0, 255, (30, 30)).astype(np.uint8),
-                index=10, threads=1, last_status=np.zeros(n, np.int8),
-                strayed=np.zeros(n, np.uint8))
+    tracked = [np.tile([12.0, 10.0], (n, 1)) for k in range(3)]
+    args = dict(pts=pts, tracked=tracked, frame=frame, index=10, threads=1,
+                last_status=np.zeros(n, np.int8), strayed=np.zeros(n, np.uint8))
     return make_matcher(params).lean_step(n), args
+
+
+def test_the_good_run_is_a_common_frame():
+    lean, args = _good_run()
+    common, record = lean.run(**args)
+    assert common and np.allclose(record.tracked, [(12, 10)] * 3)
 
 
 @pytest.mark.parametrize("name, bad, error, match", [
@@ -186,6 +215,9 @@ def _good_run(n=3):
     ("last_status", np.zeros(2, np.int8), ValueError, "last_status"),
     ("last_status", np.zeros(3, np.int64), ValueError, "dtype"),
     ("strayed", np.zeros(4, np.uint8), ValueError, "strayed"),
+    ("strayed", np.zeros(3), ValueError, "dtype"),
+    ("test", lambda record: np.zeros(2, np.uint8), ValueError, "strayed"),
+    ("test", lambda record: 1 / 0, ZeroDivisionError, None),
     ("index", 2 ** 70, OverflowError, None),
 ])
 def test_a_lean_step_checks_what_it_indexes(name, bad, error, match):
@@ -193,6 +225,8 @@ def test_a_lean_step_checks_what_it_indexes(name, bad, error, match):
     pts = args["pts"]
     templates = pts.templates
     args[name] = bad
+    if name == "test":
+        args["strayed"] = None          # (a frame that tests the neighbours)
     with pytest.raises(error, match=match):
         lean.run(**args)
     assert pts.templates is templates and not pts.n_predicted.any()     # nothing taken

@@ -4,7 +4,10 @@ Each frame: every active point is stepped into it by the matcher
 (``fantrack.matching``: prediction, fan, NCC, N-set, F, anchor); matches that
 fail go to recovery (``fantrack.recovery``: correction, asking, policy); the
 frame is recorded (``fantrack.history``) and smoothing runs around points a
-person placed (``fantrack.smoothing``). This module only orchestrates.
+person placed (``fantrack.smoothing``). A frame that needs none of recovery is
+settled by the matcher's compiled common frame (``_ncc.LeanStep``: the step,
+the statuses, templates, counters and record in one call); any other is
+judged here, with the same results either way. This module only orchestrates.
 """
 from __future__ import annotations
 
@@ -362,13 +365,24 @@ class Tracker:
         pts, last = self._points, self._history.last()
         # (The last tracking positions are the step's; presmoothed only around them.)
         current = frames.current_frame.around(last.tracked, self._matcher.reach, pts.active)
+        strayed = self._recovery.neighbours.known(frames.index)
         common, got = self._lean.run(pts, self._history.last_tracked(3), current, frames.index,
                                      threads.step_threads(len(last.status)), last.status,
-                                     self._recovery.neighbours.known(frames.index))
+                                     strayed, None if strayed is not None else
+                                     lambda record: self._neighbours_test(record, frames.index))
         if common:
             return got, None
         outcome, hist, depth = got
         return None, (outcome, hist, depth, outcome.n_keep > 0)
+
+    def _neighbours_test(self, record, index):
+        """The neighbours' test of a frame whose every searched point matched
+        (``record``), as :meth:`_judge` runs it: uint8 (J,), 1 where strayed."""
+        pts = self._points
+        points = self._every if pts.all_active() else pts.active_points()
+        found = np.zeros(len(self._every), np.uint8)
+        found[points] = self._recovery.neighbours.strayed(points, record, index)
+        return found
 
     def _record_of(self, outcome, ok, every):
         """This frame's record from the step of every point: the step's own
