@@ -1,11 +1,12 @@
 # cython: language_level=3, boundscheck=False, wraparound=False, cdivision=True, initializedcheck=False
 """Compiled NCC kernel of fantrack (private).
 
-Three entry points, each checking what it indexes before it releases the GIL
+Four entry points, each checking what it indexes before it releases the GIL
 and raising ``ValueError`` otherwise: :func:`ncc_patch` (NCC of a template at
-given pixels), :func:`cut_patch` (a bilinear window cut) and
-:func:`step_points` (a whole frame's step for many points, with its settings
-in a :class:`StepConfig`). Everything below them is ``cdef`` and trusts them.
+given pixels), :func:`cut_patch` (a bilinear window cut), :func:`step_points`
+(a whole frame's step for many points, with its settings in a
+:class:`StepConfig`) and :meth:`LeanStep.run` (a tracker's frame step, and its
+common frame settled). Everything below them is ``cdef`` and trusts them.
 The plain NumPy reading of the same steps is ``fantrack._reference``.
 """
 from libc.float cimport DBL_EPSILON
@@ -1397,28 +1398,38 @@ cdef class LeanStep:
 
     cdef _view_states(self, pts):
         """(Re-)view the arrays of ``pts`` (a ``PointStates``) that it replaced
-        since the last frame, checking their shapes."""
-        cdef Py_ssize_t n = self.n
+        since the last frame, checking their shapes before taking them; the
+        earlier windows' counts, which index, are checked every frame."""
+        cdef Py_ssize_t n = self.n, wv = self.wv, wu = self.wu
+        cdef const double[:, :, ::1] stack
+        cdef const double[:, ::1] pairs
+        cdef const double[:, :, :, ::1] bank
+        cdef const double[:, :, ::1] e_offsets
+        cdef const Py_ssize_t[::1] counts
+        cdef const unsigned char[::1] flags
+        cdef const Py_ssize_t[::1] ints
+        cdef Py_ssize_t[::1] writable_ints
+        cdef unsigned char[::1] writable_flags
         obj = pts.anchors
         if obj is not self._anchors_obj:
-            self.anchors = obj
-            _check_stack("anchors", self.anchors, n, self.wv, self.wu)
-            self._anchors_obj = obj
+            stack = obj
+            _check_stack("anchors", stack, n, wv, wu)
+            self.anchors, self._anchors_obj = stack, obj
         obj = pts.anchor_offsets
         if obj is not self._offsets_obj:
-            self.offsets = obj
-            _check_length("anchor_offsets", self.offsets.shape[0], n)
-            _check_length("anchor_offsets' second axis", self.offsets.shape[1], 2)
-            self._offsets_obj = obj
+            pairs = obj
+            _check_length("anchor_offsets", pairs.shape[0], n)
+            _check_length("anchor_offsets' second axis", pairs.shape[1], 2)
+            self.offsets, self._offsets_obj = pairs, obj
         obj = pts.references
         if obj is not self._references_obj:
-            self.references = obj
-            if (self.references.shape[0] != n or self.references.shape[1] < 1
-                    or self.references.shape[2] != self.wv
-                    or self.references.shape[3] != self.wu):
-                raise ValueError(f"references must have shape ({n}, K >= 1, {self.wv}, "
-                                 f"{self.wu})")
-            self._references_obj = obj
+            bank = obj
+            if bank.shape[0] != n or bank.shape[1] < 1 or bank.shape[2] != wv \
+                    or bank.shape[3] != wu:
+                raise ValueError(f"references must have shape ({n}, K >= 1, {wv}, {wu}), got "
+                                 f"({bank.shape[0]}, {bank.shape[1]}, {bank.shape[2]}, "
+                                 f"{bank.shape[3]})")
+            self.references, self._references_obj = bank, obj
         obj = pts.earlier
         if obj is not self._earlier_obj:
             if obj is None:
@@ -1426,40 +1437,45 @@ cdef class LeanStep:
                 self.earlier_offsets = None
                 self.earlier_counts = None
             else:
-                self.earlier_anchors, self.earlier_offsets, self.earlier_counts = obj
-                _check_earlier(self.earlier_anchors, self.earlier_offsets, self.earlier_counts,
-                               n, self.wv, self.wu)
+                bank, e_offsets, counts = obj
+                _check_earlier(bank, e_offsets, counts, n, wv, wu)
+                self.earlier_anchors, self.earlier_offsets = bank, e_offsets
+                self.earlier_counts = counts
             self._earlier_obj = obj
+        elif obj is not None:
+            # (Counts index the slots: a change in place is checked too.)
+            _check_earlier(self.earlier_anchors, self.earlier_offsets, self.earlier_counts,
+                           n, wv, wu)
         obj = pts.active
         if obj is not self._active_obj:
-            self.active = obj.view(np.uint8)
-            _check_length("active", self.active.shape[0], n)
-            self._active_obj = obj
+            flags = obj.view(np.uint8)
+            _check_length("active", flags.shape[0], n)
+            self.active, self._active_obj = flags, obj
         obj = pts.history_from
         if obj is not self._from_obj:
-            self.history_from = obj
-            _check_length("history_from", self.history_from.shape[0], n)
-            self._from_obj = obj
+            ints = obj
+            _check_length("history_from", ints.shape[0], n)
+            self.history_from, self._from_obj = ints, obj
         obj = pts.n_predicted
         if obj is not self._predicted_obj:
-            self.n_predicted = obj
-            _check_length("n_predicted", self.n_predicted.shape[0], n)
-            self._predicted_obj = obj
+            writable_ints = obj
+            _check_length("n_predicted", writable_ints.shape[0], n)
+            self.n_predicted, self._predicted_obj = writable_ints, obj
         obj = pts.doubted
         if obj is not self._doubted_obj:
-            self.doubted = obj.view(np.uint8)
-            _check_length("doubted", self.doubted.shape[0], n)
-            self._doubted_obj = obj
+            writable_flags = obj.view(np.uint8)
+            _check_length("doubted", writable_flags.shape[0], n)
+            self.doubted, self._doubted_obj = writable_flags, obj
         obj = pts.searched_at
         if obj is not self._at_obj:
-            self.searched_at = obj
-            _check_length("searched_at", self.searched_at.shape[0], n)
-            self._at_obj = obj
+            ints = obj
+            _check_length("searched_at", ints.shape[0], n)
+            self.searched_at, self._at_obj = ints, obj
         obj = pts.search_gap
         if obj is not self._gap_obj:
-            self.search_gap = obj
-            _check_length("search_gap", self.search_gap.shape[0], n)
-            self._gap_obj = obj
+            ints = obj
+            _check_length("search_gap", ints.shape[0], n)
+            self.search_gap, self._gap_obj = ints, obj
 
     def run(self, pts, list tracked, frame, Py_ssize_t index, int threads, last_status,
             strayed, test=None):

@@ -252,6 +252,31 @@ def test_a_lean_step_checks_the_point_states_it_reads():
         make_matcher(Params()).lean_step(0)
 
 
+def test_a_refused_state_array_is_never_read_later():
+    """An array refused by its check is not kept: the one before it, given
+    again, is read (not the refused one); counts of earlier windows changed in
+    place are checked every frame (they index)."""
+    lean, args = _good_run()
+    plain, plain_args = _good_run()               # the same, without the refusal
+    good = args["pts"].anchors
+    assert lean.run(**args)[0] and plain.run(**plain_args)[0]
+    args["pts"].anchors = np.zeros((3, 9, 9))     # refused: a larger window
+    with pytest.raises(ValueError, match="anchors"):
+        lean.run(**args)
+    args["pts"].anchors = good                    # the one taken before, given again
+    common, record = lean.run(**args)
+    plain_common, plain_record = plain.run(**plain_args)
+    assert common and plain_common
+    assert np.array_equal(record.tracked, plain_record.tracked)
+    assert np.array_equal(record.reference_phi, plain_record.reference_phi)
+    pts = args["pts"]
+    pts.earlier = (np.zeros((3, 2, 5, 5)), np.zeros((3, 2, 2)), np.ones(3, np.intp))
+    lean.run(**args)
+    pts.earlier[2][1] = 5                         # beyond the two slots, changed in place
+    with pytest.raises(ValueError, match=r"earlier_counts\[1\] = 5"):
+        lean.run(**args)
+
+
 # ------------------------------------------------------------- whole runs
 def _scenarios():
     runner = synthetic.runner(length=60, seed=3)
