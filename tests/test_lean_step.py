@@ -1,6 +1,8 @@
 """The compiled common frame (``_ncc.LeanStep``): the same step as
 ``step_points``, the same decisions and state changes as the tracker's own
 judging of a frame, and the same tracking results with it as without it."""
+import functools
+
 import numpy as np
 import pytest
 
@@ -278,12 +280,16 @@ def test_a_refused_state_array_is_never_read_later():
 
 
 # ------------------------------------------------------------- whole runs
+@functools.lru_cache(maxsize=1)
 def _scenarios():
+    """Runs to track with and without the lean step (made once: the long one
+    takes seconds)."""
     runner = synthetic.runner(length=60, seed=3)
-    fast = synthetic.runner(length=60, seed=4, speed=9.0)
+    # (The speed benchmark's runner: one point is tracked out of the frame at 188.)
+    long = synthetic.runner(length=300, seed=10)
     return {
         "runner": (list(runner.frames), runner.points[:3], Params()),
-        "leaving the frame": (list(fast.frames), fast.points[:3], Params()),
+        "a point out of frame": (list(long.frames), long.points[:3], Params()),
         "presmoothed": (list(runner.frames), runner.points[:3], Params(presmooth=1.0)),
         "16-bit": ([f.astype(np.uint16) * 200 for f in runner.frames], runner.points[:3],
                    Params()),
@@ -321,6 +327,8 @@ def test_tracking_gives_the_same_with_and_without_the_lean_step(name):
             tracker.update(frame)
         results.append(tracker.result())
     lean, judged = results
+    if name == "a point out of frame":
+        assert (lean.status == Status.OUT_OF_FRAME).any()
     for field in ("points", "status", "phi", "score", "reference_phi"):
         assert np.array_equal(getattr(lean, field), getattr(judged, field), equal_nan=True), field
     assert common > len(frames) // 3, common         # the lean step settled that many frames
