@@ -211,6 +211,14 @@ cdef _check_stack(str name, const double[:, :, ::1] arr, Py_ssize_t n, Py_ssize_
                          f"({arr.shape[0]}, {arr.shape[1]}, {arr.shape[2]})")
 
 
+cdef _check_references(const double[:, :, :, ::1] bank, Py_ssize_t n, Py_ssize_t wv,
+                       Py_ssize_t wu):
+    if bank.shape[0] != n or bank.shape[1] < 1 or bank.shape[2] != wv or bank.shape[3] != wu:
+        raise ValueError(f"references must have shape ({n}, K >= 1, {wv}, {wu}), got "
+                         f"({bank.shape[0]}, {bank.shape[1]}, {bank.shape[2]}, "
+                         f"{bank.shape[3]})")
+
+
 cdef _check_earlier(const double[:, :, :, ::1] anchors, const double[:, :, ::1] offsets,
                     const Py_ssize_t[::1] counts, Py_ssize_t n, Py_ssize_t wv, Py_ssize_t wu):
     cdef Py_ssize_t a, slots = anchors.shape[1]
@@ -969,11 +977,7 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
     _check_length("score", score.shape[0], n_points)
     _check_length("confidence", confidence.shape[0], n_points)
     _check_length("near_edge", near_edge.shape[0], n_points)
-    _check_length("references", references.shape[0], n_points)
-    if references.shape[1] < 1 or references.shape[2] != wv or references.shape[3] != wu:
-        raise ValueError(f"references must have shape ({n_points}, K >= 1, {wv}, {wu}), got "
-                         f"({references.shape[0]}, {references.shape[1]}, {references.shape[2]}, "
-                         f"{references.shape[3]})")
+    _check_references(references, n_points, wv, wu)
     if frame.shape[0] < wv or frame.shape[1] < wu:
         raise ValueError(f"the {frame.shape[1]}x{frame.shape[0]} frame is smaller than the "
                          f"{wu}x{wv} window")
@@ -1369,7 +1373,6 @@ cdef class LeanStep:
     cdef unsigned char[::1] doubted
     cdef const Py_ssize_t[::1] searched_at, search_gap
     # The motion history and depths of a frame (the last m <= 3 positions).
-    cdef object _hist_obj, _depth_obj
     cdef double[:, :, ::1] hist
     cdef Py_ssize_t[::1] depth
 
@@ -1391,10 +1394,8 @@ cdef class LeanStep:
         self.earlier_anchors = None
         self.earlier_offsets = None
         self.earlier_counts = None
-        self._hist_obj = np.zeros((n_points, 3, 2))
-        self._depth_obj = np.ones(n_points, dtype=np.intp)
-        self.hist = self._hist_obj
-        self.depth = self._depth_obj
+        self.hist = np.zeros((n_points, 3, 2))       # (the views own their arrays)
+        self.depth = np.ones(n_points, dtype=np.intp)
 
     cdef _view_states(self, pts):
         """(Re-)view the arrays of ``pts`` (a ``PointStates``) that it replaced
@@ -1424,11 +1425,7 @@ cdef class LeanStep:
         obj = pts.references
         if obj is not self._references_obj:
             bank = obj
-            if bank.shape[0] != n or bank.shape[1] < 1 or bank.shape[2] != wv \
-                    or bank.shape[3] != wu:
-                raise ValueError(f"references must have shape ({n}, K >= 1, {wv}, {wu}), got "
-                                 f"({bank.shape[0]}, {bank.shape[1]}, {bank.shape[2]}, "
-                                 f"{bank.shape[3]})")
+            _check_references(bank, n, wv, wu)
             self.references, self._references_obj = bank, obj
         obj = pts.earlier
         if obj is not self._earlier_obj:
