@@ -1,9 +1,10 @@
 # cython: language_level=3, boundscheck=False, wraparound=False, cdivision=True, initializedcheck=False
 """Compiled NCC kernel of fantrack (private).
 
-Four entry points, each checking what it indexes before it releases the GIL
+Five entry points, each checking what it indexes before it releases the GIL
 and raising ``ValueError`` otherwise: :func:`ncc_patch` (NCC of a template at
-given pixels), :func:`cut_patch` (a bilinear window cut), :func:`step_points`
+given pixels), :func:`ncc_map` (the best NCC of some references at every
+window of a box), :func:`cut_patch` (a bilinear window cut), :func:`step_points`
 (a whole frame's step for many points, with its settings in a
 :class:`StepConfig`) and :meth:`LeanStep.run` (a tracker's frame step, and its
 common frame settled). Everything below them is ``cdef`` and trusts them.
@@ -516,6 +517,77 @@ def ncc_patch(const double[:, ::1] template, const pixel_t[:, ::1] frame,
             for k in range(n):
                 out[k] = _ncc_one(tmpl, &a, vals, isum, isq, trust, x0, y0,
                                   candidates[k, 0], candidates[k, 1])
+
+
+#: ncc_map works in tiles of this many windows (rows, columns): the integral
+#: images' rounding grows with the box they cover, and over a wide box it
+#: would send most windows to the slow re-summing of _ncc_given.
+cdef Py_ssize_t MAP_TILE_ROWS = 32, MAP_TILE_COLS = 64
+
+
+def ncc_map(const double[:, :, ::1] references, const pixel_t[:, ::1] box,
+            double[:, ::1] out):
+    """The highest zero-mean NCC of any of the K (h, w) ``references`` against
+    every h x w window of ``box`` (H, W): ``out`` (H - h + 1, W - w + 1), its
+    entry (row, col) for the window whose top-left pixel is box[row, col].
+
+    A flat window or a flat reference correlates 0 (as in the fan search).
+    Each reference is matched tile by tile (MAP_TILE_ROWS x MAP_TILE_COLS
+    windows) as :func:`ncc_patch` matches a template over the tile's box
+    (integral images shifted by the reference's mean, a window too near
+    their rounding summed again around its own mean), a row of windows at
+    once (the same bits as one by one). The wide searches of
+    ``fantrack.reacquire`` run on it.
+    """
+    cdef Py_ssize_t K = references.shape[0], wv = references.shape[1]
+    cdef Py_ssize_t wu = references.shape[2], H = box.shape[0], W = box.shape[1]
+    cdef Py_ssize_t rows, cols, k, y, c, r0, c0, tr, tc
+    cdef double trust
+    cdef Template a
+    if K < 1 or wv < 1 or wu < 1:
+        raise ValueError(f"references must be (K, h, w) with K, h, w >= 1, got "
+                         f"({K}, {wv}, {wu})")
+    if H < wv or W < wu:
+        raise ValueError(f"box ({H}, {W}) is smaller than the references' windows "
+                         f"({wv}, {wu})")
+    rows, cols = H - wv + 1, W - wu + 1
+    if out.shape[0] != rows or out.shape[1] != cols:
+        raise ValueError(f"out must have shape ({rows}, {cols}), got "
+                         f"({out.shape[0]}, {out.shape[1]})")
+    cdef Py_ssize_t tile_rows = min(rows, MAP_TILE_ROWS), tile_cols = min(cols, MAP_TILE_COLS)
+    cdef double[:, ::1] tmpl, isum, isq, vals
+    tmpl, isum, isq, vals = _buffers(wv, wu, tile_rows + wv, tile_cols + wu)
+    cdef double[:, ::1] norm = _alloc2(3, tile_cols)
+    cdef double[::1] scores = np.empty(tile_cols, dtype=np.float64)
+    with nogil:
+        for y in range(rows):
+            for c in range(cols):
+                out[y, c] = -INFINITY
+        for k in range(K):
+            a = _zero_mean(references[k], tmpl)
+            if _flat(a.ssq, a.mean, <double>(wu * wv)):
+                # A flat reference correlates with nothing: 0 everywhere.
+                for y in range(rows):
+                    for c in range(cols):
+                        out[y, c] = _higher(out[y, c], 0.0)
+                continue
+            r0 = 0
+            while r0 < rows:
+                tr = min(tile_rows, rows - r0)
+                c0 = 0
+                while c0 < cols:
+                    tc = min(tile_cols, cols - c0)
+                    trust = _integrals(box, a.mean, c0, r0, tc + wu - 1, tr + wv - 1,
+                                       <double>(wu * wv), isum, isq, vals)
+                    for y in range(tr):
+                        ft_cross_rows(&tmpl[0, 0], wu, wv, &vals[y, 0], vals.shape[1], tc,
+                                      &scores[0])
+                        _ncc_row(&scores[0], &a, vals, isum, isq, trust, 0, y, wu, wv, tc,
+                                 norm, &scores[0])
+                        for c in range(tc):
+                            out[r0 + y, c0 + c] = _higher(out[r0 + y, c0 + c], scores[c])
+                    c0 += tc
+                r0 += tr
 
 
 # --------------------------------------------------------------- fan search

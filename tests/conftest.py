@@ -36,7 +36,7 @@ def backend(request):
 
 
 #: The compiled kernel's entry points the engines match with.
-KERNEL_ENTRY_POINTS = ("step_points", "ncc_patch", "cut_patch", "StepConfig", "LeanStep")
+KERNEL_ENTRY_POINTS = ("step_points", "ncc_patch", "ncc_map", "cut_patch", "StepConfig", "LeanStep")
 
 
 @pytest.fixture

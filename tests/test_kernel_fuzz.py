@@ -85,6 +85,26 @@ def test_ncc_patch_never_crashes(frame, data):
 
 @SETTINGS
 @given(frame=frames(), data=st.data())
+def test_ncc_map_never_crashes(frame, data):
+    spoil = _spoil(data, ["references", "out"])
+    h, w = frame.shape
+    k = data.draw(st.integers(0, 4) if spoil == "references" else st.integers(1, 4))
+    wv = data.draw(st.integers(0 if spoil == "references" else 1, max(1, h) + 2))
+    wu = data.draw(st.integers(0 if spoil == "references" else 1, max(1, w) + 2))
+    refs = np.random.default_rng(k).uniform(0, 255, (k, wv, wu))
+    rows, cols = max(h - wv + 1, 0), max(w - wu + 1, 0)
+    if spoil == "out":
+        rows += data.draw(st.sampled_from([-1, 0, 1]))
+        cols += data.draw(st.sampled_from([-1, 1]))
+    out = np.empty((max(rows, 0), max(cols, 0)))
+    if not _ran(_ncc.ncc_map, refs, frame, out):
+        return
+    if np.all(np.isfinite(frame)) and np.max(np.abs(frame.astype(np.float64)), initial=0) < 1e150:
+        assert np.all(np.isfinite(out)) and np.all(np.abs(out) <= 1.0)   # else NaN in, NaN out
+
+
+@SETTINGS
+@given(frame=frames(), data=st.data())
 def test_cut_patch_never_crashes(frame, data):
     spoil = _spoil(data, ["window", "x", "y"])
     h, w = frame.shape

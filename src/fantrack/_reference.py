@@ -26,7 +26,7 @@ NEIGHBOURS = np.array([(-1, 0), (1, 0), (0, -1), (0, 1)], dtype=np.intp)
 
 __all__ = ["is_flat", "ncc_reference", "ncc_patch_reference", "cut_patch_reference", "neighbour_phi",
            "anchor_pull_reference", "anchor_match_reference", "anchor_taken_reference",
-           "window_ncc_reference", "best_reference_ncc", "PointStep",
+           "window_ncc_reference", "best_reference_ncc", "ncc_map_reference", "PointStep",
            "step_point_reference"]
 
 
@@ -141,6 +141,51 @@ def best_reference_ncc(references, window):
     1.0
     """
     return max(window_ncc_reference(r, window) for r in references)
+
+
+def ncc_map_reference(references, box):
+    """:func:`best_reference_ncc` of ``references`` (K, h, w) against every
+    h x w window of ``box`` (H, W): (H - h + 1, W - w + 1), entry (row, col)
+    for the window whose top-left pixel is box[row, col] (the kernel's
+    ``ncc_map``). A row of windows at a time, each centred on its own mean.
+
+    Examples
+    --------
+    >>> box = np.zeros((5, 5)); box[2, 2] = 1.0
+    >>> s = ncc_map_reference(box[None, 1:4, 1:4], box)
+    >>> s.shape, float(s[1, 1]), float(s[0, 0]) < 0.0
+    ((3, 3), 1.0, True)
+    """
+    refs = np.asarray(references, dtype=np.float64)
+    b = np.asarray(box, dtype=np.float64)
+    k, h, w = refs.shape
+    if k < 1 or b.shape[0] < h or b.shape[1] < w:
+        raise ValueError(f"need K >= 1 references no larger than the box, got {refs.shape} "
+                         f"for a box {b.shape}")
+    centred, squares = [], []
+    for r in refs:
+        d = r - r.mean()
+        centred.append(None if is_flat(r) else d)
+        squares.append(float(np.sum(d * d)))
+    windows = np.lib.stride_tricks.sliding_window_view(b, (h, w))
+    out = np.empty(windows.shape[:2])
+    for row in range(windows.shape[0]):
+        wins = windows[row]                                   # (cols, h, w)
+        means = wins.mean(axis=(1, 2))
+        dw = wins - means[:, None, None]
+        ssq = np.sum(dw * dw, axis=(1, 2))
+        flat = ssq <= h * w * (FLAT_DEVIATION * np.abs(means)) ** 2
+        best = np.full(len(means), -np.inf)
+        for d, saa in zip(centred, squares):
+            if d is None:                                    # a flat reference: 0
+                scores = np.zeros(len(means))
+            else:
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    scores = np.sum(dw * d, axis=(1, 2)) / np.sqrt(saa * ssq)
+                scores = np.where(flat, 0.0, np.clip(scores, -1.0, 1.0))
+            best = np.maximum(best, scores)
+        out[row] = best
+    return out
 
 
 def _fits(x, y, u, v, shape):

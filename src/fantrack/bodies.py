@@ -32,7 +32,7 @@ import numpy as np
 from .groups import group_members
 from .reacquire import crop_mirrored, ncc_scores, nearest_alike
 from .references import turn_matrix, turned_bank
-from .similarity import phi_patch
+from .similarity import ncc_map as compiled_ncc_map, phi_patch
 from .status import Status
 
 __all__ = ["Body", "Bodies", "ANGLE_STEP", "TURN_PER_FRAME", "BODY_REACH", "BODY_SURE",
@@ -102,6 +102,9 @@ class Body:
         The engine's NCC at whole pixels, ``phi(template, frame, pixels)`` as
         ``fantrack.matching.Matcher.phi`` (default: the compiled kernel's), so
         that the NumPy engine follows bodies without the kernel.
+    ncc_map : callable, optional
+        The engine's NCC map, ``fantrack.matching.Matcher.ncc_map`` (default:
+        the compiled kernel's), for the same reason.
 
     Attributes
     ----------
@@ -120,8 +123,8 @@ class Body:
     [53.0, 60.0]
     """
 
-    def __init__(self, frame, points, frame_index, size, phi=phi_patch):
-        self._phi = phi
+    def __init__(self, frame, points, frame_index, size, phi=phi_patch, ncc_map=compiled_ncc_map):
+        self._phi, self._ncc_map = phi, ncc_map
         points = np.asarray(points, dtype=np.float64)
         centre = points.mean(axis=0)
         spread = float(np.max(np.hypot(*(points - centre).T)))
@@ -212,7 +215,7 @@ class Body:
         coarse_box = cv2.pyrDown(box)
         coarse = (-2.0, 0, 0, self._angle)
         for angle in angles.tolist():
-            score, ix, iy = _best(ncc_scores(coarse_box, (self._coarse(angle),)))
+            score, ix, iy = _best(ncc_scores(coarse_box, (self._coarse(angle),), self._ncc_map))
             if score > coarse[0]:
                 coarse = (score, 2 * ix, 2 * iy, angle)
         if coarse[0] <= -2.0:
@@ -322,8 +325,8 @@ class Bodies:
         for b, members in enumerate(self._groups):
             members = members[fits[members]]
             self._bodies[b] = Body(frame, placed[members], frame_index,
-                                   self._params.body_size,
-                                   self._matcher.phi) if len(members) else None
+                                   self._params.body_size, self._matcher.phi,
+                                   self._matcher.ncc_map) if len(members) else None
 
     def of(self, j):
         """Point j's body, or None."""
@@ -398,7 +401,8 @@ class Bodies:
                 continue
             frame = frames.current
             found = nearest_alike(frame, pts.references[j], predicted,
-                                  int(math.ceil(distance)) + HOLD_REACH, HOLD_MARGIN)
+                                  int(math.ceil(distance)) + HOLD_REACH, HOLD_MARGIN,
+                                  self._matcher.ncc_map)
             if found is None:
                 continue
             point, _ = found

@@ -18,10 +18,11 @@ import numpy as np
 from . import _ncc, motion, threads
 from .confidence import COEFFICIENTS, point_confidence
 from .history import PHI, RX, RY, SCORE, TX, TY, FrameRecord, NSets
-from ._reference import cut_patch_reference, ncc_patch_reference, step_point_reference
+from ._reference import (cut_patch_reference, ncc_map_reference, ncc_patch_reference,
+                         step_point_reference)
 from .params import Params
 from .references import context_bank, reference_bank
-from .similarity import cut_template, phi_patch
+from .similarity import cut_template, ncc_map, phi_patch
 from .status import Status
 
 __all__ = ["StepOutcome", "Matcher", "CompiledMatcher", "ReferenceMatcher", "make_matcher"]
@@ -115,7 +116,7 @@ class StepOutcome(NamedTuple):
 class Matcher:
     """The pixel work of tracking with fixed :class:`~fantrack.Params`.
 
-    Subclasses implement :meth:`step`, :meth:`phi` and :meth:`_cut_at`.
+    Subclasses implement :meth:`step`, :meth:`phi`, :meth:`ncc_map` and :meth:`_cut_at`.
 
     Parameters
     ----------
@@ -170,6 +171,12 @@ class Matcher:
 
     def phi(self, template, frame, pixels):
         """NCC of ``template`` at integer (x, y) ``pixels`` (K, 2) whose windows fit."""
+        raise NotImplementedError
+
+    def ncc_map(self, references, box):
+        """The best NCC of any of ``references`` (K, h, w) at every h x w window
+        of ``box`` (H, W): (H - h + 1, W - w + 1), 0 where a window or a
+        reference is flat (``similarity.ncc_map``); the wide searches'."""
         raise NotImplementedError
 
     def _cut_at(self, frame, x, y):
@@ -298,6 +305,9 @@ class CompiledMatcher(Matcher):
     def phi(self, template, frame, pixels):
         return phi_patch(template, frame, pixels)
 
+    def ncc_map(self, references, box):
+        return ncc_map(references, box)
+
     def _cut_at(self, frame, x, y):
         return cut_template(frame, (x, y), self.params.u, self.params.v)
 
@@ -349,6 +359,9 @@ class ReferenceMatcher(Matcher):
 
     def phi(self, template, frame, pixels):
         return ncc_patch_reference(template, frame, pixels)
+
+    def ncc_map(self, references, box):
+        return ncc_map_reference(references, box)
 
     def _cut_at(self, frame, x, y):
         return cut_patch_reference(frame, x, y, self.params.u, self.params.v)

@@ -5,7 +5,9 @@ box is searched coarse to fine: over a Gaussian pyramid of the box, with the
 reference windows reduced alike, the few best separate peaks of the coarsest
 level are kept, and each is refined at full resolution. A match is taken
 only when it is strong and unique, so that a look-alike elsewhere in the box
-never wins. OpenCV's normalised correlation does the matching.
+never wins. The engine's NCC map (``Matcher.ncc_map``; by default the compiled
+``similarity.ncc_map``, float64 and the same bits on every instruction set)
+scores the windows; OpenCV halves the box and the windows.
 """
 from __future__ import annotations
 
@@ -14,6 +16,8 @@ from typing import NamedTuple, Optional
 
 import cv2
 import numpy as np
+
+from .similarity import ncc_map as compiled_ncc_map
 
 __all__ = ["Match", "search", "nearest_alike", "crop_mirrored", "ncc_scores", "SAME_PEAK",
            "COARSE_PEAKS", "COARSE_RADIUS"]
@@ -44,8 +48,9 @@ class Match(NamedTuple):
 
 def _box(frame, wv, wu, cx, cy, radius):
     """The frame around every (wv, wu) window centred within ``radius`` px (a
-    square) of whole pixel (cx, cy) that fits the frame, float32, and the
-    range of those centres: (box, x0, x1, y0, y1); None where none fits."""
+    square) of whole pixel (cx, cy) that fits the frame, float32 (as the
+    coarse level, halved by OpenCV, has it), and the range of those centres:
+    (box, x0, x1, y0, y1); None where none fits."""
     v, u = wv // 2, wu // 2
     height, width = frame.shape
     x0, x1 = max(cx - radius, u), min(cx + radius, width - 1 - u)
@@ -56,18 +61,21 @@ def _box(frame, wv, wu, cx, cy, radius):
     return box, x0, x1, y0, y1
 
 
-def ncc_scores(box, references):
-    """Best NCC over the references at every window position of ``box``; flat
-    windows (NaN or out-of-range values in OpenCV) score -1.
+def ncc_scores(box, references, ncc_map=compiled_ncc_map):
+    """Best NCC over the references at every window position of ``box``; a
+    flat window, or a flat reference, scores 0.
 
     Parameters
     ----------
-    box : ndarray of float32, shape (H, W)
-    references : sequence of ndarray of float32, each shape (h, w)
+    box : ndarray, shape (H, W)
+    references : ndarray of shape (K, h, w), or a sequence of K (h, w) arrays
+    ncc_map : callable, optional
+        The engine's map, ``ncc_map(references, box)`` as
+        ``fantrack.matching.Matcher.ncc_map`` (default: the compiled kernel's).
 
     Returns
     -------
-    ndarray, shape (H - h + 1, W - w + 1)
+    ndarray of float64, shape (H - h + 1, W - w + 1)
 
     Examples
     --------
@@ -76,8 +84,7 @@ def ncc_scores(box, references):
     >>> s.shape, float(s[1, 1])
     ((3, 3), 1.0)
     """
-    scores = np.max([cv2.matchTemplate(box, r, cv2.TM_CCOEFF_NORMED) for r in references], axis=0)
-    return np.where(np.isfinite(scores) & (np.abs(scores) <= 1.0 + 1e-6), scores, -1.0)
+    return ncc_map(np.asarray(references, dtype=np.float64), box)
 
 
 def _peaks(scores, count, apart):
@@ -111,7 +118,7 @@ def crop_mirrored(frame, x0, x1, y0, y1):
                               max(x1 - width + 1, 0), cv2.BORDER_REFLECT_101)
 
 
-def _coarse_guesses(frame, contexts, x0, x1, y0, y1):
+def _coarse_guesses(frame, contexts, x0, x1, y0, y1, ncc_map):
     """Where, at half resolution, the ``contexts`` (K, 4v+1, 4u+1) match best
     for a point in [x0, x1] x [y0, y1]: up to COARSE_PEAKS separate (x, y)
     guesses at full resolution, best first."""
@@ -124,10 +131,11 @@ def _coarse_guesses(frame, contexts, x0, x1, y0, y1):
     # Coarse pixel i is full pixel 2i, and a context's centre 2u its coarse
     # pixel u: a coarse window at (ix, iy) puts the point at (x0 + 2 ix, y0 + 2 iy).
     return [(x0 + 2 * ix, y0 + 2 * iy)
-            for iy, ix in _peaks(ncc_scores(coarse, refs), COARSE_PEAKS, 2)]
+            for iy, ix in _peaks(ncc_scores(coarse, refs, ncc_map), COARSE_PEAKS, 2)]
 
 
-def search(frame, references, centre, radius, contexts=None) -> Optional[Match]:
+def search(frame, references, centre, radius, contexts=None,
+           ncc_map=compiled_ncc_map) -> Optional[Match]:
     """The references' best match within ``radius`` px (a square) of ``centre``.
 
     With ``contexts`` given, a box wider than COARSE_RADIUS is searched coarse
@@ -146,6 +154,8 @@ def search(frame, references, centre, radius, contexts=None) -> Optional[Match]:
     contexts : ndarray, shape (K, 4v+1, 4u+1), or callable, optional
         ``fantrack.references.context_bank``; a callable returning them is
         called only when the box is searched coarse to fine.
+    ncc_map : callable, optional
+        The engine's NCC map (:func:`ncc_scores`).
 
     Returns
     -------
@@ -166,9 +176,9 @@ def search(frame, references, centre, radius, contexts=None) -> Optional[Match]:
     if found is None:
         return None
     box, x0, x1, y0, y1 = found
-    refs = np.ascontiguousarray(references, dtype=np.float32)
+    refs = np.ascontiguousarray(references, dtype=np.float64)
     if contexts is None or radius <= COARSE_RADIUS:
-        scores = ncc_scores(box, refs)
+        scores = ncc_scores(box, refs, ncc_map)
         peaks = _peaks(scores, 2, SAME_PEAK)
         iy, ix = peaks[0] if peaks else (cy - y0, cx - x0)
         return Match(np.array([x0 + ix, y0 + iy]), float(scores[iy, ix]) if peaks else -1.0,
@@ -177,11 +187,11 @@ def search(frame, references, centre, radius, contexts=None) -> Optional[Match]:
         contexts = contexts()
     reach = 2 + SAME_PEAK
     refined = []
-    for gx, gy in _coarse_guesses(frame, contexts, x0, x1, y0, y1):
+    for gx, gy in _coarse_guesses(frame, contexts, x0, x1, y0, y1, ncc_map):
         # Full-resolution scores around the guess: its own peak and any nearby.
         rx0, rx1 = max(gx - reach, x0), min(gx + reach, x1)
         ry0, ry1 = max(gy - reach, y0), min(gy + reach, y1)
-        scores = ncc_scores(box[ry0 - y0:ry1 - y0 + wv, rx0 - x0:rx1 - x0 + wu], refs)
+        scores = ncc_scores(box[ry0 - y0:ry1 - y0 + wv, rx0 - x0:rx1 - x0 + wu], refs, ncc_map)
         refined += [(float(scores[iy, ix]), rx0 + ix, ry0 + iy)
                     for iy, ix in _peaks(scores, 2, SAME_PEAK)]
     if not refined:
@@ -192,7 +202,7 @@ def search(frame, references, centre, radius, contexts=None) -> Optional[Match]:
     return Match(np.array([bx, by]), best, second)
 
 
-def nearest_alike(frame, references, centre, radius, margin):
+def nearest_alike(frame, references, centre, radius, margin, ncc_map=compiled_ncc_map):
     """Of the places within ``radius`` px (a square) of ``centre`` whose NCC
     with the references is within ``margin`` of the best there, the nearest
     to ``centre``: where a point belongs when its window cannot tell places
@@ -207,6 +217,8 @@ def nearest_alike(frame, references, centre, radius, margin):
         (x, y).
     radius : int
     margin : float
+    ncc_map : callable, optional
+        The engine's NCC map (:func:`ncc_scores`).
 
     Returns
     -------
@@ -231,7 +243,7 @@ def nearest_alike(frame, references, centre, radius, margin):
     if found is None:
         return None
     box, x0, _, y0, _ = found
-    scores = ncc_scores(box, np.ascontiguousarray(references, dtype=np.float32))
+    scores = ncc_scores(box, references, ncc_map)
     best = float(scores.max())
     if not best > 0.0:
         return None

@@ -344,7 +344,7 @@ class Recovery:
         pts = self._points
         radius = p.reacquire_radius if radius is None else radius
         match = reacquire.search(frames.current, pts.references[j], centre, radius,
-                                 lambda: pts.context(j))
+                                 lambda: pts.context(j), self._matcher.ncc_map)
         if match is None or match.phi < p.reacquire_threshold \
                 or match.phi - match.second < p.reacquire_margin:
             return False, match

@@ -10,7 +10,7 @@ import numpy as np
 from . import _ncc
 from ._validation import as_gray_frame, check_window
 
-__all__ = ["ncc", "window_inside", "cut_template", "phi_patch", "kernel_frame"]
+__all__ = ["ncc", "window_inside", "cut_template", "phi_patch", "ncc_map", "kernel_frame"]
 
 _KERNEL_DTYPES = (np.uint8, np.uint16, np.float32, np.float64)
 
@@ -63,6 +63,42 @@ def phi_patch(template, frame, candidates):
     """
     out = np.empty(len(candidates), dtype=np.float64)
     _ncc.ncc_patch(template, frame, np.ascontiguousarray(candidates, dtype=np.intp), out)
+    return out
+
+
+def ncc_map(references, box):
+    """The best zero-mean NCC of any of ``references`` at every window of
+    ``box`` (compiled): what a wide search scores.
+
+    Parameters
+    ----------
+    references : array_like, shape (K, h, w)
+        Windows of any size, K >= 1.
+    box : ndarray, shape (H, W)
+        H >= h, W >= w.
+
+    Returns
+    -------
+    ndarray of float64, shape (H - h + 1, W - w + 1)
+        Entry (row, col) for the window whose top-left pixel is
+        ``box[row, col]``; 0 where the window or a reference is flat.
+
+    Examples
+    --------
+    >>> box = np.zeros((5, 5)); box[2, 2] = 1.0
+    >>> s = ncc_map(box[None, 1:4, 1:4], box)
+    >>> s.shape, float(s[1, 1]), float(s[0, 0]) < 0.0
+    ((3, 3), 1.0, True)
+    """
+    refs = np.ascontiguousarray(references, dtype=np.float64)
+    if refs.ndim != 3:
+        raise ValueError(f"references must have shape (K, h, w), got {refs.shape}")
+    b = np.asarray(box)
+    if b.ndim != 2:
+        raise ValueError(f"box must have shape (H, W), got {b.shape}")
+    b = kernel_frame(b)
+    out = np.empty((max(b.shape[0] - refs.shape[1] + 1, 0), max(b.shape[1] - refs.shape[2] + 1, 0)))
+    _ncc.ncc_map(refs, b, out)
     return out
 
 

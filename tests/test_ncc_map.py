@@ -1,0 +1,128 @@
+"""The wide searches' NCC map (``_ncc.ncc_map`` through ``similarity.ncc_map``)
+against the NumPy reference, the kernel's own NCC at given pixels, OpenCV's
+matchTemplate, and every instruction-set path; and the searches on each engine."""
+import cv2
+import numpy as np
+import pytest
+
+import fantrack
+from fantrack import _ncc, reacquire, simd
+from fantrack._reference import ncc_map_reference
+from fantrack.matching import make_matcher
+from fantrack.similarity import ncc_map, phi_patch
+
+DTYPES = (np.uint8, np.uint16, np.float32, np.float64)
+
+
+def _texture(rng, shape, dtype, sigma=1.2):
+    tex = cv2.GaussianBlur(rng.uniform(0, 255, shape), (0, 0), sigma)
+    if dtype == np.uint16:
+        tex = tex * 250.0
+    elif dtype in (np.float32, np.float64):
+        tex = tex * 3.7 - 200.0
+    return tex.astype(dtype)
+
+
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_the_map_is_the_numpy_reference_on_random_cases(dtype):
+    rng = np.random.default_rng(list(DTYPES).index(dtype))
+    flat_seen = 0
+    for case in range(40):
+        H, W = (int(n) for n in rng.integers(2, 45, 2))
+        h, w = int(rng.integers(1, min(H, 12) + 1)), int(rng.integers(1, min(W, 12) + 1))
+        box = _texture(rng, (H, W), dtype)
+        if case % 4 == 0:                                  # a flat band: windows score 0
+            box[: H // 2] = box[0, 0]
+        refs = rng.uniform(0, 255, (int(rng.integers(1, 6)), h, w))
+        if case % 5 == 0:                                  # a flat reference scores 0
+            refs[0] = 17.0
+        got, want = ncc_map(refs, box), ncc_map_reference(refs, box)
+        assert got.shape == want.shape == (H - h + 1, W - w + 1)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+        assert np.all(np.abs(got) <= 1.0)
+        flat_seen += int(np.count_nonzero(got == 0.0) > 0)
+    assert flat_seen >= 10                                 # the flat cases did run
+
+
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_each_window_scores_as_the_kernels_ncc_at_its_centre_to_the_bit(dtype):
+    rng = np.random.default_rng(7)
+    box = _texture(rng, (40, 52), dtype)
+    refs = np.stack([box[3:12, 5:16], box[20:29, 30:41]]).astype(np.float64) * 1.5 + 3.0
+    got = ncc_map(refs, box)
+    rows, cols = np.mgrid[0:got.shape[0], 0:got.shape[1]]
+    centres = np.column_stack([cols.ravel() + 5, rows.ravel() + 4])
+    each = np.max([phi_patch(r, box, centres) for r in refs], axis=0).reshape(got.shape)
+    np.testing.assert_array_equal(got, each)
+    assert got[3, 5] == pytest.approx(1.0, abs=1e-12)      # a reference's own place
+    assert got[20, 30] == pytest.approx(1.0, abs=1e-12)
+
+
+def test_the_map_agrees_with_opencvs_matchtemplate():
+    rng = np.random.default_rng(2)
+    box = _texture(rng, (70, 64), np.float32)
+    refs = np.stack([box[10:19, 10:19], np.rot90(box[30:39, 40:49])]).astype(np.float64)
+    opencv = np.max([cv2.matchTemplate(box, r.astype(np.float32), cv2.TM_CCOEFF_NORMED)
+                     for r in refs], axis=0)
+    # OpenCV scores in float32; ours in float64.
+    np.testing.assert_allclose(ncc_map(refs, box), opencv, rtol=0, atol=5e-4)
+
+
+def test_a_flat_reference_matches_nothing_where_opencv_matched_everything():
+    box = _texture(np.random.default_rng(4), (30, 30), np.uint8)
+    flat = np.full((1, 9, 9), 80.0)
+    assert float(cv2.matchTemplate(box.astype(np.float32), flat[0].astype(np.float32),
+                                   cv2.TM_CCOEFF_NORMED).min()) == 1.0
+    assert np.all(ncc_map(flat, box) == 0.0)
+    m = reacquire.search(box, flat, (15, 15), 6)
+    assert m.phi == 0.0 and m.second == 0.0                # never strong and unique
+
+
+@pytest.mark.parametrize("path", simd.paths())
+def test_every_instruction_set_path_gives_the_same_bits(path):
+    before = simd.path()
+    rng = np.random.default_rng(5)
+    box = _texture(rng, (61, 77), np.uint8)
+    refs = rng.uniform(0, 255, (5, 9, 9))
+    refs[1:] = [box[i * 9:i * 9 + 9, 20:29] for i in range(1, 5)]
+    try:
+        simd.use_path(simd.paths()[-1])
+        base = ncc_map(refs, box)
+        simd.use_path(path)
+        np.testing.assert_array_equal(ncc_map(refs, box), base)
+    finally:
+        simd.use_path(before)
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: _ncc.ncc_map(np.zeros((0, 3, 3)), np.zeros((5, 5)), np.zeros((3, 3))), "K, h, w"),
+    (lambda: _ncc.ncc_map(np.ones((1, 6, 3)), np.zeros((5, 5)), np.zeros((0, 3))), "smaller"),
+    (lambda: _ncc.ncc_map(np.ones((1, 3, 3)), np.zeros((5, 5)), np.zeros((3, 4))),
+     r"out must have shape \(3, 3\)"),
+    (lambda: ncc_map(np.ones((3, 3)), np.zeros((5, 5))), "references must have shape"),
+    (lambda: ncc_map(np.ones((1, 3, 3)), np.zeros((5, 5, 3))), "box must have shape"),
+    (lambda: ncc_map(np.ones((1, 3, 9)), np.zeros((5, 5))), "smaller"),
+])
+def test_bad_arguments_are_refused_by_name(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
+
+
+def test_the_search_is_the_same_on_both_engines():
+    rng = np.random.default_rng(6)
+    frame = _texture(rng, (160, 200), np.uint8, sigma=1.5)
+    window, context = frame[70:79, 100:109], frame[66:83, 96:113]      # centred at (104, 74)
+    refs = np.stack([window, np.rot90(window)]).astype(np.float64)
+    contexts = np.stack([context, np.rot90(context)]).astype(np.float64)
+    found = {}
+    for backend in ("compiled", "numpy"):
+        engine = make_matcher(fantrack.Params(backend=backend)).ncc_map
+        found[backend] = (reacquire.search(frame, refs, (98, 78), 12, None, engine),
+                          reacquire.search(frame, refs, (120, 90), 60, contexts, engine))
+    for a, b in zip(found["compiled"], found["numpy"]):
+        assert a.point.tolist() == b.point.tolist()
+        assert a.phi == pytest.approx(b.phi, abs=1e-9)
+        assert a.second == pytest.approx(b.second, abs=1e-9)
+    near, wide = found["compiled"]
+    assert near.point.tolist() == [104, 74] and near.phi == pytest.approx(1.0)
+    assert wide.point.tolist() == [104, 74] and wide.phi == pytest.approx(1.0)
