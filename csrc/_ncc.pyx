@@ -32,6 +32,7 @@ cdef extern from "simd/cross.h" nogil:
                            const double* sq_top, const double* sq_bottom, Py_ssize_t wu,
                            Py_ssize_t count, const ft_norm* k, double* t, double* var,
                            double* mean)
+    void ft_full_range_rows(const unsigned char* src, unsigned char* dst, Py_ssize_t n)
     void ft_cross_init()
     const char* ft_cross_isa()
     int ft_cross_select(const char* name)
@@ -39,8 +40,6 @@ cdef extern from "simd/cross.h" nogil:
 
 ft_cross_init()
 
-cdef extern from "luma.h" nogil:
-    void ft_full_range_row(const unsigned char* src, unsigned char* dst, Py_ssize_t n)
 
 cdef extern from *:
     # GCC's and Clang's: a hint to load a cache line, never a fault.
@@ -1384,7 +1383,7 @@ def full_range_luma(const unsigned char[:, ::1] rows, unsigned char[:, ::1] out)
     if h == 0 or w == 0:
         return
     for j in range(h):
-        ft_full_range_row(&rows[j, 0], &out[j, 0], w)
+        ft_full_range_rows(&rows[j, 0], &out[j, 0], w)
 
 
 # --------------------------------------------------------------- lean frame

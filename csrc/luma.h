@@ -3,7 +3,8 @@
  * in 16-bit integers: the high half of (x - 16) * 4 * 38155, halved with
  * rounding, equals that for every one of the 256 inputs (tested; none lies at
  * a half). SSE2 (every x86-64) does sixteen pixels at once; elsewhere one at
- * a time, the same arithmetic. */
+ * a time, the same arithmetic. The AVX2 path (simd/cross_avx2.c, chosen with
+ * the cross sums' path by simd/dispatch.c) does 32 and leaves the rest here. */
 #ifndef FANTRACK_LUMA_H
 #define FANTRACK_LUMA_H
 

@@ -159,3 +159,20 @@ def test_every_fan_pixel_scores_as_the_single_window_ncc(restore_path, path, dty
         expect = phi_patch(template[0], frame, pixels)
         np.testing.assert_allclose(out.rows[0, :k, 4], expect, rtol=0, atol=1e-12)
         assert np.any(out.rows[0, :k, 4] == 0.0) or centre != (30, 30)   # flat windows: 0
+
+
+@pytest.mark.parametrize("path", PATHS)
+def test_every_path_stretches_luma_to_the_full_range_table(restore_path, path):
+    """The video reader's stretch on each path (AVX2: 32 pixels at once, then
+    the baseline's 16 and its scalar tail) is _FULL_RANGE for every input."""
+    from fantrack.sources import _FULL_RANGE
+    simd.use_path(path)
+    every = np.tile(np.arange(256, dtype=np.uint8), 3)[None]
+    for width in (768, 767, 737, 31, 17, 15, 1):            # blocks of 32 and 16, tails
+        out = np.empty((1, width), np.uint8)
+        _ncc.full_range_luma(every, out)
+        np.testing.assert_array_equal(out[0], _FULL_RANGE[every[0, :width]])
+    rows = np.random.default_rng(9).integers(0, 256, (40, 96), dtype=np.uint8)
+    out = np.empty((37, 75), np.uint8)                     # rows a line size (96) apart
+    _ncc.full_range_luma(rows, out)
+    np.testing.assert_array_equal(out, _FULL_RANGE[rows[:37, :75]])

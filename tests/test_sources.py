@@ -1,6 +1,8 @@
 """Frame sources: read ahead in a second thread without losing, reordering or
 hiding anything."""
 import threading
+from fractions import Fraction
+from types import SimpleNamespace
 
 import cv2
 import numpy as np
@@ -169,6 +171,32 @@ def test_a_video_cut_short_says_where_decoding_stopped(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert len(list(short.grey_frames())) == 10
+
+
+@pytest.mark.parametrize("rate, base", [(Fraction(25), Fraction(1, 12800)),
+                                         (Fraction(30000, 1001), Fraction(1, 90000)),
+                                         (Fraction(60), Fraction(1, 1000)),
+                                         (Fraction(24000, 1001), Fraction(1001, 24000))])
+def test_a_timestamp_gives_the_nearest_frame_exactly(rate, base):
+    """The index is (pts - start) * time base * rate to the nearest frame, in
+    exact arithmetic, a half frame to even (as round() of the fraction)."""
+    from fantrack.sources import timestamp_index, timestamp_indexer
+    stream = SimpleNamespace(average_rate=rate, guessed_rate=None, time_base=base,
+                             start_time=1234)
+    index_of = timestamp_indexer(stream)
+    rng = np.random.default_rng(5)
+    frame = 1 / (base * rate)                        # a frame's length in ticks
+    for pts in [int(p) for p in rng.integers(-10 ** 6, 10 ** 8, 3000)]:
+        assert index_of(pts) == round((pts - 1234) * base * rate)
+    for k in (0, 1, 7, 1000, 123456):                # the frames' own timestamps
+        pts = 1234 + round(k * frame)
+        assert index_of(pts) == k == timestamp_index(pts, stream)
+    half = 1234 + Fraction(3, 2) * frame             # a half-way tick, where it is one
+    if half.denominator == 1:
+        assert index_of(int(half)) == 2
+    assert index_of(None) is None
+    assert timestamp_indexer(SimpleNamespace(average_rate=None, guessed_rate=None,
+                                             time_base=base, start_time=0))(100) is None
 
 
 def test_the_luma_stretch_is_the_full_range_table():

@@ -78,6 +78,10 @@ void ft_normalise_rows(const double *cross, const double *sum_top, const double 
                        double *mean);
 void ft_cross_rows(const double *tmpl, ptrdiff_t wu, ptrdiff_t wv, const double *vals,
                    ptrdiff_t stride, ptrdiff_t count, double *out);
+/* Limited-range ("TV") 8-bit luma to full range over n pixels (luma.h's
+ * arithmetic), on the current path: AVX2 does 32 pixels at once, the
+ * baseline 16 (SSE2) or one. */
+void ft_full_range_rows(const unsigned char *src, unsigned char *dst, ptrdiff_t n);
 const char *ft_cross_isa(void);
 int ft_cross_select(const char *name);
 const char *ft_cross_available(int k);

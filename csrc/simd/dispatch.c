@@ -6,6 +6,15 @@
  * empty lanes (README, "Speed", has the figures). */
 #include <string.h>
 #include "cross.h"
+#include "../luma.h"
+
+typedef void (*ft_luma_fn)(const unsigned char *, unsigned char *, ptrdiff_t);
+
+/* The baseline stretch: luma.h's row (SSE2 on x86-64). */
+static void ft_full_range_base(const unsigned char *src, unsigned char *dst, ptrdiff_t n)
+{
+    ft_full_range_row(src, dst, n);
+}
 
 #define FT_PATH_FUNCTIONS(SUFFIX)                                                       \
     void ft_cross_##SUFFIX(const double *, ptrdiff_t, ptrdiff_t, const double *, ptrdiff_t, \
@@ -17,22 +26,25 @@ FT_PATH_FUNCTIONS(base)
 #ifdef FT_X86
 FT_PATH_FUNCTIONS(avx2)
 FT_PATH_FUNCTIONS(avx512)
+void ft_full_range_avx2(const unsigned char *, unsigned char *, ptrdiff_t);
 #endif
 
 struct ft_path {
     const char *name;
     ft_cross_fn fn;
     ft_norm_fn normalise;
+    ft_luma_fn luma;
 };
 
 /* In order of preference; the baseline last. */
 static const struct ft_path ft_paths[] = {
 #ifdef FT_X86
-    {"avx2", ft_cross_avx2, ft_normalise_avx2},
-    {"avx512", ft_cross_avx512, ft_normalise_avx512},
-    {"sse2", ft_cross_base, ft_normalise_base},
+    {"avx2", ft_cross_avx2, ft_normalise_avx2, ft_full_range_avx2},
+    /* (An AVX-512 CPU runs AVX2: the stretch gains nothing from wider lanes.) */
+    {"avx512", ft_cross_avx512, ft_normalise_avx512, ft_full_range_avx2},
+    {"sse2", ft_cross_base, ft_normalise_base, ft_full_range_base},
 #else
-    {"baseline", ft_cross_base, ft_normalise_base},
+    {"baseline", ft_cross_base, ft_normalise_base, ft_full_range_base},
 #endif
 };
 #define FT_N_PATHS ((int)(sizeof ft_paths / sizeof ft_paths[0]))
@@ -75,6 +87,11 @@ void ft_normalise_rows(const double *cross, const double *sum_top, const double 
 {
     ft_current->normalise(cross, sum_top, sum_bottom, sq_top, sq_bottom, wu, count, k, t, var,
                           mean);
+}
+
+void ft_full_range_rows(const unsigned char *src, unsigned char *dst, ptrdiff_t n)
+{
+    ft_current->luma(src, dst, n);
 }
 
 const char *ft_cross_isa(void)

@@ -5,6 +5,8 @@ file per instruction set (``csrc/simd``: SSE2 everywhere on x86-64, AVX2,
 AVX-512; a baseline elsewhere), chosen at import for the CPU. Each vector lane
 holds one candidate and sums it in the one order the scalar code does, so
 every path gives the same bits: the choice changes speed, never a result.
+The video reader's stretch of limited-range luma follows the same choice
+(AVX2 32 pixels at once, the baseline 16; the same integer arithmetic).
 
 The environment variable ``FANTRACK_SIMD`` (a name from :func:`paths`) picks
 one for a process; :func:`use_path` picks one from then on.

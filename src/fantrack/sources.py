@@ -347,6 +347,7 @@ def indexed_frames(container, stream, by_position=None):
     ``by_position``, its packet's byte position); None as the index where
     neither tells. Damaged packets are skipped; a damaged container ends it."""
     packets = container.demux(stream)
+    index_of = timestamp_indexer(stream)
     counted = -1
     while True:
         try:
@@ -361,7 +362,7 @@ def indexed_frames(container, stream, by_position=None):
         except av.error.FFmpegError:
             continue                        # its frames are missing: the next timestamp says
         for frame in frames:
-            index = known if known is not None else timestamp_index(frame.pts, stream)
+            index = known if known is not None else index_of(frame.pts)
             if index is None:
                 index = counted + 1         # neither tells: the next in order
             counted = index
@@ -370,12 +371,43 @@ def indexed_frames(container, stream, by_position=None):
 
 def timestamp_index(pts, stream):
     """The frame index a timestamp ``pts`` of ``stream`` stands for (its time
-    since the stream's start, at the stream's frame rate); None where the
-    timestamp or the rate is unknown."""
+    since the stream's start, at the stream's frame rate, to the nearest
+    frame); None where the timestamp or the rate is unknown."""
+    return timestamp_indexer(stream)(pts)
+
+
+def timestamp_indexer(stream):
+    """:func:`timestamp_index` for ``stream`` as a function of ``pts`` alone:
+    the rate, time base and start read once, the index computed exactly in
+    integers (nearest, a half to even, as ``round`` does).
+
+    Examples
+    --------
+    >>> from fractions import Fraction
+    >>> from types import SimpleNamespace
+    >>> stream = SimpleNamespace(average_rate=Fraction(30000, 1001), guessed_rate=None,
+    ...                          time_base=Fraction(1, 90000), start_time=0)
+    >>> index_of = timestamp_indexer(stream)
+    >>> index_of(3003 * 7), index_of(3003 * 7 + 1400), index_of(None)
+    (7, 7, None)
+    """
     rate = stream.average_rate or stream.guessed_rate
-    if pts is None or not rate or not stream.time_base:
-        return None
-    return int(round(float((pts - (stream.start_time or 0)) * stream.time_base) * float(rate)))
+    base = stream.time_base
+    if not rate or not base:
+        return lambda pts: None
+    start = stream.start_time or 0
+    # index = (pts - start) * base * rate, a fraction: its numerator and denominator.
+    num = base.numerator * rate.numerator
+    den = base.denominator * rate.denominator
+
+    def index_of(pts):
+        if pts is None:
+            return None
+        whole, rest = divmod((pts - start) * num, den)
+        if 2 * rest > den or (2 * rest == den and whole & 1):
+            whole += 1
+        return whole
+    return index_of
 
 
 #: 8-bit formats whose first plane is the luma (Y) or grey image itself.
