@@ -78,7 +78,7 @@ def _angle_key(angle):
 
 def _best(scores):
     """The best of ``ncc_scores``' map: (NCC, column, row); NCC -2 where no
-    window has one (all flat)."""
+    window scores above -1 (nothing matched: a flat window scores 0)."""
     iy, ix = np.unravel_index(int(np.argmax(scores)), scores.shape)
     score = float(scores[iy, ix])
     return (score if score > -1.0 else -2.0), int(ix), int(iy)
