@@ -531,18 +531,21 @@ def ncc_map(const double[:, :, ::1] references, const pixel_t[:, ::1] box,
     entry (row, col) for the window whose top-left pixel is box[row, col].
 
     A flat window or a flat reference correlates 0 (as in the fan search).
-    Each reference is matched tile by tile (MAP_TILE_ROWS x MAP_TILE_COLS
-    windows) as :func:`ncc_patch` matches a template over the tile's box
-    (integral images shifted by the reference's mean, a window too near
-    their rounding summed again around its own mean), a row of windows at
-    once (the same bits as one by one). The wide searches of
+    The box is taken tile by tile (MAP_TILE_ROWS x MAP_TILE_COLS windows):
+    integral images of the tile's values, shifted by the first reference's
+    mean, give every window's sum and centred square sum for all the
+    references, a window too near their rounding summed again around its own
+    mean (once, whichever references follow); each reference's cross sums and
+    NCC are then formed a row of windows at once (the vector normalisation,
+    the same bits as one window at a time). The wide searches of
     ``fantrack.reacquire`` run on it.
     """
     cdef Py_ssize_t K = references.shape[0], wv = references.shape[1]
     cdef Py_ssize_t wu = references.shape[2], H = box.shape[0], W = box.shape[1]
-    cdef Py_ssize_t rows, cols, k, y, c, r0, c0, tr, tc
-    cdef double trust
+    cdef Py_ssize_t rows, cols, k, y, c, r0, c0, tr, tc, n_live = 0
+    cdef double trust, t, n, shift = 0.0
     cdef Template a
+    cdef ft_norm kn
     if K < 1 or wv < 1 or wu < 1:
         raise ValueError(f"references must be (K, h, w) with K, h, w >= 1, got "
                          f"({K}, {wv}, {wu})")
@@ -553,40 +556,83 @@ def ncc_map(const double[:, :, ::1] references, const pixel_t[:, ::1] box,
     if out.shape[0] != rows or out.shape[1] != cols:
         raise ValueError(f"out must have shape ({rows}, {cols}), got "
                          f"({out.shape[0]}, {out.shape[1]})")
+    n = <double>(wu * wv)
     cdef Py_ssize_t tile_rows = min(rows, MAP_TILE_ROWS), tile_cols = min(cols, MAP_TILE_COLS)
     cdef double[:, ::1] tmpl, isum, isq, vals
     tmpl, isum, isq, vals = _buffers(wv, wu, tile_rows + wv, tile_cols + wu)
+    cdef double[:, :, ::1] zeroed = np.empty((K, wv, wu))     # each reference, zero-mean
+    cdef Template* live = <Template*>malloc(K * sizeof(Template))
+    cdef Py_ssize_t* which = <Py_ssize_t*>malloc(K * sizeof(Py_ssize_t))
+    # norm: a row's t, var, mean; exact: the re-summed sum and variance, and
+    # whether a window has been (it is per window, not per reference).
     cdef double[:, ::1] norm = _alloc2(3, tile_cols)
+    cdef double[:, ::1] exact = _alloc2(3, tile_cols)
     cdef double[::1] scores = np.empty(tile_cols, dtype=np.float64)
-    with nogil:
-        for y in range(rows):
-            for c in range(cols):
-                out[y, c] = -INFINITY
-        for k in range(K):
-            a = _zero_mean(references[k], tmpl)
-            if _flat(a.ssq, a.mean, <double>(wu * wv)):
-                # A flat reference correlates with nothing: 0 everywhere.
-                for y in range(rows):
-                    for c in range(cols):
-                        out[y, c] = _higher(out[y, c], 0.0)
-                continue
-            r0 = 0
-            while r0 < rows:
-                tr = min(tile_rows, rows - r0)
-                c0 = 0
-                while c0 < cols:
-                    tc = min(tile_cols, cols - c0)
-                    trust = _integrals(box, a.mean, c0, r0, tc + wu - 1, tr + wv - 1,
-                                       <double>(wu * wv), isum, isq, vals)
-                    for y in range(tr):
-                        ft_cross_rows(&tmpl[0, 0], wu, wv, &vals[y, 0], vals.shape[1], tc,
-                                      &scores[0])
-                        _ncc_row(&scores[0], &a, vals, isum, isq, trust, 0, y, wu, wv, tc,
-                                 norm, &scores[0])
-                        for c in range(tc):
-                            out[r0 + y, c0 + c] = _higher(out[r0 + y, c0 + c], scores[c])
-                    c0 += tc
-                r0 += tr
+    if live == NULL or which == NULL:
+        free(live)
+        free(which)
+        raise MemoryError()
+    try:
+        with nogil:
+            for k in range(K):
+                a = _zero_mean(references[k], zeroed[k])
+                if not _flat(a.ssq, a.mean, n):
+                    live[n_live] = a
+                    which[n_live] = k
+                    n_live += 1
+            # A flat reference correlates with nothing: 0 everywhere.
+            for y in range(rows):
+                for c in range(cols):
+                    out[y, c] = 0.0 if n_live < K else -INFINITY
+            if n_live > 0:
+                # (The shift drops out of every NCC; any value near the
+                # pixels' level keeps the sums' rounding small.)
+                shift = live[0].mean
+                kn.n = n
+                kn.shift = shift
+                r0 = 0
+                while r0 < rows:
+                    tr = min(tile_rows, rows - r0)
+                    c0 = 0
+                    while c0 < cols:
+                        tc = min(tile_cols, cols - c0)
+                        trust = _integrals(box, shift, c0, r0, tc + wu - 1, tr + wv - 1, n,
+                                           isum, isq, vals)
+                        for y in range(tr):
+                            for c in range(tc):
+                                exact[2, c] = 0.0
+                            for k in range(n_live):
+                                ft_cross_rows(&zeroed[which[k], 0, 0], wu, wv, &vals[y, 0],
+                                              vals.shape[1], tc, &scores[0])
+                                kn.residue = live[k].residue
+                                kn.ssq = live[k].ssq
+                                ft_normalise_rows(&scores[0], &isum[y, 0], &isum[y + wv, 0],
+                                                  &isq[y, 0], &isq[y + wv, 0], wu, tc, &kn,
+                                                  &norm[0, 0], &norm[1, 0], &norm[2, 0])
+                                for c in range(tc):
+                                    if not norm[1, c] > trust:
+                                        # Too near the rounding: the window's own sums
+                                        # (made once for all the references).
+                                        if exact[2, c] == 0.0:
+                                            _window_moments(vals, c, y, wu, wv, &exact[0, c],
+                                                            &exact[1, c])
+                                            exact[2, c] = 1.0
+                                        if _flat(exact[1, c], exact[0, c] / n + shift, n):
+                                            t = 0.0
+                                        else:
+                                            t = (scores[c] - (exact[0, c] / n) * live[k].residue) \
+                                                / sqrt(live[k].ssq * exact[1, c])
+                                    elif _flat(norm[1, c], norm[2, c], n):
+                                        t = 0.0
+                                    else:
+                                        t = norm[0, c]
+                                    t = 1.0 if t > 1.0 else (-1.0 if t < -1.0 else t)
+                                    out[r0 + y, c0 + c] = _higher(out[r0 + y, c0 + c], t)
+                        c0 += tc
+                    r0 += tr
+    finally:
+        free(live)
+        free(which)
 
 
 # --------------------------------------------------------------- fan search

@@ -45,17 +45,35 @@ def test_the_map_is_the_numpy_reference_on_random_cases(dtype):
 
 
 @pytest.mark.parametrize("dtype", DTYPES)
-def test_each_window_scores_as_the_kernels_ncc_at_its_centre_to_the_bit(dtype):
+def test_each_window_scores_as_the_kernels_ncc_at_its_centre(dtype):
     rng = np.random.default_rng(7)
     box = _texture(rng, (40, 52), dtype)
     refs = np.stack([box[3:12, 5:16], box[20:29, 30:41]]).astype(np.float64) * 1.5 + 3.0
-    got = ncc_map(refs, box)
-    rows, cols = np.mgrid[0:got.shape[0], 0:got.shape[1]]
+    rows, cols = np.mgrid[0:32, 0:42]
     centres = np.column_stack([cols.ravel() + 5, rows.ravel() + 4])
-    each = np.max([phi_patch(r, box, centres) for r in refs], axis=0).reshape(got.shape)
-    np.testing.assert_array_equal(got, each)
+    each = [phi_patch(r, box, centres).reshape(32, 42) for r in refs]
+    # One reference, one tile: its box's sums shifted as ncc_patch shifts them, to the bit.
+    np.testing.assert_array_equal(ncc_map(refs[:1], box), each[0])
+    # Two: the sums shifted by the first one's mean serve both (the shift drops out).
+    got = ncc_map(refs, box)
+    np.testing.assert_allclose(got, np.maximum(*each), rtol=0, atol=1e-12)
     assert got[3, 5] == pytest.approx(1.0, abs=1e-12)      # a reference's own place
     assert got[20, 30] == pytest.approx(1.0, abs=1e-12)
+
+
+def test_faint_windows_beside_a_bright_one_are_summed_again_exactly():
+    """A dark, nearly flat background (0.3 grey levels of noise) around a bright
+    patch, as in footage of animals on a plain floor: the background windows'
+    variance lies below the integral images' rounding, and their NCC must still
+    be the reference's."""
+    rng = np.random.default_rng(8)
+    box = 20.0 + rng.normal(0, 0.3, (60, 90))
+    box[20:35, 30:50] = 200.0 + _texture(rng, (15, 20), np.float64) * 0.2
+    box = box.astype(np.float32)
+    refs = np.stack([box[22:31, 33:42], box[5:14, 5:14], box[40:49, 60:69]]).astype(np.float64)
+    got, want = ncc_map(refs, box), ncc_map_reference(refs, box)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+    assert got[22, 33] == pytest.approx(1.0) and got[5, 5] == pytest.approx(1.0)
 
 
 def test_the_map_agrees_with_opencvs_matchtemplate():
