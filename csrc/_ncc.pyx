@@ -558,9 +558,12 @@ def ncc_map(const double[:, :, ::1] references, const pixel_t[:, ::1] box,
                          f"({out.shape[0]}, {out.shape[1]})")
     n = <double>(wu * wv)
     cdef Py_ssize_t tile_rows = min(rows, MAP_TILE_ROWS), tile_cols = min(cols, MAP_TILE_COLS)
-    cdef double[:, ::1] tmpl, isum, isq, vals
-    tmpl, isum, isq, vals = _buffers(wv, wu, tile_rows + wv, tile_cols + wu)
-    cdef double[:, :, ::1] zeroed = np.empty((K, wv, wu))     # each reference, zero-mean
+    # The tile's integral images and values (as _buffers' but for the template,
+    # which is each reference's own, zero-mean, in ``zeroed``).
+    cdef double[:, ::1] isum = _alloc2(tile_rows + wv, tile_cols + wu)
+    cdef double[:, ::1] isq = _alloc2(tile_rows + wv, tile_cols + wu)
+    cdef double[:, ::1] vals = _alloc2(tile_rows + wv, tile_cols + wu)
+    cdef double[:, :, ::1] zeroed = np.empty((K, wv, wu))
     cdef Template* live = <Template*>malloc(K * sizeof(Template))
     cdef Py_ssize_t* which = <Py_ssize_t*>malloc(K * sizeof(Py_ssize_t))
     # norm: a row's t, var, mean; exact: the re-summed sum and variance, and
