@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from ._validation import InputError, InputTypeError, as_gray_frame
-from .sources import _avi_index, _pixels, indexed_frames, input_kind, timestamp_index
+from .sources import _avi_index, _pixels, indexed_frames, input_kind, timestamp_indexer
 
 __all__ = ["FrameStore", "open_store"]
 
@@ -253,12 +253,13 @@ class _Video:
         last = -1
         with av.open(self._path) as container:
             stream = container.streams.video[0]
+            index_of = timestamp_indexer(stream)
             n = 0
             for packet in container.demux(stream):
                 if packet.size == 0:
                     continue
                 n += 1
-                index = timestamp_index(packet.pts, stream)
+                index = index_of(packet.pts)
                 if index is not None:
                     last = max(last, index)
         if last < 0:
