@@ -120,7 +120,7 @@ cdef class StepConfig:
     # step_points' scratch space, kept between calls (a tracker's matcher
     # steps with one config frame after frame): its shape, and whether a call
     # is using it now (another call at the same time gets space of its own).
-    cdef tuple _scratch
+    cdef _Scratch _scratch
     cdef Py_ssize_t _chunks, _wv, _wu, _side, _rows, _cols
     cdef bint _busy
 
@@ -158,8 +158,8 @@ cdef class StepConfig:
         """How many N-set rows a point can get: ``rows.shape[1]``."""
         return self.s.n_max
 
-    cdef tuple _take_scratch(self, Py_ssize_t chunks, Py_ssize_t wv, Py_ssize_t wu,
-                             Py_ssize_t side, Py_ssize_t rows, Py_ssize_t cols):
+    cdef _Scratch _take_scratch(self, Py_ssize_t chunks, Py_ssize_t wv, Py_ssize_t wu,
+                                Py_ssize_t side, Py_ssize_t rows, Py_ssize_t cols):
         """Scratch space for ``chunks`` chunks of a step: the kept space when
         it fits and no other call holds it (then held until
         :meth:`_give_back`), else new space, kept for the next calls when no
@@ -173,13 +173,7 @@ cdef class StepConfig:
         if same_layout:
             rows = max(rows, self._rows)       # grow, never shrink: no churn
             cols = max(cols, self._cols)
-        n = self.s.n_max
-        scratch = (np.empty((chunks, wv, wu)), np.empty((chunks, rows, cols)),
-                   np.empty((chunks, rows, cols)), np.empty((chunks, rows, cols)),
-                   np.empty((chunks, side, side)), np.empty((chunks, n, 2), dtype=np.intp),
-                   np.empty((chunks, n)), np.empty((chunks, n, 4)), np.empty((chunks, cols)),
-                   np.empty((chunks, rows, cols)), np.empty((chunks, rows, 2), dtype=np.intp),
-                   np.empty((chunks, 3, cols)))
+        scratch = _Scratch(chunks, wv, wu, side, rows, cols, self.s.n_max)
         if not self._busy:
             self._scratch = scratch
             self._chunks, self._wv, self._wu, self._side = chunks, wv, wu, side
@@ -187,9 +181,38 @@ cdef class StepConfig:
             self._busy = True
         return scratch
 
-    cdef void _give_back(self, tuple scratch):
+    cdef void _give_back(self, _Scratch scratch):
         if scratch is self._scratch:
             self._busy = False
+
+
+cdef class _Scratch:
+    """A step's scratch space for ``chunks`` chunks of points, viewed once
+    when made (a view taken per frame costs more than a small point's step):
+    per chunk the zero-mean template (wv, wu), the integral images, values
+    and scanned NCC of a box (rows, cols), the anchor's grid (side, side),
+    the top list (n_max, 2) and (n_max,), the neighbours (n_max, 4), a row of
+    cross sums (cols), the fan's runs (rows, 2) and the normalising rows
+    (3, cols)."""
+
+    cdef double[:, :, ::1] tmpl, isum, isq, vals, grid, neigh, scanned, norm
+    cdef double[:, ::1] cross, top_phi
+    cdef Py_ssize_t[:, :, ::1] top_xy, runs
+
+    def __cinit__(self, Py_ssize_t chunks, Py_ssize_t wv, Py_ssize_t wu, Py_ssize_t side,
+                  Py_ssize_t rows, Py_ssize_t cols, Py_ssize_t n):
+        self.tmpl = np.empty((chunks, wv, wu))
+        self.isum = np.empty((chunks, rows, cols))
+        self.isq = np.empty((chunks, rows, cols))
+        self.vals = np.empty((chunks, rows, cols))
+        self.grid = np.empty((chunks, side, side))
+        self.top_xy = np.empty((chunks, n, 2), dtype=np.intp)
+        self.top_phi = np.empty((chunks, n))
+        self.neigh = np.empty((chunks, n, 4))
+        self.cross = np.empty((chunks, cols))
+        self.scanned = np.empty((chunks, rows, cols))
+        self.runs = np.empty((chunks, rows, 2), dtype=np.intp)
+        self.norm = np.empty((chunks, 3, cols))
 
 
 # ------------------------------------------------------------------- checks
@@ -1170,7 +1193,7 @@ cdef int _step_core(StepConfig config, const double[:, :, ::1] templates,
     cdef Py_ssize_t[:, :, ::1] top_xy
     cdef double[:, ::1] top_phi
     cdef Py_ssize_t n_chunks = max(1, min(<Py_ssize_t>threads, n_points)), chunk
-    cdef tuple scratch = None
+    cdef _Scratch scratch = None
     try:
         # The fans are quick: laid out holding the GIL, so that a step lets
         # other threads run once (for its search), not twice.
@@ -1185,7 +1208,11 @@ cdef int _step_core(StepConfig config, const double[:, :, ::1] templates,
                 _prefetch_box(frame, x0, y0, bw, bh)
         # Scratch space per chunk of points (chunks run at once).
         scratch = config._take_scratch(n_chunks, wv, wu, side, bh_max + 1, bw_max + 1)
-        tmpl, isum, isq, vals, grid, top_xy, top_phi, neigh, cross, scanned, runs, norm = scratch
+        # (Views of views: no buffer taken again.)
+        tmpl, isum, isq, vals, grid = (scratch.tmpl, scratch.isum, scratch.isq, scratch.vals,
+                                       scratch.grid)
+        top_xy, top_phi, neigh, cross = scratch.top_xy, scratch.top_phi, scratch.neigh, scratch.cross
+        scanned, runs, norm = scratch.scanned, scratch.runs, scratch.norm
         with nogil:
             if n_chunks == 1:
                 _step_all(s, templates, anchors, anchor_offsets, references, frame, history,
