@@ -478,13 +478,14 @@ def test_a_bug_while_tracking_is_reported_as_internal_with_its_traceback_and_the
         tmp_path, capsys, small_run, monkeypatch):
     seq, _ = small_run
     np.save(tmp_path / "frames.npy", seq.frames)
-    original = fantrack.Tracker._advance        # what the batch call runs for each frame
+    from fantrack.preparation import FramePreparation
+    original = FramePreparation.prepare     # what every frame goes through, one or several at a time
 
-    def buggy(self, frame):
-        if len(self._history) == 6:
+    def buggy(self, frame, index):
+        if index == 6:
             raise ValueError("operands could not be broadcast")   # not the input's fault
-        return original(self, frame)
-    monkeypatch.setattr(fantrack.Tracker, "_advance", buggy)
+        return original(self, frame, index)
+    monkeypatch.setattr(FramePreparation, "prepare", buggy)
     out = tmp_path / "o"
     code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init",
                         _init_json(tmp_path, seq), "--out", out, "--quiet")

@@ -250,19 +250,35 @@ def test_lean_step_never_crashes(frame, data):
         event("refused")
         return
     index = data.draw(st.one_of(st.integers(-5, 100), st.sampled_from([2 ** 62, -(2 ** 62)])))
+    several = strayed is not None and data.draw(st.booleans())
     try:
-        width = n if spoil != "strayed" else n + 1
-        test = None if strayed is not None or data.draw(st.booleans()) else (
-            lambda record: np.ones(width, np.uint8))
-        common, got = lean.run(pts, tracked, frame, index, data.draw(st.integers(1, 3)), status,
-                               strayed, test)
+        if several:
+            # Several frames in one call: copies of the frame, or one of
+            # another size or pixel type among them.
+            frames = [frame] * data.draw(st.integers(0, 8))
+            if frames and data.draw(st.booleans()):
+                frames.insert(data.draw(st.integers(0, len(frames))), data.draw(
+                    st.sampled_from([frame[:-1], frame.astype(np.float64), frame.T])))
+            records = lean.run_frames(pts, tracked, frames, index, status, strayed,
+                                      data.draw(st.booleans()))
+        else:
+            width = n if spoil != "strayed" else n + 1
+            test = None if strayed is not None or data.draw(st.booleans()) else (
+                lambda record: np.ones(width, np.uint8))
+            common, got = lean.run(pts, tracked, frame, index, data.draw(st.integers(1, 3)),
+                                   status, strayed, test)
     except REFUSED:
         event("refused")
         return
-    event("ran")
-    record = got if common else got[0]
-    keep = record.nsets._keep if common else record.n_keep
-    assert np.all((keep >= 0) & (keep <= config.n_max))
+    event("ran several frames" if several else "ran")
+    if several:
+        assert len(records) <= len(frames)
+        keeps = [record.nsets._keep for record in records]
+    else:
+        record = got if common else got[0]
+        keeps = [record.nsets._keep if common else record.n_keep]
+    for keep in keeps:
+        assert np.all((keep >= 0) & (keep <= config.n_max))
 
 
 def test_step_config_refuses_what_it_cannot_use():

@@ -346,3 +346,146 @@ def test_a_tracker_judges_every_frame_itself_where_the_lean_step_does_not_apply(
     tracker = Tracker(on_lost=lambda event: None, names=names)
     tracker.start(list(seq.frames[:3]), seq.points[:3])
     assert tracker._lean is None                     # a person may be asked
+
+
+# ------------------------------------------------- several frames in one call
+def _good_frames(count, n=3):
+    """The good run's LeanStep and run_frames' arguments for ``count`` copies
+    of its frame (each a common frame)."""
+    lean, args = _good_run(n)
+    frames = [args["frame"].copy() for _ in range(count)]
+    return lean, dict(pts=args["pts"], tracked=args["tracked"], frames=frames,
+                      index=args["index"], last_status=args["last_status"],
+                      strayed=args["strayed"], searches_due=True)
+
+
+def _states(pts):
+    return {name: getattr(pts, name).copy() for name in
+            ("templates", "n_predicted", "doubted")}
+
+
+def test_frames_settled_in_one_call_are_those_of_one_call_each():
+    """run_frames of k frames gives the records and point states that k calls of
+    run give, frame after frame (each call fed the records before it)."""
+    rng = np.random.default_rng(4)
+    lean, args = _good_frames(6)
+    # Frames that differ a little (noise), so that each step has its own work.
+    for frame in args["frames"]:
+        frame[:] = np.clip(frame + rng.integers(-3, 4, frame.shape), 0, 255)
+    one, one_args = _good_frames(1)
+    records = lean.run_frames(**args)
+    assert len(records) == 6
+    tracked, status = list(one_args["tracked"]), one_args["last_status"]
+    for k, frame in enumerate(args["frames"]):
+        common, record = one.run(one_args["pts"], tracked[-3:], frame, one_args["index"] + k,
+                                 1, status, one_args["strayed"])
+        assert common
+        for field in ("tracked", "reported", "status", "phi", "score", "chosen",
+                      "reference_phi"):
+            assert np.array_equal(getattr(record, field), getattr(records[k], field),
+                                  equal_nan=True), (k, field)
+        assert all(np.array_equal(a, b) for a, b in zip(record.nsets, records[k].nsets))
+        tracked.append(record.tracked)
+        status = record.status
+    mine, theirs = _states(args["pts"]), _states(one_args["pts"])
+    for name in mine:
+        assert np.array_equal(mine[name], theirs[name]), name
+
+
+def test_frames_are_settled_until_one_is_not_common():
+    """The first frame that is not a common frame (here a blank one: nothing
+    matches) and those after it are left as they were, for run: the states
+    are those of the frames before it, taken one at a time."""
+    lean, args = _good_frames(5)
+    args["frames"][2][:] = 0
+    one, one_args = _good_frames(1)
+    assert len(lean.run_frames(**args)) == 2
+    tracked, status = list(one_args["tracked"]), one_args["last_status"]
+    for k in range(2):
+        common, record = one.run(one_args["pts"], tracked[-3:], args["frames"][k],
+                                 one_args["index"] + k, 1, status, one_args["strayed"])
+        tracked.append(record.tracked)
+        status = record.status
+    mine, theirs = _states(args["pts"]), _states(one_args["pts"])
+    for name in mine:
+        assert np.array_equal(mine[name], theirs[name]), name
+    lean, args = _good_frames(5)
+    args["frames"][0][:] = 0
+    before = _states(args["pts"])
+    assert lean.run_frames(**args) == []
+    for name, value in _states(args["pts"]).items():
+        assert np.array_equal(value, before[name]), name         # nothing taken
+
+
+def test_a_frame_where_a_lost_point_is_due_a_search_is_left_to_the_tracker():
+    lean, args = _good_frames(5)
+    pts = args["pts"]
+    pts.went(0)
+    pts.searched_at[0] = args["index"] - 6
+    pts.search_gap[0] = 8            # due in the third frame (index + 2)
+    assert len(lean.run_frames(**args)) == 2
+    lean, args = _good_frames(5)
+    pts = args["pts"]
+    pts.went(0)
+    pts.searched_at[0] = args["index"] - 6
+    pts.search_gap[0] = 8
+    args["searches_due"] = False     # (a tracker that never searches: all settled)
+    assert len(lean.run_frames(**args)) == 5
+
+
+@pytest.mark.parametrize("change, error, match", [
+    (lambda a: a.update(frames=[]), ValueError, "1 to 7 frames"),
+    (lambda a: a.update(frames=a["frames"] * 8), ValueError, "1 to 7 frames"),
+    (lambda a: a["frames"].append(np.zeros((31, 30), np.uint8)), ValueError, "one shape"),
+    (lambda a: a["frames"].append(np.zeros((30, 30), np.uint16)), ValueError, "pixel type"),
+    (lambda a: a.update(frames=[np.zeros((30, 30, 3), np.uint8)]), ValueError, "2-dimensional"),
+    (lambda a: a.update(frames=[np.zeros((4, 4), np.uint8)]), ValueError, "smaller than"),
+    (lambda a: a.update(frames=[np.zeros((30, 30), np.int32)]), ValueError, "dtype"),
+    (lambda a: a.update(frames=[np.zeros((30, 60), np.uint8)[:, ::2]]), ValueError,
+     "contiguous"),
+    (lambda a: a.update(frames=(np.zeros((30, 30), np.uint8),)), TypeError, "list"),
+    (lambda a: a.update(strayed=np.zeros(2, np.uint8)), ValueError, "strayed"),
+    (lambda a: a.update(strayed=None), TypeError, "strayed"),
+    (lambda a: a.update(last_status=np.zeros(4, np.int8)), ValueError, "last_status"),
+    (lambda a: a.update(tracked=[]), ValueError, "1 to 3 frames"),
+    (lambda a: a.update(tracked=[np.zeros((2, 2))]), ValueError, "tracked"),
+])
+def test_frames_in_one_call_are_checked_before_any_is_read(change, error, match):
+    lean, args = _good_frames(3)
+    before = _states(args["pts"])
+    templates = args["pts"].templates
+    change(args)
+    with pytest.raises(error, match=match):
+        lean.run_frames(**args)
+    assert args["pts"].templates is templates
+    for name, value in _states(args["pts"]).items():
+        assert np.array_equal(value, before[name]), name         # nothing taken
+
+
+@pytest.mark.parametrize("name", list(_scenarios()))
+def test_tracking_gives_the_same_one_frame_at_a_time_and_several_at_once(name, monkeypatch):
+    """The batch call (track) settles runs of common frames several at a time;
+    Tracker.update takes them one at a time: the same results to the bit."""
+    frames, init, params = _scenarios()[name]
+    settled = 0
+    original = Tracker._settle_common
+
+    def counting(self, frames, start):
+        nonlocal settled
+        k = original(self, frames, start)
+        settled += k
+        return k
+    monkeypatch.setattr(Tracker, "_settle_common", counting)
+    several = fantrack.track(frames, init, params=params)
+    tracker = Tracker(params=params)
+    start = len(init) if init.ndim == 3 else 1
+    tracker.start(frames[:start] if init.ndim == 3 else frames[0], init)
+    for frame in frames[start:]:
+        tracker.update(frame)
+    one = tracker.result()
+    for field in ("points", "status", "phi", "score", "reference_phi"):
+        assert np.array_equal(getattr(several, field), getattr(one, field), equal_nan=True), field
+    if name == "presmoothed":
+        assert settled == 0           # (smoothed around the points: one frame at a time)
+    else:
+        assert settled > len(frames) // 2, settled

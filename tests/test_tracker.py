@@ -493,6 +493,29 @@ def test_track_stopped_midway_raises_with_the_frames_done(stop):
     assert info.value.partial_result.n_frames == 6
 
 
+def test_track_reports_progress_after_every_frame_in_order():
+    """Frames are read a few at a time (common frames settled several in one
+    call), but progress still counts every frame once, in order, each after
+    it is tracked."""
+    from fantrack import synthetic
+    seq = synthetic.runner(length=40, seed=2)
+    seen = []
+    result = track(seq.frames, seq.points[:3], progress=seen.append)
+    assert seen == list(range(4, 41)) and result.n_frames == 40
+    # A source failing at frame 20: every frame read before it is tracked.
+    def source():
+        for t, f in enumerate(seq.frames):
+            if t == 20:
+                raise OSError("frame 20 is unreadable")
+            yield f
+    seen.clear()
+    with pytest.raises(OSError) as info:
+        track(source(), seq.points[:3], progress=seen.append)
+    assert seen == list(range(4, 21)) and info.value.partial_result.n_frames == 20
+    whole = track(seq.frames[:20], seq.points[:3])
+    assert np.array_equal(info.value.partial_result.points, whole.points, equal_nan=True)
+
+
 @pytest.mark.parametrize("init", [np.array([[30 + 1j, 40]]), np.array([[True, False]])])
 def test_complex_or_boolean_start_points_are_refused(init):
     frames = moving_patch([(30, 40)] * 4)

@@ -6,8 +6,9 @@ fail go to recovery (``fantrack.recovery``: correction, asking, policy); the
 frame is recorded (``fantrack.history``) and smoothing runs around points a
 person placed (``fantrack.smoothing``). A frame that needs none of recovery is
 settled by the matcher's compiled common frame (``_ncc.LeanStep``: the step,
-the statuses, templates, counters and record in one call); any other is
-judged here, with the same results either way. This module only orchestrates.
+the statuses, templates, counters and record in one call; the batch call
+:func:`track` hands it runs of such frames at once); any other is judged
+here, with the same results either way. This module only orchestrates.
 """
 from __future__ import annotations
 
@@ -384,6 +385,79 @@ class Tracker:
         found[points] = self._recovery.neighbours.strayed(points, record, index)
         return found
 
+    def _frames_to_read(self):
+        """How many frames the batch call should read before taking them
+        (:meth:`_advance_frames`): up to and including the next frame in
+        which the neighbours are tested (settled several at a time are only
+        the frames between tests), at most the compiled call's
+        ``max_frames`` + 1; 1 when frames cannot be settled several at a
+        time."""
+        if self._lean is None or self._bodies is not None:
+            return 1
+        index, most = len(self._history), self._lean.max_frames
+        known = self._recovery.neighbours.known
+        if known(index) is None:
+            return 1                    # this frame is tested: one at a time
+        k = 1                           # (k frames from index are not tested)
+        while k <= most and known(index + k) is not None:
+            k += 1
+        return k + 1 if k <= most else most
+
+    def _advance_frames(self, frames):
+        """:meth:`_advance` of each of ``frames`` (a list, in order), yielding
+        after each; runs of common frames settled several at a time in one
+        compiled call (:meth:`_settle_common`), the same to the bit as one
+        at a time. What :meth:`_advance` raises for a frame is raised there,
+        the frames before it taken."""
+        i = 0
+        while i < len(frames):
+            settled = self._settle_common(frames, i)
+            for _ in range(settled):
+                yield
+            i += settled
+            if i < len(frames):
+                self._advance(frames[i])
+                i += 1
+                yield
+
+    def _settle_common(self, frames, start):
+        """Settle ``frames[start:]`` from the first while each is a common frame
+        (``LeanStep.run_frames``): how many it settled (0 where it cannot:
+        frames smoothed around the points, steps in several threads, a
+        smoothing pending, a test of the neighbours due, a frame missing or
+        refused, which :meth:`_advance` then takes)."""
+        if self._lean is None or self._bodies is not None or self._schedule.pending:
+            return 0
+        pts, prep = self._points, self._prep
+        if prep.sigma > 0 and prep.dtype.kind != "f":
+            return 0                   # (smoothed only around the points: each frame needs the last)
+        if threads.step_threads(len(pts.active)) != 1:
+            return 0
+        index = len(self._history)
+        strayed = self._recovery.neighbours.known(index)
+        if strayed is None:
+            return 0
+        prepared = []
+        for frame in frames[start:start + self._lean.max_frames]:
+            at = index + len(prepared)
+            if frame is None or self._recovery.neighbours.known(at) is None:
+                break
+            try:
+                prepared.append(prep.prepare(frame, at))
+            except (ValueError, TypeError):
+                break                   # (refused: _advance raises it in its turn)
+        if not prepared:
+            return 0
+        records = self._lean.run_frames(pts, self._history.last_tracked(3),
+                                        [current.whole() for _, current in prepared], index,
+                                        self._history.last().status, strayed,
+                                        self.params.reacquire_radius > 0)
+        for (grey, current), record in zip(prepared, records):
+            self._history.append(record)
+            self._grey, self._frame = grey, current
+            self._recent.append(grey)
+        return len(records)
+
     def _record_of(self, outcome, ok, every):
         """This frame's record from the step of every point: the step's own
         arrays, not copied. Points that matched (``ok``; ``every``: all of
@@ -506,7 +580,10 @@ def track(frames, init, *, params=None, names=None, on_lost=None, progress=None,
     ----------
     frames : ndarray or iterable
         A (T, H, W) greyscale or (T, H, W, 3) colour (BGR) array, or any
-        iterable of 2-D or colour frames, consumed one at a time.
+        iterable of 2-D or colour frames, consumed a few at a time (at most
+        eight read ahead: runs of common frames are settled in one compiled
+        call); a frame that cannot be read stops the run after the frames
+        read before it are tracked.
     init : array_like, shape (J, 2) or (3, J, 2)
         (x, y) of each point in frame 0, or in frames 0, 1 and 2.
     params : Params, optional
@@ -547,11 +624,18 @@ def track(frames, init, *, params=None, names=None, on_lost=None, progress=None,
     del first
     done = n_start
     try:
-        for frame in iterator:
-            tracker._advance(frame)
-            done += 1
-            if progress is not None:
-                progress(done)
+        ended = False
+        while not ended:
+            # A few frames read at a time, so that common frames are settled
+            # several in one compiled call; a frame that cannot be read
+            # stops the run after those read before it are tracked.
+            chunk, ended, error = _read_some(iterator, tracker._frames_to_read())
+            for _ in tracker._advance_frames(chunk):
+                done += 1
+                if progress is not None:
+                    progress(done)
+            if error is not None:
+                raise error
         if done == n_start:
             raise InputError(f"frames holds {n_start} frame(s); tracking from {n_start} initial "
                              f"frame(s) needs at least {n_start + 1}")
@@ -620,3 +704,18 @@ def _split_start(frames, n_start):
     if len(first) < n_start:
         raise InputError(f"frames holds {len(first)} frame(s); {too_few}")
     return iterator, first
+
+
+def _read_some(iterator, count):
+    """Up to ``count`` frames from ``iterator``: ``(frames, ended, error)``,
+    ``ended`` when it is exhausted or failed, ``error`` what reading the
+    next frame raised (None if nothing did)."""
+    frames = []
+    try:
+        for frame in iterator:
+            frames.append(frame)
+            if len(frames) >= count:
+                return frames, False, None
+    except BaseException as exc:       # (Ctrl-C too: the frames read are tracked first)
+        return frames, True, exc
+    return frames, True, None
