@@ -1,13 +1,14 @@
 # cython: language_level=3, boundscheck=False, wraparound=False, cdivision=True, initializedcheck=False
 """Compiled NCC kernel of fantrack (private).
 
-Five entry points, each checking what it indexes before it releases the GIL
+Six entry points, each checking what it indexes before it releases the GIL
 and raising ``ValueError`` otherwise: :func:`ncc_patch` (NCC of a template at
 given pixels), :func:`ncc_map` (the best NCC of some references at every
 window of a box), :func:`cut_patch` (a bilinear window cut), :func:`step_points`
 (a whole frame's step for many points, with its settings in a
-:class:`StepConfig`) and :meth:`LeanStep.run` (a tracker's frame step, and its
-common frame settled). Everything below them is ``cdef`` and trusts them.
+:class:`StepConfig`), :meth:`LeanStep.run` (a tracker's frame step, and its
+common frame settled) and :meth:`LeanStep.run_frames` (a run of common frames
+settled in one call). Everything below them is ``cdef`` and trusts them.
 The plain NumPy reading of the same steps is ``fantrack._reference``.
 """
 from libc.float cimport DBL_EPSILON
