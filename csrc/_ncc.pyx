@@ -1557,6 +1557,22 @@ cdef class LeanStep:
         self.hist = np.zeros((n_points, 3, 2))       # (the views own their arrays)
         self.depth = np.ones(n_points, dtype=np.intp)
 
+    cdef _take_tracked(self, list tracked):
+        """Copy the last m = 1..3 frames' positions (``tracked``, each (J, 2),
+        oldest first) into the last m rows of the history scratch, checking
+        their shapes."""
+        cdef Py_ssize_t n = self.n, m = len(tracked), a, k
+        cdef const double[:, ::1] t
+        if not 1 <= m <= 3:
+            raise ValueError(f"tracked must hold 1 to 3 frames' positions, got {m}")
+        for k in range(m):
+            t = tracked[k]
+            _check_length("tracked", t.shape[0], n)
+            _check_length("tracked's second axis", t.shape[1], 2)
+            for a in range(n):
+                self.hist[a, 3 - m + k, 0] = t[a, 0]
+                self.hist[a, 3 - m + k, 1] = t[a, 1]
+
     cdef _view_states(self, pts):
         """(Re-)view the arrays of ``pts`` (a ``PointStates``) that it replaced
         since the last frame, checking their shapes before taking them; the
@@ -1675,7 +1691,6 @@ cdef class LeanStep:
         """
         cdef Py_ssize_t n = self.n, wv = self.wv, wu = self.wu, m = len(tracked), a, k, c
         cdef Py_ssize_t n_max = self.config.s.n_max
-        cdef const double[:, ::1] t
         cdef const signed char[::1] before = last_status
         cdef double db = self.doubt_below
         cdef signed char[::1] status
@@ -1688,15 +1703,7 @@ cdef class LeanStep:
         templates_obj = pts.templates
         cdef const double[:, :, ::1] templates = templates_obj
         _check_stack("templates", templates, n, wv, wu)
-        if not 1 <= m <= 3:
-            raise ValueError(f"tracked must hold 1 to 3 frames' positions, got {m}")
-        for k in range(m):
-            t = tracked[k]
-            _check_length("tracked", t.shape[0], n)
-            _check_length("tracked's second axis", t.shape[1], 2)
-            for a in range(n):
-                self.hist[a, 3 - m + k, 0] = t[a, 0]
-                self.hist[a, 3 - m + k, 1] = t[a, 1]
+        self._take_tracked(tracked)
         cdef double[:, :, ::1] hist = self.hist[:, 3 - m:, :]
         for a in range(n):
             # (PointStates.depths: 1..3 positions since the history restarted.)
@@ -1811,10 +1818,9 @@ cdef class LeanStep:
             :meth:`run` takes a common frame's; frame ``index + k`` and those
             after it were not changed by the call.
         """
-        cdef Py_ssize_t n = self.n, wv = self.wv, wu = self.wu, m = len(tracked), a, k
+        cdef Py_ssize_t n = self.n, wv = self.wv, wu = self.wu, m = len(tracked)
         cdef Py_ssize_t count = len(frames), f
         cdef Py_ssize_t n_max = self.config.s.n_max
-        cdef const double[:, ::1] t
         if strayed is None:
             raise TypeError("strayed must be a uint8 array: run_frames takes no frame that "
                             "tests the neighbours")
@@ -1826,8 +1832,7 @@ cdef class LeanStep:
         templates_obj = pts.templates
         cdef const double[:, :, ::1] templates = templates_obj
         _check_stack("templates", templates, n, wv, wu)
-        if not 1 <= m <= 3:
-            raise ValueError(f"tracked must hold 1 to 3 frames' positions, got {m}")
+        self._take_tracked(tracked)
         if not 1 <= count <= MAX_FRAMES:
             raise ValueError(f"frames must hold 1 to {MAX_FRAMES} frames, got {count}")
         first = frames[0]
@@ -1841,13 +1846,6 @@ cdef class LeanStep:
         if first.shape[0] < wv or first.shape[1] < wu:
             raise ValueError(f"the {first.shape[1]}x{first.shape[0]} frames are smaller "
                              f"than the {wu}x{wv} window")
-        for k in range(m):
-            t = tracked[k]
-            _check_length("tracked", t.shape[0], n)
-            _check_length("tracked's second axis", t.shape[1], 2)
-            for a in range(n):
-                self.hist[a, 3 - m + k, 0] = t[a, 0]
-                self.hist[a, 3 - m + k, 1] = t[a, 1]
         cdef _FrameBatch batch = _FrameBatch(count, n, n_max, wv, wu)
         cdef const unsigned char[:, ::1] f8
         cdef const unsigned short[:, ::1] f16
