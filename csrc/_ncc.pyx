@@ -1140,22 +1140,39 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
                earlier_offsets, earlier_counts)
 
 
-cdef _check_history(const double[:, :, ::1] history, const Py_ssize_t[::1] depth,
-                    const unsigned char[::1] searched):
-    """Each searched point's depth is 1..m and its last ``depth`` positions are
-    finite, within MAX_COORDINATE (the fans are laid out from them)."""
+cdef Py_ssize_t _unfit_history(const double[:, :, ::1] history, const Py_ssize_t[::1] depth,
+                               const unsigned char[::1] searched, Py_ssize_t* row) noexcept nogil:
+    """The first searched point whose depth is not 1..m (``row`` set to -1)
+    or one of whose last ``depth`` positions is not finite, within
+    MAX_COORDINATE (``row`` set to its row of ``history``); -1 when every
+    searched point's history fits (the fans are laid out from it)."""
     cdef Py_ssize_t a, k, c, m = history.shape[1]
     for a in range(history.shape[0]):
         if not searched[a]:
             continue
         if not 1 <= depth[a] <= m:
-            raise ValueError(f"depth[{a}] = {depth[a]} must be within 1..{m}, the history held")
+            row[0] = -1
+            return a
         for k in range(m - depth[a], m):
             for c in range(2):
                 if not (isfinite(history[a, k, c]) and fabs(history[a, k, c]) <= MAX_COORDINATE):
-                    raise ValueError(f"history[{a}, {k}] = ({history[a, k, 0]!r}, "
-                                     f"{history[a, k, 1]!r}) must be finite, within "
-                                     f"{MAX_COORDINATE:g} px")
+                    row[0] = k
+                    return a
+    return -1
+
+
+cdef _check_history(const double[:, :, ::1] history, const Py_ssize_t[::1] depth,
+                    const unsigned char[::1] searched):
+    """Raise ``ValueError`` for the first searched point whose history does
+    not fit (:func:`_unfit_history`)."""
+    cdef Py_ssize_t k, m = history.shape[1]
+    cdef Py_ssize_t a = _unfit_history(history, depth, searched, &k)
+    if a < 0:
+        return
+    if k < 0:
+        raise ValueError(f"depth[{a}] = {depth[a]} must be within 1..{m}, the history held")
+    raise ValueError(f"history[{a}, {k}] = ({history[a, k, 0]!r}, {history[a, k, 1]!r}) "
+                     f"must be finite, within {MAX_COORDINATE:g} px")
 
 
 cdef void _lay_fans(const StepSettings* s, const double[:, :, ::1] history,
@@ -1689,7 +1706,7 @@ cdef class LeanStep:
             The ``StepOutcome``, and the (J, m, 2) history and (J,) depths the
             step ran from; nothing was changed.
         """
-        cdef Py_ssize_t n = self.n, wv = self.wv, wu = self.wu, m = len(tracked), a, k, c
+        cdef Py_ssize_t n = self.n, wv = self.wv, wu = self.wu, m = len(tracked), a
         cdef Py_ssize_t n_max = self.config.s.n_max
         cdef const signed char[::1] before = last_status
         cdef double db = self.doubt_below
@@ -1737,11 +1754,8 @@ cdef class LeanStep:
         cdef bint common = strayed is not None or (test is not None or db <= 0.0)
         a = 0
         while common and a < n:
-            if not self.active[a]:
-                pass
-            elif n_keep[a] == 0 or near_edge[a]:
-                common = False
-            elif db > 0.0 and confidence[a] < db and not self._goes_on(a, index):
+            if self.active[a] and not self._keeps_common(a, n_keep[a], near_edge[a],
+                                                         confidence[a], False, index):
                 common = False
             a += 1
         if common:
@@ -1759,7 +1773,8 @@ cdef class LeanStep:
                     off = test(record)
                     _check_length("strayed", off.shape[0], n)
                 for a in range(n):
-                    if self.active[a] and off[a] and not self._goes_on(a, index):
+                    if self.active[a] and not self._keeps_common(a, n_keep[a], near_edge[a],
+                                                                 confidence[a], off[a], index):
                         common = False
                         break
         if not common:
@@ -1769,15 +1784,9 @@ cdef class LeanStep:
                                         near_obj)
             return False, (outcome, np.array(hist), np.array(self.depth))
         for a in range(n):
-            if n_keep[a] > 0:
-                self.n_predicted[a] = 0
-                if db > 0.0 and not (confidence[a] < db or off[a]):
-                    self.doubted[a] = 0
-            else:
-                # Not searched: its template stays.
-                for k in range(wv):
-                    for c in range(wu):
-                        fresh[a, k, c] = templates[a, k, c]
+            # (off is bound only with doubt: without it no neighbours are asked.)
+            self._settle_point(a, n_keep[a], confidence[a], db > 0.0 and off[a], templates,
+                               fresh)
         pts.templates = fresh_obj
         return True, record
 
@@ -1884,6 +1893,35 @@ cdef class LeanStep:
         ``index``: Recovery.doubt does nothing for it (no groups, no person)."""
         return self.doubted[a] and _since(index, self.searched_at[a]) < self.search_gap[a]
 
+    cdef inline bint _keeps_common(self, Py_ssize_t a, Py_ssize_t kept, bint near_edge,
+                                   double confidence, bint strayed,
+                                   Py_ssize_t index) noexcept nogil:
+        """Searched point a leaves frame ``index`` common: it matched
+        (``kept`` candidates), not by the border, and is not newly doubtful
+        (of low confidence, or ``strayed`` from its neighbours) unless its
+        doubt goes on with no search due."""
+        cdef double db = self.doubt_below
+        if kept == 0 or near_edge:
+            return False
+        return not (db > 0.0 and (confidence < db or strayed) and not self._goes_on(a, index))
+
+    cdef inline void _settle_point(self, Py_ssize_t a, Py_ssize_t kept, double confidence,
+                                   bint strayed, const double[:, :, ::1] templates,
+                                   double[:, :, ::1] fresh) noexcept nogil:
+        """Point a's state for a common frame: a match ends its predicted
+        frames and, where it is sure again, its doubt; a point not searched
+        keeps its template (``templates[a]`` into ``fresh[a]``)."""
+        cdef double db = self.doubt_below
+        cdef Py_ssize_t k, c
+        if kept > 0:
+            self.n_predicted[a] = 0
+            if db > 0.0 and not (confidence < db or strayed):
+                self.doubted[a] = 0
+        else:
+            for k in range(templates.shape[1]):
+                for c in range(templates.shape[2]):
+                    fresh[a, k, c] = templates[a, k, c]
+
     cdef _kernel(self, frame, const double[:, :, ::1] templates, const double[:, :, ::1] hist,
                  double[:, :, ::1] rows, Py_ssize_t[::1] n_keep, Py_ssize_t[::1] best,
                  double[:, :, ::1] fresh, Py_ssize_t[::1] n_region, double[::1] phi_max,
@@ -1971,22 +2009,6 @@ cdef class _FrameBatch:
         self.near_edge = empty(n, np.uint8)
 
 
-cdef bint _history_fits(const double[:, :, ::1] history, const Py_ssize_t[::1] depth,
-                        const unsigned char[::1] searched) noexcept nogil:
-    """:func:`_check_history`'s test, without raising."""
-    cdef Py_ssize_t a, k, c, m = history.shape[1]
-    for a in range(history.shape[0]):
-        if not searched[a]:
-            continue
-        if not 1 <= depth[a] <= m:
-            return False
-        for k in range(m - depth[a], m):
-            for c in range(2):
-                if not (isfinite(history[a, k, c]) and fabs(history[a, k, c]) <= MAX_COORDINATE):
-                    return False
-    return True
-
-
 cdef Py_ssize_t _settle_frames(LeanStep ls, const pixel_t[:, ::1] frame0, list frames,
                                const double[:, :, ::1] templates,
                                const signed char[::1] last_status,
@@ -1997,9 +2019,8 @@ cdef Py_ssize_t _settle_frames(LeanStep ls, const pixel_t[:, ::1] frame0, list f
     settled."""
     cdef StepSettings* s = &ls.config.s
     cdef Py_ssize_t n = ls.n, wv = ls.wv, wu = ls.wu, u = wu // 2, v = wv // 2
-    cdef Py_ssize_t count = len(frames), f = 0, a, k, c, mf, now
+    cdef Py_ssize_t count = len(frames), f = 0, a, mf, now, unfit_row
     cdef Py_ssize_t side = 2 * s.anchor_radius + 1, bw_max, bh_max
-    cdef double db = ls.doubt_below
     cdef bint common, has_earlier = ls.earlier_anchors is not None
     # A fan's search box is at most 2 R + 2 pixels wide before the window's
     # margins (the scan's span and the vertex): scratch for the largest, so
@@ -2024,7 +2045,7 @@ cdef Py_ssize_t _settle_frames(LeanStep ls, const pixel_t[:, ::1] frame0, list f
         f6 = frames[6]
     cdef const double[:, :, ::1] tmpl_now = templates
     cdef const signed char[::1] before = last_status
-    cdef double[:, :, ::1] hist
+    cdef double[:, :, ::1] hist, fresh_now
     cdef Fan* fans = <Fan*>malloc(n * sizeof(Fan))
     cdef double* previous = <double*>malloc(2 * n * sizeof(double))
     if fans == NULL or previous == NULL:
@@ -2055,7 +2076,7 @@ cdef Py_ssize_t _settle_frames(LeanStep ls, const pixel_t[:, ::1] frame0, list f
                 hist = ls.hist[:, 3 - mf:, :]
                 for a in range(n):
                     ls.depth[a] = min(max(_since(now, ls.history_from[a]), 1), 3)
-                if not _history_fits(hist, ls.depth, ls.active):
+                if _unfit_history(hist, ls.depth, ls.active, &unfit_row) >= 0:
                     break               # (run raises for it)
                 # The step, as _step_core's with one chunk.
                 bw_max = side + 2 * u
@@ -2083,28 +2104,19 @@ cdef Py_ssize_t _settle_frames(LeanStep ls, const pixel_t[:, ::1] frame0, list f
                         if searches_due and _since(now, ls.searched_at[a]) >= ls.search_gap[a]:
                             common = False
                             break
-                    elif b.n_keep[f, a] == 0 or b.near_edge[a]:
-                        common = False
-                        break
-                    elif db > 0.0 and (b.confidence[a] < db or off[a]) \
-                            and not ls._goes_on(a, now):
+                    elif not ls._keeps_common(a, b.n_keep[f, a], b.near_edge[a],
+                                              b.confidence[a], off[a], now):
                         common = False
                         break
                 if not common:
                     break
                 # Settled, as run settles it.
+                fresh_now = b.fresh[f]
                 for a in range(n):
-                    if b.n_keep[f, a] > 0:
-                        b.status[f, a] = ls.tracked_status
-                        ls.n_predicted[a] = 0
-                        if db > 0.0 and not (b.confidence[a] < db or off[a]):
-                            ls.doubted[a] = 0
-                    else:
-                        b.status[f, a] = before[a]
-                        for k in range(wv):
-                            for c in range(wu):
-                                b.fresh[f, a, k, c] = tmpl_now[a, k, c]
-                tmpl_now = b.fresh[f]
+                    b.status[f, a] = ls.tracked_status if b.n_keep[f, a] > 0 else before[a]
+                    ls._settle_point(a, b.n_keep[f, a], b.confidence[a], off[a], tmpl_now,
+                                     fresh_now)
+                tmpl_now = fresh_now
                 before = b.status[f]
                 # The next frame's history: this one's tracking positions last.
                 for a in range(n):

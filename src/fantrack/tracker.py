@@ -385,6 +385,16 @@ class Tracker:
         found[points] = self._recovery.neighbours.strayed(points, record, index)
         return found
 
+    def _settles_several(self):
+        """Whether runs of common frames can go to one compiled call
+        (:meth:`_settle_common`): a compiled lean step, no bodies, a frame's
+        smoothing independent of the points (none, or float frames, smoothed
+        whole) and a step in one thread (fewer than its split's points)."""
+        prep = self._prep
+        return (self._lean is not None and self._bodies is None
+                and not (prep.sigma > 0 and prep.dtype.kind != "f")
+                and threads.step_threads(len(self._points.active)) == 1)
+
     def _frames_to_read(self):
         """How many frames the batch call should read before taking them
         (:meth:`_advance_frames`): up to and including the next frame in
@@ -392,7 +402,7 @@ class Tracker:
         the frames between tests), at most the compiled call's
         ``max_frames`` + 1; 1 when frames cannot be settled several at a
         time."""
-        if self._lean is None or self._bodies is not None:
+        if not self._settles_several():
             return 1
         index, most = len(self._history), self._lean.max_frames
         known = self._recovery.neighbours.known
@@ -423,16 +433,12 @@ class Tracker:
     def _settle_common(self, frames, start):
         """Settle ``frames[start:]`` from the first while each is a common frame
         (``LeanStep.run_frames``): how many it settled (0 where it cannot:
-        frames smoothed around the points, steps in several threads, a
-        smoothing pending, a test of the neighbours due, a frame missing or
-        refused, which :meth:`_advance` then takes)."""
-        if self._lean is None or self._bodies is not None or self._schedule.pending:
+        not :meth:`_settles_several`, a smoothing pending, a test of the
+        neighbours due, a frame missing or refused, which :meth:`_advance`
+        then takes)."""
+        if self._schedule.pending or not self._settles_several():
             return 0
         pts, prep = self._points, self._prep
-        if prep.sigma > 0 and prep.dtype.kind != "f":
-            return 0                   # (smoothed only around the points: each frame needs the last)
-        if threads.step_threads(len(pts.active)) != 1:
-            return 0
         index = len(self._history)
         strayed = self._recovery.neighbours.known(index)
         if strayed is None:
