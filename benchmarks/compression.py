@@ -9,7 +9,7 @@
 Each synthetic suite condition is written to an .mp4 with OpenCV's ``mp4v``
 and (through PyAV, whose wheels bundle FFmpeg) with H.264 (``libx264``, by
 default at its own default quality, CRF 23), read back with
-``fantrack.sources.open_frames`` as a user's video would be, and tracked from
+``fantrack.io.sources.open_frames`` as a user's video would be, and tracked from
 the same true start points as the raw frames.
 Prints delta_avg of the raw frames and of each encoding (report seeds never
 tuned on), the difference per condition, and the presmoothing each run chose.
@@ -30,7 +30,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import fantrack  # noqa: E402
 import peers  # noqa: E402
 from fantrack.metrics import point_errors, summary  # noqa: E402
-from fantrack.sources import open_frames  # noqa: E402
+from fantrack.io.sources import open_frames  # noqa: E402
 import suite  # noqa: E402
 
 FPS = 100.0

@@ -3,7 +3,7 @@
     python benchmarks/fit_confidence.py            # fit, print coefficients, report
     python benchmarks/fit_confidence.py --report   # only report the model in the code
 
-The model (fantrack.confidence): for matched points, a logistic regression of
+The model (fantrack.method.confidence): for matched points, a logistic regression of
 "within 4 px of the truth" on the likeness to the references and Phi; constants
 for predicted, re-acquired, and matched points whose likeness was not measured.
 Each constant is the fraction of such point-frames within 4 px.
@@ -22,7 +22,8 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import fantrack  # noqa: E402
-from fantrack import Status, confidence  # noqa: E402
+from fantrack import Status  # noqa: E402
+from fantrack.method import confidence
 from fantrack.metrics import auroc, point_errors, reliability  # noqa: E402
 import suite  # noqa: E402
 

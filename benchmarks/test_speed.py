@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import fantrack
-from fantrack import motion
-from fantrack.similarity import cut_template, phi_patch
+from fantrack.method import motion
+from fantrack.method.similarity import cut_template, phi_patch
 
 import compression
 import peers
@@ -53,7 +53,7 @@ SEVEN_PLACES = [(70, 60), (300, 90), (450, 200), (130, 260), (256, 256), (380, 4
 def _step_case(half, n):
     """The compiled frame step of n points (the fan case's motion, 4 px/frame to the
     right; one point at the fan case's place, seven at SEVEN_PLACES), the anchor off."""
-    from fantrack.matching import CompiledMatcher
+    from fantrack.matching.engines import CompiledMatcher
     frame, _, _ = _fan_case(half)
     places = [(256, 256)] if n == 1 else SEVEN_PLACES[:n]
     matcher = CompiledMatcher(fantrack.Params(u=half, v=half, anchor_threshold=1.0))
@@ -117,7 +117,7 @@ def runner_steps(runner300):
     replay reads frames out of cache as tracking does. Captured with the
     tracker judging every frame itself (``step_points`` each frame): its
     compiled common frame (``_ncc.LeanStep``) runs the same steps."""
-    from fantrack import matching
+    from fantrack.matching import engines as matching
     frames, truth = runner300
     calls, kernel = [], matching._ncc.step_points
 
@@ -335,7 +335,7 @@ def test_video_decode_luma_only_pyav(benchmark, runner_video):
 
 
 def test_video_decode_and_track(benchmark, runner_video):
-    from fantrack.sources import open_frames
+    from fantrack.io.sources import open_frames
     path, truth = runner_video
     benchmark.group = "video 512x512 x 300"
     benchmark.extra_info.update(role="ours", point_frames=297 * 7)

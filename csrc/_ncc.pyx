@@ -9,7 +9,7 @@ window of a box), :func:`cut_patch` (a bilinear window cut), :func:`step_points`
 :class:`StepConfig`), :meth:`LeanStep.run` (a tracker's frame step, and its
 common frame settled) and :meth:`LeanStep.run_frames` (a run of common frames
 settled in one call). Everything below them is ``cdef`` and trusts them.
-The plain NumPy reading of the same steps is ``fantrack._reference``.
+The plain NumPy reading of the same steps is ``fantrack.matching._numpy_kernel``.
 """
 from libc.float cimport DBL_EPSILON
 from libc.math cimport (INFINITY, M_PI, NAN, ceil, cos, exp, fabs, floor, hypot, isfinite,
@@ -67,10 +67,10 @@ cdef double FLAT_DEVIATION = 1e-12
 cdef double TRUST = 1e8
 # Positions further out than this are refused: fan boxes are cast to integers.
 cdef double MAX_COORDINATE = 1e9
-# Displacements shorter than this count as "no motion" (fantrack.evaluation).
+# Displacements shorter than this count as "no motion" (fantrack.method.evaluation).
 cdef double ZERO_MOTION = 1e-9
 
-# Columns of step_points' N-set rows (as fantrack.history's): tracking x, y;
+# Columns of step_points' N-set rows (as fantrack.record's): tracking x, y;
 # reported x, y; Phi; F.
 cdef enum:
     _TX, _TY, _RX, _RY, _PHI, _SCORE, _ROW_WIDTH
@@ -87,7 +87,7 @@ cdef struct StepSettings:
     double anchor_threshold
     Py_ssize_t n_max, anchor_radius
     int subpixel
-    # The confidence model (fantrack.confidence.COEFFICIENTS): intercept,
+    # The confidence model (fantrack.method.confidence.COEFFICIENTS): intercept,
     # weight of reference_phi, weight of Phi.
     double c0, c_ref, c_phi
 
@@ -113,7 +113,7 @@ cdef class StepConfig:
     Keyword arguments are the :class:`fantrack.Params` fields of the same
     names (``v0`` resolved: ``Params.speed_scale``); ``subpixel`` is 'off',
     'report' or 'track'; ``confidence`` is the logistic model's three
-    coefficients (``fantrack.confidence.COEFFICIENTS``: intercept, weight of
+    coefficients (``fantrack.method.confidence.COEFFICIENTS``: intercept, weight of
     the reference likeness, weight of Phi).
     """
 
@@ -562,7 +562,7 @@ def ncc_map(const double[:, :, ::1] references, const pixel_t[:, ::1] box,
     mean (once, whichever references follow); each reference's cross sums and
     NCC are then formed a row of windows at once (the vector normalisation,
     the same bits as one window at a time). The wide searches of
-    ``fantrack.reacquire`` run on it.
+    ``fantrack.tracking.reacquire`` run on it.
     """
     cdef Py_ssize_t K = references.shape[0], wv = references.shape[1]
     cdef Py_ssize_t wu = references.shape[2], H = box.shape[0], W = box.shape[1]
@@ -667,7 +667,7 @@ cdef Fan _fan_layout(double px, double py, double mx, double my, double beta, do
                      Py_ssize_t u, Py_ssize_t v, Py_ssize_t width,
                      Py_ssize_t height) noexcept nogil:
     """The fan with vertex (px, py) aimed at (mx, my), as
-    ``fantrack.motion.fan_region`` defines it."""
+    ``fantrack.method.motion.fan_region`` defines it."""
     cdef Fan fan
     cdef double r = radius if radius > 0.0 else 0.0
     cdef double ax = mx - px, ay = my - py, length = sqrt(ax * ax + ay * ay)
@@ -942,7 +942,7 @@ cdef inline double _parabola(double fm, double f0, double fp) noexcept nogil:
 
 cdef inline double _score(double p1x, double p1y, double pkx, double pky, double qx, double qy,
                           double phi, const StepSettings* s) noexcept nogil:
-    """F of candidate q (SPEC C, all four cases; fantrack.evaluation.evaluate)."""
+    """F of candidate q (all four cases; fantrack.method.evaluation.evaluate)."""
     cdef double sx = pkx - p1x, sy = pky - p1y, tx = qx - pkx, ty = qy - pky
     cdef double d1 = hypot(sx, sy), d2 = hypot(tx, ty)
     if d1 > ZERO_MOTION:
@@ -987,7 +987,7 @@ cdef Fan _predicted_fan(const double[:, ::1] history, const StepSettings* s, Py_
                         Py_ssize_t v, Py_ssize_t width, Py_ssize_t height,
                         double* previous) noexcept nogil:
     """Prediction and fan of one point from its last 1-3 positions (oldest
-    first): P', P'', M, the speed, beta and R (SPEC A). ``previous`` gets
+    first): P', P'', M, the speed, beta and R (the fan). ``previous`` gets
     P_{k-1} (P_k itself when there is one position)."""
     cdef Py_ssize_t depth = history.shape[0]
     cdef double pkx = history[depth - 1, 0], pky = history[depth - 1, 1]
@@ -1026,7 +1026,7 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
                 const double[:, :, :, ::1] earlier_anchors=None,
                 const double[:, :, ::1] earlier_offsets=None,
                 const Py_ssize_t[::1] earlier_counts=None):
-    """One frame's step for A points in one call, as ``fantrack._reference``
+    """One frame's step for A points in one call, as ``fantrack.matching._numpy_kernel``
     spells it out: prediction, fan, search, adaptive N, sub-pixel refinement,
     evaluation F, choice, anchor pull, the next window; and the chosen
     candidate's fields as a frame's record holds them, with its confidence.
@@ -1070,7 +1070,7 @@ def step_points(StepConfig config, const double[:, :, ::1] templates,
     confidence : (A,), written
         The confidence model's probability that the chosen point lies within
         4 px of the truth, from ``reference_phi`` and ``phi`` (NaN where
-        n_keep is 0; ``fantrack.confidence.point_confidence``).
+        n_keep is 0; ``fantrack.method.confidence.point_confidence``).
     near_edge : (A,) uint8, written
         1 where the chosen tracking position lies within 1 px of the border of
         where windows fit (where a point leaving the frame is pinned), else 0.
@@ -1314,7 +1314,7 @@ cdef void _step_all(const StepSettings* s, const double[:, :, ::1] templates,
                             neigh, tmpl, isum, isq, vals, cross, scanned, runs, norm)
         n_region[a] = found.n_region
         phi_max[a] = found.phi_max
-        # N = 1 + floor(theta / Phi_max^4), at most n_max (SPEC B).
+        # N = 1 + floor(theta / Phi_max^4), at most n_max.
         q4 = pow(found.phi_max if found.phi_max > 0.0 else 0.0, 4.0)
         n_adaptive = min(<double>s.n_max, 1.0 + floor(s.theta / q4)) if q4 > 0.0 \
             else <double>s.n_max
@@ -1449,7 +1449,7 @@ def simd_path():
     """The instruction-set path the NCC cross sums take here: 'avx2',
     'avx512' or 'sse2' on x86-64 ('baseline' elsewhere), the first of
     :func:`simd_paths` unless :func:`use_simd_path` chose another. Every path
-    gives the same bits (``fantrack.simd``)."""
+    gives the same bits (``fantrack.matching.simd``)."""
     return ft_cross_isa().decode()
 
 
@@ -1480,7 +1480,7 @@ def use_simd_path(str name):
 
 def full_range_luma(const unsigned char[:, ::1] rows, unsigned char[:, ::1] out):
     """Limited-range ("TV", 16-235) 8-bit luma stretched to full range
-    (0-255) over ``out``'s shape, as ``fantrack.sources`` defines the stretch
+    (0-255) over ``out``'s shape, as ``fantrack.io.video`` defines the stretch
     (``csrc/luma.h``). ``rows`` may be wider and taller than ``out`` (a
     decoded plane, rows a line size apart)."""
     cdef Py_ssize_t h = out.shape[0], w = out.shape[1], j
@@ -1526,7 +1526,7 @@ cdef class LeanStep:
     tracked_status : int
         The status code of a matched point (``Status.TRACKED``).
     record_type, nsets_type, outcome_type : type
-        ``fantrack.history.FrameRecord``, ``fantrack.history.NSets`` and
+        ``fantrack.record.FrameRecord``, ``fantrack.record.NSets`` and
         ``fantrack.matching.StepOutcome``, which it makes.
     """
 
@@ -1673,7 +1673,7 @@ cdef class LeanStep:
 
         Parameters
         ----------
-        pts : fantrack.pointstate.PointStates
+        pts : fantrack.tracking.pointstate.PointStates
             Read; changed only for a common frame.
         tracked : list of ndarray, each shape (J, 2)
             The tracking positions (x, y) of the last m = 1..3 frames, oldest

@@ -19,10 +19,16 @@ from playwright.sync_api import sync_playwright
 
 from fantrack import synthetic
 from fantrack.cli import main
-from fantrack.reviewserver import ReviewServer
-from fantrack.reviewsession import ReviewSession
+from fantrack.review.server import ReviewServer
+from fantrack.review.session import ReviewSession
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def frame_drawn(page):
+    """Wait until the frame on the page has its picture, and it is drawn."""
+    page.wait_for_function("window.fantrackReview.frameLoaded", timeout=60_000)
+    page.wait_for_timeout(300)
 
 
 def wait(page, version):
@@ -69,7 +75,7 @@ def shoot(chromium):
                 if x is not None and ((x - truth[frame, wrist, 0]) ** 2
                                       + (y - truth[frame, wrist, 1]) ** 2) > 16:
                     break
-            page.wait_for_timeout(400)
+            frame_drawn(page)
             page.screenshot(path=os.path.join(HERE, "review.png"))
             shown = page.evaluate(f"window.fantrackReview.tracks[{wrist}]")
             (sx, sy), (ex, ey) = (page.evaluate(f"window.fantrackReview.screenOf({x}, {y})")
@@ -83,7 +89,7 @@ def shoot(chromium):
             page.keyboard.press("f")
             wait(page, version)
             page.keyboard.press("Shift+ArrowRight")
-            page.wait_for_timeout(400)
+            frame_drawn(page)
             page.screenshot(path=os.path.join(HERE, "review-retracked.png"))
 
         placing = ReviewSession.of_input(os.path.join(run, "input.mkv"),
@@ -92,7 +98,7 @@ def shoot(chromium):
             for x, y in truth[0][:4]:
                 sx, sy = page.evaluate(f"window.fantrackReview.screenOf({x}, {y})")
                 page.mouse.click(sx, sy)
-            page.wait_for_timeout(400)
+            frame_drawn(page)
             page.screenshot(path=os.path.join(HERE, "review-place.png"))
     finally:
         shutil.rmtree(work, ignore_errors=True)

@@ -8,7 +8,7 @@ import numpy as np
 
 from fantrack import Result, Status, synthetic
 from fantrack.cli import main
-from fantrack.export import write_outputs
+from fantrack.io.export import write_outputs
 
 SLIP_POINT = "ankle"
 SLIP_AT = 24

@@ -9,7 +9,7 @@ import pytest
 import fantrack
 from fantrack import synthetic
 from fantrack.cli import main
-from fantrack.pointfiles import write_points_json
+from fantrack.io.pointfiles import write_points_json
 
 
 @pytest.fixture(scope="module")

@@ -59,7 +59,7 @@ def test_the_compression_benchmark_reads_back_every_frame_in_place(codec, tmp_pa
     """benchmarks/compression.py's encoders: every frame comes back through
     open_frames, each nearer its own raw frame than either neighbour."""
     import compression
-    from fantrack.sources import open_frames
+    from fantrack.io.sources import open_frames
     frames, _, _ = suite.runner_case("plain", 10)
     frames = frames[:12]
     path = str(tmp_path / f"clip-{codec}.mp4")

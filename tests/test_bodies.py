@@ -1,4 +1,4 @@
-"""A group followed as one turning body (fantrack.bodies): its pose against a
+"""A group followed as one turning body (fantrack.tracking.bodies): its pose against a
 synthetic animal with known motion, the references it turns, the places it
 holds its members to, and what it does to tracking."""
 import math
@@ -9,10 +9,10 @@ import pytest
 
 import fantrack
 from fantrack import Params, synthetic, track
-from fantrack.bodies import BODY_SURE, TEMPLATES_KEPT, Body
+from fantrack.tracking.bodies import BODY_SURE, TEMPLATES_KEPT, Body
 from fantrack.metrics import point_errors
-from fantrack.reacquire import nearest_alike
-from fantrack.references import context_bank, reference_bank, turned_bank
+from fantrack.tracking.reacquire import nearest_alike
+from fantrack.method.references import context_bank, reference_bank, turned_bank
 
 
 def _truth_pose(seq, t):

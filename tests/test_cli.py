@@ -11,7 +11,8 @@ import pytest
 
 import fantrack
 from fantrack import synthetic
-from fantrack.cli import Progress, main
+from fantrack.cli import main
+from fantrack.progress import Progress
 from fantrack.result import Result
 
 # The project's shared footage lies beside the repository (never copied into it).
@@ -276,12 +277,12 @@ def test_console_script_and_module_run_without_traceback(tmp_path):
                              capture_output=True, text=True)
     # (A fresh process's count: the cores, or OMP_NUM_THREADS, which Dask's
     # tests leave set in this one's environment.)
-    n = fantrack.threads._default_count()
+    n = fantrack.matching.threads._default_count()
     assert version.returncode == 0
     assert version.stdout.strip() == (f"fantrack {fantrack.__version__}; frame step in up to "
                                       f"{n} thread{'s' if n > 1 else ''} "
                                       f"(OpenMP; 16 points or more each); "
-                                      f"{fantrack.simd.describe()}")
+                                      f"{fantrack.matching.simd.describe()}")
 
 
 def test_progress_bar_text_and_quiet_off_a_terminal():
@@ -374,7 +375,7 @@ def test_a_bad_option_exits_2_before_any_frame_is_tracked_and_writes_nothing(
     seq, _ = small_run
     np.save(tmp_path / "frames.npy", seq.frames)       # a .npy has no frame rate of its own
     init = _init_json(tmp_path, seq)
-    monkeypatch.setattr("fantrack.cli.track", lambda *a, **k: pytest.fail("tracking started"))
+    monkeypatch.setattr("fantrack.run.track", lambda *a, **k: pytest.fail("tracking started"))
     out = tmp_path / "o"
     code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init", init, "--out", out,
                         "--quiet", *extra)
@@ -390,7 +391,7 @@ def test_an_out_folder_that_cannot_be_written_exits_2_before_tracking(
     blocker = tmp_path / "taken"
     blocker.write_text("not a folder")
     out = blocker if where == "a file" else blocker / "run"
-    monkeypatch.setattr("fantrack.cli.track", lambda *a, **k: pytest.fail("tracking started"))
+    monkeypatch.setattr("fantrack.run.track", lambda *a, **k: pytest.fail("tracking started"))
     code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init",
                         _init_json(tmp_path, seq), "--out", out, "--quiet")
     assert code == 2 and "--out" in err, err
@@ -408,7 +409,7 @@ def test_high_speed_footage_plays_slowed_and_keeps_its_rate_for_kinematics(tmp_p
     info = json.loads((out / "result.json").read_text())
     assert info["fps"] == 1e6 and info["complete"] is True
     cap = cv2.VideoCapture(str(out / "overlay.mp4"))
-    assert cap.get(cv2.CAP_PROP_FPS) == pytest.approx(fantrack.export.OVERLAY_MAX_FPS)
+    assert cap.get(cv2.CAP_PROP_FPS) == pytest.approx(fantrack.io.export.OVERLAY_MAX_FPS)
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == len(seq.frames)
 
 
@@ -439,13 +440,13 @@ def test_ctrl_c_during_tracking_keeps_the_frames_done_and_exits_130(tmp_path, ca
                                                                     monkeypatch):
     seq, expected = small_run
     np.save(tmp_path / "frames.npy", seq.frames)
-    original = fantrack.cli.Progress.__call__
+    original = fantrack.progress.Progress.__call__
 
     def interrupted(self, frames_done):
         if frames_done == 8:
             raise KeyboardInterrupt          # what SIGINT raises in the main thread
         original(self, frames_done)
-    monkeypatch.setattr(fantrack.cli.Progress, "__call__", interrupted)
+    monkeypatch.setattr(fantrack.progress.Progress, "__call__", interrupted)
     out = tmp_path / "o"
     code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init",
                         _init_json(tmp_path, seq), "--out", out, "--quiet")
@@ -478,7 +479,7 @@ def test_a_bug_while_tracking_is_reported_as_internal_with_its_traceback_and_the
         tmp_path, capsys, small_run, monkeypatch):
     seq, _ = small_run
     np.save(tmp_path / "frames.npy", seq.frames)
-    from fantrack.preparation import FramePreparation
+    from fantrack.tracking.preparation import FramePreparation
     original = FramePreparation.prepare     # what every frame goes through, one or several at a time
 
     def buggy(self, frame, index):
@@ -542,12 +543,12 @@ def test_a_run_streams_its_frames_to_out_and_leaves_no_trace_of_it(tmp_path, cap
     (out / ".frames-999999999").mkdir()            # what a killed run left
     (out / ".frames-999999999" / "status.bin").write_bytes(b"\0" * 14)
     seen = {}
-    original = fantrack.cli.track
+    original = fantrack.run.track
 
     def watching(*a, **k):
         seen["store"] = k["store"]
         return original(*a, **k)
-    monkeypatch.setattr("fantrack.cli.track", watching)
+    monkeypatch.setattr("fantrack.run.track", watching)
     assert _run(capsys, "track", tmp_path / "frames.npy", "--init", _init_json(tmp_path, seq),
                 "--out", out, "--quiet", "--no-pictures")[0] == 0
     assert pathlib.Path(seen["store"]).parent == out
@@ -589,7 +590,7 @@ def test_bad_kinematics_options_exit_2_before_tracking(tmp_path, capsys, small_r
                                                        extra, message):
     seq, _ = small_run
     np.save(tmp_path / "frames.npy", seq.frames)
-    monkeypatch.setattr("fantrack.cli.track", lambda *a, **k: pytest.fail("tracking started"))
+    monkeypatch.setattr("fantrack.run.track", lambda *a, **k: pytest.fail("tracking started"))
     argv = ["track", str(tmp_path / "frames.npy"), "--init", str(_init_json(tmp_path, seq)),
             "--out", str(tmp_path / "o"), *extra]
     try:

@@ -10,9 +10,11 @@ import pytest
 
 import fantrack
 
-# Every module of the package but the compiled kernel and the script entry point.
-MODULES = sorted(m.name for m in pkgutil.iter_modules(fantrack.__path__)
-                 if m.name not in ("_ncc", "__main__"))
+# Every module of the package and its subpackages but the compiled kernel and
+# the script entry point, named from ``fantrack.`` on ("tracking.tracker").
+MODULES = sorted(m.name.removeprefix("fantrack.")
+                 for m in pkgutil.walk_packages(fantrack.__path__, "fantrack.")
+                 if m.name.rsplit(".", 1)[-1] not in ("_ncc", "__main__"))
 
 
 @pytest.mark.parametrize("name", MODULES)
@@ -33,10 +35,11 @@ def _public(module):
 
 def test_every_public_function_and_class_has_an_example():
     missing, count = [], 0
-    for name in (m for m in MODULES if not m.startswith("_")):   # private modules: no API
+    for name in (m for m in MODULES if not m.rsplit(".", 1)[-1].startswith("_")):  # private: no API
         module = importlib.import_module(f"fantrack.{name}")
         for item, obj in _public(module):
             count += 1
-            if "Examples\n" not in inspect.getdoc(obj) or ">>>" not in inspect.getdoc(obj):
+            doc = inspect.getdoc(obj) or ""
+            if "Examples\n" not in doc or ">>>" not in doc:
                 missing.append(f"{name}.{item}")
     assert count > 60 and not missing, missing

@@ -6,8 +6,8 @@ import pytest
 
 import fantrack
 from fantrack import Params, Status, synthetic
-from fantrack.ecosystem import write_dlc_h5, write_sleap_analysis_h5
-from fantrack.export import write_outputs
+from fantrack.io.ecosystem import write_dlc_h5, write_sleap_analysis_h5
+from fantrack.io.export import write_outputs
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +55,7 @@ def test_sleap_analysis_h5_reads_back_with_sleap_io(result, tmp_path):
 
 def test_without_the_formats_extra_the_files_are_not_written_and_result_json_says_why(
         result, tmp_path, monkeypatch):
-    monkeypatch.setattr("fantrack.ecosystem.missing_libraries",
+    monkeypatch.setattr("fantrack.io.ecosystem.missing_libraries",
                         lambda name: ["h5py"] if name.endswith("analysis.h5") else ["tables"])
     paths = write_outputs(tmp_path, result, None, source="test", pictures=False)
     names = {p.split("/")[-1] for p in paths}
@@ -66,7 +66,7 @@ def test_without_the_formats_extra_the_files_are_not_written_and_result_json_say
 
 def test_nwb_with_ndx_pose_reads_back_with_pynwb(result, tmp_path):
     from pynwb import NWBHDF5IO
-    from fantrack.ecosystem import write_nwb
+    from fantrack.io.ecosystem import write_nwb
     path = tmp_path / "points.nwb"
     write_nwb(path, result, "clip.mp4", fps=250.0, links=(("hip", "knee"), ("knee", "ankle")))
     with NWBHDF5IO(str(path), "r") as io:

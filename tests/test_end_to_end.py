@@ -39,7 +39,7 @@ def test_runner_accuracy_holds_its_measured_figures(runner_seq, backend):
 
 def test_the_papers_literal_method_drifts_where_the_defaults_do_not(runner_seq):
     """Params.literal(): 15x15 windows, T = 0.7, the paper's weights, whole pixels,
-    no anchor; the reading of SPEC the defaults were measured against."""
+    no anchor; the paper's method the defaults were measured against."""
     within4_literal = float(np.mean(_errors(runner_seq, Params.literal()) <= 4))
     within4_default = float(np.mean(_errors(runner_seq, Params()) <= 4))
     assert within4_literal == pytest.approx(LITERAL_4PX, abs=0.005)

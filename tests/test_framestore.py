@@ -1,4 +1,4 @@
-"""Frames by index (fantrack.framestore): the same frame k as tracking read,
+"""Frames by index (fantrack.io.framestore): the same frame k as tracking read,
 at once, in any order, from every kind of input."""
 import resource
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from fantrack import InputError, InputTypeError
-from fantrack.framestore import open_store
-from fantrack.sources import open_frames
+from fantrack.io.framestore import open_store
+from fantrack.io.sources import open_frames
 
 from test_sources import _numbered_frames, damaged_video
 

@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 import fantrack
-from fantrack._reference import ncc_reference
-from fantrack.confidence import COEFFICIENTS, point_confidence
-from fantrack.matching import StepOutcome
+from fantrack.matching._numpy_kernel import ncc_reference
+from fantrack.method.confidence import COEFFICIENTS, point_confidence
+from fantrack.matching.engines import StepOutcome
 
 DTYPES = [np.uint8, np.uint16, np.float32, np.float64]
 
@@ -147,8 +147,8 @@ def test_concurrent_calls_from_threads():
 
 @pytest.mark.parametrize("dtype", DTYPES)
 def test_sub_pixel_window_cut_matches_reference(dtype):
-    from fantrack._reference import cut_patch_reference
-    from fantrack.similarity import cut_template
+    from fantrack.matching._numpy_kernel import cut_patch_reference
+    from fantrack.method.similarity import cut_template
     rng = np.random.default_rng(3 + DTYPES.index(dtype))
     worst = 0.0
     for _ in range(100):
@@ -165,7 +165,7 @@ def test_sub_pixel_window_cut_matches_reference(dtype):
 
 
 def test_sub_pixel_cut_at_integer_positions_is_the_window():
-    from fantrack.similarity import cut_template
+    from fantrack.method.similarity import cut_template
     f = np.arange(100, dtype=np.uint8).reshape(10, 10)
     assert np.array_equal(cut_template(f, (4, 5), 2, 1), f[4:7, 2:7])
     # half-way between two columns: their mean
@@ -198,8 +198,8 @@ def test_kernel_fans_hold_the_same_pixels_as_the_numpy_fans():
     """The kernel's fan (its size, and every member where all of them are kept)
     against motion.fan_region, which is NumPy only: vertices anywhere, borders
     included, discs and narrow fans, one to three positions of history."""
-    from fantrack import motion
-    from fantrack._reference import ncc_patch_reference
+    from fantrack.method import motion
+    from fantrack.matching._numpy_kernel import ncc_patch_reference
     rng = np.random.default_rng(11)
     whole = 0
     for case in range(300):
@@ -236,7 +236,7 @@ def test_frame_step_matches_the_numpy_reference_step():
     """step_points (the whole frame step of A points in one call) against
     _reference.step_point_reference, which shares no code with it: prediction,
     fan, NCC, adaptive N, parabola, F, choice, anchor, the next window."""
-    from fantrack._reference import cut_patch_reference, step_point_reference
+    from fantrack.matching._numpy_kernel import cut_patch_reference, step_point_reference
     rng = np.random.default_rng(17)
     anchored = edges = 0
     for case in range(150):
@@ -310,7 +310,7 @@ def test_anchor_reference_on_a_known_shift():
     """The reference's anchor pull on a blob moved by a known amount: the pixel, the
     parabola's refinement towards the true sub-pixel spot, the threshold, the reach."""
     import cv2
-    from fantrack._reference import anchor_pull_reference
+    from fantrack.matching._numpy_kernel import anchor_pull_reference
     base = np.zeros((40, 40))
     base[20, 20] = 255.0
     base = cv2.GaussianBlur(base, (0, 0), 1.5)
@@ -496,7 +496,7 @@ def test_step_points_skips_points_not_searched_and_reads_only_their_depth():
     assert np.array_equal(arrays["tracked"][2], alone["tracked"][0])
     # And the two engines agree on it.
     from fantrack import Params
-    from fantrack.matching import CompiledMatcher, ReferenceMatcher
+    from fantrack.matching.engines import CompiledMatcher, ReferenceMatcher
     step_args = [arrays[k] for k in ("templates", "anchors", "anchor_offsets", "references",
                                      "frame", "history")]
     kw = dict(depth=arrays["depth"], searched=arrays["searched"].astype(bool))

@@ -10,7 +10,7 @@ import numpy as np
 from hypothesis import HealthCheck, event, given, settings, strategies as st
 
 from fantrack import _ncc
-from fantrack.confidence import COEFFICIENTS
+from fantrack.method.confidence import COEFFICIENTS
 
 EXAMPLES = int(os.environ.get("FANTRACK_FUZZ_EXAMPLES", "300"))
 SETTINGS = settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
@@ -194,8 +194,8 @@ _COUNTERS = st.one_of(st.integers(-3, 60), st.sampled_from([2 ** 62, -(2 ** 62),
 @SETTINGS
 @given(frame=frames(), data=st.data())
 def test_lean_step_never_crashes(frame, data):
-    from fantrack.history import FrameRecord, NSets
-    from fantrack.matching import StepOutcome
+    from fantrack.record import FrameRecord, NSets
+    from fantrack.matching.engines import StepOutcome
     config = _config(data.draw)
     spoil = _spoil(data, ["count", "window", "tracked", "depth", "status", "strayed", "dtype",
                           "earlier", "references"])

@@ -6,10 +6,11 @@ import pytest
 from hypothesis import assume, given, settings, strategies as st
 
 import fantrack
-from fantrack import _ncc, motion
-from fantrack.confidence import COEFFICIENTS
-from fantrack.matching import StepOutcome
-from fantrack._reference import (FLAT_DEVIATION, anchor_match_reference, cut_patch_reference,
+from fantrack import _ncc
+from fantrack.method import motion
+from fantrack.method.confidence import COEFFICIENTS
+from fantrack.matching.engines import StepOutcome
+from fantrack.matching._numpy_kernel import (FLAT_DEVIATION, anchor_match_reference, cut_patch_reference,
                                  ncc_patch_reference, step_point_reference)
 
 DTYPES = ("uint8", "uint16", "float32", "float64")

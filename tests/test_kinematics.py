@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from fantrack.kinematics import butterworth_lowpass, derivatives, joint_angle, runs_of_finite
+from fantrack.io.kinematics import butterworth_lowpass, derivatives, joint_angle, runs_of_finite
 
 
 def _amplitude(y, t, f):
@@ -94,7 +94,7 @@ def _noisy_motion(noise, fs=200.0, seconds=3.0, seed=0):
 
 
 def test_residual_analysis_chooses_a_cutoff_above_the_motion_and_below_the_noise():
-    from fantrack.kinematics import residual_cutoff
+    from fantrack.io.kinematics import residual_cutoff
     clean, noisy = _noisy_motion(noise=1.0)
     cutoff, (candidates, residuals, noise_level) = residual_cutoff(noisy, 200.0)
     assert 4.0 < cutoff < 25.0, cutoff                  # the motion reaches 4 Hz
@@ -110,7 +110,7 @@ def test_residual_analysis_chooses_a_cutoff_above_the_motion_and_below_the_noise
 
 # --------------------------------------------------------------------- gap filling
 def test_short_gaps_are_filled_by_a_cubic_and_flagged_long_and_end_gaps_are_not():
-    from fantrack.kinematics import fill_gaps
+    from fantrack.io.kinematics import fill_gaps
     t = np.arange(30, dtype=float)
     cubic = 0.01 * t ** 3 - 0.2 * t ** 2 + t
     pos = np.stack([cubic, 2 * cubic], axis=1)[:, None, :]      # (T, 1 point, x y)

@@ -8,9 +8,9 @@ import pytest
 
 import fantrack
 from fantrack import Params, Status, Tracker, synthetic
-from fantrack.history import FrameRecord, NSets
-from fantrack.matching import StepOutcome, make_matcher
-from fantrack.pointstate import PointStates
+from fantrack.record import FrameRecord, NSets
+from fantrack.matching.engines import StepOutcome, make_matcher
+from fantrack.tracking.pointstate import PointStates
 
 DTYPES = (np.uint8, np.uint16, np.float32, np.float64)
 

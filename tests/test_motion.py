@@ -88,7 +88,7 @@ def test_fan_region_excludes_pixels_whose_window_leaves_the_image():
 
 
 def test_parabola_offset():
-    from fantrack.subpixel import parabola_offset
+    from fantrack.method.subpixel import parabola_offset
     # samples of f(x) = 1 - (x - 0.3)^2 at -1, 0, 1: vertex at 0.3
     f = lambda x: 1 - (x - 0.3) ** 2
     assert parabola_offset([f(-1)], [f(0)], [f(1)])[0] == pytest.approx(0.3)

@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 
 import fantrack
-from fantrack import _ncc, reacquire, simd
-from fantrack._reference import ncc_map_reference
-from fantrack.matching import make_matcher
-from fantrack.similarity import ncc_map, phi_patch
+from fantrack import _ncc
+from fantrack.tracking import reacquire
+from fantrack.matching import simd
+from fantrack.matching._numpy_kernel import ncc_map_reference
+from fantrack.matching.engines import make_matcher
+from fantrack.method.similarity import ncc_map, phi_patch
 
 DTYPES = (np.uint8, np.uint16, np.float32, np.float64)
 

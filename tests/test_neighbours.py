@@ -5,9 +5,9 @@ import pytest
 
 import fantrack
 from fantrack import Params, synthetic
-from fantrack.confidence import confidence, confidence_of
-from fantrack.history import FrameRecord
-from fantrack.neighbours import CHECK_EVERY, NEIGHBOUR_CONFIDENT, Neighbours
+from fantrack.method.confidence import confidence, confidence_of
+from fantrack.record import FrameRecord
+from fantrack.tracking.neighbours import CHECK_EVERY, NEIGHBOUR_CONFIDENT, Neighbours
 from fantrack.status import Status
 
 # Four points: a square's corners 10 px apart and one 30 px off to the right.

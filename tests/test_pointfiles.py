@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 
-from fantrack.pointfiles import read_points, write_points_json
+from fantrack.io.pointfiles import read_points, write_points_json
 
 
 def _write(path, text):
@@ -67,7 +67,7 @@ def test_missing_points_file(tmp_path):
 
 
 def test_groups_come_from_a_group_column(tmp_path):
-    from fantrack.pointfiles import read_groups
+    from fantrack.io.pointfiles import read_groups
     path = tmp_path / "points.csv"
     path.write_text("frame,point,x,y,group\n0,head,10,20,fly1\n0,thorax,12,30,fly1\n"
                     "0,leg,15,35,fly2\n0,leg2,18,38,fly2\n0,wing,40,40,\n"
@@ -83,7 +83,7 @@ def test_groups_come_from_a_group_column(tmp_path):
 
 
 def test_links_come_from_a_link_column(tmp_path):
-    from fantrack.pointfiles import read_links
+    from fantrack.io.pointfiles import read_links
     path = tmp_path / "p.csv"
     path.write_text("frame,point,x,y,link\n0,hip,10,20,knee\n0,knee,12,30,hip; ankle\n"
                     "0,ankle,40,40,\n1,knee,13,30,ankle\n")
@@ -95,7 +95,7 @@ def test_links_come_from_a_link_column(tmp_path):
 
 def test_a_json_points_file_may_carry_groups_and_links(tmp_path):
     import json
-    from fantrack.pointfiles import read_groups, read_links
+    from fantrack.io.pointfiles import read_groups, read_links
     path = tmp_path / "p.json"
     path.write_text(json.dumps({"points": {"hip": [10, 20], "knee": [[12, 30]], "ankle": [40, 40]},
                                 "groups": [["hip", "knee", "ankle"]],

@@ -1,5 +1,5 @@
 """The presmoothing decision's statistics against plain whole-frame
-computations of the same definitions (``fantrack.prefilter`` measures them on
+computations of the same definitions (``fantrack.tracking.prefilter`` measures them on
 patches cut from the frame, for speed on large frames and many points)."""
 import math
 
@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from fantrack import prefilter
+from fantrack.tracking import prefilter
 
 MASK = np.array([[1.0, -2.0, 1.0], [-2.0, 4.0, -2.0], [1.0, -2.0, 1.0]])
 MAD_TO_SIGMA = 1.0 / (0.6745 * 6.0)

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 import fantrack
-from fantrack import prefilter
-from fantrack.matching import CompiledMatcher, ReferenceMatcher
-from fantrack.preparation import MatchedFrame
-from fantrack.similarity import kernel_frame
+from fantrack.tracking import prefilter
+from fantrack.matching.engines import CompiledMatcher, ReferenceMatcher
+from fantrack.tracking.preparation import MatchedFrame
+from fantrack.method.similarity import kernel_frame
 
 
 def _grey(rng, shape, dtype):

@@ -233,7 +233,7 @@ def test_a_link_finds_a_point_its_own_motion_lost(backend):
 
 
 def test_a_point_placed_again_keeps_its_earlier_windows_newest_last():
-    from fantrack.pointstate import EARLIER_ANCHORS, PointStates
+    from fantrack.tracking.pointstate import EARLIER_ANCHORS, PointStates
     start = np.stack([np.full((3, 3), 1.0), np.full((3, 3), 2.0)])
     pts = PointStates(start, np.array([(0.1, 0.2), (0.0, 0.0)]), np.zeros((2, 1, 3, 3)),
                       np.zeros((2, 1, 5, 5)))
@@ -263,9 +263,10 @@ def test_a_point_placed_again_keeps_its_earlier_windows_newest_last():
 
 
 def test_a_match_off_its_segment_length_is_doubtful():
-    from fantrack.history import FrameRecord, History
-    from fantrack.pointstate import PointStates
-    from fantrack.groups import Groups
+    from fantrack.tracking.history import History
+    from fantrack.record import FrameRecord
+    from fantrack.tracking.pointstate import PointStates
+    from fantrack.tracking.groups import Groups
     h = History(2, keep_nsets=1)
     h.append(FrameRecord.placed([(0.0, 0.0), (30.0, 0.0)]))
     pts = PointStates(np.zeros((2, 1, 1)), np.zeros((2, 2)), np.zeros((2, 1, 1, 1)),
@@ -341,8 +342,8 @@ def test_a_limb_that_starts_suddenly_is_found_by_the_coarse_level(backend, speed
     truth = [(30, 40)] * 6 + [(30 + speed * t, 40) for t in range(1, 6)]
     frames = moving_patch(truth, shape=(80, 30 + 5 * speed + 30))
     p = Params(presmooth=0.0, backend=backend)
-    from fantrack.recovery import LOST_BOX
-    assert LOST_BOX * p.reacquire_radius > fantrack.reacquire.COARSE_RADIUS
+    from fantrack.tracking.recovery import LOST_BOX
+    assert LOST_BOX * p.reacquire_radius > fantrack.tracking.reacquire.COARSE_RADIUS
     r = track(frames, [truth[0]], params=p)
     assert np.all(r.status[6:, 0] == Status.RECOVERED), r.status[:, 0]
     assert np.max(np.abs(r.points[:, 0] - np.array(truth))) < 0.6
@@ -355,14 +356,14 @@ def _texture(seed, shape=(300, 300), sigma=1.0):
 
 
 def _banks(frame, x, y):
-    from fantrack.references import context_bank, reference_bank
+    from fantrack.method.references import context_bank, reference_bank
     return (reference_bank(frame, frame[y - 4:y + 5, x - 4:x + 5], (x, y)),
             context_bank(frame, (x, y), 4, 4))
 
 
 @pytest.mark.parametrize("sigma", [0.5, 1.0, 1.5])
 def test_the_coarse_search_finds_what_the_full_search_finds_and_never_takes_a_miss(sigma):
-    from fantrack import reacquire
+    from fantrack.tracking import reacquire
     rng = np.random.default_rng(5)
     found = {"coarse": 0, "full": 0}
     for trial in range(50):
@@ -381,7 +382,7 @@ def test_the_coarse_search_finds_what_the_full_search_finds_and_never_takes_a_mi
 
 
 def test_two_copies_far_apart_in_a_wide_box_are_not_unique():
-    from fantrack import reacquire
+    from fantrack.tracking import reacquire
     frame = _texture(1)
     frame[196:213, 36:53] = frame[96:113, 96:113]      # a copy 60 px left, 100 px down
     refs, contexts = _banks(frame, 104, 104)
@@ -393,7 +394,9 @@ def test_contexts_are_made_when_first_needed_from_the_start_frame_as_it_was():
     # The wide search's contexts are left until a point needs them, then cut
     # from the start frame as it was when tracking began, even if the caller
     # has since written over their array.
-    from fantrack import matching, references, synthetic
+    from fantrack import synthetic
+    from fantrack.matching import engines as matching
+    from fantrack.method import references
     seq = synthetic.runner(length=5, seed=5)
     frames = seq.frames.copy()
     p = Params(presmooth=0.0)

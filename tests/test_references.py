@@ -3,7 +3,7 @@ import cv2
 import numpy as np
 import pytest
 
-from fantrack.references import ROTATIONS, _rotation_about, reference_bank
+from fantrack.method.references import ROTATIONS, _rotation_about, reference_bank
 
 
 def _opencv_rotation(cx, cy, angle, u, v):

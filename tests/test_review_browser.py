@@ -10,8 +10,8 @@ import shutil
 import numpy as np
 import pytest
 
-from fantrack.reviewserver import ReviewServer
-from fantrack.reviewsession import ReviewSession
+from fantrack.review.server import ReviewServer
+from fantrack.review.session import ReviewSession
 
 from review_runs import SLIP_AT, SLIP_POINT, slipped_run
 

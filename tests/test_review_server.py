@@ -1,4 +1,4 @@
-"""`fantrack review`'s HTTP server (fantrack.reviewserver): who may use it,
+"""`fantrack review`'s HTTP server (fantrack.review.server): who may use it,
 what each endpoint answers, and that no request, however malformed, is
 answered with a 500 or reaches outside the run folder."""
 import csv
@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from fantrack.reviewserver import MAX_BODY, ReviewServer
-from fantrack.reviewsession import ReviewSession
+from fantrack.review.server import MAX_BODY, ReviewServer
+from fantrack.review.session import ReviewSession
 
 from review_runs import SLIP_AT, SLIP_POINT, slipped_run
 

@@ -1,5 +1,5 @@
-"""The review's state (fantrack.reviewsession) and re-tracking
-(fantrack.retrack): changes, undo and redo, versions, saving, re-tracking
+"""The review's state (fantrack.review.session) and re-tracking
+(fantrack.tracking.retrack): changes, undo and redo, versions, saving, re-tracking
 against ground truth."""
 import csv
 import json
@@ -9,9 +9,12 @@ import numpy as np
 import pytest
 
 from fantrack import InputError, InputTypeError, Result, Status
-from fantrack.framestore import open_store
-from fantrack.retrack import REJOIN_FRAMES, apply_patch, result_arrays, result_from, retrack
-from fantrack.reviewsession import AUTOSAVE, Busy, Conflict, ReviewSession, flagged
+from fantrack.io.framestore import open_store
+from fantrack.tracking.retrack import REJOIN_FRAMES, apply_patch, result_arrays, result_from, retrack
+from fantrack.review.edits import Conflict
+from fantrack.review.files import AUTOSAVE
+from fantrack.review.flags import flagged
+from fantrack.review.session import Busy, ReviewSession
 
 from review_runs import SLIP_AT, SLIP_POINT, SLIP_PX, slipped_run, tracked_run
 
@@ -208,7 +211,7 @@ def test_an_autosave_older_than_the_run_is_left_alone(slipped):
 
 def test_a_busy_session_refuses_changes_until_its_job_ends(slipped, monkeypatch):
     import threading
-    import fantrack.reviewsession as rs
+    import fantrack.review.session as rs
     release = threading.Event()
     real = rs.retrack
 
@@ -349,7 +352,7 @@ def test_the_page_can_fetch_only_what_each_change_touched(slipped):
 
 
 def test_the_first_tracking_of_a_new_input_can_be_cancelled(tmp_path, monkeypatch):
-    import fantrack.reviewsession as rs
+    import fantrack.run as rs              # where every run's tracking is called
     from fantrack import synthetic
     seq = synthetic.runner(length=40, seed=9)
     np.save(tmp_path / "in.npy", seq.frames)

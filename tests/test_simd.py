@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 import fantrack
-from fantrack import _ncc, simd, synthetic
+from fantrack import _ncc, synthetic
+from fantrack.matching import simd
 from fantrack.metrics import point_errors
-from fantrack.confidence import COEFFICIENTS
-from fantrack.matching import CompiledMatcher, StepOutcome
+from fantrack.method.confidence import COEFFICIENTS
+from fantrack.matching.engines import CompiledMatcher, StepOutcome
 
 PATHS = simd.paths()
 
@@ -106,7 +107,7 @@ def test_use_path_names_what_is_allowed(restore_path):
 
 
 def _path_in_fresh_process(value):
-    return subprocess.run([sys.executable, "-c", "import fantrack; print(fantrack.simd.path())"],
+    return subprocess.run([sys.executable, "-c", "import fantrack; print(fantrack.matching.simd.path())"],
                           capture_output=True, text=True,
                           env={**os.environ, "FANTRACK_SIMD": value})
 
@@ -128,7 +129,7 @@ def test_every_fan_pixel_scores_as_the_single_window_ncc(restore_path, path, dty
     kept pixel's Phi against ncc_patch at that pixel, over a frame holding
     plain texture, a bright faint texture (window variances near the integral
     images' rounding: summed again) and a flat patch (Phi 0)."""
-    from fantrack.similarity import phi_patch
+    from fantrack.method.similarity import phi_patch
     rng = np.random.default_rng(11)
     tex = cv2.GaussianBlur(rng.uniform(0, 255, (80, 80)), (0, 0), 1.0)
     high = {np.uint8: 200.0, np.uint16: 65000.0, np.float64: 1e9}[dtype]
@@ -165,7 +166,7 @@ def test_every_fan_pixel_scores_as_the_single_window_ncc(restore_path, path, dty
 def test_every_path_stretches_luma_to_the_full_range_table(restore_path, path):
     """The video reader's stretch on each path (AVX2: 32 pixels at once, then
     the baseline's 16 and its scalar tail) is _FULL_RANGE for every input."""
-    from fantrack.sources import _FULL_RANGE
+    from fantrack.io.video import _FULL_RANGE
     simd.use_path(path)
     every = np.tile(np.arange(256, dtype=np.uint8), 3)[None]
     for width in (768, 767, 737, 31, 17, 15, 1):            # blocks of 32 and 16, tails

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from fantrack import path_deviation, smooth_trajectory
-from fantrack.smoothing import triple_deviation
+from fantrack.method.smoothing import triple_deviation
 
 
 def test_triple_deviation_hand_values():

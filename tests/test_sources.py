@@ -8,7 +8,8 @@ import cv2
 import numpy as np
 import pytest
 
-from fantrack.sources import open_frames, read_ahead
+from fantrack.io.frame_source import read_ahead
+from fantrack.io.sources import open_frames
 
 
 def _reader_threads():
@@ -83,7 +84,7 @@ def test_sources_give_colour_as_stored_and_grey_on_request(tmp_path):
 
 
 def test_a_source_left_early_is_closed_at_once():
-    from fantrack.sources import FrameSource
+    from fantrack.io.frame_source import FrameSource
     closed = threading.Event()
 
     def frames(grey):
@@ -180,7 +181,7 @@ def test_a_video_cut_short_says_where_decoding_stopped(tmp_path):
 def test_a_timestamp_gives_the_nearest_frame_exactly(rate, base):
     """The index is (pts - start) * time base * rate to the nearest frame, in
     exact arithmetic, a half frame to even (as round() of the fraction)."""
-    from fantrack.sources import timestamp_index, timestamp_indexer
+    from fantrack.io.video import timestamp_index, timestamp_indexer
     stream = SimpleNamespace(average_rate=rate, guessed_rate=None, time_base=base,
                              start_time=1234)
     index_of = timestamp_indexer(stream)
@@ -203,7 +204,7 @@ def test_the_luma_stretch_is_the_full_range_table():
     """The compiled stretch of limited-range luma (vector lanes and the
     scalar tail) gives _FULL_RANGE for every input, in rows a line size apart."""
     from fantrack import _ncc
-    from fantrack.sources import _FULL_RANGE
+    from fantrack.io.video import _FULL_RANGE
     every = np.tile(np.arange(256, dtype=np.uint8), 3)[None]       # 768: lanes and a tail
     out = np.empty((1, 768 - 5), np.uint8)
     _ncc.full_range_luma(every, out)
@@ -221,7 +222,7 @@ def test_a_limited_range_video_reads_as_its_luma_stretched(tmp_path):
     """Lossless yuv420p (limited range, as most cameras write): each frame as
     read is _FULL_RANGE of the luma that was written."""
     import av
-    from fantrack.sources import _FULL_RANGE
+    from fantrack.io.video import _FULL_RANGE
     rng = np.random.default_rng(2)
     lumas = [rng.integers(0, 256, (48, 70), dtype=np.uint8) for _ in range(4)]
     path = str(tmp_path / "limited.mkv")

@@ -71,6 +71,7 @@ def test_bad_options(bad):
 def test_a_very_long_runner_starts_at_once_in_bounded_memory():
     import tracemalloc
     from fantrack import synthetic
+    from fantrack.synthetic import scenes
     tracemalloc.start()
     try:
         frames = synthetic.iter_runner(length=50_000, seed=2)
@@ -80,7 +81,7 @@ def test_a_very_long_runner_starts_at_once_in_bounded_memory():
         tracemalloc.stop()
     assert first.shape == (512, 512) and peak < 150e6, peak
     # far into the pan, past the widest background, frames still render
-    scene = synthetic._Scene(synthetic.RunnerConfig(length=50_000, seed=2))
+    scene = scenes._Scene(synthetic.RunnerConfig(length=50_000, seed=2))
     assert scene.background.shape[1] == synthetic.MAX_BACKGROUND_WIDTH
     late = scene.render(40_000)
     assert late.shape == (512, 512) and late.std() > 10

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 import fantrack
-from fantrack import _ncc, synthetic, threads
-from fantrack.matching import CompiledMatcher, StepOutcome
+from fantrack import _ncc, synthetic
+from fantrack.matching import threads
+from fantrack.matching.engines import CompiledMatcher, StepOutcome
 
 
 @pytest.fixture

@@ -77,13 +77,13 @@ def test_intervention_asks_with_the_right_event_and_takes_the_answer(backend):
 
 def test_manual_point_triggers_smoothing_over_the_window(monkeypatch, backend):
     calls = []
-    real = fantrack.smoothing.smooth_trajectory
+    real = fantrack.method.smoothing.smooth_trajectory
 
     def spy(points, alternatives, fixed, start, stop, *args):
         calls.append((len(points), fixed.copy()))
         return real(points, alternatives, fixed, start, stop, *args)
 
-    monkeypatch.setattr(fantrack.smoothing, "smooth_trajectory", spy)
+    monkeypatch.setattr(fantrack.method.smoothing, "smooth_trajectory", spy)
     truth = [(30 + 3 * t, 40) for t in range(20)]
     frames = moving_patch(truth, change_at=8)
     r = track(frames, [truth[0]], params=Params(smooth_window=3, backend=backend),
@@ -344,7 +344,8 @@ def test_reported_positions_keep_the_placed_points_fraction_of_a_pixel(backend):
 
 
 def test_presmoothing_is_chosen_from_the_noise_and_recorded(backend):
-    from fantrack import prefilter, synthetic
+    from fantrack import synthetic
+    from fantrack.tracking import prefilter
     rng = np.random.default_rng(4)
     # The estimator: white noise on a smooth image with a hard edge.
     ramp = np.tile(np.linspace(0, 200, 200), (150, 1))
@@ -371,7 +372,7 @@ def test_presmoothing_decides_from_contrast_to_noise_faint_windows_and_coarse_no
     (README, "Noisy footage": blurring that lost on the turning-body
     sequences); the same noise in 2 x 2 grains (what H.264 leaves of sensor
     noise) is blurred."""
-    from fantrack import prefilter
+    from fantrack.tracking import prefilter
     rng = np.random.default_rng(11)
     blobs = cv2.resize(rng.uniform(0, 255, (12, 12)), (120, 120),
                        interpolation=cv2.INTER_CUBIC)           # smooth, contrasty texture
@@ -579,8 +580,8 @@ def test_memory_stays_flat_while_frames_stream_to_disk(tmp_path):
 
 @pytest.mark.parametrize("on_disk", [False, True])
 def test_settled_frames_read_back_across_chunks(tmp_path, on_disk):
-    from fantrack.history import FrameRecord
-    from fantrack.settled import FIELDS, FIRST_CHUNK, SettledFrames
+    from fantrack.record import FrameRecord
+    from fantrack.tracking.settled import FIELDS, FIRST_CHUNK, SettledFrames
     store = SettledFrames(3, tmp_path / "s" if on_disk else None)
     n = 4 * FIRST_CHUNK + 7                        # three chunks and a part (in memory)
     records = []

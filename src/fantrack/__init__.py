@@ -10,22 +10,23 @@ candidates, ask a person (or a policy) when that fails.
 Coordinates are (x, y) pixels, x right, y down, origin at the centre of the
 top-left pixel.
 """
-from . import confidence  # noqa: F401  (the model, fantrack.confidence, for its fit script)
-from ._validation import InputError, InputTypeError
-from .batching import batch
-from .candidates import adaptive_count, select_candidates
-from .evaluation import evaluate
-from .motion import fan_region, predict, search_radius, vertex_angle
-from .params import Params
-from .result import Result
-from .similarity import ncc
-from .smoothing import path_deviation, smooth_trajectory
-from .status import Status
-from . import simd  # noqa: F401  (fantrack.simd: the kernel's instruction set, FANTRACK_SIMD)
-from .threads import get_num_threads, set_num_threads
-from .tracker import JOINT_NAMES, SKELETON, LostEvent, Tracker, TrackingLost, track
+from fantrack.method import confidence  # noqa: F401  (the model, fantrack.method.confidence, for its fit script)
+from fantrack._validation import InputError, InputTypeError
+from fantrack.batching import batch
+from fantrack.method.candidates import adaptive_count, select_candidates
+from fantrack.method.evaluation import evaluate
+from fantrack.method.motion import fan_region, predict, search_radius, vertex_angle
+from fantrack.params import Params
+from fantrack.result import Result
+from fantrack.method.similarity import ncc
+from fantrack.method.smoothing import path_deviation, smooth_trajectory
+from fantrack.status import Status
+from fantrack.matching import simd  # noqa: F401  (fantrack.matching.simd: the kernel's instruction set, FANTRACK_SIMD)
+from fantrack.matching.threads import get_num_threads, set_num_threads
+from fantrack.tracking.tracker import JOINT_NAMES, SKELETON, LostEvent, Tracker, TrackingLost
+from fantrack.tracking.sequence import track
 
-__version__ = "0.1.0"
+from fantrack._version import __version__
 
 __all__ = [
     "track", "Tracker", "Result", "Params", "Status", "LostEvent", "TrackingLost", "ncc",

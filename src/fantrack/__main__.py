@@ -1,6 +1,6 @@
 """``python -m fantrack``: the command line."""
 import sys
 
-from .cli import main
+from fantrack.cli import main
 
 sys.exit(main())

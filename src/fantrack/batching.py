@@ -7,17 +7,20 @@ that fails fails alone; a re-run skips inputs whose outputs are complete.
 """
 from __future__ import annotations
 
-import argparse
 import concurrent.futures
 import csv
+import dataclasses
 import json
 import multiprocessing
 import os
 import time
 
-from ._atomic import atomic_open
+from fantrack._atomic import atomic_open
+from fantrack.io.export import prepare_out_dir
+from fantrack.progress import Progress
+from fantrack.run import InternalError, RunOptions, UserError, track_input
 
-__all__ = ["batch", "batch_from_args", "start_points_for", "BATCH_COLUMNS", "REVIEW_COLUMNS"]
+__all__ = ["batch", "run_batch", "start_points_for", "BATCH_COLUMNS", "REVIEW_COLUMNS"]
 
 BATCH_COLUMNS = ("input", "status", "frames", "points", "seconds", "error")
 REVIEW_COLUMNS = ("input", "frame", "point", "reason")
@@ -60,7 +63,7 @@ def _complete(run_dir, path):
 def _one_of_many(job):
     """:func:`_one` in a worker process or task that runs beside others: one
     thread each for OpenCV and the frame step (no oversubscription)."""
-    from . import threads
+    from fantrack.matching import threads
     threads.set_num_threads(1)
     try:
         import cv2
@@ -72,8 +75,7 @@ def _one_of_many(job):
 
 def _one(job):
     """Track one input: the batch.csv row and the review rows."""
-    from . import cli
-    args, path, init, run_dir = job
+    options, path, init, run_dir = job
     row = {"input": path, "status": "failed", "frames": "", "points": "", "seconds": "",
            "error": ""}
     if not os.path.exists(path) and not any(c in path for c in "*?["):
@@ -89,14 +91,12 @@ def _one(job):
         review.append({"input": path, "frame": event.frame_index, "point": event.point_name,
                        "reason": event.reason})
         return None                      # nobody answers: the policy goes on
-    ns = argparse.Namespace(**dict(vars(args), input=path, init=init, out=run_dir, quiet=True,
-                                   on_lost=queue))
     start = time.perf_counter()
     try:
-        cli._track(ns)
+        track_input(path, init, run_dir, dataclasses.replace(options, quiet=True), on_lost=queue)
     except BaseException as exc:        # this input fails alone
-        cause = exc.__cause__ if isinstance(exc, cli.InternalError) else exc
-        row["error"] = (f"{type(cause).__name__}: {cause}" if isinstance(exc, cli.InternalError)
+        cause = exc.__cause__ if isinstance(exc, InternalError) else exc
+        row["error"] = (f"{type(cause).__name__}: {cause}" if isinstance(exc, InternalError)
                         else str(exc) or type(exc).__name__)
         if isinstance(exc, KeyboardInterrupt):
             raise
@@ -108,59 +108,60 @@ def _one(job):
     return row, review
 
 
-def batch_from_args(args, progress=None):
-    """``fantrack batch``: every input of ``args.inputs`` into ``args.out``, the
-    command line's parsed options in ``args`` (:func:`batch` builds them).
+def run_batch(inputs, out, options, *, init=None, jobs=None, force=False, scheduler=None,
+              progress=None):
+    """Every input of ``inputs`` into ``out/<name>/``, tracked with ``options``
+    (a :class:`~fantrack.run.RunOptions`); what ``fantrack batch`` and
+    :func:`batch` do.
 
     Returns the batch.csv rows (dicts of BATCH_COLUMNS), in input order.
 
     Examples
     --------
     >>> import tempfile
-    >>> from fantrack.cli import _parser
-    >>> d = tempfile.mkdtemp()
-    >>> args = _parser().parse_args(["batch", "missing.mp4", "--out", d, "--quiet"])
-    >>> [(r["status"], r["error"]) for r in batch_from_args(args)]
+    >>> from fantrack.run import RunOptions
+    >>> rows = run_batch(["missing.mp4"], tempfile.mkdtemp(), RunOptions.of(quiet=True))
+    >>> [(r["status"], r["error"]) for r in rows]
     [('failed', "input 'missing.mp4' does not exist")]
     """
-    from .cli import Progress, UserError, _check_options_once
-    from .export import prepare_out_dir
-    if args.jobs is not None and args.jobs < 1:
-        raise UserError(f"--jobs {args.jobs}: give 1 or more")
+    inputs = [os.fspath(i) for i in inputs]
+    init = None if init is None else os.fspath(init)
+    if jobs is not None and jobs < 1:
+        raise UserError(f"--jobs {jobs}: give 1 or more")
     names = {}
-    for path in args.inputs:
+    for path in inputs:
         names.setdefault(_name(path), []).append(path)
     clash = {n: p for n, p in names.items() if len(p) > 1}
     if clash:
         n, paths = next(iter(clash.items()))
         raise UserError(f"inputs {', '.join(paths)} would share the folder {n!r}: rename one")
-    _check_options_once(args)          # a bad option stops the batch before it starts
-    client = _dask_client(args.scheduler) if getattr(args, "scheduler", None) else None
-    out = prepare_out_dir(args.out)
-    jobs, rows, reviews = [], {}, {}
-    for path in args.inputs:
+    options.check()                    # a bad option stops the batch before it starts
+    client = _dask_client(scheduler) if scheduler else None
+    out = prepare_out_dir(out)
+    work, rows, reviews = [], {}, {}
+    for path in inputs:
         run_dir = os.path.join(out, _name(path))
-        info = None if args.force else _complete(run_dir, path)
+        info = None if force else _complete(run_dir, path)
         if info is not None:
             rows[path] = {"input": path, "status": "skipped", "frames": info["frames"],
                           "points": len(info["points"]), "seconds": "", "error": ""}
             continue
-        jobs.append((args, path, start_points_for(path, args.init), run_dir))
-    bar = progress or Progress(len(args.inputs), enabled=not args.quiet)
+        work.append((options, path, start_points_for(path, init), run_dir))
+    bar = progress or Progress(len(inputs), enabled=not options.quiet)
     done = len(rows)
     bar(done)
-    workers = min(args.jobs or os.cpu_count() or 1, max(len(jobs), 1))
+    workers = min(jobs or os.cpu_count() or 1, max(len(work), 1))
     pool = None
     if client is not None:
         # The same work on a Dask cluster: each input one task, results in input order.
-        futures = client.map(_one_of_many, jobs, pure=False)
+        futures = client.map(_one_of_many, work, pure=False)
         results = (f.result() for f in futures)
     elif workers == 1:
-        results = map(_one, jobs)
+        results = map(_one, work)
     else:
         pool = concurrent.futures.ProcessPoolExecutor(
             max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
-        results = pool.map(_one_of_many, jobs)
+        results = pool.map(_one_of_many, work)
     try:
         for row, review in results:
             rows[row["input"]] = row
@@ -174,16 +175,15 @@ def batch_from_args(args, progress=None):
             client.close()
         if progress is None:
             bar.close()
-        ordered = [rows[p] for p in args.inputs if p in rows]
+        ordered = [rows[p] for p in inputs if p in rows]
         _write_table(os.path.join(out, "batch.csv"), BATCH_COLUMNS, ordered)
         _write_table(os.path.join(out, "review.csv"), REVIEW_COLUMNS,
-                     [r for p in args.inputs for r in reviews.get(p, [])])
+                     [r for p in inputs for r in reviews.get(p, [])])
     return ordered
 
 
 def _dask_client(address):
     """A client of the Dask scheduler at ``address``, or UserError saying why not."""
-    from .cli import UserError
     try:
         from distributed import Client
     except ImportError:
@@ -205,7 +205,7 @@ def _write_table(path, columns, rows):
 def batch(inputs, out, *, init=None, jobs=None, force=False, params=None, fps=None,
           capture_fps=None, scale=None, cutoff=None, max_gap=0, pictures=True, quiet=True,
           scheduler=None):
-    """Track every input into ``out/<name>/`` as :func:`batch_from_args` does.
+    """Track every input into ``out/<name>/`` as ``fantrack batch`` does.
 
     Parameters
     ----------
@@ -233,7 +233,7 @@ def batch(inputs, out, *, init=None, jobs=None, force=False, params=None, fps=No
     >>> import os, tempfile
     >>> import numpy as np
     >>> from fantrack import synthetic
-    >>> from fantrack.pointfiles import write_points_json
+    >>> from fantrack.io.pointfiles import write_points_json
     >>> d = tempfile.mkdtemp()
     >>> seq = synthetic.runner(length=6, seed=1, size=(128, 128), figure_height=60.0)
     >>> np.save(os.path.join(d, "run.npy"), seq.frames)
@@ -242,14 +242,7 @@ def batch(inputs, out, *, init=None, jobs=None, force=False, params=None, fps=No
     ...                             jobs=1, pictures=False)]
     ['ok']
     """
-    import dataclasses
-    from .params import Params
-    p = params or Params()
-    values = {f.name: getattr(p, f.name) for f in dataclasses.fields(Params)}
-    args = argparse.Namespace(inputs=[os.fspath(i) for i in inputs], out=os.fspath(out),
-                              init=None if init is None else os.fspath(init), jobs=jobs,
-                              force=force, fps=fps, capture_fps=capture_fps, max_frames=None,
-                              scheduler=scheduler,
-                              scale=scale, cutoff=cutoff, max_gap=max_gap,
-                              no_pictures=not pictures, quiet=quiet, **values)
-    return batch_from_args(args)
+    return run_batch(inputs, out, RunOptions.of(params, fps=fps, capture_fps=capture_fps,
+                                                scale=scale, cutoff=cutoff, max_gap=max_gap,
+                                                pictures=pictures, quiet=quiet),
+                     init=init, jobs=jobs, force=force, scheduler=scheduler)

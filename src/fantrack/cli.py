@@ -1,46 +1,25 @@
-"""The ``fantrack`` command line: demo, track, plot."""
+"""The ``fantrack`` command line: its parser, and the exit codes and messages of errors
+(what each command does is in :mod:`fantrack.commands`)."""
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
-import os
-import shutil
 import sys
-import time
 import traceback
 import warnings
 
-from . import __version__, synthetic
-from .export import (OVERLAY_MAX_FPS, STORE_PREFIX, check_output_options, kinematics_table,
-                     prepare_out_dir, write_frame_pictures, write_kinematics_csv,
-                     write_lossless_video, write_outputs)
-from .figures import save_kinematics_png
-from .metrics import accuracy_table, point_errors
-from .params import Params
-from .pointfiles import read_groups, read_links, read_points
-from .result import Result
-from .sources import open_frames
-from ._validation import InputError, InputTypeError
-from .tracker import SKELETON, TrackingLost, track
+from fantrack import commands
+from fantrack._version import __version__
+from fantrack.params import CHOICES, Params
+from fantrack.run import InternalError, UserError
+from fantrack.tracking.tracker import SKELETON, TrackingLost
 
 __all__ = ["main"]
-
-
-class UserError(Exception):
-    """Bad input from the command line: reported in one line, exit code 2."""
-
-
-class InternalError(Exception):
-    """An error from inside fantrack while tracking (a bug, not bad input):
-    reported with its traceback, exit code 1. Its message says what work was
-    kept."""
 
 
 #: Errors reported in one line with exit code 2. Before tracking starts any
 #: ValueError or TypeError is about the input; while it runs only these are.
 _REPORTED = (UserError, ValueError, TypeError, OSError, TrackingLost)
-_INPUT_ERRORS = (InputError, InputTypeError, OSError, TrackingLost)
 
 
 def main(argv=None) -> int:
@@ -105,7 +84,7 @@ class _Threads(argparse.Action):
     """--threads N: set as soon as it is read (so that --version after it shows it)."""
 
     def __call__(self, parser, namespace, values, option_string=None):
-        from . import threads
+        from fantrack.matching import threads
         threads.set_num_threads(values)
         setattr(namespace, self.dest, values)
 
@@ -119,7 +98,8 @@ class _Version(argparse.Action):
                               "which instruction set its NCC sums take")
 
     def __call__(self, parser, namespace, values, option_string=None):
-        from . import simd, threads
+        from fantrack.matching import simd
+        from fantrack.matching import threads
         print(f"fantrack {__version__}; {threads.describe()}; {simd.describe()}")
         parser.exit()
 
@@ -134,6 +114,13 @@ def _parser():
                              "OMP_NUM_THREADS; batch's worker processes use 1 each)")
     sub = parser.add_subparsers(dest="command", metavar="{demo,track,batch,review,plot}")
 
+    for add in (_add_demo, _add_track, _add_batch, _add_review, _add_plot):
+        add(sub)
+    return parser
+
+
+def _add_demo(sub):
+    """The ``demo`` subcommand: the built-in example end to end."""
     demo = sub.add_parser(
         "demo", help="track the built-in synthetic runner, print accuracy, write all outputs",
         description="Generate the built-in synthetic runner (512x512 frames at 100 fps), track "
@@ -144,8 +131,11 @@ def _parser():
     demo.add_argument("--frames", type=int, default=120, help="sequence length (default: %(default)s)")
     demo.add_argument("--seed", type=int, default=0, help="random seed (default: %(default)s)")
     _common_outputs(demo)
-    demo.set_defaults(func=_demo)
+    demo.set_defaults(func=commands.demo)
 
+
+def _add_track(sub):
+    """The ``track`` subcommand: one input into one folder."""
     tr = sub.add_parser(
         "track", help="track points through a video, an image folder or glob, or a .npy array",
         description="Track the points of --init through INPUT and write points.csv, result.npz, "
@@ -160,8 +150,11 @@ def _parser():
                          "points.csv of a run works) or JSON {\"name\": [[x, y], ...]}")
     tr.add_argument("--out", default="fantrack-out", help="output folder")
     _track_options(tr)
-    tr.set_defaults(func=_track)
+    tr.set_defaults(func=commands.track_command)
 
+
+def _add_batch(sub):
+    """The ``batch`` subcommand: many inputs, a folder each."""
     ba = sub.add_parser(
         "batch", help="track many inputs, one per process, into one folder each",
         description="Track each INPUT into DIR/<its name>/ with the same files as `track`; its "
@@ -181,8 +174,11 @@ def _parser():
                     help="send the work to the Dask distributed scheduler at ADDRESS "
                          "(tcp://host:port; needs fantrack[dask]) instead of local processes")
     _track_options(ba)
-    ba.set_defaults(func=_batch)
+    ba.set_defaults(func=commands.batch_command)
 
+
+def _add_review(sub):
+    """The ``review`` subcommand: the browser page."""
     rv = sub.add_parser(
         "review", help="look through a run in the browser, correct points, re-track, save",
         description="Serve a page on 127.0.0.1 to review RUN_DIR (a folder `track` wrote): the "
@@ -202,8 +198,11 @@ def _parser():
                     help="port on 127.0.0.1 (default 0: any free one)")
     rv.add_argument("--no-browser", action="store_true",
                     help="print the address only; do not open a browser")
-    rv.set_defaults(func=_review)
+    rv.set_defaults(func=commands.review)
 
+
+def _add_plot(sub):
+    """The ``plot`` subcommand: figures redrawn from a saved result."""
     plot = sub.add_parser(
         "plot", help="redraw the figures from a saved result",
         description="Redraw kinematics.csv/.png from RESULT (a result.npz, or the folder "
@@ -213,9 +212,7 @@ def _parser():
                       help="the run's input again, for the pictures of frames")
     plot.add_argument("--out", default=None, help="output folder (default: RESULT's folder)")
     _common_outputs(plot, with_quiet=False)
-    plot.set_defaults(func=_plot)
-    return parser
-
+    plot.set_defaults(func=commands.plot)
 
 def _track_options(p):
     """The options of `track` that `batch` shares: rates, frames, every tracker
@@ -232,8 +229,8 @@ def _track_options(p):
     for f in dataclasses.fields(Params):
         flag = "--" + f.name.replace("_", "-")
         help_text = f"{described[f.name]}"
-        if f.name in Params._CHOICES:
-            params.add_argument(flag, dest=f.name, choices=Params._CHOICES[f.name],
+        if f.name in CHOICES:
+            params.add_argument(flag, dest=f.name, choices=CHOICES[f.name],
                                 default=f.default, help=help_text)
         elif f.name == "groups":
             params.add_argument(flag, dest=f.name, type=parse_groups, default=(),
@@ -274,40 +271,6 @@ def _common_outputs(p, with_quiet=True):
         p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
 
 
-# ------------------------------------------------------------------------ commands
-def _demo(args) -> int:
-    if args.frames < 4:
-        raise UserError(f"--frames {args.frames}: need at least 4 frames")
-    _check_outputs(synthetic.FPS, args, rate_from="the runner")
-    prepare_out_dir(args.out)
-    seq = synthetic.runner(length=args.frames, seed=args.seed)
-    progress = Progress(len(seq.frames), enabled=not args.quiet)
-    start = time.perf_counter()
-    result = track(seq.frames, seq.points[:3], names=seq.names, progress=progress)
-    elapsed = time.perf_counter() - start
-    progress.close()
-    errors = point_errors(result.points[3:], seq.points[3:])
-    n_pf = (len(seq.frames) - 3) * len(seq.names)
-    if not args.quiet:
-        print(f"synthetic runner: {len(seq.frames)} frames of {seq.frames.shape[2]}x"
-              f"{seq.frames.shape[1]}, seed {args.seed}; tracked from the true joints in "
-              f"frames 0-2")
-    print(f"{'point':<10} {'<=2px':>7} {'<=4px':>7} {'median px':>10}")
-    for name, w2, w4, med in accuracy_table(errors, seq.names):
-        print(f"{name:<10} {w2:>7.2f} {w4:>7.2f} {med:>10.2f}")
-    # The frames too, losslessly, so that `fantrack review` can open the run.
-    video = os.path.join(os.path.abspath(args.out), "input.mkv")
-    write_lossless_video(video, seq.frames, seq.fps)
-    written = write_outputs(args.out, result, seq.frames, source=f"synthetic runner seed {args.seed}",
-                            fps=seq.fps, scale=args.scale, cutoff=args.cutoff, elapsed=elapsed,
-                            pictures=not args.no_pictures, max_gap=args.max_gap,
-                            extra={"input_path": video}, extra_files=("input.mkv",))
-    if not args.quiet:
-        print(f"tracking took {elapsed:.2f} s, {elapsed / n_pf * 1e6:.0f} us per point-frame")
-        print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {args.out}")
-    return 0
-
-
 def parse_cutoff(text):
     """``--cutoff``: a frequency in Hz, or 'auto'."""
     if text.strip().lower() == "auto":
@@ -333,255 +296,3 @@ def parse_links(text):
     # Anything but two names is left for Params to refuse with the others' errors.
     return tuple(tuple(n.strip() for n in item.split("-"))
                  for item in text.split(",") if item.strip())
-
-
-def _track(args) -> int:
-    source = open_frames(args.input, max_frames=args.max_frames)
-    init, names = read_points(args.init)
-    param_values = {f.name: getattr(args, f.name) for f in dataclasses.fields(Params)}
-    if not param_values["groups"]:
-        param_values["groups"] = read_groups(args.init)     # a `group` column of the file
-    if not param_values["links"]:
-        param_values["links"] = read_links(args.init)       # a `link` column of the file
-    params = Params(**param_values)
-    _check_rates(args)
-    video_fps = args.fps if args.fps is not None else source.fps
-    fps = args.capture_fps if args.capture_fps is not None else video_fps   # for kinematics
-    _check_outputs(fps, args, rate_from="--capture-fps" if args.capture_fps is not None else
-                   "--fps" if args.fps is not None else "the video")
-    prepare_out_dir(args.out)
-    extra_rates = {"video_fps": video_fps, "capture_fps": args.capture_fps}
-    progress = Progress(source.expected_frames, enabled=not args.quiet)
-    start = time.perf_counter()
-    extra = {"input_path": os.path.abspath(args.input), "init_file": os.path.abspath(args.init),
-             **extra_rates}
-    # Frames stream to disk as they settle, so that memory stays flat.
-    store = os.path.join(os.path.abspath(args.out), f"{STORE_PREFIX}{os.getpid()}")
-    try:
-        result = track(source.grey_frames(), init, params=params, names=names, progress=progress,
-                       store=store, on_lost=getattr(args, "on_lost", None))
-    except BaseException as exc:
-        progress.close()
-        kept = _keep_partial(args, exc, source, fps, time.perf_counter() - start, extra)
-        shutil.rmtree(store, ignore_errors=True)
-        if isinstance(exc, _INPUT_ERRORS):          # the input's fault: still one line
-            raise UserError(f"{exc}; {kept}" if kept else str(exc)) from None
-        if isinstance(exc, Exception):
-            raise InternalError(kept) from exc
-        if kept:
-            print(f"fantrack: {kept}", file=sys.stderr)
-        raise
-    elapsed = time.perf_counter() - start
-    progress.close()
-    shutil.rmtree(store, ignore_errors=True)        # the result holds its own arrays
-    if source.damage is not None:
-        extra.update(source.damage.as_dict())
-    written = write_outputs(args.out, result, source, source=source.description, fps=fps,
-                            scale=args.scale, cutoff=args.cutoff, elapsed=elapsed,
-                            pictures=not args.no_pictures, extra=extra, video_fps=video_fps,
-                            max_gap=args.max_gap)
-    if not args.quiet:
-        counts = ", ".join(f"{k} {v}" for k, v in result.counts().items() if v)
-        print(f"tracked {len(names)} points through {result.n_frames} frames in {elapsed:.1f} s "
-              f"({counts})")
-        print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {args.out}")
-    return 0
-
-
-def _check_options_once(args):
-    """What can be checked of `batch`'s options before any input is opened:
-    the tracker parameters, the rates given, the outputs' options."""
-    Params(**{f.name: getattr(args, f.name) for f in dataclasses.fields(Params)})
-    _check_rates(args)
-    rate = args.capture_fps if args.capture_fps is not None else args.fps
-    _check_outputs(rate, args, rate_from="--capture-fps" if args.capture_fps else "--fps",
-                   rate_later=rate is None)
-
-
-def _check_rates(args):
-    """--fps and --capture-fps, where given."""
-    for flag, name in (("--fps", "fps"), ("--capture-fps", "capture_fps")):
-        value = getattr(args, name)
-        if value is not None:
-            _check_option(flag, value, check_output_options, fps=value)
-
-
-def _keep_partial(args, exc, source, fps, elapsed, extra):
-    """A run stopped midway (Ctrl-C, TrackingLost, a damaged frame): write the
-    frames it tracked (no pictures), marked ``"complete": false``; returns the
-    sentence that says so (None when there was nothing to keep)."""
-    partial = getattr(exc, "partial_result", None)
-    if partial is None:
-        return None
-    reason = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"{type(exc).__name__}: {exc}"
-    if source.damage is not None:
-        extra = dict(extra, **source.damage.as_dict())
-    written = write_outputs(args.out, partial, None, source=source.description, fps=fps,
-                            scale=args.scale, cutoff=args.cutoff, elapsed=elapsed, pictures=False,
-                            max_gap=args.max_gap,
-                            extra=dict(extra, complete=False, frames_done=partial.n_frames,
-                                       stopped_by=reason))
-    return (f"kept the {partial.n_frames} frames tracked before it stopped: "
-            f"{', '.join(os.path.basename(p) for p in written)} in {args.out} "
-            f"(result.json: complete false)")
-
-
-def _check_option(flag, value, check, **kwargs):
-    """``check(**kwargs)``, its ValueError reported against the flag."""
-    try:
-        check(**kwargs)
-    except ValueError as exc:
-        raise UserError(f"{flag} {value!r}: {exc}") from None
-
-
-def _check_outputs(fps, args, rate_from, rate_later=False):
-    """--scale, --cutoff and --max-gap against the frame rate, before any frame
-    is tracked; with ``rate_later`` (each video's own rate, not known yet)
-    scale and cut-off only as numbers."""
-    _check_option("--max-gap", args.max_gap, check_output_options, max_gap=args.max_gap)
-    for flag, name in (("--scale", "scale"), ("--cutoff", "cutoff")):
-        value = getattr(args, name)
-        if rate_later and fps is None:
-            if isinstance(value, float) and not (math.isfinite(value) and value > 0):
-                raise UserError(f"{flag} {value!r}: must be a finite positive number")
-            continue
-        if value is not None:
-            try:
-                check_output_options(fps=fps, **{name: value})
-            except ValueError as exc:
-                where = f" (frame rate from {rate_from}: {fps:g})" if fps is not None else ""
-                raise UserError(f"{flag} {value!r}: {exc}{where}") from None
-
-
-def _batch(args) -> int:
-    from .batching import batch_from_args
-    rows = batch_from_args(args)
-    failed = sum(r["status"] == "failed" for r in rows)
-    if not args.quiet:
-        done = {k: sum(r["status"] == k for r in rows) for k in ("ok", "skipped", "failed")}
-        print(f"batch: {done['ok']} tracked, {done['skipped']} skipped (complete already), "
-              f"{failed} failed; see {os.path.join(args.out, 'batch.csv')}")
-    return 1 if failed else 0
-
-
-def _review(args) -> int:
-    from .reviewserver import ReviewServer
-    from .reviewsession import AUTOSAVE, ReviewSession
-    target = args.target
-    if os.path.isdir(target) and os.path.isfile(os.path.join(target, "result.npz")):
-        session = ReviewSession.of_run(target, args.video)
-    else:
-        if args.video is not None:
-            raise UserError(f"--video is for a run folder; {target!r} holds no result.npz")
-        if os.path.isfile(os.path.join(args.out, "result.npz")):
-            raise UserError(f"--out {args.out} holds a run already: `fantrack review "
-                            f"{args.out}` reviews it, or give another --out")
-        prepare_out_dir(args.out)
-        session = ReviewSession.of_input(target, args.out)
-    try:
-        server = ReviewServer(session, port=args.port)
-    except BaseException:
-        session.store.close()
-        raise
-    what = session.run_dir if session.mode == "review" else f"{target} (new run into {args.out})"
-    print(f"fantrack review: {what}\n  open {server.url}\n  (Ctrl-C stops the server)",
-          flush=True)
-    if not args.no_browser:
-        import webbrowser
-        webbrowser.open(server.url)
-    try:
-        server.serve_forever()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        server.server_close()
-    job = session.job
-    if job is not None and job.state == "running":
-        if job.kind in ("save", "writing files"):
-            print("fantrack review: finishing the save before stopping ...", file=sys.stderr)
-        else:
-            job.cancel.set()            # a re-track keeps what it did; tracking stops
-        try:
-            session.wait()
-        except KeyboardInterrupt:
-            pass
-    session.store.close()
-    if session.dirty:
-        print(f"fantrack review: stopped with unsaved changes; they are kept in "
-              f"{os.path.join(session.run_dir, AUTOSAVE)} and offered back "
-              f"when you review this run again", file=sys.stderr)
-    else:
-        print("fantrack review: stopped", file=sys.stderr)
-    return 0
-
-
-def _plot(args) -> int:
-    path = args.result
-    if os.path.isdir(path):
-        path = os.path.join(path, "result.npz")
-    if not os.path.isfile(path):
-        raise UserError(f"{args.result}: no result.npz there")
-    result, meta = Result.load(path)
-    out = args.out or os.path.dirname(os.path.abspath(path))
-    fps = meta.get("fps")
-    _check_outputs(fps, args, rate_from="the saved result")
-    out = prepare_out_dir(out)
-    scale = args.scale if args.scale is not None else meta.get("scale_m_per_px")
-    cutoff = args.cutoff if args.cutoff is not None else meta.get("cutoff_hz")
-    table = kinematics_table(result, fps=fps, scale=scale, cutoff=cutoff, max_gap=args.max_gap)
-    write_kinematics_csv(os.path.join(out, "kinematics.csv"), table)
-    written = ["kinematics.csv"]
-    if not args.no_pictures:
-        save_kinematics_png(os.path.join(out, "kinematics.png"), table)
-        written.append("kinematics.png")
-        if args.video:
-            source = open_frames(args.video, max_frames=result.n_frames)
-            write_frame_pictures(out, result, source, min(fps or 25.0, OVERLAY_MAX_FPS))
-            written += ["overlay.mp4", "trajectories.png"]
-    print(f"wrote {', '.join(written)} to {out}")
-    return 0
-
-
-# ------------------------------------------------------------------------ progress
-class Progress:
-    """A one-line progress bar with frames per second on stderr.
-
-    Silent unless enabled and stderr is a terminal; redraws at most 10 times a
-    second so that it costs nothing next to tracking.
-    """
-
-    def __init__(self, total=None, enabled=True, stream=None):
-        self.stream = stream or sys.stderr
-        self.enabled = enabled and hasattr(self.stream, "isatty") and self.stream.isatty()
-        self.total = total
-        self.start = time.perf_counter()
-        self.last = 0.0
-        self.done = 0
-
-    def __call__(self, frames_done):
-        self.done = frames_done
-        if not self.enabled:
-            return
-        now = time.perf_counter()
-        if now - self.last < 0.1:
-            return
-        self.last = now
-        self.stream.write("\r" + self.line(now))
-        self.stream.flush()
-
-    def line(self, now=None):
-        """The text of the bar at time ``now`` (for tests)."""
-        elapsed = max((now or time.perf_counter()) - self.start, 1e-9)
-        rate = self.done / elapsed
-        if self.total:
-            frac = min(self.done / self.total, 1.0)
-            bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
-            eta = (self.total - self.done) / rate if rate > 0 else float("inf")
-            return (f"[{bar}] {self.done}/{self.total} frames  {rate:6.1f} fps  "
-                    f"ETA {eta:5.0f} s")
-        return f"{self.done} frames  {rate:6.1f} fps"
-
-    def close(self):
-        if self.enabled:
-            self.stream.write("\r" + self.line() + "\n")
-            self.stream.flush()

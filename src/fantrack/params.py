@@ -6,7 +6,7 @@ import math
 import numbers
 from dataclasses import dataclass, fields
 
-__all__ = ["Params", "POLICIES", "SUBPIXEL_MODES", "BACKENDS"]
+__all__ = ["Params", "POLICIES", "SUBPIXEL_MODES", "BACKENDS", "RANGES", "CHOICES"]
 
 POLICIES = ("predict", "stop", "raise")
 SUBPIXEL_MODES = ("off", "report", "track")
@@ -17,9 +17,45 @@ def _range(lo, hi, *, lo_open=False, hi_open=False, integer=False):
     return {"lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open, "integer": integer}
 
 
+#: Each numeric field's allowed range.
+RANGES = {
+    "u": _range(1, 64, integer=True),
+    "v": _range(1, 64, integer=True),
+    "threshold": _range(-1.0, 1.0, hi_open=True),
+    "theta": _range(0.0, 1.0, lo_open=True),
+    "n_max": _range(1, 100, integer=True),
+    "v_max": _range(0.0, 256.0, lo_open=True),
+    "beta_min": _range(0.0, 360.0, lo_open=True),
+    "beta_max": _range(0.0, 360.0, lo_open=True),
+    "r_min": _range(0.0, 256.0),
+    "w1": _range(0.0, 1.0),
+    "w2": _range(0.0, 1.0),
+    "w3": _range(0.0, 1.0),
+    "v0": _range(0.0, 1e6, lo_open=True),
+    "lost_after": _range(1, 10**9, integer=True),
+    "anchor_threshold": _range(0.0, 1.0),
+    "anchor_radius": _range(1, 16, integer=True),
+    "template_blend": _range(0.0, 1.0, lo_open=True),
+    "fb_tolerance": _range(0.0, 64.0),
+    "doubt_below": _range(0.0, 1.0),
+    "reacquire_radius": _range(0, 512, integer=True),
+    "reacquire_threshold": _range(-1.0, 1.0),
+    "reacquire_margin": _range(0.0, 2.0),
+    "stray_ratio": _range(0.0, 100.0),
+    "backtrack_window": _range(0, 10**4, integer=True),
+    "smooth_window": _range(0, 10**6, integer=True),
+    "smooth_w1": _range(0.0, 1.0),
+    "smooth_w2": _range(0.0, 1.0),
+    "presmooth": _range(0.0, 10.0),
+    "body_size": _range(0.0, 4.0),
+}
+#: Each text field's allowed values.
+CHOICES = {"policy": POLICIES, "subpixel": SUBPIXEL_MODES, "backend": BACKENDS}
+
+
 @dataclass(frozen=True)
 class Params:
-    """Parameters of the tracker (SPEC.md sections A-E and extensions).
+    """Parameters of the tracker: the method's and those of its extensions.
 
     All lengths are in pixels, angles in degrees. Construction validates every
     field and raises ``ValueError`` (bad value) or ``TypeError`` (bad type)
@@ -75,7 +111,7 @@ class Params:
         previous position, or the match counts as failed (correction, then
         ``on_lost`` or the policy). 0 turns it off.
     doubt_below : float
-        A match whose confidence (``fantrack.confidence``) is below this is
+        A match whose confidence (``fantrack.method.confidence``) is below this is
         doubtful: the point is searched for again (re-acquisition) and, with
         ``on_lost`` given, a person is asked when that fails. 0 turns both off.
     reacquire_radius : int
@@ -91,7 +127,7 @@ class Params:
     stray_ratio : float
         A matched point more than this many times as far from each of its
         two nearest confident neighbours as it was where tracking started
-        has strayed (``fantrack.neighbours``): it is doubtful (searched for
+        has strayed (``fantrack.tracking.neighbours``): it is doubtful (searched for
         again and, with ``on_lost`` given, asked about; not with
         ``doubt_below=0``). Points with a group or links are checked by
         those instead. 0 turns it off; else above 1.
@@ -99,17 +135,17 @@ class Params:
         Points that belong together (one body, one animal), by name: a
         doubtful or lost point is searched for where its group puts it (its
         body, see ``body_size``, else its confident points;
-        ``fantrack.groups``). Each group holds two or more names; a point
+        ``fantrack.tracking.groups``). Each group holds two or more names; a point
         belongs to one group at most. Empty: no groups.
     links : tuple of tuple of str
         Pairs of points joined by a segment (a limb: knee and ankle), by
         name: the segment keeps the length it had where the two were last
         placed, so a doubtful or lost point is searched for at that distance
         from a confident partner, and a match much nearer or further is
-        doubtful (``fantrack.groups``). Empty: no links.
+        doubtful (``fantrack.tracking.groups``). Empty: no links.
     body_size : float
         With groups, each group is also matched as one body that moves and
-        turns as a whole (``fantrack.bodies``): its template, cut where the
+        turns as a whole (``fantrack.tracking.bodies``): its template, cut where the
         group was placed, reaches ``body_size`` times the largest distance of
         a member from the group's centre. The body's pose puts each member
         where its group predicts it, turns the member's references as the
@@ -130,7 +166,7 @@ class Params:
     presmooth : float or None
         Gaussian sigma (px) every frame is blurred with before matching; 0
         turns it off. None decides from the start frame and the points placed
-        in it (:func:`fantrack.prefilter.auto_sigma`): 0.7 where their median
+        in it (:func:`fantrack.tracking.prefilter.auto_sigma`): 0.7 where their median
         window contrast is under 5 times the noise around them or under 11
         grey levels of an 8-bit scale, or the noise around them at half
         resolution is 3.7 grey levels or more; else 0. A :class:`Result`
@@ -185,44 +221,11 @@ class Params:
     presmooth: float | None = None
     backend: str = "compiled"
 
-    _RANGES = {
-        "u": _range(1, 64, integer=True),
-        "v": _range(1, 64, integer=True),
-        "threshold": _range(-1.0, 1.0, hi_open=True),
-        "theta": _range(0.0, 1.0, lo_open=True),
-        "n_max": _range(1, 100, integer=True),
-        "v_max": _range(0.0, 256.0, lo_open=True),
-        "beta_min": _range(0.0, 360.0, lo_open=True),
-        "beta_max": _range(0.0, 360.0, lo_open=True),
-        "r_min": _range(0.0, 256.0),
-        "w1": _range(0.0, 1.0),
-        "w2": _range(0.0, 1.0),
-        "w3": _range(0.0, 1.0),
-        "v0": _range(0.0, 1e6, lo_open=True),
-        "lost_after": _range(1, 10**9, integer=True),
-        "anchor_threshold": _range(0.0, 1.0),
-        "anchor_radius": _range(1, 16, integer=True),
-        "template_blend": _range(0.0, 1.0, lo_open=True),
-        "fb_tolerance": _range(0.0, 64.0),
-        "doubt_below": _range(0.0, 1.0),
-        "reacquire_radius": _range(0, 512, integer=True),
-        "reacquire_threshold": _range(-1.0, 1.0),
-        "reacquire_margin": _range(0.0, 2.0),
-        "stray_ratio": _range(0.0, 100.0),
-        "backtrack_window": _range(0, 10**4, integer=True),
-        "smooth_window": _range(0, 10**6, integer=True),
-        "smooth_w1": _range(0.0, 1.0),
-        "smooth_w2": _range(0.0, 1.0),
-        "presmooth": _range(0.0, 10.0),
-        "body_size": _range(0.0, 4.0),
-    }
-    _CHOICES = {"policy": POLICIES, "subpixel": SUBPIXEL_MODES, "backend": BACKENDS}
-
     def __post_init__(self):
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name in self._CHOICES:
-                _check_choice(f.name, value, self._CHOICES[f.name])
+            if f.name in CHOICES:
+                _check_choice(f.name, value, CHOICES[f.name])
             elif f.name in ("v0", "presmooth") and value is None:
                 continue
             elif f.name == "groups":
@@ -230,7 +233,7 @@ class Params:
             elif f.name == "links":
                 object.__setattr__(self, "links", _check_links(value))
             else:
-                _check_number(f.name, value, self._RANGES[f.name])
+                _check_number(f.name, value, RANGES[f.name])
         if self.beta_min > self.beta_max:
             raise ValueError(
                 f"beta_min={self.beta_min!r} must not exceed beta_max={self.beta_max!r}"
@@ -250,13 +253,13 @@ class Params:
 
     @classmethod
     def literal(cls, **changes) -> "Params":
-        """The paper's method as SPEC.md reads it, with nothing added.
+        """The paper's method as published, with nothing added.
 
         15x15 windows, T = 0.7, weights 0.25/0.25/0.5, integer pixels
         (``subpixel='off'``), no anchor against drift (``anchor_threshold=1``),
         no doubt, re-acquisition or backward tracking (``doubt_below=0``,
-        ``reacquire_radius=0``, ``backtrack_window=0``); every other field at SPEC's value, which is
-        also its default here.
+        ``reacquire_radius=0``, ``backtrack_window=0``); every other field at the
+        paper's value, which is also its default here.
         Keyword ``changes`` override fields of the preset.
 
         Examples
@@ -294,8 +297,8 @@ class Params:
         """Field name -> human-readable allowed range, for help texts."""
         out = {}
         for f in fields(cls):
-            if f.name in cls._CHOICES:
-                out[f.name] = "one of " + ", ".join(cls._CHOICES[f.name])
+            if f.name in CHOICES:
+                out[f.name] = "one of " + ", ".join(CHOICES[f.name])
             elif f.name == "groups":
                 out[f.name] = "groups of two or more point names, each point in one group at most"
             elif f.name == "links":
@@ -303,7 +306,7 @@ class Params:
             elif f.name == "stray_ratio":
                 out[f.name] = "0 (off) or a number in (1.0, 100.0]"
             else:
-                out[f.name] = _range_text(cls._RANGES[f.name])
+                out[f.name] = _range_text(RANGES[f.name])
         return out
 
 

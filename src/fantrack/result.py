@@ -8,10 +8,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._atomic import atomic_open
-from .confidence import confidence
-from .params import Params
-from .status import Status
+from fantrack._atomic import atomic_open
+from fantrack.method.confidence import confidence
+from fantrack.params import Params
+from fantrack.status import Status
 
 __all__ = ["Result", "CSV_COLUMNS"]
 
@@ -40,7 +40,7 @@ class Result:
         where it was placed, and rotated copies); NaN where not measured.
         Optional: None gives all NaN.
     confidence : ndarray of float64, shape (T, J)
-        The tracker's estimate (``fantrack.confidence``) that the point lies
+        The tracker's estimate (``fantrack.method.confidence``) that the point lies
         within 4 px of the truth: 1 where placed by hand, 0 without a
         position. Optional: None computes it from the other fields.
 

@@ -7,7 +7,7 @@ __all__ = ["Status"]
 
 
 class Status(enum.IntEnum):
-    """How a point's position in a frame came about (SPEC, "Per-point status").
+    """How a point's position in a frame came about.
 
     MANUAL: placed by a person (initial frames, or an ``on_lost`` answer).
     TRACKED: chosen by the evaluation function among the frame's candidates.

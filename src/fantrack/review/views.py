@@ -1,0 +1,107 @@
+"""What the review page is sent: a session's state, the points' tracks and
+frames as JPEG, all JSON-ready or bytes."""
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from fantrack._validation import InputError
+from fantrack.review.flags import flagged
+from fantrack.status import Status
+from fantrack.tracking.tracker import JOINT_NAMES
+
+__all__ = ["frame_span", "retrack_label"]
+
+
+def state(session):
+    """What the page shows of ``session`` (a
+    :class:`~fantrack.review.session.ReviewSession`) besides frames and tracks."""
+    h, w = session.store.shape
+    links = session.result.params.links if session.result is not None else ()
+    return {
+        "mode": session.mode, "version": session.version, "names": list(session.names),
+        "n_frames": session.n_frames, "width": w, "height": h,
+        "fps": session.info.get("fps") or session.store.fps,
+        "input": session.info.get("input", session.store.description),
+        "run_dir": session.run_dir, "dirty": session.dirty,
+        "undo": session.edits.undo_label, "redo": session.edits.redo_label,
+        "edits": session.edit_count,
+        "links": [list(link) for link in links],
+        "job": session.job.as_dict() if session.job is not None else None,
+        "message": session.message, "joint_names": list(JOINT_NAMES),
+        "statuses": [s.label for s in Status], "files": session.files(),
+    }
+
+
+def tracks(names, arrays, which, start, stop):
+    """Points ``which`` over frames ``start`` to ``stop - 1`` of ``arrays``
+    (the points (T, J, 2) as (x, y), status and confidence (T, J)): per point
+    its name, x and y (None where no position, 0.01 px), status codes,
+    confidence (0.001) and flags (:func:`fantrack.review.flags.flagged`)."""
+    status, conf = arrays["status"][start:stop], arrays["confidence"][start:stop]
+    flags = flagged(status, conf)
+    return [{"name": names[j], "x": _rounded(arrays["points"][start:stop, j, 0], 2),
+             "y": _rounded(arrays["points"][start:stop, j, 1], 2),
+             "status": status[:, j].astype(int).tolist(),
+             "confidence": _rounded(conf[:, j], 3), "flag": flags[:, j].tolist()}
+            for j in which]
+
+
+def jpeg(frame, index, quality):
+    """Frame ``index`` (grey or BGR, 8 or 16 bits) as JPEG bytes."""
+    if frame.dtype != np.uint8:             # deep frames: shown at 8 bits
+        top = float(np.max(frame)) or 1.0
+        frame = np.clip(frame.astype(np.float64) * (255.0 / top), 0, 255).astype(np.uint8)
+    ok, data = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, quality])
+    if not ok:
+        raise InputError(f"frame {index} cannot be encoded as JPEG")
+    return data.tobytes()
+
+
+def _rounded(values, digits):
+    return [None if not math.isfinite(v) else round(v, digits) for v in values.tolist()]
+
+
+def frame_span(start, stop, n_frames):
+    """``(start, stop)`` checked as a span of frames 0 to ``n_frames``; stop
+    None means ``n_frames``.
+
+    Examples
+    --------
+    >>> frame_span(3, None, 10)
+    (3, 10)
+    >>> frame_span(5, 4, 10)
+    Traceback (most recent call last):
+    ...
+    fantrack.InputError: stop=4 is before start=5
+    """
+    if stop is None:
+        stop = n_frames
+    for name, value in (("start", start), ("stop", stop)):
+        if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= n_frames:
+            raise InputError(f"{name}={value!r}: frames 0 to {n_frames}")
+    if stop < start:
+        raise InputError(f"stop={stop} is before start={start}")
+    return start, stop
+
+
+#: How far a re-track went, by the reason it stopped.
+_HOW_FAR = {"end": "to the end", "manual": "up to the next point placed by hand",
+            "rejoined": "until it rejoined the old track", "lost": "until it lost the point",
+            "limit": "as far as asked", "cancelled": "until cancelled"}
+
+
+def retrack_label(name, direction, frame, patch):
+    """What a re-track of point ``name`` from ``frame`` did, for the undo
+    list: how many frames it changed and why it stopped.
+
+    Examples
+    --------
+    >>> from fantrack.tracking.retrack import Patch
+    >>> retrack_label("knee", "forward", 4, Patch(0, 5, 9, {}, "rejoined"))
+    're-track knee forward from frame 4: 4 frames, until it rejoined the old track'
+    """
+    return (f"re-track {name} {direction} from frame {frame}: {patch.n_frames} frames, "
+            f"{_HOW_FAR[patch.reason]}")

@@ -1,0 +1,301 @@
+"""Track one input into a run folder: what ``fantrack track``, ``fantrack batch``
+and ``fantrack review`` all do with an input and its start points.
+
+A run folder holds every output file of one run and its ``result.json``; a
+run stopped midway (Ctrl-C, a lost point, a damaged frame) still writes the
+frames it tracked, marked ``"complete": false``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import shutil
+import sys
+import time
+
+from fantrack._validation import InputError, InputTypeError
+from fantrack.io.export import STORE_PREFIX, check_output_options, prepare_out_dir, write_outputs
+from fantrack.io.pointfiles import read_groups, read_links, read_points
+from fantrack.io.sources import open_frames
+from fantrack.params import Params
+from fantrack.progress import Progress
+from fantrack.tracking.asking import TrackingLost
+from fantrack.tracking.sequence import track
+
+__all__ = ["RunOptions", "UserError", "InternalError", "track_input", "track_into",
+           "check_outputs"]
+
+
+class UserError(Exception):
+    """Bad input from the command line: reported in one line, exit code 2.
+
+    Examples
+    --------
+    >>> from fantrack.cli import main
+    >>> main(["track", "no-such-video.mp4", "--init", "points.csv"])
+    2
+    """
+
+
+class InternalError(Exception):
+    """An error from inside fantrack while tracking (a bug, not bad input):
+    reported with its traceback, exit code 1. Its message says what work was
+    kept; its cause is the error itself.
+
+    Examples
+    --------
+    >>> try:
+    ...     raise InternalError("kept the 8 frames tracked") from ZeroDivisionError("a bug")
+    ... except InternalError as exc:
+    ...     type(exc.__cause__).__name__
+    'ZeroDivisionError'
+    """
+
+
+#: Errors of a run that are the input's fault, reported in one line.
+INPUT_ERRORS = (InputError, InputTypeError, OSError, TrackingLost)
+
+
+@dataclasses.dataclass(frozen=True)
+class RunOptions:
+    """How to track an input and what to write: the options ``track`` and
+    ``batch`` share.
+
+    Parameters
+    ----------
+    params : dict
+        Values of :class:`~fantrack.Params` fields; empty ``groups`` and
+        ``links`` are taken from the start-points file's columns.
+    fps : float, optional
+        Frame rate in Hz for kinematics (default: the video's own).
+    capture_fps : float, optional
+        The rate the footage was recorded at (high-speed cameras whose files
+        store the playback rate): kinematics use it, the overlay plays at
+        the file's rate.
+    max_frames : int, optional
+        Track only the first frames.
+    scale, cutoff, max_gap
+        Metres per pixel, the low-pass cut-off (Hz or 'auto') and the longest
+        gap (frames) kinematics fill.
+    pictures : bool
+        Write overlay.mp4, trajectories.png and kinematics.png.
+    quiet : bool
+        No progress bar or summary.
+
+    Examples
+    --------
+    >>> options = RunOptions.of(Params(threshold=0.6), fps=100.0)
+    >>> options.params["threshold"], options.fps
+    (0.6, 100.0)
+    >>> options.check()
+    """
+
+    params: dict = dataclasses.field(default_factory=dict)
+    fps: float | None = None
+    capture_fps: float | None = None
+    max_frames: int | None = None
+    scale: float | None = None
+    cutoff: float | str | None = None
+    max_gap: int = 0
+    pictures: bool = True
+    quiet: bool = False
+
+    @classmethod
+    def of(cls, params=None, **options):
+        """Options from a :class:`~fantrack.Params` (default ones) and keywords."""
+        p = params or Params()
+        return cls(params={f.name: getattr(p, f.name) for f in dataclasses.fields(Params)},
+                   **options)
+
+    @classmethod
+    def from_args(cls, args):
+        """Options from the command line's parsed arguments."""
+        return cls(params={f.name: getattr(args, f.name) for f in dataclasses.fields(Params)},
+                   fps=args.fps, capture_fps=args.capture_fps, max_frames=args.max_frames,
+                   scale=args.scale, cutoff=args.cutoff, max_gap=args.max_gap,
+                   pictures=not args.no_pictures, quiet=args.quiet)
+
+    def check(self):
+        """Raise UserError naming the option unless every option can be used,
+        before any input is opened (each video's own rate is checked later)."""
+        Params(**self.params)
+        self.check_rates()
+        rate = self.capture_fps if self.capture_fps is not None else self.fps
+        check_outputs(rate, self.scale, self.cutoff, self.max_gap,
+                      rate_from="--capture-fps" if self.capture_fps else "--fps",
+                      rate_later=rate is None)
+
+    def check_rates(self):
+        """--fps and --capture-fps, where given."""
+        for flag, value in (("--fps", self.fps), ("--capture-fps", self.capture_fps)):
+            if value is not None:
+                _check_option(flag, value, check_output_options, fps=value)
+
+
+def _check_option(flag, value, check, **kwargs):
+    """``check(**kwargs)``, its ValueError reported against the flag."""
+    try:
+        check(**kwargs)
+    except ValueError as exc:
+        raise UserError(f"{flag} {value!r}: {exc}") from None
+
+
+def check_outputs(fps, scale, cutoff, max_gap, rate_from, rate_later=False):
+    """--scale, --cutoff and --max-gap against the frame rate ``fps`` (taken
+    from ``rate_from``), before any frame is tracked; with ``rate_later``
+    (each video's own rate, not known yet) scale and cut-off only as numbers.
+    Raises UserError naming the option.
+
+    Examples
+    --------
+    >>> check_outputs(100.0, None, 50.0, 0, rate_from="--fps")
+    Traceback (most recent call last):
+    ...
+    fantrack.run.UserError: --cutoff 50.0: cutoff=50 Hz is too high for 100 frames/s: it must be below the Nyquist frequency, 50 Hz (frame rate from --fps: 100)
+    """
+    _check_option("--max-gap", max_gap, check_output_options, max_gap=max_gap)
+    for flag, name, value in (("--scale", "scale", scale), ("--cutoff", "cutoff", cutoff)):
+        if rate_later and fps is None:
+            if isinstance(value, float) and not (math.isfinite(value) and value > 0):
+                raise UserError(f"{flag} {value!r}: must be a finite positive number")
+            continue
+        if value is not None:
+            try:
+                check_output_options(fps=fps, **{name: value})
+            except ValueError as exc:
+                where = f" (frame rate from {rate_from}: {fps:g})" if fps is not None else ""
+                raise UserError(f"{flag} {value!r}: {exc}{where}") from None
+
+
+def track_input(input, init, out, options, *, on_lost=None):
+    """Track the points of start-points file ``init`` through ``input`` (a
+    video, image folder or glob, or .npy) into the run folder ``out``.
+
+    Returns the :class:`~fantrack.Result` and the paths written. Raises UserError for bad input (a partial run
+    kept, its sentence in the message) and InternalError for a fault of
+    fantrack's own (its cause chained); a KeyboardInterrupt keeps the frames
+    done and goes on.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from fantrack import synthetic
+    >>> from fantrack.io.pointfiles import write_points_json
+    >>> d = tempfile.mkdtemp()
+    >>> seq = synthetic.runner(length=6, seed=1, size=(128, 128), figure_height=60.0)
+    >>> np.save(os.path.join(d, "run.npy"), seq.frames)
+    >>> write_points_json(os.path.join(d, "run.json"), seq.points[:3], seq.names)
+    >>> result, written = track_input(os.path.join(d, "run.npy"), os.path.join(d, "run.json"),
+    ...                               os.path.join(d, "out"), RunOptions.of(pictures=False, quiet=True))
+    >>> result.n_frames, "result.json" in [os.path.basename(p) for p in written]
+    (6, True)
+    """
+    source = open_frames(input, max_frames=options.max_frames)
+    start_points, names = read_points(init)
+    values = dict(options.params)
+    if not values.get("groups"):
+        values["groups"] = read_groups(init)     # a `group` column of the file
+    if not values.get("links"):
+        values["links"] = read_links(init)       # a `link` column of the file
+    params = Params(**values)
+    options.check_rates()
+    video_fps = options.fps if options.fps is not None else source.fps
+    fps = options.capture_fps if options.capture_fps is not None else video_fps   # kinematics
+    check_outputs(fps, options.scale, options.cutoff, options.max_gap,
+                  rate_from="--capture-fps" if options.capture_fps is not None else
+                  "--fps" if options.fps is not None else "the video")
+    extra = {"input_path": os.path.abspath(input), "init_file": os.path.abspath(init),
+             "video_fps": video_fps, "capture_fps": options.capture_fps}
+    return track_into(out, source, start_points, names=names, params=params, options=options,
+                      fps=fps, video_fps=video_fps, extra=extra, on_lost=on_lost)
+
+
+def track_into(out, source, start_points, *, names, params, options, fps, video_fps, extra,
+               on_lost=None, progress=None, keep_partial=True):
+    """Track ``start_points`` ((J, 2) or (K, J, 2), (x, y)) through ``source``
+    and write every output into the run folder ``out``; returns the
+    :class:`~fantrack.Result` and the paths written.
+
+    ``source`` is a :class:`~fantrack.io.frame_source.FrameSource` or any object
+    like it: ``grey_frames()`` for tracking, iteration for the pictures,
+    ``description``, and optionally ``expected_frames`` and ``damage``. The
+    frames tracked stream to a hidden folder in ``out`` as they settle, so
+    that memory stays flat. ``progress`` (called with the frames done)
+    defaults to a bar on the terminal; with ``keep_partial`` a run stopped
+    midway writes the frames it tracked, marked incomplete, else the
+    exception goes on unchanged.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from fantrack import Params, synthetic
+    >>> from fantrack.io.sources import open_frames
+    >>> d = tempfile.mkdtemp()
+    >>> seq = synthetic.runner(length=5, seed=1, size=(128, 128), figure_height=60.0)
+    >>> np.save(f"{d}/run.npy", seq.frames)
+    >>> options = RunOptions.of(pictures=False, quiet=True)
+    >>> result, _ = track_into(f"{d}/out", open_frames(f"{d}/run.npy"), seq.points[0],
+    ...                        names=seq.names, params=Params(), options=options, fps=100.0,
+    ...                        video_fps=100.0, extra={})
+    >>> result.points.shape
+    (5, 7, 2)
+    """
+    prepare_out_dir(out)
+    bar = progress or Progress(getattr(source, "expected_frames", None), enabled=not options.quiet)
+    start = time.perf_counter()
+    store = os.path.join(os.path.abspath(out), f"{STORE_PREFIX}{os.getpid()}")
+    try:
+        result = track(source.grey_frames(), start_points, params=params, names=names,
+                       progress=bar, store=store, on_lost=on_lost)
+    except BaseException as exc:
+        if progress is None:
+            bar.close()
+        kept = (_keep_partial(out, exc, source, fps, time.perf_counter() - start, extra, options)
+                if keep_partial else None)
+        shutil.rmtree(store, ignore_errors=True)
+        if isinstance(exc, INPUT_ERRORS):          # the input's fault: still one line
+            raise UserError(f"{exc}; {kept}" if kept else str(exc)) from None
+        if isinstance(exc, Exception) and keep_partial:
+            raise InternalError(kept) from exc
+        if kept:
+            print(f"fantrack: {kept}", file=sys.stderr)
+        raise
+    elapsed = time.perf_counter() - start
+    if progress is None:
+        bar.close()
+    shutil.rmtree(store, ignore_errors=True)        # the result holds its own arrays
+    damage = getattr(source, "damage", None)
+    if damage is not None:
+        extra = dict(extra, **damage.as_dict())
+    written = write_outputs(out, result, source, source=source.description, fps=fps,
+                            scale=options.scale, cutoff=options.cutoff, elapsed=elapsed,
+                            pictures=options.pictures, extra=extra, video_fps=video_fps,
+                            max_gap=options.max_gap)
+    if not options.quiet:
+        counts = ", ".join(f"{k} {v}" for k, v in result.counts().items() if v)
+        print(f"tracked {len(names)} points through {result.n_frames} frames in {elapsed:.1f} s "
+              f"({counts})")
+        print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {out}")
+    return result, written
+
+
+def _keep_partial(out, exc, source, fps, elapsed, extra, options):
+    """A run stopped midway (Ctrl-C, TrackingLost, a damaged frame): write the
+    frames it tracked (no pictures), marked ``"complete": false``; returns the
+    sentence that says so (None when there was nothing to keep)."""
+    partial = getattr(exc, "partial_result", None)
+    if partial is None:
+        return None
+    reason = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"{type(exc).__name__}: {exc}"
+    damage = getattr(source, "damage", None)
+    if damage is not None:
+        extra = dict(extra, **damage.as_dict())
+    written = write_outputs(out, partial, None, source=source.description, fps=fps,
+                            scale=options.scale, cutoff=options.cutoff, elapsed=elapsed,
+                            pictures=False, max_gap=options.max_gap,
+                            extra=dict(extra, complete=False, frames_done=partial.n_frames,
+                                       stopped_by=reason))
+    return (f"kept the {partial.n_frames} frames tracked before it stopped: "
+            f"{', '.join(os.path.basename(p) for p in written)} in {out} "
+            f"(result.json: complete false)")

@@ -1,0 +1,253 @@
+"""Finding a point again: its reference windows searched over a wide box.
+
+Used when a match looks doubtful (low confidence) or a point is lost. A wide
+box is searched coarse to fine: over a Gaussian pyramid of the box, with the
+reference windows reduced alike, the few best separate peaks of the coarsest
+level are kept, and each is refined at full resolution. A match is taken
+only when it is strong and unique, so that a look-alike elsewhere in the box
+never wins. The engine's NCC map (``Matcher.ncc_map``; by default the compiled
+``similarity.ncc_map``, float64 and the same bits on every instruction set)
+scores the windows; OpenCV halves the box and the windows.
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple, Optional
+
+import cv2
+import numpy as np
+
+from fantrack.method.similarity import ncc_map as compiled_ncc_map
+
+__all__ = ["Match", "search", "nearest_alike", "crop_mirrored", "ncc_scores", "SAME_PEAK",
+           "COARSE_PEAKS", "COARSE_RADIUS"]
+
+#: A second peak closer than this (px) to the best is the same peak.
+SAME_PEAK = 3
+#: Separate peaks of the coarse level refined at full resolution.
+COARSE_PEAKS = 5
+#: Boxes of a larger half-size (px) than this are searched coarse to fine.
+COARSE_RADIUS = 24
+
+
+class Match(NamedTuple):
+    """The best match of a search: pixel (x, y), its NCC and the best NCC of
+    any separate peak (-1 when there is none).
+
+    Examples
+    --------
+    >>> m = Match(np.array([10, 12]), 0.93, 0.41)
+    >>> m.phi - m.second > 0.5          # strong and unique
+    True
+    """
+
+    point: np.ndarray
+    phi: float
+    second: float
+
+
+def _box(frame, wv, wu, cx, cy, radius):
+    """The frame around every (wv, wu) window centred within ``radius`` px (a
+    square) of whole pixel (cx, cy) that fits the frame, float32 (as the
+    coarse level, halved by OpenCV, has it), and the range of those centres:
+    (box, x0, x1, y0, y1); None where none fits."""
+    v, u = wv // 2, wu // 2
+    height, width = frame.shape
+    x0, x1 = max(cx - radius, u), min(cx + radius, width - 1 - u)
+    y0, y1 = max(cy - radius, v), min(cy + radius, height - 1 - v)
+    if x0 > x1 or y0 > y1:
+        return None
+    box = np.ascontiguousarray(frame[y0 - v:y1 + v + 1, x0 - u:x1 + u + 1], dtype=np.float32)
+    return box, x0, x1, y0, y1
+
+
+def ncc_scores(box, references, ncc_map=compiled_ncc_map):
+    """Best NCC over the references at every window position of ``box``; a
+    flat window, or a flat reference, scores 0.
+
+    Parameters
+    ----------
+    box : ndarray, shape (H, W)
+    references : ndarray of shape (K, h, w), or a sequence of K (h, w) arrays
+    ncc_map : callable, optional
+        The engine's map, ``ncc_map(references, box)`` as
+        ``fantrack.matching.engines.Matcher.ncc_map`` (default: the compiled kernel's).
+
+    Returns
+    -------
+    ndarray of float64, shape (H - h + 1, W - w + 1)
+
+    Examples
+    --------
+    >>> box = np.zeros((5, 5), np.float32); box[2, 2] = 1.0
+    >>> s = ncc_scores(box, [box[1:4, 1:4].copy()])
+    >>> s.shape, float(s[1, 1])
+    ((3, 3), 1.0)
+    """
+    return ncc_map(np.asarray(references, dtype=np.float64), box)
+
+
+def _peaks(scores, count, apart):
+    """Up to ``count`` (row, col) maxima of ``scores``, each at least ``apart``
+    cells from the ones before it, best first."""
+    scores = scores.copy()
+    found = []
+    s = apart - 1
+    for _ in range(count):
+        iy, ix = np.unravel_index(int(np.argmax(scores)), scores.shape)
+        if not scores[iy, ix] > -1.0:
+            break
+        found.append((iy, ix))
+        scores[max(iy - s, 0):iy + s + 1, max(ix - s, 0):ix + s + 1] = -np.inf
+    return found
+
+
+def crop_mirrored(frame, x0, x1, y0, y1):
+    """frame[y0:y1+1, x0:x1+1] as float32, mirrored where it leaves the frame.
+
+    Examples
+    --------
+    >>> f = np.arange(16.0).reshape(4, 4)
+    >>> crop_mirrored(f, -1, 1, 2, 3).tolist()          # one column left of the frame
+    [[9.0, 8.0, 9.0], [13.0, 12.0, 13.0]]
+    """
+    height, width = frame.shape
+    inner = frame[max(y0, 0):min(y1, height - 1) + 1, max(x0, 0):min(x1, width - 1) + 1]
+    inner = np.ascontiguousarray(inner, dtype=np.float32)
+    return cv2.copyMakeBorder(inner, max(-y0, 0), max(y1 - height + 1, 0), max(-x0, 0),
+                              max(x1 - width + 1, 0), cv2.BORDER_REFLECT_101)
+
+
+def _coarse_guesses(frame, contexts, x0, x1, y0, y1, ncc_map):
+    """Where, at half resolution, the ``contexts`` (K, 4v+1, 4u+1) match best
+    for a point in [x0, x1] x [y0, y1]: up to COARSE_PEAKS separate (x, y)
+    guesses at full resolution, best first."""
+    rows, cols = contexts.shape[1:]
+    cv_, cu = rows // 2, cols // 2
+    coarse = cv2.pyrDown(crop_mirrored(frame, x0 - cu, x1 + cu, y0 - cv_, y1 + cv_))
+    refs = [cv2.pyrDown(np.ascontiguousarray(c, dtype=np.float32)) for c in contexts]
+    if coarse.shape[0] < refs[0].shape[0] or coarse.shape[1] < refs[0].shape[1]:
+        return []
+    # Coarse pixel i is full pixel 2i, and a context's centre 2u its coarse
+    # pixel u: a coarse window at (ix, iy) puts the point at (x0 + 2 ix, y0 + 2 iy).
+    return [(x0 + 2 * ix, y0 + 2 * iy)
+            for iy, ix in _peaks(ncc_scores(coarse, refs, ncc_map), COARSE_PEAKS, 2)]
+
+
+def search(frame, references, centre, radius, contexts=None,
+           ncc_map=compiled_ncc_map) -> Optional[Match]:
+    """The references' best match within ``radius`` px (a square) of ``centre``.
+
+    With ``contexts`` given, a box wider than COARSE_RADIUS is searched coarse
+    to fine: the contexts, halved to the windows' size, are matched over the
+    halved box; its COARSE_PEAKS best separate peaks are refined with the
+    references at full resolution, and the best separate peak among them is
+    the ``second`` of the result.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W)
+    references : ndarray, shape (K, 2v+1, 2u+1)
+    centre : array_like, shape (2,)
+        (x, y) the box is centred on.
+    radius : int
+    contexts : ndarray, shape (K, 4v+1, 4u+1), or callable, optional
+        ``fantrack.method.references.context_bank``; a callable returning them is
+        called only when the box is searched coarse to fine.
+    ncc_map : callable, optional
+        The engine's NCC map (:func:`ncc_scores`).
+
+    Returns
+    -------
+    Match or None
+        None when the box holds no window that fits the frame.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> f = rng.uniform(0, 255, (60, 60)).astype(np.float32)
+    >>> m = search(f, f[None, 36:45, 16:25].astype(np.float64), (30, 30), 12)
+    >>> m.point.tolist(), round(m.phi, 3), bool(m.second < 0.7)
+    ([20, 40], 1.0, True)
+    """
+    k, wv, wu = references.shape
+    cx, cy = int(round(float(centre[0]))), int(round(float(centre[1])))
+    found = _box(frame, wv, wu, cx, cy, radius)
+    if found is None:
+        return None
+    box, x0, x1, y0, y1 = found
+    refs = np.ascontiguousarray(references, dtype=np.float64)
+    if contexts is None or radius <= COARSE_RADIUS:
+        scores = ncc_scores(box, refs, ncc_map)
+        peaks = _peaks(scores, 2, SAME_PEAK)
+        iy, ix = peaks[0] if peaks else (cy - y0, cx - x0)
+        return Match(np.array([x0 + ix, y0 + iy]), float(scores[iy, ix]) if peaks else -1.0,
+                     float(scores[peaks[1]]) if len(peaks) > 1 else -1.0)
+    if callable(contexts):
+        contexts = contexts()
+    reach = 2 + SAME_PEAK
+    refined = []
+    for gx, gy in _coarse_guesses(frame, contexts, x0, x1, y0, y1, ncc_map):
+        # Full-resolution scores around the guess: its own peak and any nearby.
+        rx0, rx1 = max(gx - reach, x0), min(gx + reach, x1)
+        ry0, ry1 = max(gy - reach, y0), min(gy + reach, y1)
+        scores = ncc_scores(box[ry0 - y0:ry1 - y0 + wv, rx0 - x0:rx1 - x0 + wu], refs, ncc_map)
+        refined += [(float(scores[iy, ix]), rx0 + ix, ry0 + iy)
+                    for iy, ix in _peaks(scores, 2, SAME_PEAK)]
+    if not refined:
+        return Match(np.array([cx, cy]), -1.0, -1.0)
+    best, bx, by = max(refined)
+    second = max((s for s, x, y in refined if max(abs(x - bx), abs(y - by)) >= SAME_PEAK),
+                 default=-1.0)
+    return Match(np.array([bx, by]), best, second)
+
+
+def nearest_alike(frame, references, centre, radius, margin, ncc_map=compiled_ncc_map):
+    """Of the places within ``radius`` px (a square) of ``centre`` whose NCC
+    with the references is within ``margin`` of the best there, the nearest
+    to ``centre``: where a point belongs when its window cannot tell places
+    apart (a uniform region, an edge) and ``centre`` is where something
+    else (its body) puts it.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W)
+    references : ndarray, shape (K, 2v+1, 2u+1)
+    centre : array_like, shape (2,)
+        (x, y).
+    radius : int
+    margin : float
+    ncc_map : callable, optional
+        The engine's NCC map (:func:`ncc_scores`).
+
+    Returns
+    -------
+    (point, score) or None
+        ``point`` (x, y) float64 whole pixels and its NCC; None when ``centre``
+        is not finite, no window of the box fits the frame or none correlates
+        positively (a flat box).
+
+    Examples
+    --------
+    >>> f = np.zeros((40, 60), np.float32); f[20, :] = 1.0     # a horizontal line
+    >>> ref = f[None, 16:25, 26:35].astype(np.float64)        # matches all along it
+    >>> point, score = nearest_alike(f, ref, (20.4, 23.0), 6, 0.05)
+    >>> point.tolist(), round(score, 3)                        # onto the line, at x 20
+    ([20.0, 20.0], 1.0)
+    """
+    k, wv, wu = references.shape
+    cx, cy = float(centre[0]), float(centre[1])
+    if not (math.isfinite(cx) and math.isfinite(cy)):
+        return None
+    found = _box(frame, wv, wu, int(round(cx)), int(round(cy)), radius)
+    if found is None:
+        return None
+    box, x0, _, y0, _ = found
+    scores = ncc_scores(box, references, ncc_map)
+    best = float(scores.max())
+    if not best > 0.0:
+        return None
+    rows, cols = np.nonzero(scores >= best - margin)
+    nearest = int(np.argmin(np.hypot(x0 + cols - cx, y0 + rows - cy)))
+    row, col = int(rows[nearest]), int(cols[nearest])
+    return np.array([x0 + col, y0 + row], dtype=np.float64), float(scores[row, col])

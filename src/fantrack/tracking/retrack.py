@@ -1,0 +1,318 @@
+"""Track one point again from a frame a person corrected, forwards or backwards.
+
+A person who fixes a point in frame t wants the frames after it (or before it)
+to follow the fix, but not everything else undone: re-tracking runs the
+library's tracker on that one point from its position in frame t and replaces
+its trajectory only as far as it needs to. It stops
+
+* at the next frame where the point was placed by hand (a person's placement
+  is never overwritten),
+* where the new trajectory rejoins the old one (``REJOIN_FRAMES`` frames in a
+  row within ``smoothing.JOIN_PX``, the old one matched there): from there on
+  the two are the same,
+* where the new run loses the point (its frames from the last match on keep
+  the old values, to be looked at),
+* at ``limit`` frames, at the end of the frames, or when cancelled.
+
+The outcome is a :class:`Patch`: the point's new rows over a span of frames,
+applied with :func:`apply_patch`, so that the caller can keep the old rows for
+undo.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from fantrack._validation import InputError, InputTypeError
+from fantrack.result import Result
+from fantrack.method.smoothing import JOIN_PX
+from fantrack.status import Status
+from fantrack.tracking.tracker import Tracker
+
+__all__ = ["Patch", "retrack", "apply_patch", "REJOIN_FRAMES", "FIELDS"]
+
+#: The new and old trajectories agree in this many frames in a row: rejoined.
+REJOIN_FRAMES = 5
+
+#: The per-frame arrays of a Result a patch carries, by field name.
+FIELDS = ("points", "status", "phi", "score", "reference_phi", "confidence")
+
+#: Positions before the start this confident give the re-track its speed.
+TRUSTED = 0.5
+
+#: Old statuses a new trajectory can rejoin (a position that was matched).
+_MATCHED = (Status.TRACKED, Status.CORRECTED, Status.RECOVERED)
+#: New statuses that end a re-track (the point is gone).
+_GONE = (Status.LOST, Status.OUT_OF_FRAME)
+
+
+@dataclass(frozen=True)
+class Patch:
+    """New rows of one point over frames ``start`` to ``stop - 1``.
+
+    Attributes
+    ----------
+    point : int
+        Index of the point (column of the Result).
+    start, stop : int
+        The span of frames replaced (``stop`` exclusive); empty when
+        ``start == stop``.
+    values : dict of str to ndarray
+        For each of :data:`FIELDS`, the new values over the span: points
+        shape (stop - start, 2) in (x, y), the others (stop - start,).
+    reason : str
+        Why it ended: 'end', 'manual', 'rejoined', 'lost', 'limit' or
+        'cancelled'.
+
+    Examples
+    --------
+    >>> values = {name: np.zeros((2, 2) if name == "points" else 2) for name in FIELDS}
+    >>> Patch(point=1, start=5, stop=7, values=values, reason="end").n_frames
+    2
+    """
+
+    point: int
+    start: int
+    stop: int
+    values: dict
+    reason: str
+
+    @property
+    def n_frames(self) -> int:
+        return self.stop - self.start
+
+
+def retrack(result, store, point, frame, *, direction="forward", limit=None, progress=None,
+            cancelled=None) -> Patch:
+    """Track ``point`` again from its position in ``frame``.
+
+    Parameters
+    ----------
+    result : Result
+        The run; its parameters are used (without groups and links: one point
+        is tracked).
+    store : fantrack.io.framestore.FrameStore
+        The run's frames, by index.
+    point : int or str
+        Index or name of the point.
+    frame : int
+        Where to start: the point's position there (a correction, usually)
+        is kept and tracking goes on from it.
+    direction : {'forward', 'backward'}
+    limit : int, optional
+        At most this many frames are tracked.
+    progress : callable, optional
+        ``progress(done, total)`` after each frame.
+    cancelled : callable, optional
+        Asked after each frame; True stops the re-track (what was tracked
+        until then is kept).
+
+    Returns
+    -------
+    Patch
+        Over the frames after ``frame`` (forward) or before it (backward).
+
+    Examples
+    --------
+    The knee slipped in frame 10; a person put it back and re-tracked:
+
+    >>> import os, tempfile
+    >>> from fantrack import synthetic, track
+    >>> from fantrack.io.framestore import open_store
+    >>> seq = synthetic.runner(length=30, seed=2)
+    >>> path = os.path.join(tempfile.mkdtemp(), "frames.npy")
+    >>> np.save(path, seq.frames)
+    >>> run = track(seq.frames, seq.points[:3])
+    >>> patch = retrack(run, open_store(path), "knee", 10)
+    >>> patch.start, patch.reason in ("end", "rejoined")
+    (11, True)
+    """
+    j = _check_point(result, point)
+    frame = _check_frame(result, frame, "frame")
+    _check_request(result, store, j, frame, direction, limit)
+    step = 1 if direction == "forward" else -1
+    end, reason = _span(result, j, frame, step, limit)
+    if abs(end - frame) - 1 <= 0:
+        return _patch(j, frame + step, frame + step, step, [], reason, result)
+    lead = _lead_in(result, j, frame, step)
+    new, done, reason = _track_span(result, store, j, frame, end, step, lead, reason,
+                                    progress, cancelled)
+    first = len(lead)                # the new run's row of frame + step
+    keep = _kept(new, first, done, reason)
+    rows = list(range(first, first + keep))
+    return _patch(j, frame + step, frame + step * (keep + 1), step, rows, reason, new)
+
+
+def _kept(new, first, done, reason):
+    """How many of the ``done`` re-tracked frames (rows ``first`` on of the
+    one-point run ``new``) replace the old ones."""
+    if reason == "rejoined":
+        return done - REJOIN_FRAMES  # from the first agreeing frame on, the old rows stay
+    if reason == "lost":
+        keep = done - 1
+        while keep > 0 and new.status[first + keep - 1, 0] == Status.PREDICTED:
+            keep -= 1                # predictions that led to the loss: the old rows stay
+        return keep
+    return done
+
+
+def _check_request(result, store, j, frame, direction, limit):
+    """Raise for a direction, limit, frame store or start retrack cannot use."""
+    if direction not in ("forward", "backward"):
+        raise InputError(f"direction={direction!r}: 'forward' or 'backward'")
+    if limit is not None:
+        if not isinstance(limit, (int, np.integer)) or isinstance(limit, bool):
+            raise InputTypeError(f"limit must be an integer or None, got {type(limit).__name__}")
+        if limit < 1:
+            raise InputError(f"limit={limit}: at least 1 frame")
+    if store.n_frames < result.n_frames:
+        raise InputError(f"{store.description} has {store.n_frames} frames, the run "
+                         f"{result.n_frames}: is it this run's input?")
+    if not np.all(np.isfinite(result.points[frame, j])):
+        raise InputError(f"point {result.names[j]!r} has no position in frame {frame} to "
+                         f"track from: place it there first")
+
+
+def _span(result, j, frame, step, limit):
+    """Where a re-track from ``frame`` in direction ``step`` must stop
+    (exclusive) and why: the run's end, the point's next hand-placed frame,
+    or ``limit``."""
+    end = result.n_frames if step == 1 else -1
+    reason = "end"
+    for t in range(frame + step, end, step):
+        if result.status[t, j] == Status.MANUAL:
+            end, reason = t, "manual"
+            break
+    if limit is not None and abs(end - frame) - 1 > limit:
+        end, reason = frame + step * (limit + 1), "limit"
+    return end, reason
+
+
+def _track_span(result, store, j, frame, end, step, lead, reason, progress, cancelled):
+    """Track point ``j`` alone from ``lead`` (its positions up to ``frame``)
+    towards ``end``; stop where it is lost, where it has rejoined the old
+    track for REJOIN_FRAMES frames, or when cancelled.
+
+    Returns the one-point run, the number of frames tracked after ``frame``
+    and the reason the span ended."""
+    total = abs(end - frame) - 1
+    params = result.params.replace(groups=(), links=(), policy="predict")
+    tracker = Tracker(params, names=[result.names[j]])
+    frames = store.frames(frame - step * (len(lead) - 1), end, step=step)
+    if len(lead) == 1:
+        tracker.start(next(frames), np.asarray(lead[0])[None])
+    else:
+        tracker.start([next(frames) for _ in lead], np.array(lead)[:, None])
+    done = agree = 0
+    try:
+        for t, image in zip(range(frame + step, end, step), frames):
+            positions, status = tracker.update(image)
+            done += 1
+            if progress is not None:
+                progress(done, total)
+            if Status(int(status[0])) in _GONE:
+                reason = "lost"
+                break
+            old = result.points[t, j]
+            near = (result.status[t, j] in _MATCHED and status[0] in _MATCHED
+                    and np.all(np.isfinite(old))
+                    and math.hypot(*(positions[0] - old)) <= JOIN_PX)
+            agree = agree + 1 if near else 0
+            if agree >= REJOIN_FRAMES:
+                reason = "rejoined"
+                break
+            if cancelled is not None and cancelled():
+                reason = "cancelled" if done < total else reason
+                break
+    finally:
+        frames.close()
+        tracker.close()
+    return tracker.result(), done, reason
+
+
+def _lead_in(result, j, frame, step):
+    """The point's positions in the two frames before ``frame`` (in the
+    direction of tracking) and in ``frame``, when those two are trustworthy
+    (matched or placed, confident, and no faster than ``v_max``), so that the
+    re-track starts with the point's speed and acceleration; else just its
+    position in ``frame``."""
+    before = (frame - 2 * step, frame - step)
+    if not all(0 <= t < result.n_frames for t in before):
+        return [result.points[frame, j]]
+    trusted = (Status.MANUAL,) + _MATCHED
+    path = [result.points[t, j] for t in before] + [result.points[frame, j]]
+    for t in before:
+        if result.status[t, j] not in trusted or not result.confidence[t, j] >= TRUSTED:
+            return [path[-1]]
+    steps = [math.hypot(*(b - a)) for a, b in zip(path, path[1:])]
+    if not all(np.isfinite(steps)) or max(steps) > result.params.v_max:
+        return [path[-1]]
+    return path
+
+
+def _patch(j, first, past, step, rows, reason, new):
+    """A Patch from ``rows`` of the one-point run ``new``, frames ``first``
+    onwards in the direction ``step`` (``past`` exclusive)."""
+    values = {name: np.asarray(getattr(new, name))[rows, 0] if rows else
+              np.empty((0, 2) if name == "points" else (0,))
+              for name in FIELDS}
+    if step == 1:
+        return Patch(j, first, past, values, reason)
+    values = {name: v[::-1].copy() for name, v in values.items()}
+    return Patch(j, past + 1, first + 1, values, reason)
+
+
+def apply_patch(arrays, patch):
+    """Write ``patch`` into ``arrays`` (a dict of the writable (T, J[, 2])
+    arrays named in :data:`FIELDS`); returns the rows it replaced, as a Patch
+    (apply that to undo).
+
+    Examples
+    --------
+    >>> arrays = {name: np.zeros((4, 1, 2) if name == "points" else (4, 1)) for name in FIELDS}
+    >>> new = {name: np.ones((2, 2) if name == "points" else 2) for name in FIELDS}
+    >>> undo = apply_patch(arrays, Patch(0, 1, 3, new, "end"))
+    >>> arrays["points"][:, 0, 0].tolist()
+    [0.0, 1.0, 1.0, 0.0]
+    >>> _ = apply_patch(arrays, undo)
+    >>> arrays["points"][:, 0, 0].tolist()
+    [0.0, 0.0, 0.0, 0.0]
+    """
+    j, a, b = patch.point, patch.start, patch.stop
+    before = {name: arrays[name][a:b, j].copy() for name in FIELDS}
+    for name in FIELDS:
+        arrays[name][a:b, j] = patch.values[name]
+    return Patch(j, a, b, before, patch.reason)
+
+
+def result_arrays(result):
+    """Writable copies of ``result``'s per-frame arrays, by field name."""
+    return {name: np.array(getattr(result, name)) for name in FIELDS}
+
+
+def result_from(arrays, like):
+    """A Result of ``arrays`` (by field name), named and parametrised as ``like``."""
+    return Result(names=like.names, params=like.params,
+                  **{name: np.array(arrays[name]) for name in FIELDS})
+
+
+def _check_point(result, point):
+    if isinstance(point, str):
+        if point not in result.names:
+            raise InputError(f"point={point!r}: the points are {', '.join(result.names)}")
+        return result.names.index(point)
+    if not isinstance(point, (int, np.integer)) or isinstance(point, bool):
+        raise InputTypeError(f"point must be a name or an index, got {type(point).__name__}")
+    if not 0 <= point < len(result.names):
+        raise InputError(f"point={point}: indices are 0 to {len(result.names) - 1}")
+    return int(point)
+
+
+def _check_frame(result, frame, name):
+    if not isinstance(frame, (int, np.integer)) or isinstance(frame, bool):
+        raise InputTypeError(f"{name} must be an integer, got {type(frame).__name__}")
+    if not 0 <= frame < result.n_frames:
+        raise InputError(f"{name}={frame}: frames are 0 to {result.n_frames - 1}")
+    return int(frame)
