@@ -3,6 +3,7 @@ benchmarks and a small slice in the tests)."""
 from __future__ import annotations
 
 import csv
+import os
 import pathlib
 
 import cv2
@@ -30,7 +31,10 @@ CONDITIONS = {
 TUNE_SEEDS = (0, 1, 2)
 REPORT_SEEDS = (10, 11, 12)
 
-DATA = pathlib.Path(__file__).resolve().parents[2] / "shared" / "data"
+#: The real clips (SLEAP's example data, never copied into the repository):
+#: the folder FANTRACK_DATA names, by default ``shared/data`` beside the checkout.
+DATA = pathlib.Path(os.environ.get("FANTRACK_DATA") or
+                    pathlib.Path(__file__).resolve().parents[2] / "shared" / "data")
 FLIES = DATA / "sleap_flies"
 #: The second, harder clip: a model's predictions as pseudo ground truth.
 PAIR = DATA / "sleap_centered_pair"
@@ -49,7 +53,7 @@ def flies_case(max_frames=None):
     """The fly clip: grey frames, truth (T, J, 2) with NaN where unlabelled, names.
 
     Points are those labelled in each of frames 0-2 (the hand-placed ones).
-    Returns None when the shared data is missing.
+    Returns None when the clips are not there (see DATA).
     """
     return _clip_case(FLIES / "clip.mp4", FLIES / "gt_13node.csv", "track_name", max_frames)
 

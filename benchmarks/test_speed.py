@@ -400,7 +400,7 @@ def _traced_growth(tracker, base, n_frames, marks):
 
 def test_memory_stays_flat_when_streaming_100000_frames_to_disk(tmp_path):
     """Not timed: traced memory growth while frames stream, kept in memory
-    (5,000 frames) and streamed to disk (100,000 frames, the target's run)."""
+    (5,000 frames) and streamed to disk (100,000 frames)."""
     base = _texture_sequence(1, shift=0)[0][:200, :400]
     init = np.array([(60.0 + 40 * j, 100.0) for j in range(7)])
     kept = fantrack.Tracker()

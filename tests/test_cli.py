@@ -15,8 +15,10 @@ from fantrack.cli import main
 from fantrack.progress import Progress
 from fantrack.result import Result
 
-# The project's shared footage lies beside the repository (never copied into it).
-FLIES = pathlib.Path(__file__).resolve().parents[2] / "shared" / "data" / "sleap_flies"
+from suite import DATA
+
+# Real footage, where the benchmarks' data folder is (suite.DATA); skipped without it.
+FLIES = DATA / "sleap_flies"
 
 
 @pytest.fixture(scope="module")
@@ -327,7 +329,7 @@ def test_interrupted_write_leaves_no_partial_file(tmp_path, small_run, monkeypat
 
 
 # ----------------------------------------------------------------- real footage
-@pytest.mark.skipif(not (FLIES / "clip.mp4").exists(), reason="shared/data/sleap_flies not present")
+@pytest.mark.skipif(not (FLIES / "clip.mp4").exists(), reason="the fly clip is not there (FANTRACK_DATA)")
 def test_track_the_fly_clip_from_its_ground_truth(tmp_path, capsys):
     rows = [r for r in csv.DictReader(open(FLIES / "gt_13node.csv")) if int(r["frame"]) <= 30]
     labelled = {}

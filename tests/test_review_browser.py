@@ -124,6 +124,8 @@ def test_undo_redo_keys_and_stepping(review):
     page.keyboard.press("Shift+ArrowRight")
     page.keyboard.press("ArrowRight")
     assert page.evaluate("window.fantrackReview.frame") == 11
+    # the frame stepped to arrives and is drawn (what the documentation's screenshots wait for)
+    page.wait_for_function("window.fantrackReview.frameLoaded", timeout=10_000)
     page.keyboard.press("1")                             # the head
     shown = page.evaluate("window.fantrackReview.tracks[0]")
     old = (shown["x"][11], shown["y"][11])

@@ -10,27 +10,29 @@ candidates, ask a person (or a policy) when that fails.
 Coordinates are (x, y) pixels, x right, y down, origin at the centre of the
 top-left pixel.
 """
-from fantrack.method import confidence  # noqa: F401  (the model, fantrack.method.confidence, for its fit script)
 from fantrack._validation import InputError, InputTypeError
+from fantrack._version import __version__
 from fantrack.batching import batch
+from fantrack.io.sources import open_frames
+from fantrack.matching import simd  # noqa: F401  (the kernel's instruction set, FANTRACK_SIMD)
+from fantrack.matching.threads import get_num_threads, set_num_threads
+from fantrack.method import confidence  # noqa: F401  (the confidence model, for its fit script)
 from fantrack.method.candidates import adaptive_count, select_candidates
 from fantrack.method.evaluation import evaluate
 from fantrack.method.motion import fan_region, predict, search_radius, vertex_angle
-from fantrack.params import Params
-from fantrack.result import Result
 from fantrack.method.similarity import ncc
 from fantrack.method.smoothing import path_deviation, smooth_trajectory
+from fantrack.params import Params
+from fantrack.result import Result
 from fantrack.status import Status
-from fantrack.matching import simd  # noqa: F401  (fantrack.matching.simd: the kernel's instruction set, FANTRACK_SIMD)
-from fantrack.matching.threads import get_num_threads, set_num_threads
-from fantrack.tracking.tracker import JOINT_NAMES, SKELETON, LostEvent, Tracker, TrackingLost
+from fantrack.tracking.retrack import Patch, retrack
 from fantrack.tracking.sequence import track
-
-from fantrack._version import __version__
+from fantrack.tracking.tracker import JOINT_NAMES, SKELETON, LostEvent, Tracker, TrackingLost
 
 __all__ = [
     "track", "Tracker", "Result", "Params", "Status", "LostEvent", "TrackingLost", "ncc",
     "predict", "vertex_angle", "search_radius", "fan_region", "adaptive_count",
     "select_candidates", "evaluate", "path_deviation", "smooth_trajectory", "JOINT_NAMES",
     "SKELETON", "InputError", "InputTypeError", "batch", "set_num_threads", "get_num_threads",
+    "retrack", "Patch", "open_frames", "__version__",
 ]

@@ -78,7 +78,7 @@ class Params:
     beta_min, beta_max : float
         Narrowest and widest vertex angle of the fan, degrees.
     r_min : float
-        Least radial slack added to |M - P_k| (px).
+        Least radial slack added to ``|M - P_k|`` (px).
     w1, w2, w3 : float
         Weights of the direction, speed and grey-level terms of the
         evaluation function; they must sum to 1.

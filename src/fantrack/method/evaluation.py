@@ -64,7 +64,7 @@ def motion_similarity(p_km1, p_k, q, w1, w2, v0):
 def evaluate(p_km1, p_k, q, phi, w1, w2, w3, v0):
     """F for each candidate q (all four cases).
 
-    d1 = |P_k - P_{k-1}|, d2 = |q - P_k|, cos = (P_k - P_{k-1}).(q - P_k)/(d1 d2):
+    ``d1 = |P_k - P_{k-1}|``, ``d2 = |q - P_k|``, ``cos = (P_k - P_{k-1}).(q - P_k)/(d1 d2)``:
 
     - d1 > 0, d2 > 0: F = W1 cos + W2 * 2 sqrt(d1 d2)/(d1 + d2) + W3 Phi
     - d1 = 0, d2 > 0: F = (W1 + W2)(1 - d2/V0) + W3 Phi

@@ -68,7 +68,7 @@ def vertex_angle(speed, v_max, beta_min, beta_max):
 
 
 def search_radius(p_k, p_vel, p_acc, m, v_max, r_min):
-    """R = min(v_max, |M - P_k| + max(r_min, |P' - P''|)) in pixels.
+    """``R = min(v_max, |M - P_k| + max(r_min, |P' - P''|))`` in pixels.
 
     Points may be (2,) or (A, 2); the result is a float or an (A,) array.
 
@@ -141,7 +141,7 @@ def fan_region(p_k, m, beta, radius, shape, u, v):
     Returns
     -------
     ndarray of intp, shape (K, 2)
-        (x, y) of every pixel q with |q - p_k| <= radius and
+        (x, y) of every pixel q with ``|q - p_k| <= radius`` and
         angle(q - p_k, m - p_k) <= beta / 2, in row-major order, after the
         pixel nearest ``p_k`` when the fan does not hold it; K may be 0 when
         every such pixel is too close to the border.
