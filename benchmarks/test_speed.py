@@ -116,16 +116,16 @@ def runner_steps(runner300):
     fans, doubts and all), captured as made: each frame a new array, so the
     replay reads frames out of cache as tracking does. Captured with the
     tracker judging every frame itself (``step_points`` each frame): its
-    compiled common frame (``_ncc.LeanStep``) runs the same steps."""
+    compiled common frame (``_lean.LeanStep``) runs the same steps."""
     from fantrack.matching import engines as matching
     frames, truth = runner300
-    calls, kernel = [], matching._ncc.step_points
+    calls, kernel = [], matching._step.step_points
 
     def capture(config, *args, **kwargs):
         calls.append((config, [a.copy() if isinstance(a, np.ndarray) and a.ndim < 4 and
                                a.size < 10_000 else a for a in args], kwargs))
         return kernel(config, *args, **kwargs)
-    matching._ncc.step_points = capture
+    matching._step.step_points = capture
     try:
         tracker = fantrack.Tracker()
         tracker.start(frames[:3], truth[:3])
@@ -133,7 +133,7 @@ def runner_steps(runner300):
         for frame in frames[3:]:
             tracker.update(frame)
     finally:
-        matching._ncc.step_points = kernel
+        matching._step.step_points = kernel
     assert len(calls) >= len(frames) - 3
     return calls
 
@@ -141,14 +141,14 @@ def runner_steps(runner300):
 def test_kernel_a_runs_own_steps(benchmark, runner_steps):
     """The 7-joint run's 297 steps replayed: what the tracker's kernel call costs on
     cold frames (the rows above reuse one frame, in cache)."""
-    from fantrack import _ncc
+    from fantrack import _step
     benchmark.group = "kernel, a run's own steps"
     benchmark.extra_info.update(role="ours", point_frames=sum(
         int(np.count_nonzero(args[7])) for _, args, _ in runner_steps))
 
     def replay():
         for config, args, kwargs in runner_steps:
-            _ncc.step_points(config, *args, **kwargs)
+            _step.step_points(config, *args, **kwargs)
     benchmark.pedantic(replay, rounds=5, iterations=1)
 
 
@@ -218,7 +218,7 @@ def _track_judging_every_frame(frames, init):
 
 @pytest.mark.parametrize("lean", [True, False], ids=["common-frame-compiled", "judged-in-python"])
 def test_tracker_common_frame(benchmark, runner300, lean):
-    """What the compiled common frame (``_ncc.LeanStep``) saves: the same run
+    """What the compiled common frame (``_lean.LeanStep``) saves: the same run
     with the tracker judging every frame itself as the baseline."""
     frames, truth = runner300
     benchmark.group = "common frame, 7 joints x 300"

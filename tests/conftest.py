@@ -36,19 +36,23 @@ def backend(request):
 
 
 #: The compiled kernel's entry points the engines match with.
-KERNEL_ENTRY_POINTS = ("step_points", "ncc_patch", "ncc_map", "cut_patch", "StepConfig", "LeanStep")
+KERNEL_ENTRY_POINTS = {"_step": ("step_points",), "_config": ("StepConfig",),
+                       "_lean": ("LeanStep",), "_frames": ("run_frames",),
+                       "_ncc": ("ncc_patch", "ncc_map", "cut_patch")}
 
 
 @pytest.fixture
 def refuse_kernel(monkeypatch):
     """Call ``refuse_kernel()`` to make the kernel's KERNEL_ENTRY_POINTS fail (from
     then on, in this test): whatever still runs matches with nothing compiled."""
-    from fantrack import _ncc
+    import importlib
 
     def refuse(*args, **kwargs):
         raise AssertionError("the NumPy backend called the compiled kernel")
 
     def apply():
-        for name in KERNEL_ENTRY_POINTS:
-            monkeypatch.setattr(_ncc, name, refuse)
+        for unit, names in KERNEL_ENTRY_POINTS.items():
+            module = importlib.import_module(f"fantrack.{unit}")
+            for name in names:
+                monkeypatch.setattr(module, name, refuse)
     return apply

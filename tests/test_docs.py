@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 
 import fantrack
+from test_installed import KERNEL_UNITS
 
-# Every module of the package and its subpackages but the compiled kernel and
-# the script entry point, named from ``fantrack.`` on ("tracking.tracker").
+# Every module of the package and its subpackages but the compiled kernel's
+# units and the script entry point, named from ``fantrack.`` on ("tracking.tracker").
 MODULES = sorted(m.name.removeprefix("fantrack.")
                  for m in pkgutil.walk_packages(fantrack.__path__, "fantrack.")
-                 if m.name.rsplit(".", 1)[-1] not in ("_ncc", "__main__"))
+                 if m.name.rsplit(".", 1)[-1] not in KERNEL_UNITS + ("__main__",))
 
 
 @pytest.mark.parametrize("name", MODULES)

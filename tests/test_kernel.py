@@ -174,22 +174,22 @@ def test_sub_pixel_cut_at_integer_positions_is_the_window():
 
 def _config(**changes):
     """A kernel StepConfig from Params fields (``n_max`` may exceed Params' range)."""
-    from fantrack import _ncc
+    from fantrack._config import StepConfig
     p = fantrack.Params()
     fields = dict(threshold=p.threshold, theta=p.theta, v_max=p.v_max, beta_min=p.beta_min,
                   beta_max=p.beta_max, r_min=p.r_min, w1=p.w1, w2=p.w2, w3=p.w3,
                   v0=p.speed_scale, anchor_threshold=p.anchor_threshold, n_max=p.n_max,
                   anchor_radius=p.anchor_radius, subpixel=p.subpixel, confidence=COEFFICIENTS)
     fields.update(changes)
-    return _ncc.StepConfig(**fields)
+    return StepConfig(**fields)
 
 
 def _step(config, templates, anchors, offsets, frame, history, n_max, references=None):
-    from fantrack import _ncc
+    from fantrack import _step
     n = len(templates)
     references = np.ascontiguousarray(templates[:, None] if references is None else references)
     out = StepOutcome.blank(n, n_max, templates.shape[1:]).kernel_arrays()
-    _ncc.step_points(config, templates, anchors, offsets, references, frame, history,
+    _step.step_points(config, templates, anchors, offsets, references, frame, history,
                      np.full(n, history.shape[1], np.intp), np.ones(n, np.uint8), **out)
     return out
 
@@ -375,15 +375,15 @@ def _good_step_arrays(n=2, half=2, depth=3, n_max=5):
     ("tracked", np.zeros((2, 3)), "tracked"),
 ])
 def test_step_points_checks_what_it_indexes(name, bad, match):
-    from fantrack import _ncc
+    from fantrack import _step
     arrays = _good_step_arrays()
     arrays[name] = bad
     if name == "templates":
         arrays["anchors"] = arrays["fresh"] = np.zeros_like(bad)
         arrays["references"] = np.zeros((2, 1) + bad.shape[1:])
     with pytest.raises(ValueError, match=match):
-        _ncc.step_points(_config(), **arrays)
-    _ncc.step_points(_config(), **_good_step_arrays())      # and the good case runs
+        _step.step_points(_config(), **arrays)
+    _step.step_points(_config(), **_good_step_arrays())      # and the good case runs
 
 
 def _earlier(n=2, slots=2, side=5, counts=(1, 2)):
@@ -404,19 +404,19 @@ def _earlier(n=2, slots=2, side=5, counts=(1, 2)):
     ("earlier_offsets", None, "all three or none"),
 ])
 def test_step_points_checks_the_earlier_anchors(name, bad, match):
-    from fantrack import _ncc
+    from fantrack import _step
     earlier = _earlier()
     earlier[name] = bad
     with pytest.raises(ValueError, match=match):
-        _ncc.step_points(_config(), **_good_step_arrays(), **earlier)
-    _ncc.step_points(_config(), **_good_step_arrays(), **_earlier())   # the good case runs
+        _step.step_points(_config(), **_good_step_arrays(), **earlier)
+    _step.step_points(_config(), **_good_step_arrays(), **_earlier())   # the good case runs
 
 
 def test_an_earlier_anchor_that_matches_best_pulls_with_its_own_offset():
     """A point placed twice: its window from the first placement matches this
     frame exactly, the anchor (the second's) does not; the pull lands on the
     match, moved by that window's own offset, and the likeness counts it."""
-    from fantrack import _ncc
+    from fantrack import _step
     import cv2
     rng = np.random.default_rng(5)
     frame = cv2.GaussianBlur(rng.uniform(0, 255, (40, 40)), (0, 0), 1.2)
@@ -429,7 +429,7 @@ def test_an_earlier_anchor_that_matches_best_pulls_with_its_own_offset():
         arrays.update(templates=here[None], anchors=anchor[None], frame=frame,
                       anchor_offsets=np.array([[0.1, 0.1]]), references=other[None, None],
                       history=np.array([[(20.0, 20.0)] * 3]))
-        _ncc.step_points(config, **arrays, **(earlier or {}))
+        _step.step_points(config, **arrays, **(earlier or {}))
         return arrays["reported"][0].copy(), arrays["reference_phi"][0]
 
     alone, phi_alone = step(other)
@@ -473,14 +473,14 @@ def test_step_points_skips_points_not_searched_and_reads_only_their_depth():
     """A point not searched gets nothing and its history is not read (NaN there
     is no error); a searched one reads only its last ``depth`` positions: the
     same step as with that history alone."""
-    from fantrack import _ncc
+    from fantrack import _step
     arrays = _good_step_arrays(n=3)
     arrays["history"][0] = np.nan                       # not searched: never read
     arrays["history"][2, 0] = np.nan                    # before its depth of 2
     arrays["searched"] = np.array([0, 1, 1], np.uint8)
     arrays["depth"] = np.array([3, 3, 2], np.intp)
     config = _config(threshold=-1.0)          # keep candidates however weak
-    _ncc.step_points(config, **arrays)
+    _step.step_points(config, **arrays)
     assert arrays["n_keep"][0] == 0 and arrays["best"][0] == -1
     assert arrays["n_region"][0] == 0 and arrays["phi_max"][0] == -np.inf
     assert np.isnan(arrays["tracked"][0]).all() and np.isnan(arrays["reference_phi"][0])
@@ -489,7 +489,7 @@ def test_step_points_skips_points_not_searched_and_reads_only_their_depth():
         alone[name] = np.ascontiguousarray(arrays[name][2:])
     alone["frame"] = arrays["frame"]
     alone["history"] = np.ascontiguousarray(arrays["history"][2:, 1:])
-    _ncc.step_points(config, **alone)
+    _step.step_points(config, **alone)
     assert arrays["n_region"][2] == alone["n_region"][0] > 0
     assert arrays["n_keep"][2] > 0 and np.array_equal(arrays["rows"][2, :arrays["n_keep"][2]],
                           alone["rows"][0, :alone["n_keep"][0]])
@@ -510,8 +510,8 @@ def test_step_points_skips_points_not_searched_and_reads_only_their_depth():
 
 def test_the_step_outcome_lists_the_kernels_outputs_in_its_order():
     # CompiledMatcher.step passes the outcome's arrays by position.
-    from fantrack import _ncc
-    code = _ncc.step_points.__code__
+    from fantrack import _step
+    code = _step.step_points.__code__
     parameters = code.co_varnames[:code.co_argcount]
     start = parameters.index("rows")
     assert parameters[start:start + len(StepOutcome._fields)] == StepOutcome._fields

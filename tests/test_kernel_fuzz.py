@@ -9,7 +9,7 @@ import os
 import numpy as np
 from hypothesis import HealthCheck, event, given, settings, strategies as st
 
-from fantrack import _ncc
+from fantrack import _config, _frames, _lean, _ncc, _step
 from fantrack.method.confidence import COEFFICIENTS
 
 EXAMPLES = int(os.environ.get("FANTRACK_FUZZ_EXAMPLES", "300"))
@@ -34,8 +34,8 @@ def frames(draw):
         return np.ascontiguousarray(f.astype(dtype))
 
 
-def _config(draw):
-    return _ncc.StepConfig(
+def _draw_config(draw):
+    return _config.StepConfig(
         threshold=draw(st.floats(-1, 1)), theta=draw(st.floats(0.01, 1)),
         v_max=draw(st.floats(0.1, 300)), beta_min=draw(st.floats(1, 360)),
         beta_max=360.0, r_min=draw(st.floats(0, 50)), w1=0.15, w2=0.15, w3=0.7,
@@ -119,7 +119,7 @@ def test_cut_patch_never_crashes(frame, data):
 @SETTINGS
 @given(frame=frames(), data=st.data())
 def test_step_points_never_crashes(frame, data):
-    config = _config(data.draw)
+    config = _draw_config(data.draw)
     spoil = _spoil(data, ["count", "window", "history", "depth", "rows", "references"])
     n = data.draw(st.integers(0, 3))
     half = data.draw(st.integers(0, 3))
@@ -168,7 +168,7 @@ def test_step_points_never_crashes(frame, data):
             earlier_counts=np.array([data.draw(st.integers(-1, slots + 1))
                                      for _ in range(count("earlier_counts"))],
                                     dtype=np.intp).reshape(-1))
-    if not _ran(_ncc.step_points, config, **args):
+    if not _ran(_step.step_points, config, **args):
         return
     keep = args["n_keep"]
     assert np.all((keep >= 0) & (keep <= config.n_max))
@@ -196,7 +196,7 @@ _COUNTERS = st.one_of(st.integers(-3, 60), st.sampled_from([2 ** 62, -(2 ** 62),
 def test_lean_step_never_crashes(frame, data):
     from fantrack.record import FrameRecord, NSets
     from fantrack.matching.engines import StepOutcome
-    config = _config(data.draw)
+    config = _draw_config(data.draw)
     spoil = _spoil(data, ["count", "window", "tracked", "depth", "status", "strayed", "dtype",
                           "earlier", "references"])
     n = data.draw(st.integers(1, 3))
@@ -245,7 +245,7 @@ def test_lean_step_never_crashes(frame, data):
         n if spoil != "strayed" else n + 1, np.uint8)
     doubt_below = data.draw(st.sampled_from([0.0, 0.5, 1.0]))
     try:
-        lean = _ncc.LeanStep(config, n, wv, wu, doubt_below, 0, FrameRecord, NSets, StepOutcome)
+        lean = _lean.LeanStep(config, n, wv, wu, doubt_below, 0, FrameRecord, NSets, StepOutcome)
     except REFUSED:
         event("refused")
         return
@@ -259,7 +259,7 @@ def test_lean_step_never_crashes(frame, data):
             if frames and data.draw(st.booleans()):
                 frames.insert(data.draw(st.integers(0, len(frames))), data.draw(
                     st.sampled_from([frame[:-1], frame.astype(np.float64), frame.T])))
-            records = lean.run_frames(pts, tracked, frames, index, status, strayed,
+            records = _frames.run_frames(lean, pts, tracked, frames, index, status, strayed,
                                       data.draw(st.booleans()))
         else:
             width = n if spoil != "strayed" else n + 1
@@ -288,7 +288,7 @@ def test_step_config_refuses_what_it_cannot_use():
     for key, bad in [("v_max", np.nan), ("v_max", 0.0), ("n_max", 0), ("anchor_radius", -1),
                      ("anchor_radius", 10 ** 6), ("subpixel", "sometimes"), ("theta", np.inf)]:
         try:
-            _ncc.StepConfig(**dict(good, **{key: bad}))
+            _config.StepConfig(**dict(good, **{key: bad}))
         except REFUSED:
             continue
         raise AssertionError(f"StepConfig took {key}={bad!r}")

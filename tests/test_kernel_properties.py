@@ -6,7 +6,8 @@ import pytest
 from hypothesis import assume, given, settings, strategies as st
 
 import fantrack
-from fantrack import _ncc
+from fantrack import _ncc, _step
+from fantrack._config import StepConfig
 from fantrack.method import motion
 from fantrack.method.confidence import COEFFICIENTS
 from fantrack.matching.engines import StepOutcome
@@ -98,7 +99,7 @@ def test_cut_patch_matches_the_reference(frame, data):
 
 
 def _config(params):
-    return _ncc.StepConfig(
+    return StepConfig(
         threshold=params.threshold, theta=params.theta, v_max=params.v_max,
         beta_min=params.beta_min, beta_max=params.beta_max, r_min=params.r_min, w1=params.w1,
         w2=params.w2, w3=params.w3, v0=params.speed_scale,
@@ -160,7 +161,7 @@ def test_step_points_matches_the_reference_step(frame, data):
                                history[0])
     _assume_no_near_ties(params, frame, history, template, ref)
     out = StepOutcome.blank(1, params.n_max, template.shape).kernel_arrays()
-    _ncc.step_points(_config(params), np.ascontiguousarray(template[None]),
+    _step.step_points(_config(params), np.ascontiguousarray(template[None]),
                      np.ascontiguousarray(template[None]), np.zeros((1, 2)), references, frame,
                      history, np.array([3], np.intp), np.ones(1, np.uint8), **out)
     _assert_same_step(out, ref)
@@ -204,7 +205,7 @@ def test_step_points_with_earlier_anchors_matches_the_reference_step(frame, data
         assume(not np.any(np.diff(finite) < 1e-6))
         assume(not np.any(np.abs(finite - params.anchor_threshold) < 1e-6))
     out = StepOutcome.blank(1, params.n_max, template.shape).kernel_arrays()
-    _ncc.step_points(_config(params), np.ascontiguousarray(template[None]),
+    _step.step_points(_config(params), np.ascontiguousarray(template[None]),
                      np.ascontiguousarray(anchor[None]), np.array([[0.25, -0.25]]), references,
                      frame, history, np.array([3], np.intp), np.ones(1, np.uint8), **out,
                      earlier_anchors=windows, earlier_offsets=offsets,
@@ -234,7 +235,7 @@ def test_a_flat_anchor_never_pulls_in_either_engine():
         extra = {} if not earlier else dict(
             earlier_anchors=np.ascontiguousarray(match[None, None]),
             earlier_offsets=np.array([[[0.25, 0.0]]]), earlier_counts=np.array([1], np.intp))
-        _ncc.step_points(_config(params), np.ascontiguousarray(template[None]),
+        _step.step_points(_config(params), np.ascontiguousarray(template[None]),
                          np.ascontiguousarray(flat[None]), np.zeros((1, 2)), references, frame,
                          history, np.array([3], np.intp), np.ones(1, np.uint8), **out, **extra)
         _assert_same_step(out, ref)

@@ -1,4 +1,4 @@
-"""The compiled common frame (``_ncc.LeanStep``): the same step as
+"""The compiled common frame (``_lean.LeanStep``): the same step as
 ``step_points``, the same decisions and state changes as the tracker's own
 judging of a frame, and the same tracking results with it as without it."""
 import functools
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import fantrack
-from fantrack import Params, Status, Tracker, synthetic
+from fantrack import Params, Status, Tracker, _frames, synthetic
 from fantrack.record import FrameRecord, NSets
 from fantrack.matching.engines import StepOutcome, make_matcher
 from fantrack.tracking.pointstate import PointStates
@@ -373,7 +373,7 @@ def test_frames_settled_in_one_call_are_those_of_one_call_each():
     for frame in args["frames"]:
         frame[:] = np.clip(frame + rng.integers(-3, 4, frame.shape), 0, 255)
     one, one_args = _good_frames(1)
-    records = lean.run_frames(**args)
+    records = _frames.run_frames(lean, **args)
     assert len(records) == 6
     tracked, status = list(one_args["tracked"]), one_args["last_status"]
     for k, frame in enumerate(args["frames"]):
@@ -399,7 +399,7 @@ def test_frames_are_settled_until_one_is_not_common():
     lean, args = _good_frames(5)
     args["frames"][2][:] = 0
     one, one_args = _good_frames(1)
-    assert len(lean.run_frames(**args)) == 2
+    assert len(_frames.run_frames(lean, **args)) == 2
     tracked, status = list(one_args["tracked"]), one_args["last_status"]
     for k in range(2):
         common, record = one.run(one_args["pts"], tracked[-3:], args["frames"][k],
@@ -412,7 +412,7 @@ def test_frames_are_settled_until_one_is_not_common():
     lean, args = _good_frames(5)
     args["frames"][0][:] = 0
     before = _states(args["pts"])
-    assert lean.run_frames(**args) == []
+    assert _frames.run_frames(lean, **args) == []
     for name, value in _states(args["pts"]).items():
         assert np.array_equal(value, before[name]), name         # nothing taken
 
@@ -423,14 +423,14 @@ def test_a_frame_where_a_lost_point_is_due_a_search_is_left_to_the_tracker():
     pts.went(0)
     pts.searched_at[0] = args["index"] - 6
     pts.search_gap[0] = 8            # due in the third frame (index + 2)
-    assert len(lean.run_frames(**args)) == 2
+    assert len(_frames.run_frames(lean, **args)) == 2
     lean, args = _good_frames(5)
     pts = args["pts"]
     pts.went(0)
     pts.searched_at[0] = args["index"] - 6
     pts.search_gap[0] = 8
     args["searches_due"] = False     # (a tracker that never searches: all settled)
-    assert len(lean.run_frames(**args)) == 5
+    assert len(_frames.run_frames(lean, **args)) == 5
 
 
 @pytest.mark.parametrize("change, error, match", [
@@ -456,7 +456,7 @@ def test_frames_in_one_call_are_checked_before_any_is_read(change, error, match)
     templates = args["pts"].templates
     change(args)
     with pytest.raises(error, match=match):
-        lean.run_frames(**args)
+        _frames.run_frames(lean, **args)
     assert args["pts"].templates is templates
     for name, value in _states(args["pts"]).items():
         assert np.array_equal(value, before[name]), name         # nothing taken

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import fantrack
-from fantrack import _ncc, synthetic
+from fantrack import _runtime, _step, synthetic
 from fantrack.matching import simd
 from fantrack.metrics import point_errors
 from fantrack.method.confidence import COEFFICIENTS
@@ -64,7 +64,7 @@ def _run(matcher, args):
     out = StepOutcome.blank(len(windows), matcher.params.n_max, windows.shape[1:])
     out.rows[:] = np.nan
     out.fresh[:] = np.nan
-    _ncc.step_points(matcher._config, windows, anchors, offsets, refs, frame, hist, depth,
+    _step.step_points(matcher._config, windows, anchors, offsets, refs, frame, hist, depth,
                      searched, **out.kernel_arrays())
     return out
 
@@ -140,8 +140,8 @@ def test_every_fan_pixel_scores_as_the_single_window_ncc(restore_path, path, dty
         frame = np.round(frame)
     frame = np.ascontiguousarray(frame.astype(dtype))
     half, n_max = 3, 700
-    from fantrack import _ncc
-    config = _ncc.StepConfig(
+    from fantrack import _config, _step
+    config = _config.StepConfig(
         threshold=-1.0, theta=1e9, v_max=14.0, beta_min=10.0, beta_max=360.0, r_min=1.0,
         w1=0.15, w2=0.15, w3=0.7, v0=5.0, anchor_threshold=1.0, n_max=n_max,
         anchor_radius=1, subpixel="off", confidence=COEFFICIENTS)
@@ -152,7 +152,7 @@ def test_every_fan_pixel_scores_as_the_single_window_ncc(restore_path, path, dty
                                         dtype=np.float64)[None]
         hist = np.array([[centre]], dtype=np.float64)
         out = StepOutcome.blank(1, n_max, template.shape[1:])
-        _ncc.step_points(config, template, template, np.zeros((1, 2)), template[:, None], frame,
+        _step.step_points(config, template, template, np.zeros((1, 2)), template[:, None], frame,
                          hist, np.ones(1, np.intp), np.ones(1, np.uint8), **out.kernel_arrays())
         k = int(out.n_keep[0])
         assert k == out.n_region[0] > 300            # the whole disc kept
@@ -171,9 +171,9 @@ def test_every_path_stretches_luma_to_the_full_range_table(restore_path, path):
     every = np.tile(np.arange(256, dtype=np.uint8), 3)[None]
     for width in (768, 767, 737, 31, 17, 15, 1):            # blocks of 32 and 16, tails
         out = np.empty((1, width), np.uint8)
-        _ncc.full_range_luma(every, out)
+        _runtime.full_range_luma(every, out)
         np.testing.assert_array_equal(out[0], _FULL_RANGE[every[0, :width]])
     rows = np.random.default_rng(9).integers(0, 256, (40, 96), dtype=np.uint8)
     out = np.empty((37, 75), np.uint8)                     # rows a line size (96) apart
-    _ncc.full_range_luma(rows, out)
+    _runtime.full_range_luma(rows, out)
     np.testing.assert_array_equal(out, _FULL_RANGE[rows[:37, :75]])

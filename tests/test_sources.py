@@ -203,19 +203,19 @@ def test_a_timestamp_gives_the_nearest_frame_exactly(rate, base):
 def test_the_luma_stretch_is_the_full_range_table():
     """The compiled stretch of limited-range luma (vector lanes and the
     scalar tail) gives _FULL_RANGE for every input, in rows a line size apart."""
-    from fantrack import _ncc
+    from fantrack import _runtime
     from fantrack.io.video import _FULL_RANGE
     every = np.tile(np.arange(256, dtype=np.uint8), 3)[None]       # 768: lanes and a tail
     out = np.empty((1, 768 - 5), np.uint8)
-    _ncc.full_range_luma(every, out)
+    _runtime.full_range_luma(every, out)
     np.testing.assert_array_equal(out[0], _FULL_RANGE[every[0, :763]])
     rng = np.random.default_rng(4)
     rows = rng.integers(0, 256, (37, 64), dtype=np.uint8)           # line size 64, width 41
     out = np.empty((35, 41), np.uint8)
-    _ncc.full_range_luma(rows, out)
+    _runtime.full_range_luma(rows, out)
     np.testing.assert_array_equal(out, _FULL_RANGE[rows[:35, :41]])
     with pytest.raises(ValueError, match="must hold"):
-        _ncc.full_range_luma(rows[:10], out)
+        _runtime.full_range_luma(rows[:10], out)
 
 
 def test_a_limited_range_video_reads_as_its_luma_stretched(tmp_path):

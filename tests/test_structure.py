@@ -125,3 +125,12 @@ def test_stages_are_layered():
                     and other in below.keys() | {"review", "synthetic"}:
                 wrong.append(f"{name} imports {dep}")
     assert not wrong, wrong
+
+
+def test_kernel_units_are_of_a_readable_size(repo_root):
+    """The compiled kernel is several units (csrc/fantrack/*.pyx, their shared
+    declarations in .pxd files), each within the module limit too."""
+    units = sorted((repo_root / "csrc" / "fantrack").glob("*.pyx"))
+    assert len(units) >= 4
+    long = {u.name: n for u in units if (n := u.read_text().count("\n")) > MAX_MODULE_LINES}
+    assert not long, long

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import fantrack
-from fantrack import _ncc, synthetic
+from fantrack import _runtime, _step, synthetic
 from fantrack.matching import threads
 from fantrack.matching.engines import CompiledMatcher, StepOutcome
 
@@ -39,7 +39,7 @@ def _kernel_step(matcher, args, n_threads):
     out = StepOutcome.blank(len(windows), matcher.params.n_max, windows.shape[1:])
     out.rows[:] = np.nan            # (rows past n_keep and unmatched windows: not written)
     out.fresh[:] = np.nan
-    _ncc.step_points(matcher._config, windows, anchors, offsets, refs, frame, hist, depth,
+    _step.step_points(matcher._config, windows, anchors, offsets, refs, frame, hist, depth,
                      searched.view(np.uint8), threads=n_threads, **out.kernel_arrays())
     return out
 
@@ -57,9 +57,9 @@ def test_a_step_in_chunks_gives_what_one_chunk_gives(seed, n_points, n_threads):
 
 def test_the_kernel_runs_chunks_in_threads_of_their_own():
     # Built with OpenMP: a region of n chunks runs in n threads.
-    assert _ncc.parallel_threads(1) == 1
-    assert _ncc.parallel_threads(2) == 2
-    assert _ncc.parallel_threads(3) == 3
+    assert _runtime.parallel_threads(1) == 1
+    assert _runtime.parallel_threads(2) == 2
+    assert _runtime.parallel_threads(3) == 3
 
 
 def test_the_tracker_splits_many_points_and_gives_the_same_track(restore_threads):
@@ -98,7 +98,7 @@ def test_the_kernel_refuses_fewer_than_one_thread(bad):
     with pytest.raises(ValueError, match=rf"threads must be 1 or more, got {bad}"):
         _kernel_step(m, args, bad)
     with pytest.raises(ValueError, match="requested must be 1 or more"):
-        _ncc.parallel_threads(bad)
+        _runtime.parallel_threads(bad)
 
 
 def _track_in_child(queue):
@@ -120,7 +120,7 @@ def test_a_forked_child_steps_in_one_thread_and_does_not_hang(restore_threads):
     # into a forked child, which would wait for them in its first region.
     fantrack.set_num_threads(2)
     assert threads.step_threads(100) == 2          # (a step of 100 points would use 2)
-    assert _ncc.parallel_threads(2) == 2
+    assert _runtime.parallel_threads(2) == 2
     ctx = multiprocessing.get_context("fork")
     queue = ctx.Queue()
     child = ctx.Process(target=_track_in_child, args=(queue,))

@@ -12,7 +12,7 @@ import os
 import av
 import numpy as np
 
-from fantrack import _ncc
+from fantrack import _runtime
 from fantrack._validation import InputError
 from fantrack.io.frame_source import Damage, FrameSource
 
@@ -209,7 +209,7 @@ def pixels(frame, grey):
         # its ~40 us a 512x512 frame): cv2.LUT's threads cost a decoding +
         # tracking run 15-20% on two cores.
         stretched = np.empty((frame.height, frame.width), np.uint8)
-        _ncc.full_range_luma(rows, stretched)
+        _runtime.full_range_luma(rows, stretched)
         return stretched
     deep = max(c.bits for c in frame.format.components) > 8
     if grey:

@@ -303,7 +303,7 @@ class PointStep(NamedTuple):
 
 def step_point_reference(params, template, anchor, anchor_offset, references, frame, history,
                          earlier=()):
-    """One point's frame step, stage by stage (what ``_ncc.step_points`` does for many).
+    """One point's frame step, stage by stage (what ``_step.step_points`` does for many).
 
     Parameters
     ----------

@@ -3,8 +3,8 @@
 A :class:`Matcher` does everything the tracker asks of pixels: a whole frame's
 step for many points (:meth:`Matcher.step`), the windows points are matched
 with (:meth:`Matcher.cut`) and the forward-backward check
-(:meth:`Matcher.consistent`). :class:`CompiledMatcher` runs the kernel
-``fantrack._ncc``; :class:`ReferenceMatcher` the plain NumPy reading in
+(:meth:`Matcher.consistent`). :class:`CompiledMatcher` runs the compiled kernel
+(``fantrack._step``, ``fantrack._lean``, ...); :class:`ReferenceMatcher` the plain NumPy reading in
 ``fantrack.matching._numpy_kernel`` and nothing compiled. :func:`make_matcher` picks one
 from ``Params.backend``, once per tracking run.
 """
@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fantrack import _ncc
+from fantrack import _config, _frames, _lean, _step
 from fantrack.method import motion
 from fantrack.matching import threads
 from fantrack.method.confidence import COEFFICIENTS, point_confidence
@@ -95,7 +95,7 @@ class StepOutcome(NamedTuple):
                    e(n, _intp), e(n), e(n), e((n, 2)), e((n, 2)), e(n), e(n), e(n), e(n, _bool))
 
     def kernel_arrays(self):
-        """The fields as ``_ncc.step_points`` writes them, by its argument names
+        """The fields as ``_step.step_points`` writes them, by its argument names
         (``near_edge`` as uint8)."""
         arrays = self._asdict()
         arrays["near_edge"] = self.near_edge.view(np.uint8)
@@ -166,7 +166,7 @@ class Matcher:
         raise NotImplementedError
 
     def lean_step(self, n_points):
-        """A ``_ncc.LeanStep`` for a tracker of ``n_points`` points: its common
+        """A ``_lean.LeanStep`` for a tracker of ``n_points`` points: its common
         frames in one compiled call; None where this engine has none (the
         tracker then takes every frame through :meth:`step`)."""
         return None
@@ -254,7 +254,7 @@ class Matcher:
 
 
 class CompiledMatcher(Matcher):
-    """The kernel's engine: one ``_ncc.step_points`` call per frame step.
+    """The kernel's engine: one ``_step.step_points`` call per frame step.
 
     Examples
     --------
@@ -271,7 +271,7 @@ class CompiledMatcher(Matcher):
     def __init__(self, params: Params):
         super().__init__(params)
         p = params
-        self._config = _ncc.StepConfig(
+        self._config = _config.StepConfig(
             threshold=p.threshold, theta=p.theta, v_max=p.v_max, beta_min=p.beta_min,
             beta_max=p.beta_max, r_min=p.r_min, w1=p.w1, w2=p.w2, w3=p.w3, v0=p.speed_scale,
             anchor_threshold=p.anchor_threshold, n_max=p.n_max, anchor_radius=p.anchor_radius,
@@ -289,7 +289,7 @@ class CompiledMatcher(Matcher):
         out = StepOutcome.blank(n, self._n_max, templates.shape[1:])
         # The outputs by position (StepOutcome's fields are step_points' output
         # parameters in order): quicker than kernel_arrays' keywords.
-        _ncc.step_points(self._config, templates, contiguous(anchors, dtype=f64),
+        _step.step_points(self._config, templates, contiguous(anchors, dtype=f64),
                          contiguous(anchor_offsets, dtype=f64),
                          contiguous(references, dtype=f64), contiguous(frame), history, depth,
                          searched.view(np.uint8), *out[:-1], out.near_edge.view(np.uint8),
@@ -301,7 +301,7 @@ class CompiledMatcher(Matcher):
 
     def lean_step(self, n_points):
         p = self.params
-        return _ncc.LeanStep(self._config, n_points, 2 * p.v + 1, 2 * p.u + 1, p.doubt_below,
+        return _lean.LeanStep(self._config, n_points, 2 * p.v + 1, 2 * p.u + 1, p.doubt_below,
                              int(Status.TRACKED), FrameRecord, NSets, StepOutcome)
 
     def phi(self, template, frame, pixels):
@@ -408,3 +408,12 @@ def make_matcher(params: Params) -> Matcher:
     'ReferenceMatcher'
     """
     return ReferenceMatcher(params) if params.backend == "numpy" else CompiledMatcher(params)
+
+
+def run_common_frames(lean, pts, tracked, frames, index, last_status, strayed, searches_due):
+    """Settle a run of common frames in one compiled call with ``lean`` (a
+    matcher's :meth:`Matcher.lean_step`): the records of the frames settled,
+    the first k of ``frames``, as ``lean.run`` would settle them one by one
+    (``fantrack._frames.run_frames``)."""
+    return _frames.run_frames(lean, pts, tracked, frames, index, last_status, strayed,
+                              searches_due)

@@ -14,7 +14,7 @@ one for a process; :func:`use_path` picks one from then on.
 import os
 import warnings
 
-from fantrack import _ncc
+from fantrack import _runtime
 
 __all__ = ["path", "paths", "use_path", "describe"]
 
@@ -30,7 +30,7 @@ def path():
     >>> path() in paths()
     True
     """
-    return _ncc.simd_path()
+    return _runtime.simd_path()
 
 
 def paths():
@@ -42,7 +42,7 @@ def paths():
     >>> paths()[-1] in ("sse2", "baseline")
     True
     """
-    return _ncc.simd_paths()
+    return _runtime.simd_paths()
 
 
 def use_path(name):
@@ -67,7 +67,7 @@ def use_path(name):
     """
     if not isinstance(name, str):
         raise TypeError(f"use_path: name={name!r} must be a str, one of {', '.join(paths())}")
-    return _ncc.use_simd_path(name)
+    return _runtime.use_simd_path(name)
 
 
 def describe():

@@ -1,6 +1,6 @@
 """How many threads one tracker's frame step may use.
 
-The kernel's frame step (``fantrack._ncc.step_points``) splits its points into
+The kernel's frame step (``fantrack._step.step_points``) splits its points into
 chunks of consecutive points searched at once, each in an OpenMP thread of its
 own with its own scratch space, outside the GIL. Every point's search reads only
 its own inputs and writes only its own outputs, so the results are those of one
@@ -137,9 +137,9 @@ def describe():
     True
     """
     global _threads_used
-    from fantrack import _ncc
+    from fantrack import _runtime
     _threads_used = _threads_used or _count > 1
-    ran = _ncc.parallel_threads(_count)
+    ran = _runtime.parallel_threads(_count)
     if _count > 1 and ran == 1:
         return "frame step in up to 1 thread (the kernel was built without OpenMP)"
     return (f"frame step in up to {ran} thread{'s' if ran > 1 else ''} "

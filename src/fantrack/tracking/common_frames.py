@@ -1,5 +1,5 @@
 """The common frame: one in which every point searched matches surely, settled
-whole by the compiled kernel (``_ncc.LeanStep``: the step, the statuses,
+whole by the compiled kernel (``_lean.LeanStep``: the step, the statuses,
 templates, counters and record in one call), and runs of such frames
 settled several in one call. Any other frame goes back to the tracker's own
 step (:mod:`fantrack.tracking.frame_step`), with the same results either way.
@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from fantrack.matching import threads
+from fantrack.matching.engines import run_common_frames
 
 __all__ = ["CommonFrames"]
 
@@ -56,7 +57,7 @@ class CommonFrames:
 
     def match(self, frames):
         """The matcher's step of every point (:meth:`FrameStep.match <fantrack.tracking.frame_step.FrameStep.match>`) through its
-        compiled common frame (``_ncc.LeanStep``): ``(record, None)`` when that
+        compiled common frame (``_lean.LeanStep``): ``(record, None)`` when that
         settled the frame, else ``(None, (outcome, hist, depth, ok))`` as
         :meth:`FrameStep.match <fantrack.tracking.frame_step.FrameStep.match>` returns them, nothing taken yet."""
         pts, last = self._points, self._history.last()
@@ -111,7 +112,7 @@ class CommonFrames:
 
     def settle(self, frames, start):
         """Settle ``frames[start:]`` from the first while each is a common frame
-        (``LeanStep.run_frames``): a list of (grey, matched frame, record) of
+        (``fantrack.matching.engines.run_common_frames``): a list of (grey, matched frame, record) of
         those it settled, for the tracker to take in order; empty where it
         cannot (not :meth:`settles_several`, a smoothing pending, a test of
         the neighbours due, a frame missing or refused, which the tracker's
@@ -134,8 +135,8 @@ class CommonFrames:
                 break                   # (refused: _advance raises it in its turn)
         if not prepared:
             return []
-        records = self.lean.run_frames(pts, self._history.last_tracked(3),
-                                        [current.whole() for _, current in prepared], index,
-                                        self._history.last().status, strayed,
-                                        self.params.reacquire_radius > 0)
+        records = run_common_frames(self.lean, pts, self._history.last_tracked(3),
+                                    [current.whole() for _, current in prepared], index,
+                                    self._history.last().status, strayed,
+                                    self.params.reacquire_radius > 0)
         return [(grey, current, record) for (grey, current), record in zip(prepared, records)]

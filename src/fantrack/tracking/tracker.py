@@ -5,7 +5,7 @@ Each frame: every active point is stepped into it by the matcher
 fail go to recovery (``fantrack.tracking.recovery``: correction, asking, policy); the
 frame is recorded (``fantrack.tracking.history``) and smoothing runs around points a
 person placed (``fantrack.method.smoothing``). A frame that needs none of recovery is
-settled by the matcher's compiled common frame (``_ncc.LeanStep``: the step,
+settled by the matcher's compiled common frame (``_lean.LeanStep``: the step,
 the statuses, templates, counters and record in one call;
 :func:`fantrack.tracking.sequence.track` hands it runs of such frames at once); any other is judged
 here, with the same results either way. This module only orchestrates.
