@@ -72,3 +72,24 @@ def test_the_compression_benchmark_reads_back_every_frame_in_place(codec, tmp_pa
         for n in (t - 1, t + 1):
             if 0 <= n < len(frames):
                 assert own < np.abs(d - frames[n]).mean(), (t, n)
+
+
+def test_reviewing_the_flags_only_lifts_accuracy_without_undoing_good_frames(clutter):
+    """benchmarks/review_effort.py's reviewer, on the clutter runner of a report
+    seed: each flagged point-frame more than 4 px off is corrected and re-tracked
+    both ways; from 0.916 automatic it ends at 1.000. A re-track that replaced
+    old frames looking more like the point than its own would end below 0.916."""
+    import review_effort
+    frames, truth, names = clutter
+    outcome = review_effort.review("fantrack", frames, truth, names, fantrack.Params(),
+                                   ("forward", "backward"))
+    assert outcome.corrections >= 1 and outcome.per_1000 <= 15
+    assert outcome.reviewed["within_4"] >= outcome.auto["within_4"] + 0.04
+    assert outcome.reviewed["within_4"] >= 0.97
+
+
+def test_a_peer_reviewed_at_every_frame_ends_right_at_many_corrections(clutter):
+    import review_effort
+    frames, truth, names = clutter
+    outcome = review_effort.review("klt", frames, truth, names, fantrack.Params(), ())
+    assert outcome.reviewed["within_4"] == 1.0 and outcome.per_1000 >= 30

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import fantrack
+from fantrack.review.flags import flagged
 from fantrack import synthetic
 from fantrack.cli import main
 from fantrack.progress import Progress
@@ -132,6 +133,10 @@ def test_video_input_with_fps_and_pictures(tmp_path, capsys, small_run):
                            "--out", out, "--scale", 0.01, "--cutoff", 20)
     assert code == 0, err
     assert "tracked 7 points through 14 frames" in text
+    result, _ = Result.load(out / "result.npz")
+    n_flagged = int(np.count_nonzero(flagged(result.status, result.confidence) != ""))
+    assert (f"flagged for review: {n_flagged} of 98 point-frames" in text if n_flagged
+            else "flagged for review: none of 98 point-frames" in text)
     info = json.loads((out / "result.json").read_text())
     assert info["fps"] == pytest.approx(100.0) and info["scale_m_per_px"] == 0.01
     assert info["cutoff_hz"] == 20

@@ -14,6 +14,7 @@ from fantrack.io.kinematics_table import kinematics_table, write_kinematics_csv
 from fantrack.io.sources import open_frames
 from fantrack.metrics import accuracy_table, point_errors
 from fantrack.progress import Progress
+from fantrack.review.flags import flag_summary
 from fantrack.result import Result
 from fantrack.run import RunOptions, UserError, check_outputs, track_input
 from fantrack.tracking.sequence import track
@@ -51,6 +52,7 @@ def demo(args) -> int:
                             extra={"input_path": video}, extra_files=("input.mkv",))
     if not args.quiet:
         print(f"tracking took {elapsed:.2f} s, {elapsed / n_pf * 1e6:.0f} us per point-frame")
+        print(flag_summary(result.status, result.confidence, args.out))
         print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {args.out}")
     return 0
 

@@ -20,6 +20,7 @@ from fantrack.io.pointfiles import read_groups, read_links, read_points
 from fantrack.io.sources import open_frames
 from fantrack.params import Params
 from fantrack.progress import Progress
+from fantrack.review.flags import flag_summary
 from fantrack.tracking.asking import TrackingLost
 from fantrack.tracking.sequence import track
 
@@ -276,6 +277,7 @@ def track_into(out, source, start_points, *, names, params, options, fps, video_
         counts = ", ".join(f"{k} {v}" for k, v in result.counts().items() if v)
         print(f"tracked {len(names)} points through {result.n_frames} frames in {elapsed:.1f} s "
               f"({counts})")
+        print(flag_summary(result.status, result.confidence, out))
         print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {out}")
     return result, written
 

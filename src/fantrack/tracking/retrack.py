@@ -14,6 +14,14 @@ its trajectory only as far as it needs to. It stops
   the old values, to be looked at),
 * at ``limit`` frames, at the end of the frames, or when cancelled.
 
+Of the frames re-tracked, it takes over the first ones only as far as they
+look more like the point than the old ones: each old and new position is
+scored by its window's likeness to the point's windows where a person placed
+it (every hand-placed frame, the correction included), and the patch ends at
+the one crossover from new to old that keeps the most likeness in all. So a
+re-track never replaces a stretch of old positions that looked more like the
+point than what would replace them.
+
 The outcome is a :class:`Patch`: the point's new rows over a span of frames,
 applied with :func:`apply_patch`, so that the caller can keep the old rows for
 undo.
@@ -26,6 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from fantrack._validation import InputError, InputTypeError
+from fantrack.matching._numpy_kernel import best_reference_ncc
+from fantrack.method.similarity import cut_template, kernel_frame, window_inside
 from fantrack.result import Result
 from fantrack.method.smoothing import JOIN_PX
 from fantrack.status import Status
@@ -137,10 +147,17 @@ def retrack(result, store, point, frame, *, direction="forward", limit=None, pro
     if abs(end - frame) - 1 <= 0:
         return _patch(j, frame + step, frame + step, step, [], reason, result)
     lead = _lead_in(result, j, frame, step)
+    likeness = _Likeness(result, store, j)
     new, done, reason = _track_span(result, store, j, frame, end, step, lead, reason,
-                                    progress, cancelled)
+                                    progress, cancelled, likeness)
     first = len(lead)                # the new run's row of frame + step
     keep = _kept(new, first, done, reason)
+    replaced = frame + step * np.arange(1, keep + 2)
+    inside = (replaced >= 0) & (replaced < result.n_frames)
+    old_xy = np.full((keep + 1, 2), np.nan)
+    old_xy[inside] = result.points[replaced[inside], j]
+    keep = _better_until(likeness.new[:keep], likeness.old[:keep], new.points[first:first + keep, 0],
+                         old_xy, result.points[frame, j])
     rows = list(range(first, first + keep))
     return _patch(j, frame + step, frame + step * (keep + 1), step, rows, reason, new)
 
@@ -156,6 +173,84 @@ def _kept(new, first, done, reason):
             keep -= 1                # predictions that led to the loss: the old rows stay
         return keep
     return done
+
+
+class _Likeness:
+    """Each re-tracked frame's old and new position scored against the
+    point's hand-placed windows: the best NCC of its window against any of
+    them, 0 without a position or a window inside the frame."""
+
+    def __init__(self, result, store, j):
+        p = result.params
+        self.u, self.v = p.u, p.v
+        placed = np.flatnonzero(result.status[:, j] == Status.MANUAL)
+        refs = []
+        for t in placed:
+            frame = kernel_frame(store.frame(int(t)))
+            xy = result.points[t, j]
+            if np.all(np.isfinite(xy)) and window_inside(xy[None], frame.shape, self.u, self.v)[0]:
+                refs.append(cut_template(frame, xy, self.u, self.v))
+        self.references = np.array(refs)
+        self.old, self.new = [], []
+
+    def add(self, image, old, new):
+        """Score the old and the new (x, y) in the frame ``image``."""
+        frame = kernel_frame(image)
+        self.old.append(self._score(frame, old))
+        self.new.append(self._score(frame, new))
+
+    def _score(self, frame, xy):
+        if len(self.references) == 0 or not np.all(np.isfinite(xy)) \
+                or not window_inside(np.asarray(xy)[None], frame.shape, self.u, self.v)[0]:
+            return 0.0
+        return best_reference_ncc(self.references, cut_template(frame, xy, self.u, self.v))
+
+
+def _better_until(new, old, new_xy, old_xy, start_xy):
+    """How many of the K re-tracked frames to take over the old ones: the one
+    crossover from new to old that keeps the most likeness in all, less what
+    the jumps it makes cost, the latest of equals (a re-track a person asked
+    for replaces what it is no worse than).
+
+    Parameters
+    ----------
+    new, old : array_like, shape (K,)
+        The likeness of the new and of the old position in each re-tracked
+        frame, in the order tracked.
+    new_xy : ndarray, shape (K, 2)
+        The new (x, y), in the same order.
+    old_xy : ndarray, shape (K + 1, 2)
+        The old (x, y), and the old position in the frame after them (NaN
+        where there is none).
+    start_xy : ndarray, shape (2,)
+        Where the re-track started (the correction).
+
+    Taking k frames joins ``start_xy`` or the k-th new position to the old
+    position after it; a join further than ``JOIN_PX`` costs one frame's
+    likeness for every ``JOIN_PX`` beyond (positions a frame apart do not
+    jump), so that a re-track which ends away from the old track, or the old
+    track leaving the correction with a jump, weighs against it.
+
+    Examples
+    --------
+    >>> nan = float("nan")
+    >>> xy = np.zeros((5, 2))
+    >>> _better_until([0.9, 0.9, 0.5, 0.4], [0.2, 0.9, 0.8, 0.9], xy[:4], xy, xy[0])
+    2
+    >>> far = np.array([[0.0, 0.0], [0.0, 0.0], [30.0, 0.0]])
+    >>> _better_until([0.9, 0.9], [0.8, 0.8], np.zeros((2, 2)), far, np.zeros(2))
+    1
+    >>> _better_until([], [], np.zeros((0, 2)), np.full((1, 2), nan), np.zeros(2))
+    0
+    """
+    new = np.nan_to_num(np.asarray(new, dtype=np.float64))
+    old = np.nan_to_num(np.asarray(old, dtype=np.float64))
+    gain = np.concatenate(([0.0], np.cumsum(new - old)))
+    before = np.vstack((np.asarray(start_xy, dtype=np.float64)[None], new_xy))
+    jump = np.hypot(*(before - old_xy).T)
+    cost = np.where(np.isfinite(jump), np.maximum(jump - JOIN_PX, 0.0) / JOIN_PX, 0.0)
+    score = gain - cost
+    return int(np.flatnonzero(score >= score.max() - 1e-12)[-1])
 
 
 def _check_request(result, store, j, frame, direction, limit):
@@ -190,10 +285,12 @@ def _span(result, j, frame, step, limit):
     return end, reason
 
 
-def _track_span(result, store, j, frame, end, step, lead, reason, progress, cancelled):
+def _track_span(result, store, j, frame, end, step, lead, reason, progress, cancelled,
+                likeness):
     """Track point ``j`` alone from ``lead`` (its positions up to ``frame``)
     towards ``end``; stop where it is lost, where it has rejoined the old
-    track for REJOIN_FRAMES frames, or when cancelled.
+    track for REJOIN_FRAMES frames, or when cancelled. ``likeness`` scores
+    the old and new position of each frame tracked.
 
     Returns the one-point run, the number of frames tracked after ``frame``
     and the reason the span ended."""
@@ -210,6 +307,7 @@ def _track_span(result, store, j, frame, end, step, lead, reason, progress, canc
         for t, image in zip(range(frame + step, end, step), frames):
             positions, status = tracker.update(image)
             done += 1
+            likeness.add(image, result.points[t, j], positions[0])
             if progress is not None:
                 progress(done, total)
             if Status(int(status[0])) in _GONE:
