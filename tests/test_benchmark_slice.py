@@ -77,7 +77,7 @@ def test_the_compression_benchmark_reads_back_every_frame_in_place(codec, tmp_pa
 def test_reviewing_the_flags_only_lifts_accuracy_without_undoing_good_frames(clutter):
     """benchmarks/review_effort.py's reviewer, on the clutter runner of a report
     seed: each flagged point-frame more than 4 px off is corrected and re-tracked
-    both ways; from 0.916 automatic it ends at 1.000. A re-track that replaced
+    both ways; from 0.916 automatic it ends at 0.974. A re-track that replaced
     old frames looking more like the point than its own would end below 0.916."""
     import review_effort
     frames, truth, names = clutter

@@ -134,7 +134,7 @@ def test_video_input_with_fps_and_pictures(tmp_path, capsys, small_run):
     assert code == 0, err
     assert "tracked 7 points through 14 frames" in text
     result, _ = Result.load(out / "result.npz")
-    n_flagged = int(np.count_nonzero(flagged(result.status, result.confidence) != ""))
+    n_flagged = int(np.count_nonzero(flagged(result.status, result.confidence, result.points) != ""))
     assert (f"flagged for review: {n_flagged} of 98 point-frames" in text if n_flagged
             else "flagged for review: none of 98 point-frames" in text)
     info = json.loads((out / "result.json").read_text())

@@ -37,7 +37,8 @@ def test_the_slip_is_flagged_and_nothing_before_it(slipped):
     run, seq = slipped
     session = ReviewSession.of_run(run)
     j = session.names.index(SLIP_POINT)
-    flags = flagged(session.arrays["status"], session.arrays["confidence"])
+    flags = flagged(session.arrays["status"], session.arrays["confidence"],
+                    session.arrays["points"])
     assert set(flags[SLIP_AT:, j]) == {"doubtful"}
     assert "" == "".join(flags[3:SLIP_AT, j])
 
@@ -370,3 +371,24 @@ def test_the_first_tracking_of_a_new_input_can_be_cancelled(tmp_path, monkeypatc
     job = session.wait(60)
     assert job.state == "cancelled" and job.message == "tracking cancelled; nothing written"
     assert session.mode == "place" and not (tmp_path / "out" / "result.npz").exists()
+
+
+def test_a_point_that_jumps_away_from_its_neighbours_is_flagged_strayed():
+    """Three points placed in frame 0; in frames 1-2 the third moves 20 px
+    away from both others while it matches confidently: strayed. The first
+    two keep their distance to each other, so each vouches for the other."""
+    pts = np.array([[[50.0, 50.0], [60.0, 50.0], [50.0, 60.0]],
+                    [[51.0, 50.0], [61.0, 50.0], [51.0, 61.0]],
+                    [[52.0, 50.0], [62.0, 50.0], [52.0, 82.0]]])
+    status = np.array([[Status.MANUAL] * 3] + [[Status.TRACKED] * 3] * 2, dtype=np.int8)
+    conf = np.array([[1.0] * 3, [0.9] * 3, [0.9] * 3])
+    flags = flagged(status, conf, pts)
+    assert flags[:, 2].tolist() == ["", "", "strayed"]
+    assert "" == "".join(flags[:, 0]) == "".join(flags[:, 1])
+    # All three placed again in frame 1, the third where it went: distances count from there.
+    pts[1, 2] = (51.0, 81.0)
+    status[1], conf[1] = Status.MANUAL, 1.0
+    assert flagged(status, conf, pts)[:, 2].tolist() == ["", "", ""]
+    # The third alone corrected there: its neighbours' distances still count from frame 0.
+    status[1, :2], conf[1, :2] = Status.TRACKED, 0.9
+    assert flagged(status, conf, pts)[:, 2].tolist() == ["", "", "strayed"]

@@ -52,7 +52,7 @@ def demo(args) -> int:
                             extra={"input_path": video}, extra_files=("input.mkv",))
     if not args.quiet:
         print(f"tracking took {elapsed:.2f} s, {elapsed / n_pf * 1e6:.0f} us per point-frame")
-        print(flag_summary(result.status, result.confidence, args.out))
+        print(flag_summary(result.status, result.confidence, result.points, args.out))
         print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {args.out}")
     return 0
 

@@ -277,7 +277,7 @@ def track_into(out, source, start_points, *, names, params, options, fps, video_
         counts = ", ".join(f"{k} {v}" for k, v in result.counts().items() if v)
         print(f"tracked {len(names)} points through {result.n_frames} frames in {elapsed:.1f} s "
               f"({counts})")
-        print(flag_summary(result.status, result.confidence, out))
+        print(flag_summary(result.status, result.confidence, result.points, out))
         print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {out}")
     return result, written
 

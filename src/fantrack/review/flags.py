@@ -5,19 +5,89 @@ import numpy as np
 
 from fantrack.status import Status
 
-__all__ = ["DOUBTFUL_BELOW", "flagged", "flag_summary"]
+__all__ = ["DOUBTFUL_BELOW", "STRAYED_BEYOND", "NEIGHBOURS", "flagged", "strayed", "flag_summary"]
 
-#: Below this confidence a matched point is flagged as doubtful: the highest
-#: threshold, in steps of 0.05, that flags at most 15% of the point-frames of
-#: the benchmark's tuning runs (``python benchmarks/review_effort.py --seeds
-#: 0,1,2 --no-mp4 --no-flies``: 14.0% there).
-DOUBTFUL_BELOW = 0.65
+#: Below this confidence a matched point is flagged as doubtful. With
+#: STRAYED_BEYOND, the pair of the grid tried (0.5-0.65; 1.25-1.7) whose review
+#: of the flags only ends most accurate while flagging at most 15% of the
+#: point-frames of the benchmark's tuning runs (``python
+#: benchmarks/review_effort.py --seeds 0,1,2 --no-mp4 --no-flies``: 14.2%
+#: flagged, PCK@4 0.809 before review and 0.928 after).
+DOUBTFUL_BELOW = 0.5
+
+#: A point is compared with this many neighbours: the nearest where all were placed.
+NEIGHBOURS = 2
+#: A matched point whose distance to each of its neighbours has grown or
+#: shrunk by more than this factor since both were last placed has strayed.
+STRAYED_BEYOND = 1.5
 
 
-def flagged(status, conf):
+def strayed(points, status):
+    """Matched points that have strayed from their neighbours, (T, J) bool.
+
+    Points on one body keep their distances; a point that slid off its
+    feature or jumped to a look-alike does not, however well its window
+    matches. Each point's NEIGHBOURS nearest points are taken in the last
+    frame where every point was placed by hand (the start); in each frame
+    its distance to each of them is compared with their distance in the
+    latest frame up to then where both were placed by hand. A point is strayed
+    where every one of those distances changed by more than a factor
+    STRAYED_BEYOND (one neighbour keeping its distance vouches for it).
+
+    Parameters
+    ----------
+    points : ndarray, shape (T, J, 2)
+        (x, y) per frame and point; NaN where a point has no position.
+    status : ndarray, shape (T, J)
+        Status codes (:class:`~fantrack.Status`).
+
+    Examples
+    --------
+    >>> pts = np.array([[[0.0, 0.0], [10.0, 0.0], [0.0, 10.0]],
+    ...                 [[0.0, 0.0], [10.0, 0.0], [0.0, 30.0]]])
+    >>> status = np.array([[Status.MANUAL] * 3, [Status.TRACKED] * 3])
+    >>> strayed(pts, status)[1].tolist()
+    [False, False, True]
+    """
+    points = np.asarray(points, dtype=np.float64)
+    status = np.asarray(status)
+    n_frames, n_points = status.shape
+    out = np.zeros((n_frames, n_points), dtype=bool)
+    placed = status == Status.MANUAL
+    every = np.flatnonzero(placed.all(axis=1))
+    if n_points < 2 or len(every) == 0:
+        return out
+    start = points[every[-1]]
+    gap = np.linalg.norm(start[:, None] - start[None], axis=-1)
+    np.fill_diagonal(gap, np.inf)
+    nearest = np.argsort(gap, axis=1)[:, :min(NEIGHBOURS, n_points - 1)]
+    frames = np.arange(n_frames)
+    matched = np.isin(status, (Status.TRACKED, Status.CORRECTED, Status.RECOVERED))
+    limit = np.log(STRAYED_BEYOND)
+    for j in range(n_points):
+        far = np.ones(n_frames, dtype=bool)
+        for k in nearest[j]:
+            # The latest frame up to each frame where both were placed (a
+            # correction of one alone is no measure: its neighbour may be off).
+            both = placed[:, j] & placed[:, k]
+            last = np.maximum.accumulate(np.where(both, frames, -1))
+            known = last >= 0
+            then = np.linalg.norm(points[last, j] - points[last, k], axis=-1)
+            now = np.linalg.norm(points[:, j] - points[:, k], axis=-1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                change = np.abs(np.log(now / then))
+            # A neighbour without a position vouches for nothing.
+            far &= ~(known & np.isfinite(change) & (change <= limit))
+        out[:, j] = far & matched[:, j] & np.isfinite(points[:, j, 0])
+    return out
+
+
+def flagged(status, conf, points=None):
     """Which point-frames deserve a look, (T, J) of str codes: '' none,
-    'doubtful' (matched with confidence below DOUBTFUL_BELOW), 'lost' (no
-    match: predicted, lost, out of frame, no frame), 'recovered'.
+    'doubtful' (matched with confidence below DOUBTFUL_BELOW), 'strayed'
+    (matched, but away from its neighbours: :func:`strayed`; only when
+    ``points`` are given), 'lost' (no match: predicted, lost, out of frame,
+    no frame), 'recovered'.
 
     Parameters
     ----------
@@ -25,6 +95,8 @@ def flagged(status, conf):
         Status codes (:class:`~fantrack.Status`).
     conf : ndarray, (T, J) float
         Confidence of each position.
+    points : ndarray, (T, J, 2) float, optional
+        Positions (x, y), for the neighbours' check.
 
     Examples
     --------
@@ -33,6 +105,8 @@ def flagged(status, conf):
     ['', '', 'doubtful', 'lost']
     """
     out = np.full(status.shape, "", dtype=object)
+    if points is not None:
+        out[strayed(points, status)] = "strayed"
     matched = np.isin(status, (Status.TRACKED, Status.CORRECTED))
     out[matched & (conf < DOUBTFUL_BELOW)] = "doubtful"
     out[np.isin(status, (Status.PREDICTED, Status.LOST, Status.OUT_OF_FRAME,
@@ -41,23 +115,24 @@ def flagged(status, conf):
     return out
 
 
-def flag_summary(status, conf, out):
+def flag_summary(status, conf, points, out):
     """One line for the end of a run: how many point-frames are flagged, of
     which kind, and where to look at them (the run folder ``out``).
 
     Examples
     --------
     >>> status = np.array([[Status.MANUAL, Status.TRACKED], [Status.TRACKED, Status.LOST]])
-    >>> flag_summary(status, np.array([[1.0, 0.9], [0.3, 0.0]]), "run")
+    >>> pts = np.array([[[0.0, 0.0], [10.0, 0.0]], [[0.0, 0.0], [np.nan, np.nan]]])
+    >>> flag_summary(status, np.array([[1.0, 0.9], [0.3, 0.0]]), pts, "run")
     'flagged for review: 2 of 4 point-frames (50.0%; doubtful 1, lost 1): fantrack review run'
-    >>> flag_summary(status[:1], np.array([[1.0, 0.9]]), "run")
+    >>> flag_summary(status[:1], np.array([[1.0, 0.9]]), pts[:1], "run")
     'flagged for review: none of 2 point-frames'
     """
-    flags = flagged(status, conf)
+    flags = flagged(status, conf, points)
     n, total = int(np.count_nonzero(flags != "")), flags.size
     if n == 0:
         return f"flagged for review: none of {total} point-frames"
     kinds = ", ".join(f"{kind} {int(np.count_nonzero(flags == kind))}"
-                      for kind in ("doubtful", "lost", "recovered") if np.any(flags == kind))
+                      for kind in ("doubtful", "strayed", "lost", "recovered") if np.any(flags == kind))
     return (f"flagged for review: {n} of {total} point-frames ({100.0 * n / total:.1f}%; "
             f"{kinds}): fantrack review {out}")

@@ -41,7 +41,8 @@ def tracks(names, arrays, which, start, stop):
     its name, x and y (None where no position, 0.01 px), status codes,
     confidence (0.001) and flags (:func:`fantrack.review.flags.flagged`)."""
     status, conf = arrays["status"][start:stop], arrays["confidence"][start:stop]
-    flags = flagged(status, conf)
+    # Over the whole run: whether a point strayed depends on where it was placed before.
+    flags = flagged(arrays["status"], arrays["confidence"], arrays["points"])[start:stop]
     return [{"name": names[j], "x": _rounded(arrays["points"][start:stop, j, 0], 2),
              "y": _rounded(arrays["points"][start:stop, j, 1], 2),
              "status": status[:, j].astype(int).tolist(),

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fantrack._validation import InputError, InputTypeError
-from fantrack.matching._numpy_kernel import best_reference_ncc
+from fantrack.matching._numpy_kernel import is_flat
 from fantrack.method.similarity import cut_template, kernel_frame, window_inside
 from fantrack.result import Result
 from fantrack.method.smoothing import JOIN_PX
@@ -48,6 +48,10 @@ REJOIN_FRAMES = 5
 
 #: The per-frame arrays of a Result a patch carries, by field name.
 FIELDS = ("points", "status", "phi", "score", "reference_phi", "confidence")
+
+#: A re-track's frames are scored against at most this many of the point's
+#: placements, the nearest to the correction.
+LIKENESS_REFERENCES = 8
 
 #: Positions before the start this confident give the re-track its speed.
 TRUSTED = 0.5
@@ -147,7 +151,7 @@ def retrack(result, store, point, frame, *, direction="forward", limit=None, pro
     if abs(end - frame) - 1 <= 0:
         return _patch(j, frame + step, frame + step, step, [], reason, result)
     lead = _lead_in(result, j, frame, step)
-    likeness = _Likeness(result, store, j)
+    likeness = _Likeness(result, store, j, frame)
     new, done, reason = _track_span(result, store, j, frame, end, step, lead, reason,
                                     progress, cancelled, likeness)
     first = len(lead)                # the new run's row of frame + step
@@ -177,20 +181,23 @@ def _kept(new, first, done, reason):
 
 class _Likeness:
     """Each re-tracked frame's old and new position scored against the
-    point's hand-placed windows: the best NCC of its window against any of
-    them, 0 without a position or a window inside the frame."""
+    point's hand-placed windows (the LIKENESS_REFERENCES placements nearest
+    to the correction): the best NCC of its window against any of them, 0
+    without a position, a window inside the frame or a textured window."""
 
-    def __init__(self, result, store, j):
+    def __init__(self, result, store, j, frame):
         p = result.params
         self.u, self.v = p.u, p.v
-        placed = np.flatnonzero(result.status[:, j] == Status.MANUAL)
-        refs = []
-        for t in placed:
-            frame = kernel_frame(store.frame(int(t)))
-            xy = result.points[t, j]
-            if np.all(np.isfinite(xy)) and window_inside(xy[None], frame.shape, self.u, self.v)[0]:
-                refs.append(cut_template(frame, xy, self.u, self.v))
-        self.references = np.array(refs)
+        placed = sorted(np.flatnonzero(result.status[:, j] == Status.MANUAL),
+                        key=lambda t: abs(int(t) - frame))
+        rows = []
+        for t in placed[:LIKENESS_REFERENCES]:
+            image = kernel_frame(store.frame(int(t)))
+            row = self._unit(image, result.points[t, j])
+            if row is not None:
+                rows.append(row)
+        n = (2 * self.u + 1) * (2 * self.v + 1)
+        self.references = np.array(rows).reshape(len(rows), n)
         self.old, self.new = [], []
 
     def add(self, image, old, new):
@@ -199,11 +206,23 @@ class _Likeness:
         self.old.append(self._score(frame, old))
         self.new.append(self._score(frame, new))
 
+    def _unit(self, frame, xy):
+        """The window at ``xy`` less its mean, scaled to unit length, as a
+        row; None where there is none or it is flat."""
+        if not np.all(np.isfinite(xy)) or not window_inside(
+                np.asarray(xy, dtype=np.float64)[None], frame.shape, self.u, self.v)[0]:
+            return None
+        window = cut_template(frame, xy, self.u, self.v)
+        if is_flat(window):
+            return None
+        row = (window - window.mean()).ravel()
+        return row / np.linalg.norm(row)
+
     def _score(self, frame, xy):
-        if len(self.references) == 0 or not np.all(np.isfinite(xy)) \
-                or not window_inside(np.asarray(xy)[None], frame.shape, self.u, self.v)[0]:
+        if len(self.references) == 0:
             return 0.0
-        return best_reference_ncc(self.references, cut_template(frame, xy, self.u, self.v))
+        row = self._unit(frame, xy)
+        return 0.0 if row is None else float(np.clip(np.max(self.references @ row), -1.0, 1.0))
 
 
 def _better_until(new, old, new_xy, old_xy, start_xy):

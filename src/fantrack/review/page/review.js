@@ -163,6 +163,7 @@ function colour(p, t) {
   if (s === STATUS.MANUAL) return "#3b8bff";
   if (s === STATUS.RECOVERED) return "#c060ff";
   if (p.flag[t] === "lost") return "#ff4136";
+  if (p.flag[t] === "strayed") return "#ff851b";
   const c = p.confidence[t] ?? 0;
   return c >= 0.5 ? `hsl(${60 + 60 * (c - 0.5) / 0.5}, 80%, 50%)` : `hsl(${40 * c / 0.5}, 95%, 55%)`;
 }
@@ -307,7 +308,7 @@ function drawTimeline() {
         if (p.status[t] === STATUS.MANUAL) manual = true;
       }
       g.fillStyle = flag === "lost" ? "#ff4136" : flag === "recovered" ? "#c060ff"
-        : `hsl(${120 * Math.min(worst, 1)}, 70%, ${flag === "doubtful" ? 50 : 32}%)`;
+        : `hsl(${120 * Math.min(worst, 1)}, 70%, ${flag ? 50 : 32}%)`;
       g.fillRect(LABEL + px, y, 1, ROW - 3);
       if (manual) { g.fillStyle = "#3b8bff"; g.fillRect(LABEL + px, y + ROW - 5, 1, 2); }
     }
