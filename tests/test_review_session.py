@@ -65,6 +65,12 @@ def test_a_correction_and_a_retrack_forward_bring_the_point_back(slipped):
     np.testing.assert_array_equal(after[:, others], before[:, others])
     np.testing.assert_array_equal(after[:SLIP_AT, j], before[:SLIP_AT, j])
     assert "re-track ankle forward from frame 24" in session.state()["undo"]
+    # The page's message says how far it went and what is left to look at.
+    left = int(np.count_nonzero(flagged(session.arrays["status"], session.arrays["confidence"],
+                                        session.arrays["points"])[:, j] != ""))
+    assert job.message.startswith("re-track ankle forward from frame 24: ")
+    assert job.message.endswith(f"; ankle: {left if left else 'no'} frame"
+                                f"{'' if left == 1 else 's'} still flagged")
 
 
 def test_undo_and_redo_walk_back_and_forth_through_the_changes(slipped):
@@ -392,3 +398,24 @@ def test_a_point_that_jumps_away_from_its_neighbours_is_flagged_strayed():
     # The third alone corrected there: its neighbours' distances still count from frame 0.
     status[1, :2], conf[1, :2] = Status.TRACKED, 0.9
     assert flagged(status, conf, pts)[:, 2].tolist() == ["", "", "strayed"]
+
+
+def test_a_backward_retrack_keeps_the_old_frames_that_look_more_like_the_point(tmp_path):
+    """The runner's wrist at low contrast, corrected in frame 36 and re-tracked
+    backwards: followed back to the start, the new track leaves the wrist near
+    frame 28 for the shirt's edge (35-44 px off where the old one is within
+    2.5 px). It takes over only the frames where it looks more like the wrist."""
+    from fantrack import synthetic, track
+    seq = synthetic.runner(length=120, seed=1, contrast=0.4)
+    run = track(seq.frames, seq.points[:3], names=seq.names)
+    np.save(tmp_path / "frames.npy", seq.frames)
+    j = seq.names.index("wrist")
+    arrays = result_arrays(run)
+    arrays["points"][36, j] = seq.points[36, j]
+    arrays["status"][36, j], arrays["confidence"][36, j] = Status.MANUAL, 1.0
+    with open_store(str(tmp_path / "frames.npy")) as store:
+        patch = retrack(result_from(arrays, run), store, j, 36, direction="backward")
+    assert patch.reason == "kept" and patch.stop == 36 and 20 < patch.start < 36
+    new = errors(patch.values["points"], seq.points[patch.start:36, j])
+    old = errors(run.points[3:36, j], seq.points[3:36, j])
+    assert new.max() < 4.0 and old.max() < 4.0

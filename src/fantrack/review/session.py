@@ -217,7 +217,7 @@ class ReviewSession:
                 with self._lock:
                     self.edits.commit(Change(label, [patch])) if patch.n_frames \
                         else self.edits.note(label)
-                return label
+                    return f"{label}; {views.still_flagged(self.arrays, j, name)}"
             return self._jobs.start(f"re-track {direction}", work)
 
     def save(self, version):

@@ -91,7 +91,25 @@ def frame_span(start, stop, n_frames):
 #: How far a re-track went, by the reason it stopped.
 _HOW_FAR = {"end": "to the end", "manual": "up to the next point placed by hand",
             "rejoined": "until it rejoined the old track", "lost": "until it lost the point",
-            "limit": "as far as asked", "cancelled": "until cancelled"}
+            "limit": "as far as asked", "cancelled": "until cancelled",
+            "kept": "up to where the old frames look more like the point"}
+
+
+def still_flagged(arrays, j, name):
+    """How many of point ``j``'s frames are still flagged, for the page's
+    message after a change.
+
+    Examples
+    --------
+    >>> from fantrack.status import Status
+    >>> arrays = {"status": np.array([[Status.MANUAL], [Status.LOST]], np.int8),
+    ...           "confidence": np.array([[1.0], [0.0]]), "points": np.zeros((2, 1, 2))}
+    >>> still_flagged(arrays, 0, "knee")
+    'knee: 1 frame still flagged'
+    """
+    n = int(np.count_nonzero(flagged(arrays["status"], arrays["confidence"],
+                                     arrays["points"])[:, j] != ""))
+    return f"{name}: {n if n else 'no'} frame{'' if n == 1 else 's'} still flagged"
 
 
 def retrack_label(name, direction, frame, patch):

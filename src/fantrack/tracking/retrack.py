@@ -77,8 +77,9 @@ class Patch:
         For each of :data:`FIELDS`, the new values over the span: points
         shape (stop - start, 2) in (x, y), the others (stop - start,).
     reason : str
-        Why it ended: 'end', 'manual', 'rejoined', 'lost', 'limit' or
-        'cancelled'.
+        Why it ended: 'end', 'manual', 'rejoined', 'lost', 'limit',
+        'cancelled', or 'kept' (the old frames after it look more like the
+        point than the new ones).
 
     Examples
     --------
@@ -160,8 +161,10 @@ def retrack(result, store, point, frame, *, direction="forward", limit=None, pro
     inside = (replaced >= 0) & (replaced < result.n_frames)
     old_xy = np.full((keep + 1, 2), np.nan)
     old_xy[inside] = result.points[replaced[inside], j]
-    keep = _better_until(likeness.new[:keep], likeness.old[:keep], new.points[first:first + keep, 0],
-                         old_xy, result.points[frame, j])
+    better = _better_until(likeness.new[:keep], likeness.old[:keep],
+                           new.points[first:first + keep, 0], old_xy, result.points[frame, j])
+    if better < keep:
+        keep, reason = better, "kept"
     rows = list(range(first, first + keep))
     return _patch(j, frame + step, frame + step * (keep + 1), step, rows, reason, new)
 
