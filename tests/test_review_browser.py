@@ -96,6 +96,13 @@ def test_correct_a_flagged_point_retrack_and_save(review):
     page.keyboard.press("f")                             # re-track forward
     version = wait_idle(page, version)
     assert "re-track ankle forward" in page.inner_text("#message")
+    assert "still flagged" in page.inner_text("#message")
+    # the stretch it re-solved is marked, and every point's flags are the server's
+    changed = page.evaluate("window.fantrackReview.changed")
+    assert changed and all(name == SLIP_POINT and SLIP_AT < start < stop <= 48
+                           for name, start, stop in changed)
+    shown = page.evaluate("window.fantrackReview.tracks.map((p) => p.flag)")
+    assert shown == [q["flag"] for q in server.session.tracks()["points"]]
     page.keyboard.press("Control+s")
     page.wait_for_function("!window.fantrackReview.busy && !window.fantrackReview.state.dirty",
                            timeout=60_000)

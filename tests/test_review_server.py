@@ -146,6 +146,15 @@ def test_changes_and_a_part_of_a_track(served):
     part = get_json(served, "/api/tracks?point=head&start=5&stop=6")
     assert part["start"] == 5 and part["points"][0]["x"] == [10.0]
     assert part["points"][0]["status"] == [0]
+    # Every point over those frames: a point moved changes its neighbours' flags there.
+    every = get_json(served, "/api/tracks?start=5&stop=6")
+    assert every["start"] == 5 and [q["name"] for q in every["points"]] == list(
+        served.session.names)
+    assert all(len(q["flag"]) == 1 for q in every["points"])
+    assert every["points"][0]["x"] == [10.0]
+    for query in ("/api/tracks?start=-1", "/api/tracks?stop=0&start=3"):
+        status, _, data = request(served, "GET", query)
+        assert status == 400 and b"error" in data, query
     for query in ("/api/changes", "/api/changes?since=x", "/api/changes?since=1&since=2",
                   "/api/tracks?point=nose", "/api/tracks?point=head&start=-1",
                   "/api/tracks?point=head&start=9&stop=2", "/api/tracks?point=head&stop=1e3"):

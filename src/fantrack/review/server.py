@@ -183,10 +183,10 @@ class _Handler(http.server.BaseHTTPRequestHandler):
         if path == "/api/state":
             return self._json(200, session.state())
         if path == "/api/tracks":
-            if "point" in query:
+            if "point" in query or "start" in query or "stop" in query:
                 return self._json(200, session.tracks(
-                    _one(query, "point"), _number(query, "start", 0),
-                    _number(query, "stop", session.n_frames)))
+                    _one(query, "point") if "point" in query else None,
+                    _number(query, "start", 0), _number(query, "stop", session.n_frames)))
             return self._json(200, session.tracks())
         if path == "/api/changes":
             return self._json(200, session.changes_since(_number(query, "since", None)))

@@ -147,8 +147,8 @@ class ReviewSession:
 
     def tracks(self, point=None, start=0, stop=None):
         """The points' trajectories, JSON-ready (:func:`fantrack.review.views.tracks`):
-        all points over all frames, or ``point`` over frames ``start`` to
-        ``stop - 1`` (what a change touched, :meth:`changes_since`)."""
+        ``point`` (all points when None) over frames ``start`` to ``stop - 1``
+        (what a change touched, :meth:`changes_since`; all frames by default)."""
         with self._lock:
             if self.mode != "review":
                 return {"version": self.version, "start": 0, "points": []}
@@ -217,7 +217,9 @@ class ReviewSession:
                 with self._lock:
                     self.edits.commit(Change(label, [patch])) if patch.n_frames \
                         else self.edits.note(label)
-                    return f"{label}; {views.still_flagged(self.arrays, j, name)}"
+                    # The page's message (not the undo list's label) says what is left.
+                    self.edits.message = f"{label}; {views.still_flagged(self.arrays, j, name)}"
+                    return self.edits.message
             return self._jobs.start(f"re-track {direction}", work)
 
     def save(self, version):

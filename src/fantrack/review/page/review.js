@@ -14,6 +14,7 @@ const CACHE = 64;            // frames kept as images
 
 let st = null;               // /api/state
 let tracks = [];             // /api/tracks points
+let changed = [];            // [name, start, stop] the last change re-solved
 let frame = 0;
 let selected = 0;
 let placed = [];             // place mode: [{name, x, y}]
@@ -45,6 +46,7 @@ async function reload() {
   if (t.version !== state.version) return reload();     // a change came between the two
   st = state;
   tracks = t.points;
+  changed = [];
   showState();
   draw();
   drawTimeline();
@@ -59,15 +61,20 @@ async function refresh() {
   const state = await api("/api/state");
   for (const [name, start, stop] of since.spans) {
     if (stop <= start) continue;
-    const part = await api(`/api/tracks?point=${encodeURIComponent(name)}&start=${start}` +
-                           `&stop=${stop}`);
-    const p = tracks.find((q) => q.name === name);
-    if (part.version !== since.version || !p) return reload();   // changed meanwhile
-    const fresh = part.points[0];
-    for (const key of ["x", "y", "status", "confidence", "flag"])
-      for (let k = 0; k < stop - start; k++) p[key][start + k] = fresh[key][k];
+    // Every point over the frames changed: a point's move changes whether
+    // its neighbours have strayed there.
+    const part = await api(`/api/tracks?start=${start}&stop=${stop}`);
+    if (part.version !== since.version || part.points.length !== tracks.length)
+      return reload();                                     // changed meanwhile
+    part.points.forEach((fresh, j) => {
+      const p = tracks[j];
+      const keys = p.name === name ? ["x", "y", "status", "confidence", "flag"] : ["flag"];
+      for (const key of keys)
+        for (let k = 0; k < stop - start; k++) p[key][start + k] = fresh[key][k];
+    });
   }
   if (state.version !== since.version) return reload();
+  changed = since.spans.filter(([, start, stop]) => stop > start);
   st = state;
   showState();
   draw();
@@ -311,6 +318,13 @@ function drawTimeline() {
         : `hsl(${120 * Math.min(worst, 1)}, 70%, ${flag ? 50 : 32}%)`;
       g.fillRect(LABEL + px, y, 1, ROW - 3);
       if (manual) { g.fillStyle = "#3b8bff"; g.fillRect(LABEL + px, y + ROW - 5, 1, 2); }
+    }
+    // The frames the last change re-solved: a white bar over the point's row.
+    for (const [name, start, stop] of changed) {
+      if (name !== p.name) continue;
+      const a = LABEL + start * span / n, b = Math.max(LABEL + stop * span / n, a + 1);
+      g.fillStyle = "#fff";
+      g.fillRect(a, y, b - a, 1);
     }
     if (j === selected) {
       g.strokeStyle = "#fff";
@@ -597,6 +611,8 @@ window.fantrackReview = {
   get state() { return st; },
   get tracks() { return tracks; },
   get selected() { return selected; },
+  // [point name, first frame, frame after the last] of what the last change re-solved
+  get changed() { return changed; },
   get busy() { return polling !== null; },
   // whether the frame shown has its picture (drawn as it arrives)
   get frameLoaded() {
