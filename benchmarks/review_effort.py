@@ -234,11 +234,15 @@ def figure(results, path):
     for ax, kinds, title in ((axes[0], ("raw", "h264"), "synthetic runner (report seeds)"),
                              (axes[1], ("clip",), "fly clips")):
         for tracker, colour in colours.items():
-            pts = [(o.per_1000, o.reviewed["within_4"]) for (label, kind, t), o in results.items()
-                   if kind in kinds and t == tracker]
+            pts = [(o.per_1000, o.reviewed["within_4"], label)
+                   for (label, kind, t), o in results.items() if kind in kinds and t == tracker]
             if pts:
-                x, y = zip(*pts)
+                x, y, labels = zip(*pts)
                 ax.scatter(x, y, s=22, color=colour, label=tracker, alpha=0.8)
+                if kinds == ("clip",):       # few points: say which clip each is
+                    for xi, yi, text in zip(x, y, labels):
+                        ax.annotate(text, (xi, yi), textcoords="offset points", xytext=(4, 4),
+                                    fontsize=8, color=colour)
         ax.set_title(title)
         ax.set_xlabel("corrections per 1,000 point-frames")
         ax.set_xscale("symlog", linthresh=1.0)

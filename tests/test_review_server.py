@@ -146,6 +146,7 @@ def test_changes_and_a_part_of_a_track(served):
     part = get_json(served, "/api/tracks?point=head&start=5&stop=6")
     assert part["start"] == 5 and part["points"][0]["x"] == [10.0]
     assert part["points"][0]["status"] == [0]
+    assert get_json(served, "/api/state")["changed"] == [["head", 5, 6]]   # marked re-solved
     # Every point over those frames: a point moved changes its neighbours' flags there.
     every = get_json(served, "/api/tracks?start=5&stop=6")
     assert every["start"] == 5 and [q["name"] for q in every["points"]] == list(

@@ -69,8 +69,8 @@ class EditModel:
     >>> model.load(track(seq.frames, seq.points[:3], names=seq.names))
     >>> model.move(model.point_index("knee"), 5, 250.0, 300.0)
     1
-    >>> model.undo_label, model.dirty, model.changes_since(0)["spans"]
-    ('move knee in frame 5', True, [['knee', 5, 6]])
+    >>> model.undo_label, model.dirty, model.changes_since(0)["spans"], model.last_moved()
+    ('move knee in frame 5', True, [['knee', 5, 6]], [['knee', 5, 6]])
     >>> model.undo()
     2
     >>> model.dirty
@@ -129,6 +129,19 @@ class EditModel:
         if version > self.version:
             spans = None
         return {"version": self.version, "spans": spans}
+
+    def last_moved(self):
+        """``[[point name, start, stop], ...]`` of the latest version that
+        moved points (what the page marks as re-solved); [] when none is
+        remembered."""
+        for v in range(self.version, max(self.version - KEEP_SPANS, 0), -1):
+            spans = self._spans.get(v)
+            if spans is None:
+                return []           # a whole new run, or forgotten: nothing to mark
+            moved = [[self.names[j], a, b] for j, a, b in spans if b > a]
+            if moved:
+                return moved
+        return []
 
     # ------------------------------------------------------------- checks
     def check_version(self, version):

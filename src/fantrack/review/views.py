@@ -32,6 +32,7 @@ def state(session):
         "job": session.job.as_dict() if session.job is not None else None,
         "message": session.message, "joint_names": list(JOINT_NAMES),
         "statuses": [s.label for s in Status], "files": session.files(),
+        "changed": session.edits.last_moved(),
     }
 
 

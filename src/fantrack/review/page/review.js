@@ -14,7 +14,6 @@ const CACHE = 64;            // frames kept as images
 
 let st = null;               // /api/state
 let tracks = [];             // /api/tracks points
-let changed = [];            // [name, start, stop] the last change re-solved
 let frame = 0;
 let selected = 0;
 let placed = [];             // place mode: [{name, x, y}]
@@ -46,7 +45,6 @@ async function reload() {
   if (t.version !== state.version) return reload();     // a change came between the two
   st = state;
   tracks = t.points;
-  changed = [];
   showState();
   draw();
   drawTimeline();
@@ -74,7 +72,6 @@ async function refresh() {
     });
   }
   if (state.version !== since.version) return reload();
-  changed = since.spans.filter(([, start, stop]) => stop > start);
   st = state;
   showState();
   draw();
@@ -320,7 +317,7 @@ function drawTimeline() {
       if (manual) { g.fillStyle = "#3b8bff"; g.fillRect(LABEL + px, y + ROW - 5, 1, 2); }
     }
     // The frames the last change re-solved: a white bar over the point's row.
-    for (const [name, start, stop] of changed) {
+    for (const [name, start, stop] of st.changed || []) {
       if (name !== p.name) continue;
       const a = LABEL + start * span / n, b = Math.max(LABEL + stop * span / n, a + 1);
       g.fillStyle = "#fff";
@@ -612,7 +609,7 @@ window.fantrackReview = {
   get tracks() { return tracks; },
   get selected() { return selected; },
   // [point name, first frame, frame after the last] of what the last change re-solved
-  get changed() { return changed; },
+  get changed() { return st ? st.changed : []; },
   get busy() { return polling !== null; },
   // whether the frame shown has its picture (drawn as it arrives)
   get frameLoaded() {
