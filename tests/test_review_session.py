@@ -419,3 +419,30 @@ def test_a_backward_retrack_keeps_the_old_frames_that_look_more_like_the_point(t
     new = errors(patch.values["points"], seq.points[patch.start:36, j])
     old = errors(run.points[3:36, j], seq.points[3:36, j])
     assert new.max() < 4.0 and old.max() < 4.0
+
+
+class _StoreWithAGap:
+    """A frame store over an array whose frame ``gap`` cannot be decoded."""
+
+    def __init__(self, frames, gap):
+        self._frames, self._gap = frames, gap
+        self.n_frames, self.description = len(frames), "frames with a gap"
+
+    def frame(self, index, grey=True):
+        return None if index == self._gap else self._frames[index]
+
+    def frames(self, start, stop, step=1, grey=True):
+        return (self.frame(t) for t in range(start, stop, step))
+
+
+def test_a_retrack_over_a_frame_that_cannot_be_decoded_goes_on_past_it():
+    from fantrack import synthetic, track
+    seq = synthetic.runner(length=40, seed=2)
+    run = track(seq.frames, seq.points[:3], names=seq.names)
+    j = seq.names.index("knee")
+    arrays = result_arrays(run)
+    arrays["points"][20, j] = seq.points[20, j]
+    arrays["status"][20, j], arrays["confidence"][20, j] = Status.MANUAL, 1.0
+    patch = retrack(result_from(arrays, run), _StoreWithAGap(seq.frames, 25), j, 20)
+    assert patch.start == 21 and patch.stop > 25
+    assert patch.values["status"][25 - 21] == Status.NO_FRAME

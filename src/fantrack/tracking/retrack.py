@@ -17,10 +17,12 @@ its trajectory only as far as it needs to. It stops
 Of the frames re-tracked, it takes over the first ones only as far as they
 look more like the point than the old ones: each old and new position is
 scored by its window's likeness to the point's windows where a person placed
-it (every hand-placed frame, the correction included), and the patch ends at
-the one crossover from new to old that keeps the most likeness in all. So a
-re-track never replaces a stretch of old positions that looked more like the
-point than what would replace them.
+it (the ``LIKENESS_REFERENCES`` placements nearest to the correction, the
+correction included), and the patch ends at the one crossover from new to old
+that keeps the most likeness in all, less a cost for the jump each join would
+make. So a re-track does not replace a stretch of old positions that looked
+more like the point than what would replace them (the patch's reason is then
+'kept').
 
 The outcome is a :class:`Patch`: the point's new rows over a span of frames,
 applied with :func:`apply_patch`, so that the caller can keep the old rows for
@@ -195,8 +197,8 @@ class _Likeness:
                         key=lambda t: abs(int(t) - frame))
         rows = []
         for t in placed[:LIKENESS_REFERENCES]:
-            image = kernel_frame(store.frame(int(t)))
-            row = self._unit(image, result.points[t, j])
+            image = store.frame(int(t))
+            row = None if image is None else self._unit(kernel_frame(image), result.points[t, j])
             if row is not None:
                 rows.append(row)
         n = (2 * self.u + 1) * (2 * self.v + 1)
@@ -204,10 +206,11 @@ class _Likeness:
         self.old, self.new = [], []
 
     def add(self, image, old, new):
-        """Score the old and the new (x, y) in the frame ``image``."""
-        frame = kernel_frame(image)
-        self.old.append(self._score(frame, old))
-        self.new.append(self._score(frame, new))
+        """Score the old and the new (x, y) in the frame ``image`` (None: a
+        frame that could not be decoded, where neither is scored)."""
+        frame = None if image is None else kernel_frame(image)
+        self.old.append(0.0 if frame is None else self._score(frame, old))
+        self.new.append(0.0 if frame is None else self._score(frame, new))
 
     def _unit(self, frame, xy):
         """The window at ``xy`` less its mean, scaled to unit length, as a
