@@ -391,6 +391,16 @@ def test_a_point_that_jumps_away_from_its_neighbours_is_flagged_strayed():
     flags = flagged(status, conf, pts)
     assert flags[:, 2].tolist() == ["", "", "strayed"]
     assert "" == "".join(flags[:, 0]) == "".join(flags[:, 1])
+    # A fourth point outside the frame at the start changes nothing.
+    outside = np.concatenate([pts, np.full((3, 1, 2), np.nan)], axis=1)
+    status4 = np.concatenate([status, np.full((3, 1), Status.OUT_OF_FRAME, np.int8)], axis=1)
+    conf4 = np.concatenate([conf, np.zeros((3, 1))], axis=1)
+    assert flagged(status4, conf4, outside)[:, 2].tolist() == ["", "", "strayed"]
+    # Neighbours without positions neither vouch for a point nor accuse it.
+    alone = pts.copy()
+    alone[2, :2] = np.nan
+    status[2, :2] = Status.LOST
+    assert flagged(status, conf, alone)[2].tolist() == ["lost", "lost", ""]
     # All three placed again in frame 1, the third where it went: distances count from there.
     pts[1, 2] = (51.0, 81.0)
     status[1], conf[1] = Status.MANUAL, 1.0

@@ -28,7 +28,8 @@ def strayed(points, status):
     Points on one body keep their distances; a point that slid off its
     feature or jumped to a look-alike does not, however well its window
     matches. Each point's NEIGHBOURS nearest points are taken in the last
-    frame where every point was placed by hand (the start); in each frame
+    frame where every point with a position was placed by hand (the start;
+    a point without one there is nobody's neighbour); in each frame
     its distance to each of them is compared with their distance in the
     latest frame up to then where both were placed by hand. A point is strayed
     where every one of those distances changed by more than a factor
@@ -54,7 +55,8 @@ def strayed(points, status):
     n_frames, n_points = status.shape
     out = np.zeros((n_frames, n_points), dtype=bool)
     placed = status == Status.MANUAL
-    every = np.flatnonzero(placed.all(axis=1))
+    # The start: frames where every point with a position was placed by hand.
+    every = np.flatnonzero((placed | np.isnan(points[..., 0])).all(axis=1) & placed.any(axis=1))
     if n_points < 2 or len(every) == 0:
         return out
     start = points[every[-1]]
@@ -66,6 +68,7 @@ def strayed(points, status):
     limit = np.log(STRAYED_BEYOND)
     for j in range(n_points):
         far = np.ones(n_frames, dtype=bool)
+        measured = np.zeros(n_frames, dtype=bool)
         for k in nearest[j]:
             # The latest frame up to each frame where both were placed (a
             # correction of one alone is no measure: its neighbour may be off).
@@ -76,9 +79,11 @@ def strayed(points, status):
             now = np.linalg.norm(points[:, j] - points[:, k], axis=-1)
             with np.errstate(divide="ignore", invalid="ignore"):
                 change = np.abs(np.log(now / then))
-            # A neighbour without a position vouches for nothing.
-            far &= ~(known & np.isfinite(change) & (change <= limit))
-        out[:, j] = far & matched[:, j] & np.isfinite(points[:, j, 0])
+            # A neighbour without a position vouches for nothing and accuses nobody.
+            here = known & np.isfinite(change)
+            far &= ~(here & (change <= limit))
+            measured |= here
+        out[:, j] = far & measured & matched[:, j]
     return out
 
 
