@@ -42,7 +42,7 @@ from fantrack.io.framestore import open_store  # noqa: E402
 from fantrack.metrics import point_errors, summary  # noqa: E402
 from fantrack.review.edits import Change, EditModel  # noqa: E402
 from fantrack.review.flags import flagged  # noqa: E402
-from fantrack.tracking.retrack import result_arrays, result_from  # noqa: E402
+from fantrack.tracking.retrack import result_from  # noqa: E402
 import compression  # noqa: E402
 import peers  # noqa: E402
 import suite  # noqa: E402
@@ -56,26 +56,29 @@ REVIEWED = ("fantrack", "klt", "box-predict")
 
 
 class Outcome:
-    """What one review of one sequence cost and gave."""
+    """What one review of one sequence cost and gave.
 
-    def __init__(self, truth, before, after, flags, corrections):
+    ``before`` and ``after`` are the positions (T, J, 2) of the automatic run
+    and after review; ``flags_before`` and ``flags_after`` the page's flags
+    (T, J) of each, None for a peer (every frame looked at)."""
+
+    def __init__(self, truth, before, after, flags_before, flags_after, corrections):
         self.n = int(np.count_nonzero(np.isfinite(truth[PLACED:, :, 0])))
         self.corrections = corrections
         err0 = point_errors(before[PLACED:], truth[PLACED:])
-        err1 = point_errors(after.points[PLACED:], truth[PLACED:]) if flags is not None \
-            else point_errors(after[PLACED:], truth[PLACED:])
+        err1 = point_errors(after[PLACED:], truth[PLACED:])
         labelled = ~np.isnan(err0)
         wrong0 = labelled & ~(err0 <= TOLERANCE)
         self.auto, self.reviewed = summary(err0), summary(err1)
-        if flags is None:       # a peer: every frame looked at
+        if flags_before is None:
             self.flagged = self.wrong_flagged = 1.0
             self.left_unflagged = 0.0
         else:
-            auto_flags = flags[PLACED:] != ""
+            auto_flags = flags_before[PLACED:] != ""
             self.flagged = float(np.count_nonzero(auto_flags & labelled)) / max(self.n, 1)
             self.wrong_flagged = (float(np.count_nonzero(auto_flags & wrong0))
                                   / max(np.count_nonzero(wrong0), 1))
-            now = _flags(result_arrays(after))[PLACED:] != ""
+            now = flags_after[PLACED:] != ""
             wrong1 = labelled & ~(err1 <= TOLERANCE)
             self.left_unflagged = float(np.count_nonzero(wrong1 & ~now)) / max(self.n, 1)
         self.wrong = float(np.count_nonzero(wrong0)) / max(self.n, 1)
@@ -96,9 +99,8 @@ HEAD = ("| sequence, tracker                  | flag % | wrong% | w.flg% | corr/
         "pck4a | pck4r | d_avg | d_rev | left % |")
 
 
-def _wrong(points, truth, t, j):
-    """Point j in frame t is further than TOLERANCE from a known truth (or has no position)."""
-    p, q = points[t, j], truth[t, j]
+def _wrong(p, q):
+    """Position ``p`` (x, y) is further than TOLERANCE from a known truth ``q`` (or has none)."""
     if not np.all(np.isfinite(q)):
         return False
     return not (np.all(np.isfinite(p)) and np.hypot(*(p - q)) <= TOLERANCE)
@@ -110,10 +112,8 @@ def _flags(arrays):
 
 
 def review_fantrack(frames, truth, names, params, directions=("forward", "backward")):
-    """The automatic run, the run after the flagged-only review, its flags
-    before review and the number of corrections."""
+    """The flagged-only review: an :class:`Outcome`."""
     result = fantrack.track(frames, truth[:PLACED], params=params, names=names)
-    flags = _flags(result_arrays(result))
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "frames.npy")
         np.save(path, np.stack(frames))
@@ -121,11 +121,11 @@ def review_fantrack(frames, truth, names, params, directions=("forward", "backwa
         model = EditModel()
         model.load(result)
         corrections = 0
-        shown = _flags(model.arrays)
+        shown = flags_before = _flags(model.arrays)
         try:
             for t in range(PLACED, result.n_frames):
                 for j in range(len(names)):
-                    if not shown[t, j] or not _wrong(model.arrays["points"], truth, t, j):
+                    if not shown[t, j] or not _wrong(model.arrays["points"][t, j], truth[t, j]):
                         continue
                     corrections += 1
                     model.move(j, t, *map(float, truth[t, j]))
@@ -137,7 +137,8 @@ def review_fantrack(frames, truth, names, params, directions=("forward", "backwa
                     shown = _flags(model.arrays)     # as the page shows them after the change
         finally:
             store.close()
-    return result.points, result_from(model.arrays, result), flags, corrections
+    return Outcome(truth, result.points, model.arrays["points"], flags_before, shown,
+                   corrections)
 
 
 def review_peer(name, frames, truth, params):
@@ -153,7 +154,7 @@ def review_peer(name, frames, truth, params):
     for t in range(PLACED, len(frames)):
         pos = tracker.step(frames[t])
         for j in range(pos.shape[0]):
-            if _wrong(pos[None], truth[t:t + 1], 0, j):
+            if _wrong(pos[j], truth[t, j]):
                 corrections += 1
                 pos[j] = truth[t, j]
                 tracker.place(j, truth[t, j])
@@ -163,13 +164,11 @@ def review_peer(name, frames, truth, params):
 
 def review(name, frames, truth, names, params, directions):
     if name == "fantrack":
-        before, after, flags, corrections = review_fantrack(frames, truth, names, params,
-                                                            directions)
-        return Outcome(truth, before, after, flags, corrections)
+        return review_fantrack(frames, truth, names, params, directions)
     auto, _ = suite.run_tracker("klt" if name == "klt" else "box-predict", frames, truth,
                                 names, params)
     after, corrections = review_peer(name, frames, truth, params)
-    return Outcome(truth, auto, after, None, corrections)
+    return Outcome(truth, auto, after, None, None, corrections)
 
 
 def visible(truth, shape):
@@ -210,8 +209,9 @@ def sequences(args):
 
 
 def pooled(outcomes):
-    """Totals over several outcomes: (flagged, wrong, wrong flagged, corrections/1k,
-    pck4 auto, pck4 reviewed, left unflagged), weighted by point-frames."""
+    """Totals over several outcomes, weighted by point-frames: the share
+    flagged, corrections per 1,000, PCK@4 before and after, delta_avg after,
+    the share left wrong and unflagged, and how many got worse."""
     n = np.array([o.n for o in outcomes], float)
     w = n / n.sum()
     return dict(
