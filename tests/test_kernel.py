@@ -38,6 +38,39 @@ def _random_case(rng, dtype):
     return a, b, p, cands, u, v
 
 
+def _black_and_saturated(rng, frame):
+    """Paint a black (0) and a saturated (dtype's top) rectangle into ``frame``:
+    windows inside them are flat at level 0 and at the top."""
+    top = np.iinfo(frame.dtype).max if frame.dtype.kind == "u" else 1000.0
+    h, w = frame.shape
+    for level in (0, top):
+        y, x = int(rng.integers(0, h // 2)), int(rng.integers(0, w // 2))
+        frame[y:y + int(rng.integers(h // 4, h // 2 + 1)),
+              x:x + int(rng.integers(w // 4, w // 2 + 1))] = level
+
+
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_black_and_saturated_windows_score_as_the_reference(dtype):
+    """A window inside a black or saturated region of a textured frame is flat
+    (Phi 0), in the NCC at given pixels and in the wide searches' map, whatever
+    level the frame's other values sit at."""
+    from fantrack.matching._numpy_kernel import ncc_map_reference
+    from fantrack.method.similarity import ncc_map
+    rng = np.random.default_rng(31 + DTYPES.index(dtype))
+    flat_seen = 0
+    for _ in range(60):
+        a, b, p, cands, u, v = _random_case(rng, dtype)
+        _black_and_saturated(rng, b)
+        got = fantrack.ncc(a, b, p, cands, u=u, v=v)
+        assert np.allclose(got, ncc_reference(a, b, p, cands, u, v), atol=1e-9)
+        template = a[p[1] - v:p[1] + v + 1, p[0] - u:p[0] + u + 1].astype(np.float64)
+        scores = ncc_map(template[None], b)
+        expected = ncc_map_reference(template[None], b)
+        assert np.allclose(scores, expected, atol=1e-9)
+        flat_seen += int(np.count_nonzero(expected == 0.0))
+    assert flat_seen > 100, flat_seen     # black and saturated windows were met
+
+
 @pytest.mark.parametrize("dtype", DTYPES)
 def test_kernel_matches_reference_on_random_cases(dtype):
     rng = np.random.default_rng(7 + DTYPES.index(dtype))

@@ -73,6 +73,15 @@ cdef inline bint _flat(double ssq, double mean, double n) noexcept nogil:
     return ssq <= n * floor_sd * floor_sd
 
 
+cdef inline bint _flat_shifted(double ssq, double mean, double shift, double n) noexcept nogil:
+    """:func:`_flat` for a window summed from values less ``shift``: their
+    rounding is relative to ``shift``, so a black window (mean 0) of a bright
+    box is flat however its re-summed spread rounds."""
+    cdef double level = fabs(mean) if fabs(mean) > fabs(shift) else fabs(shift)
+    cdef double floor_sd = FLAT_DEVIATION * level
+    return ssq <= n * floor_sd * floor_sd
+
+
 cdef inline double _integrals(const pixel_t[:, ::1] frame, double shift, Py_ssize_t x0, Py_ssize_t y0,
                        Py_ssize_t bw, Py_ssize_t bh, double n, double[:, ::1] isum,
                        double[:, ::1] isq, double[:, ::1] vals) noexcept nogil:

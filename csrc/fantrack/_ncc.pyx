@@ -37,7 +37,7 @@ cdef inline double _ncc_given(double cross_sum, const Template* a, const double[
         # Too near the rounding of the box's sums (a faint window, or a bright
         # one elsewhere in the box): summed again around its own mean.
         _window_moments(vals, x, y, wu, wv, &s, &var_b)
-    if _flat(var_b, s / n + a.mean, n):
+    if _flat_shifted(var_b, s / n + a.mean, a.mean, n):
         return 0.0
     # The template is zero-mean, so sum(a0 * b) needs no mean term but for
     # the rounding residue of a0's sum, corrected for (the box's shift drops
@@ -315,7 +315,7 @@ def ncc_map(const double[:, :, ::1] references, const pixel_t[:, ::1] box,
                                             _window_moments(vals, c, y, wu, wv, &exact[0, c],
                                                             &exact[1, c])
                                             exact[2, c] = 1.0
-                                        if _flat(exact[1, c], exact[0, c] / n + shift, n):
+                                        if _flat_shifted(exact[1, c], exact[0, c] / n + shift, shift, n):
                                             t = 0.0
                                         else:
                                             t = (scores[c] - (exact[0, c] / n) * live[k].residue) \
