@@ -8,6 +8,7 @@ frames it tracked, marked ``"complete": false``.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import os
 import shutil
@@ -279,7 +280,18 @@ def track_into(out, source, start_points, *, names, params, options, fps, video_
               f"({counts})")
         print(flag_summary(result.status, result.confidence, result.points, out))
         print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {out}")
+        for name, why in _not_written(out).items():
+            print(f"not written: {name}: {why}")
     return result, written
+
+
+def _not_written(out):
+    """The files result.json says were not written, and why."""
+    try:
+        with open(os.path.join(out, "result.json")) as fh:
+            return dict(json.load(fh).get("not_written") or {})
+    except (OSError, ValueError, TypeError):
+        return {}
 
 
 def _keep_partial(out, exc, source, fps, elapsed, extra, options):

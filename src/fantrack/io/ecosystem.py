@@ -47,6 +47,8 @@ def write_dlc_h5(path, result, scorer="fantrack"):
     """DeepLabCut's own HDF5 layout: a pandas DataFrame under key
     ``df_with_missing``, columns (scorer, bodyparts, coords) with coords x, y,
     likelihood, one row per frame (unnamed index), likelihood the confidence.
+    Stored in pandas' table format as DeepLabCut writes it, or, for point sets
+    too large for that format's column attribute, pandas' fixed format.
 
     Examples
     --------
@@ -67,8 +69,15 @@ def write_dlc_h5(path, result, scorer="fantrack"):
                                          names=["scorer", "bodyparts", "coords"])
     values = np.concatenate([result.points, like[..., None]], axis=-1)    # (T, J, 3)
     frame = pd.DataFrame(values.reshape(result.n_frames, -1), columns=columns)
+    from tables.exceptions import HDF5ExtError
     with atomic_path(path) as tmp:
-        frame.to_hdf(tmp, key="df_with_missing", format="table", mode="w")
+        try:
+            frame.to_hdf(tmp, key="df_with_missing", format="table", mode="w")
+        except HDF5ExtError:
+            # The table format keeps its column names in one HDF5 attribute,
+            # at most 64 KiB (about 900 points); pandas' fixed format reads
+            # back the same with pandas.read_hdf.
+            frame.to_hdf(tmp, key="df_with_missing", format="fixed", mode="w")
 
 
 def write_sleap_analysis_h5(path, result, video_path=""):

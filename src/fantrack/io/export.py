@@ -282,7 +282,12 @@ def _write_ecosystem_files(out_dir, result, video, fps):
             not_written[name] = (f"needs {', '.join(missing)}: pip install "
                                  f"\"fantrack[{ecosystem.EXTRAS[name]}]\"")
             continue
-        write(os.path.join(out_dir, name))
+        try:
+            write(os.path.join(out_dir, name))
+        except Exception as exc:     # one format's library failing loses no other file
+            first = (str(exc).strip().splitlines() or [""])[0][:200]
+            not_written[name] = f"could not be written: {type(exc).__name__}: {first}"
+            continue
         written.append(os.path.join(out_dir, name))
     return written, not_written
 
