@@ -75,3 +75,143 @@ def test_the_closing_lines_name_what_was_not_written(clip, tmp_path, monkeypatch
                  "--out", str(tmp_path / "out"), "--no-pictures"]) == 0
     text = capsys.readouterr().out
     assert 'not written: points.nwb: needs pynwb: pip install "fantrack[nwb]"' in text
+
+
+def _track(d, out, init="run.json", *more):
+    return main(["track", str(d / "run.npy"), "--init", str(d / init), "--out", str(out),
+                 "--quiet", "--no-pictures", *map(str, more)])
+
+
+def _ctrl_c_during(monkeypatch, module, name):
+    """Press Ctrl-C (a real SIGINT to this process) while ``module.name`` runs."""
+    import os
+    import signal
+    real = getattr(module, name)
+
+    def pressed(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGINT)
+        return real(*args, **kwargs)
+    monkeypatch.setattr(module, name, pressed)
+
+
+@pytest.mark.parametrize("where", ["write_dlc_csv", "write_kinematics_csv"])
+def test_ctrl_c_while_a_finished_run_is_written_keeps_it_whole(clip, tmp_path, monkeypatch,
+                                                                capsys, where):
+    d, seq = clip
+    out = tmp_path / "out"
+    assert _track(d, out) == 0                                     # an earlier run: 7 points
+    one = tmp_path / "one.json"
+    one.write_text(json.dumps({"head": seq.points[0, 0].tolist()}))
+    from fantrack.io import export
+    _ctrl_c_during(monkeypatch, export, where)
+    assert _track(d, out, one) == 130
+    info = json.loads((out / "result.json").read_text())
+    # this run's record, marked incomplete, beside this run's files, each whole
+    assert info["complete"] is False and info["points"] == ["head"]
+    assert info["frames_done"] == 8 and "interrupted" in info["stopped_by"]
+    from fantrack.result import Result
+    assert Result.load(out / "result.npz")[0].names == ("head",)
+    assert {r.split(",")[1] for r in (out / "points.csv").read_text().splitlines()[1:]} == {"head"}
+    assert all((out / f).is_file() for f in info["files"])
+    assert "every file written is complete" in capsys.readouterr().err
+
+
+def test_a_folder_killed_while_rewritten_is_marked_incomplete(clip, tmp_path, monkeypatch):
+    d, seq = clip
+    out = tmp_path / "out"
+    assert _track(d, out) == 0
+    from fantrack.io import export
+
+    def killed(*args, **kwargs):          # the process dies here: nothing runs after
+        info = json.loads((out / "result.json").read_text())
+        assert info["complete"] is False and "points.csv" in info["files"]
+        raise SystemExit(137)
+    monkeypatch.setattr(export, "write_kinematics_csv", killed)
+    with pytest.raises(SystemExit):
+        _track(d, out, "run.json", "--threshold", 0.6)
+    assert json.loads((out / "result.json").read_text())["complete"] is False
+
+
+def test_a_second_run_into_a_busy_folder_is_refused(clip, tmp_path, capsys):
+    d, seq = clip
+    out = tmp_path / "out"
+    out.mkdir()
+    from fantrack.io.run_folder import locked
+    work = out / ".points-abc.part.csv"       # the first run's file in progress
+    work.write_text("x")
+    with locked(out):
+        assert _track(d, out) == 2
+        err = capsys.readouterr().err
+        assert "another fantrack (process" in err and "is writing into this folder" in err
+        assert work.exists() and not (out / "result.json").exists()
+        assert main(["demo", "--frames", "5", "--out", str(out), "--quiet"]) == 2
+    assert _track(d, out) == 0                                     # free again
+    assert json.loads((out / "result.json").read_text())["complete"] is True
+
+
+# ------------------------------------------------------------- small ones
+def test_plot_of_a_truncated_result_says_so_in_one_line(clip, tmp_path, capsys):
+    d, seq = clip
+    out = tmp_path / "out"
+    assert _track(d, out) == 0
+    whole = (out / "result.npz").read_bytes()
+    (out / "result.npz").write_bytes(whole[: len(whole) // 2])
+    assert main(["plot", str(out), "--no-pictures"]) == 2
+    err = capsys.readouterr().err
+    assert "is not a fantrack result file, or is damaged" in err and "Traceback" not in err
+
+
+def test_plot_with_a_too_short_video_leaves_no_overlay(clip, tmp_path, capsys):
+    d, seq = clip
+    out = tmp_path / "out"
+    assert _track(d, out) == 0
+    np.save(tmp_path / "one.npy", seq.frames[:1])
+    assert main(["plot", str(out), "--video", str(tmp_path / "one.npy")]) == 2
+    assert "the frames end before frame" in capsys.readouterr().err
+    assert not (out / "overlay.mp4").exists()
+    assert not list(out.glob(".overlay*"))
+
+
+def test_start_points_on_frames_0_and_2_only_are_said_to_be_unused(clip, tmp_path, capsys):
+    d, seq = clip
+    init = tmp_path / "init.csv"
+    init.write_text("frame,point,x,y\n0,head,40,50\n2,head,41,52\n0,knee,60,70\n")
+    code = main(["track", str(d / "run.npy"), "--init", str(init), "--out",
+                 str(tmp_path / "out"), "--quiet", "--no-pictures"])
+    assert code == 0
+    err = capsys.readouterr().err
+    assert "positions beyond frame 0 (head in frame 2) are not used" in err
+    import csv
+    rows = list(csv.DictReader(open(tmp_path / "out" / "points.csv")))
+    assert [r["status"] for r in rows if r["frame"] == "2" and r["point"] == "head"] != ["manual"]
+
+
+def test_start_points_after_frame_2_are_said_to_be_unused(clip, tmp_path, capsys):
+    d, seq = clip
+    init = tmp_path / "init.csv"
+    init.write_text("frame,point,x,y\n0,head,40,50\n5,head,41,52\n6,head,41,53\n")
+    assert main(["track", str(d / "run.npy"), "--init", str(init), "--out",
+                 str(tmp_path / "out"), "--quiet", "--no-pictures"]) == 0
+    assert "positions on frame(s) 5-6 are not used" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["track", "demo", "batch", "plot"])
+def test_an_empty_out_is_refused(clip, tmp_path, capsys, monkeypatch, command):
+    d, seq = clip
+    monkeypatch.chdir(tmp_path)
+    argv = {"track": ["track", str(d / "run.npy"), "--init", str(d / "run.json")],
+            "demo": ["demo"], "batch": ["batch", str(d / "run.npy")],
+            "plot": ["plot", str(d)]}[command]
+    with pytest.raises(SystemExit) as stop:
+        main(argv + ["--out", ""])
+    assert stop.value.code == 2
+    assert "--out: an empty path" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_frame_rate_too_low_is_refused_before_tracking(clip, tmp_path, capsys):
+    d, seq = clip
+    out = tmp_path / "out"
+    assert _track(d, out, "run.json", "--fps", "1e-300", "--cutoff", "auto") == 2
+    assert "fps=1e-300 is less than 1e-06 frames per second" in capsys.readouterr().err
+    assert not out.exists()

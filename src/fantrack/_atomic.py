@@ -7,9 +7,11 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import tempfile
+import threading
 
-__all__ = ["atomic_path", "atomic_open"]
+__all__ = ["atomic_path", "atomic_open", "uninterrupted"]
 
 
 @contextlib.contextmanager
@@ -46,3 +48,36 @@ def atomic_open(path, mode="w", **kwargs):
     with atomic_path(path) as tmp:
         with open(tmp, mode, **kwargs) as fh:
             yield fh
+
+
+@contextlib.contextmanager
+def uninterrupted():
+    """Hold Ctrl-C (SIGINT) back for the block: pressed during it, it is raised
+    as KeyboardInterrupt once the block has ended, so that files written
+    together are all written. In the main thread only (no other may handle
+    signals); elsewhere the block runs as it is.
+
+    Examples
+    --------
+    >>> done = []
+    >>> try:
+    ...     with uninterrupted():
+    ...         os.kill(os.getpid(), signal.SIGINT)
+    ...         done.append("the block ran to its end")
+    ... except KeyboardInterrupt:
+    ...     done.append("then Ctrl-C")
+    >>> done
+    ['the block ran to its end', 'then Ctrl-C']
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught = []
+    previous = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler if previous is None else previous)
+    if caught:
+        raise KeyboardInterrupt

@@ -17,6 +17,7 @@ import time
 
 from fantrack._atomic import atomic_open
 from fantrack.io.export import prepare_out_dir
+from fantrack.io.run_folder import made_from
 from fantrack.progress import Progress
 from fantrack.run import InternalError, RunOptions, UserError, track_input
 
@@ -48,21 +49,32 @@ def _name(path):
     return os.path.splitext(os.path.basename(os.fspath(path).rstrip(os.sep)))[0]
 
 
-def _complete(run_dir, path):
-    """The result.json of a complete run of input ``path`` in ``run_dir``, else None."""
+def _complete(run_dir, path, init, options):
+    """The result.json of a complete run in ``run_dir`` of input ``path`` as
+    it is now, with start points ``init`` as they are now and ``options``;
+    else None (also when the run was made from anything else)."""
     try:
         with open(os.path.join(run_dir, "result.json")) as fh:
             info = json.load(fh)
-    except (OSError, ValueError):
+        done = (isinstance(info, dict) and info.get("complete") is True
+                and info.get("input_path") == os.path.abspath(path) and init is not None
+                and all(os.path.isfile(os.path.join(run_dir, f)) for f in info.get("files", [])))
+        return info if done and info.get("made_from") == made_from(path, init, options) else None
+    except (OSError, ValueError, TypeError):
         return None
-    done = (info.get("complete") is True and info.get("input_path") == os.path.abspath(path)
-            and all(os.path.isfile(os.path.join(run_dir, f)) for f in info.get("files", [])))
-    return info if done else None
+
+
+#: A worker process's state: Ctrl-C met (start no other input), its parent
+#: gone (exit once the input in hand is saved), an input in hand.
+_worker = {"stopping": False, "orphaned": False, "busy": False}
+#: Seconds a worker whose parent died gives the input in hand to save itself.
+ORPHAN_GRACE = 60.0
 
 
 def _one_of_many(job):
     """:func:`_one` in a worker process or task that runs beside others: one
-    thread each for OpenCV and the frame step (no oversubscription)."""
+    thread each for OpenCV and the frame step (no oversubscription). After a
+    Ctrl-C it starts no other input; orphaned, it exits once this one is saved."""
     from fantrack.matching import threads
     threads.set_num_threads(1)
     try:
@@ -70,7 +82,37 @@ def _one_of_many(job):
         cv2.setNumThreads(1)
     except ImportError:
         pass
-    return _one(job)
+    if _worker["stopping"]:
+        return ({"input": job[1], "status": "failed", "frames": "", "points": "",
+                 "seconds": "", "error": "not started: the batch was interrupted"}, [])
+    _worker["busy"] = True
+    try:
+        return _one(job)
+    except KeyboardInterrupt:
+        _worker["stopping"] = True
+        raise
+    finally:
+        _worker["busy"] = False
+        if _worker["orphaned"]:
+            os._exit(1)
+
+
+def _watch_parent(parent):
+    """In a worker process: when the batch's process ``parent`` is gone
+    (killed), stop as Ctrl-C would (the input in hand keeps its frames) and exit."""
+    import _thread
+    import threading
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        _worker["orphaned"] = True
+        if not _worker["busy"]:
+            os._exit(1)
+        _thread.interrupt_main()
+        time.sleep(ORPHAN_GRACE)
+        os._exit(1)
+    threading.Thread(target=watch, name="fantrack-parent-watch", daemon=True).start()
 
 
 def _one(job):
@@ -141,12 +183,13 @@ def run_batch(inputs, out, options, *, init=None, jobs=None, force=False, schedu
     work, rows, reviews = [], {}, {}
     for path in inputs:
         run_dir = os.path.join(out, _name(path))
-        info = None if force else _complete(run_dir, path)
+        points = start_points_for(path, init)
+        info = None if force else _complete(run_dir, path, points, options)
         if info is not None:
             rows[path] = {"input": path, "status": "skipped", "frames": info["frames"],
                           "points": len(info["points"]), "seconds": "", "error": ""}
             continue
-        work.append((options, path, start_points_for(path, init), run_dir))
+        work.append((options, path, points, run_dir))
     bar = progress or Progress(len(inputs), enabled=not options.quiet)
     done = len(rows)
     bar(done)
@@ -160,7 +203,8 @@ def run_batch(inputs, out, options, *, init=None, jobs=None, force=False, schedu
         results = map(_one, work)
     else:
         pool = concurrent.futures.ProcessPoolExecutor(
-            max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+            max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+            initializer=_watch_parent, initargs=(os.getpid(),))
         results = pool.map(_one_of_many, work)
     try:
         for row, review in results:
@@ -176,10 +220,38 @@ def run_batch(inputs, out, options, *, init=None, jobs=None, force=False, schedu
         if progress is None:
             bar.close()
         ordered = [rows[p] for p in inputs if p in rows]
-        _write_table(os.path.join(out, "batch.csv"), BATCH_COLUMNS, ordered)
-        _write_table(os.path.join(out, "review.csv"), REVIEW_COLUMNS,
-                     [r for p in inputs for r in reviews.get(p, [])])
+        _update_tables(out, ordered, reviews)
     return ordered
+
+
+def _update_tables(out, rows, reviews):
+    """batch.csv and review.csv of ``out`` with this run's ``rows`` (in input
+    order) and review queues (input -> rows, for the inputs tracked now): every
+    input the folder ever held keeps its row and its queue, those of this run
+    replaced."""
+    table = {r["input"]: r for r in _read_table(os.path.join(out, "batch.csv"), BATCH_COLUMNS)}
+    for row in rows:
+        if row["status"] == "skipped" and row["input"] in table:
+            row = dict(table[row["input"]], status="skipped")   # keep how long it took then
+        table[row["input"]] = row
+    queue = [r for r in _read_table(os.path.join(out, "review.csv"), REVIEW_COLUMNS)
+             if r["input"] not in reviews]
+    queue += [r for path, queued in reviews.items() for r in queued]
+    _write_table(os.path.join(out, "batch.csv"), BATCH_COLUMNS, list(table.values()))
+    _write_table(os.path.join(out, "review.csv"), REVIEW_COLUMNS, queue)
+
+
+def _read_table(path, columns):
+    """The rows of a batch table written before (none when it is not there or
+    not one of ours)."""
+    try:
+        with open(path, newline="") as fh:
+            reader = csv.DictReader(fh)
+            if tuple(reader.fieldnames or ()) != columns:
+                return []
+            return [dict(r) for r in reader]
+    except (OSError, csv.Error, UnicodeDecodeError):
+        return []
 
 
 def _dask_client(address):

@@ -11,6 +11,7 @@ from fantrack.io.export import (OVERLAY_MAX_FPS, prepare_out_dir, write_frame_pi
                                 write_lossless_video, write_outputs)
 from fantrack.io.figures import save_kinematics_png
 from fantrack.io.kinematics_table import kinematics_table, write_kinematics_csv
+from fantrack.io.run_folder import locked
 from fantrack.io.sources import open_frames
 from fantrack.metrics import accuracy_table, point_errors
 from fantrack.progress import Progress
@@ -27,7 +28,12 @@ def demo(args) -> int:
     if args.frames < 4:
         raise UserError(f"--frames {args.frames}: need at least 4 frames")
     _check_outputs(synthetic.FPS, args, rate_from="the runner")
-    prepare_out_dir(args.out)
+    with locked(prepare_out_dir(args.out, clean=False)):
+        prepare_out_dir(args.out)
+        return _demo(args)
+
+
+def _demo(args):
     seq = synthetic.runner(length=args.frames, seed=args.seed)
     progress = Progress(len(seq.frames), enabled=not args.quiet)
     start = time.perf_counter()
@@ -142,7 +148,11 @@ def plot(args) -> int:
     out = args.out or os.path.dirname(os.path.abspath(path))
     fps = meta.get("fps")
     _check_outputs(fps, args, rate_from="the saved result")
-    out = prepare_out_dir(out)
+    with locked(prepare_out_dir(out, clean=False)):
+        return _plot(args, result, meta, prepare_out_dir(out), fps)
+
+
+def _plot(args, result, meta, out, fps):
     scale = args.scale if args.scale is not None else meta.get("scale_m_per_px")
     cutoff = args.cutoff if args.cutoff is not None else meta.get("cutoff_hz")
     table = kinematics_table(result, fps=fps, scale=scale, cutoff=cutoff, max_gap=args.max_gap)

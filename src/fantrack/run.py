@@ -18,6 +18,7 @@ import time
 from fantrack._validation import InputError, InputTypeError
 from fantrack.io.export import STORE_PREFIX, check_output_options, prepare_out_dir, write_outputs
 from fantrack.io.pointfiles import read_groups, read_links, read_points
+from fantrack.io.run_folder import locked, made_from
 from fantrack.io.sources import open_frames
 from fantrack.params import Params
 from fantrack.progress import Progress
@@ -208,7 +209,8 @@ def track_input(input, init, out, options, *, on_lost=None):
                   rate_from="--capture-fps" if options.capture_fps is not None else
                   "--fps" if options.fps is not None else "the video")
     extra = {"input_path": os.path.abspath(input), "init_file": os.path.abspath(init),
-             "video_fps": video_fps, "capture_fps": options.capture_fps}
+             "video_fps": video_fps, "capture_fps": options.capture_fps,
+             "made_from": made_from(input, init, options)}
     return track_into(out, source, start_points, names=names, params=params, options=options,
                       fps=fps, video_fps=video_fps, extra=extra, on_lost=on_lost)
 
@@ -243,7 +245,16 @@ def track_into(out, source, start_points, *, names, params, options, fps, video_
     >>> result.points.shape
     (5, 7, 2)
     """
-    prepare_out_dir(out)
+    with locked(prepare_out_dir(out, clean=False)):
+        prepare_out_dir(out)
+        return _track_unlocked(out, source, start_points, names=names, params=params,
+                               options=options, fps=fps, video_fps=video_fps, extra=extra,
+                               on_lost=on_lost, progress=progress, keep_partial=keep_partial)
+
+
+def _track_unlocked(out, source, start_points, *, names, params, options, fps, video_fps, extra,
+                    on_lost, progress, keep_partial):
+    """:func:`track_into` once the folder is locked and cleaned."""
     bar = progress or Progress(getattr(source, "expected_frames", None), enabled=not options.quiet)
     start = time.perf_counter()
     store = os.path.join(os.path.abspath(out), f"{STORE_PREFIX}{os.getpid()}")

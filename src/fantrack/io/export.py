@@ -11,7 +11,7 @@ import numpy as np
 
 from fantrack.io import ecosystem
 from fantrack.io.dlc import write_dlc_csv
-from fantrack._atomic import atomic_open, atomic_path
+from fantrack._atomic import atomic_open, atomic_path, uninterrupted
 from fantrack._version import __version__
 from fantrack.io.figures import figure_frames, save_kinematics_png, save_trajectories_png, write_overlay
 from fantrack.io.kinematics_table import kinematics_table, write_kinematics_csv
@@ -38,6 +38,9 @@ WRITTEN_KEYS = frozenset({
 #: Frame rates above this are taken for a typing error (the fastest cameras
 #: record a few million frames per second).
 MAX_FPS = 1e7
+#: And below this (a frame every 11.6 days; slower time-lapses are days, not
+#: rates, and their kinematics' filters would not be defined).
+MIN_FPS = 1e-6
 
 
 def check_output_options(fps=None, scale=None, cutoff=None, max_gap=0):
@@ -64,6 +67,8 @@ def check_output_options(fps=None, scale=None, cutoff=None, max_gap=0):
         raise ValueError(f"max_gap={max_gap!r} must be a whole number of frames, 0 or more")
     if fps is not None and fps > MAX_FPS:
         raise ValueError(f"fps={fps:g} is more than {MAX_FPS:g} frames per second")
+    if fps is not None and fps < MIN_FPS:
+        raise ValueError(f"fps={fps:g} is less than {MIN_FPS:g} frames per second")
     if cutoff is not None:
         if fps is None:
             raise ValueError("a low-pass cutoff in Hz needs the frame rate: give fps")
@@ -74,11 +79,12 @@ def check_output_options(fps=None, scale=None, cutoff=None, max_gap=0):
         raise ValueError("a scale in m/px gives m/s only with the frame rate: give fps too")
 
 
-def prepare_out_dir(out_dir):
+def prepare_out_dir(out_dir, clean=True):
     """Make ``out_dir`` ready for a run's files before the run starts: create
-    it, prove it writable, and remove what killed runs left there (hidden
-    ``.part`` files of fantrack's outputs, and the frames they streamed to a
-    hidden ``.frames-<pid>`` folder). Raises OSError naming the folder.
+    it, prove it writable, and (with ``clean``, by the holder of its lock,
+    :func:`fantrack.io.run_folder.locked`) remove what killed runs left there
+    (hidden ``.part`` files of fantrack's outputs, and the frames they streamed
+    to a hidden ``.frames-<pid>`` folder). Raises OSError naming the folder.
 
     Examples
     --------
@@ -98,6 +104,8 @@ def prepare_out_dir(out_dir):
         os.unlink(probe)
     except OSError as exc:
         raise OSError(f"--out {out_dir}: cannot write there ({exc.strerror or exc})") from None
+    if not clean:
+        return out_dir
     for name in OUTPUT_FILES:
         base, ext = os.path.splitext(name)
         for stale in glob.glob(os.path.join(glob.escape(out_dir), f".{base}-*.part{ext}")):
@@ -187,13 +195,14 @@ def write_frame_pictures(out_dir, result, frames, fps):
             yield f
 
     overlay = os.path.join(out_dir, "overlay.mp4")
-    write_overlay(overlay, result, tap(), fps=fps)
-    if missing and kept:
-        blank = np.zeros_like(next(iter(kept.values())))
-        kept.update((t, blank) for t in missing)     # shown black, its points have no position
-    if len(kept) < len(wanted):
-        raise ValueError(f"the frames end before frame {max(wanted)}, which the result has; "
-                         f"is this the input of that run?")
+    with atomic_path(overlay) as tmp:      # under its name only when the frames were enough
+        write_overlay(tmp, result, tap(), fps=fps)
+        if missing and kept:
+            blank = np.zeros_like(next(iter(kept.values())))
+            kept.update((t, blank) for t in missing)  # shown black, its points have no position
+        if len(kept) < len(wanted):
+            raise ValueError(f"the frames end before frame {max(wanted)}, which the result "
+                             f"has; is this the input of that run?")
     trajectories = os.path.join(out_dir, "trajectories.png")
     save_trajectories_png(trajectories, result, kept)
     return [overlay, trajectories]
@@ -246,26 +255,65 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
     meta = {"input": source, "fps": fps, "scale_m_per_px": scale, "cutoff_hz": table.cutoff,
             "cutoff_chosen_by_residual_analysis": table.cutoff_chosen, "max_gap": max_gap,
             "interpolated_point_frames": int(np.count_nonzero(table.interpolated))}
+    video = (extra or {}).get("input_path", source)      # the input's path where known
+    written, not_written = [], {}
+    done = lambda: [os.path.basename(p) for p in written] + list(extra_files) + ["result.json"]
+    try:
+        with uninterrupted():
+            # From here until the last result.json the folder is marked as being
+            # rewritten: never an earlier run's record beside this run's files.
+            _mark_rewriting(path("result.json"), earlier)
+            written, not_written = _write_data_files(out_dir, result, table, meta, video, fps)
+        if pictures:
+            save_kinematics_png(path("kinematics.png"), table)
+            written.append(path("kinematics.png"))
+        if pictures and frames is not None:
+            written += write_frame_pictures(out_dir, result, frames,
+                                            min(video_fps or fps or 25.0, OVERLAY_MAX_FPS))
+    except KeyboardInterrupt:
+        with uninterrupted():      # the files written are whole: say the others are not
+            _write_result_json(path("result.json"), result, dict(
+                meta, elapsed_s=elapsed, files=done(), not_written=not_written), dict(
+                    extra or {}, complete=False, frames_done=int(result.n_frames),
+                    stopped_by="interrupted while the files were written"))
+        raise
+    files = done()
+    with uninterrupted():
+        _write_result_json(path("result.json"), result, dict(meta, elapsed_s=elapsed, files=files,
+                                                             not_written=not_written), extra)
+        _remove_stale(out_dir, earlier - set(files), video)
+    written.append(path("result.json"))
+    return written
+
+
+def _write_data_files(out_dir, result, table, meta, video, fps):
+    """Every file of the run's numbers (no pictures); their paths and, for the
+    ones not written, why."""
+    path = lambda name: os.path.join(out_dir, name)
     result.to_csv(path("points.csv"))
     result.save(path("result.npz"), **meta)
     write_dlc_csv(path("points_dlc.csv"), result)
     written = [path("points.csv"), path("result.npz"), path("points_dlc.csv")]
-    video = (extra or {}).get("input_path", source)      # the input's path where known
     more, not_written = _write_ecosystem_files(out_dir, result, video, fps)
     write_kinematics_csv(path("kinematics.csv"), table)
-    written += more + [path("kinematics.csv")]
-    if pictures:
-        save_kinematics_png(path("kinematics.png"), table)
-        written.append(path("kinematics.png"))
-    if pictures and frames is not None:
-        written += write_frame_pictures(out_dir, result, frames,
-                                        min(video_fps or fps or 25.0, OVERLAY_MAX_FPS))
-    files = [os.path.basename(p) for p in written] + list(extra_files) + ["result.json"]
-    _write_result_json(path("result.json"), result, dict(meta, elapsed_s=elapsed, files=files,
-                                                         not_written=not_written), extra)
-    written.append(path("result.json"))
-    _remove_stale(out_dir, earlier - set(files), video)
-    return written
+    return written + more + [path("kinematics.csv")], not_written
+
+
+def _mark_rewriting(result_json, earlier):
+    """Mark the run in a folder as incomplete before its files are replaced
+    (a result.json that says so and lists every file of the earlier run, for
+    the next run to remove); nothing when the folder holds no run."""
+    try:
+        with open(result_json) as fh:
+            info = json.load(fh)
+    except (OSError, ValueError):
+        return
+    if not isinstance(info, dict):
+        return
+    info.update(complete=False, stopped_by="stopped while a new run's files were written",
+                files=sorted(earlier))
+    with atomic_open(result_json, "w") as fh:
+        json.dump(info, fh, indent=2)
 
 
 def _write_ecosystem_files(out_dir, result, video, fps):

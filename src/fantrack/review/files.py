@@ -14,6 +14,7 @@ import numpy as np
 from fantrack._atomic import atomic_open
 from fantrack._validation import InputError
 from fantrack.io.export import WRITTEN_KEYS, write_outputs
+from fantrack.io.run_folder import locked
 from fantrack.result import Result
 from fantrack.review.edits import Change, Conflict
 from fantrack.tracking.retrack import FIELDS, Patch
@@ -166,12 +167,13 @@ def write_reviewed(run_dir, info, result, edits, frames):
     extra["edits"] = len(edits)
     extra["reviewed_at"] = datetime.datetime.now(datetime.timezone.utc).isoformat(
         timespec="seconds")
-    write_outputs(run_dir, result, frames, source=info.get("input", ""),
-                  fps=info.get("fps"), scale=info.get("scale_m_per_px"), cutoff=cutoff,
-                  video_fps=info.get("video_fps"), elapsed=info.get("elapsed_s"), extra=extra,
-                  pictures="kinematics.png" in listed or "overlay.mp4" in listed,
-                  max_gap=info.get("max_gap") or 0,
-                  extra_files=("edits.csv",) + tuple(f for f in listed if f == "input.mkv"))
+    with locked(run_dir):
+        write_outputs(run_dir, result, frames, source=info.get("input", ""),
+                      fps=info.get("fps"), scale=info.get("scale_m_per_px"), cutoff=cutoff,
+                      video_fps=info.get("video_fps"), elapsed=info.get("elapsed_s"), extra=extra,
+                      pictures="kinematics.png" in listed or "overlay.mp4" in listed,
+                      max_gap=info.get("max_gap") or 0,
+                      extra_files=("edits.csv",) + tuple(f for f in listed if f == "input.mkv"))
     return read_json(os.path.join(run_dir, "result.json"))
 
 
