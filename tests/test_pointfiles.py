@@ -30,7 +30,9 @@ def test_csv_three_frames_and_extra_columns(tmp_path):
 
 def test_csv_with_a_point_missing_in_frame_one_starts_from_frame_zero(tmp_path):
     text = "frame,point,x,y\n0,a,1,2\n1,a,2,3\n2,a,3,4\n0,b,5,6\n1,b,,\n2,b,7,8\n"
-    init, names = read_points(_write(tmp_path / "p.csv", text))
+    with pytest.warns(UserWarning, match=r"beyond frame 0 \(a in frame 1, 2; b in frame 2\) "
+                                         r"are not used"):
+        init, names = read_points(_write(tmp_path / "p.csv", text))
     assert init.shape == (2, 2) and init.tolist() == [[1, 2], [5, 6]]
 
 

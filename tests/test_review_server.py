@@ -283,6 +283,34 @@ def test_a_broken_request_line_is_400(served):
         assert answer in reply, (line, reply[:200])
 
 
+def test_deeply_nested_json_is_400_not_500(served):
+    raw = b"[" * (MAX_BODY - 1)
+    status, _, data = request(served, "POST", "/api/move", raw=raw,
+                              headers={"Content-Type": "application/json"})
+    assert status == 400 and b"nested too deeply" in data, data[:200]
+    assert get_json(served, "/api/state")["version"] == 0
+
+
+def test_a_body_shorter_than_its_content_length_frees_the_thread(served, monkeypatch):
+    import socket
+    import time
+    from fantrack.review import server as server_module
+    monkeypatch.setattr(server_module._Handler, "timeout", 1.0)
+    head = (f"POST /api/move HTTP/1.1\r\nHost: 127.0.0.1:{served.port}\r\n"
+            f"X-Fantrack-Token: {served.token}\r\nContent-Type: application/json\r\n"
+            f"Content-Length: 100\r\n\r\n").encode()
+    with socket.create_connection(("127.0.0.1", served.port), timeout=10) as s:
+        start = time.monotonic()
+        s.sendall(head + b'{"version":')              # 11 of the 100 bytes, then silence
+        reply = b""
+        while chunk := s.recv(4096):                   # the server closes the connection
+            reply += chunk
+        waited = time.monotonic() - start
+    assert reply.startswith(b"HTTP/1.1 408") and b"did not arrive" in reply, reply[:300]
+    assert waited < 8.0
+    assert get_json(served, "/api/state")["version"] == 0
+
+
 json_values = st.recursive(
     st.none() | st.booleans() | st.integers(-2**70, 2**70) | st.floats(allow_nan=False)
     | st.text(max_size=20),

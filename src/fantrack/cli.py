@@ -127,7 +127,7 @@ def _add_demo(sub):
                     "its seven joints from the true positions in frames 0-2, print per-joint "
                     "accuracy, and write every output file, and the frames as input.mkv "
                     "(lossless) for `fantrack review`.")
-    demo.add_argument("--out", default="fantrack-demo", help="output folder (default: %(default)s)")
+    demo.add_argument("--out", type=parse_folder, default="fantrack-demo", help="output folder (default: %(default)s)")
     demo.add_argument("--frames", type=int, default=120, help="sequence length (default: %(default)s)")
     demo.add_argument("--seed", type=int, default=0, help="random seed (default: %(default)s)")
     _common_outputs(demo)
@@ -148,7 +148,7 @@ def _add_track(sub):
     tr.add_argument("--init", required=True, metavar="POINTS",
                     help="starting points: CSV frame,point,x,y (frame 0, or frames 0-2; a "
                          "points.csv of a run works) or JSON {\"name\": [[x, y], ...]}")
-    tr.add_argument("--out", default="fantrack-out", help="output folder")
+    tr.add_argument("--out", type=parse_folder, default="fantrack-out", help="output folder")
     _track_options(tr)
     tr.set_defaults(func=commands.track_command)
 
@@ -164,7 +164,7 @@ def _add_batch(sub):
                     "that fails fails alone; a re-run skips inputs whose outputs are complete.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ba.add_argument("inputs", nargs="+", metavar="INPUT", help="videos, image folders or .npy")
-    ba.add_argument("--out", required=True, metavar="DIR", help="folder of the results")
+    ba.add_argument("--out", type=parse_folder, required=True, metavar="DIR", help="folder of the results")
     ba.add_argument("--init", default=None, metavar="POINTS",
                     help="one points file for every input (default: each input's own)")
     ba.add_argument("--jobs", type=int, default=None, metavar="N",
@@ -192,7 +192,7 @@ def _add_review(sub):
                     help="a run folder (with result.npz), or an input to place points on")
     rv.add_argument("--video", metavar="INPUT", default=None,
                     help="the run's frames (default: the input its result.json records)")
-    rv.add_argument("--out", default="fantrack-out",
+    rv.add_argument("--out", type=parse_folder, default="fantrack-out",
                     help="for a new INPUT: the folder to track into (default: %(default)s)")
     rv.add_argument("--port", type=int, default=0,
                     help="port on 127.0.0.1 (default 0: any free one)")
@@ -210,7 +210,7 @@ def _add_plot(sub):
     plot.add_argument("result", metavar="RESULT", help="result.npz or the output folder of a run")
     plot.add_argument("--video", metavar="INPUT", default=None,
                       help="the run's input again, for the pictures of frames")
-    plot.add_argument("--out", default=None, help="output folder (default: RESULT's folder)")
+    plot.add_argument("--out", type=parse_folder, default=None, help="output folder (default: RESULT's folder)")
     _common_outputs(plot, with_quiet=False)
     plot.set_defaults(func=commands.plot)
 
@@ -269,6 +269,13 @@ def _common_outputs(p, with_quiet=True):
                    help="skip overlay.mp4, trajectories.png and kinematics.png")
     if with_quiet:
         p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+
+
+def parse_folder(text):
+    """``--out``: a folder's path, never empty (an empty one would be the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path; give the folder to write into")
+    return text
 
 
 def parse_cutoff(text):

@@ -4,11 +4,13 @@ from __future__ import annotations
 import csv
 import json
 import os
+import zipfile
 from dataclasses import dataclass
 
 import numpy as np
 
 from fantrack._atomic import atomic_open
+from fantrack._validation import InputError
 from fantrack.method.confidence import confidence
 from fantrack.params import Params
 from fantrack.status import Status
@@ -129,8 +131,10 @@ class Result:
                              score=data["score"], names=tuple(str(n) for n in data["names"]),
                              params=Params(**json.loads(str(data["params"]))), **extra)
                 metadata = json.loads(str(data["metadata"]))
-        except (KeyError, ValueError, OSError) as exc:
-            raise ValueError(f"{os.fspath(path)} is not a fantrack result file: {exc}") from None
+        except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+            # (a file cut short, or damaged, is one of these too)
+            raise InputError(f"{os.fspath(path)} is not a fantrack result file, or is damaged: "
+                             f"{type(exc).__name__}: {exc}") from None
         return result, metadata
 
 

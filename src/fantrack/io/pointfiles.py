@@ -17,6 +17,7 @@ import csv
 import json
 import math
 import os
+import warnings
 
 import numpy as np
 
@@ -60,12 +61,19 @@ def read_points(path):
     if not per_point:
         raise ValueError(f"{path}: no points found")
     names = tuple(per_point)
+    missing = [n for n, frames in per_point.items() if 0 not in frames]
+    if missing:
+        raise ValueError(f"{path}: point(s) {', '.join(missing)} have no position in frame 0")
     if all(all(f in frames for f in (0, 1, 2)) for frames in per_point.values()):
         init = np.array([[per_point[n][f] for n in names] for f in (0, 1, 2)], dtype=np.float64)
     else:
-        missing = [n for n, frames in per_point.items() if 0 not in frames]
-        if missing:
-            raise ValueError(f"{path}: point(s) {', '.join(missing)} have no position in frame 0")
+        partial = {n: sorted(set(frames) & {1, 2}) for n, frames in per_point.items()}
+        partial = {n: f for n, f in partial.items() if f}
+        if partial:
+            shown = "; ".join(f"{n} in frame {', '.join(map(str, f))}" for n, f in partial.items())
+            warnings.warn(f"{path}: the positions beyond frame 0 ({shown}) are not used: a "
+                          f"run starts from frames 0-2 only where every point has a position "
+                          f"in each of them, else from frame 0", stacklevel=2)
         init = np.array([per_point[n][0] for n in names], dtype=np.float64)
     return init, names
 
@@ -176,7 +184,7 @@ def _json_structure(path, key):
 
 
 def _read_csv(path):
-    per_point, seen = {}, {}
+    per_point, seen, later = {}, {}, set()
     with open(path, newline="") as fh:
         reader = csv.DictReader(fh)
         needed = {"frame", "point", "x", "y"}
@@ -197,10 +205,26 @@ def _read_csv(path):
                 raise ValueError(f"{path}, line {line}: point {name!r} in frame {frame} again "
                                  f"(first on line {seen[name, frame]}); give each once")
             seen[name, frame] = line
-            if frame > 2 or (row["x"] or "").strip() == "" or (row["y"] or "").strip() == "":
-                continue  # later frames, and frames without a position, do not start a run
+            if (row["x"] or "").strip() == "" or (row["y"] or "").strip() == "":
+                continue  # a frame without a position does not start a run
+            if frame < 0:
+                raise ValueError(f"{path}, line {line}: frame {frame} is before the first, 0")
+            if frame > 2:
+                later.add(frame)
+                continue
             per_point[name][frame] = _pair(row["x"], row["y"], f"{path}, line {line}")
+    if later:
+        warnings.warn(f"{path}: the positions on frame(s) {_frames_shown(later)} are not used: "
+                      f"a run starts from frame 0, or from frames 0-2", stacklevel=3)
     return per_point
+
+
+def _frames_shown(frames):
+    """'3' or '3-40' or '3, 7, 12 ...' for a set of frame numbers."""
+    frames = sorted(frames)
+    if frames == list(range(frames[0], frames[-1] + 1)):
+        return f"{frames[0]}-{frames[-1]}" if len(frames) > 1 else str(frames[0])
+    return ", ".join(map(str, frames[:5])) + (" ..." if len(frames) > 5 else "")
 
 
 def _read_json(path):

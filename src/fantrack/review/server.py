@@ -35,6 +35,8 @@ __all__ = ["ReviewServer", "MAX_BODY"]
 
 #: Largest request body taken (bytes): a change is a few hundred.
 MAX_BODY = 1 << 20
+#: Seconds a connection may stay silent before it is closed.
+REQUEST_TIMEOUT = 20.0
 
 #: The page's own files, served from the package.
 STATIC = {"review.js": "text/javascript", "review.css": "text/css"}
@@ -110,6 +112,10 @@ class ReviewServer(socketserver.ThreadingMixIn, http.server.HTTPServer):
 class _Handler(http.server.BaseHTTPRequestHandler):
     server_version = "fantrack-review"
     protocol_version = "HTTP/1.1"
+    # Seconds a connection may stay silent (a request line, its headers or a
+    # body shorter than its Content-Length) before it is closed: no client
+    # holds a thread for long.
+    timeout = REQUEST_TIMEOUT
 
     def log_message(self, format, *args):     # noqa: A002 (the base class's name)
         if not self.server.quiet and os.environ.get("FANTRACK_REVIEW_LOG"):
@@ -265,11 +271,23 @@ class _Handler(http.server.BaseHTTPRequestHandler):
             raise _HTTPError(400, f"Content-Length {length!r} is not a number") from None
         if not 0 <= length <= MAX_BODY:
             raise _HTTPError(413, f"a body of {length} bytes: at most {MAX_BODY}")
-        raw = self.rfile.read(length)
+        try:
+            raw = self.rfile.read(length)
+        except TimeoutError:
+            self.close_connection = True
+            raise _HTTPError(408, f"the body did not arrive: {length} bytes announced, none "
+                                  f"more for {self.timeout:g} s") from None
+        if len(raw) < length:
+            self.close_connection = True
+            raise _HTTPError(400, f"the body ended after {len(raw)} of the {length} bytes "
+                                  f"its Content-Length announced")
         try:
             body = json.loads(raw.decode("utf-8"))
         except (UnicodeDecodeError, ValueError) as exc:
             raise _HTTPError(400, f"the body is not JSON: {exc}") from None
+        except RecursionError:
+            raise _HTTPError(400, "the body is not JSON fantrack reads: nested too deeply") \
+                from None
         if not isinstance(body, dict):
             raise _HTTPError(400, f"the body must be a JSON object, got {type(body).__name__}")
         return body
