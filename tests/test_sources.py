@@ -156,7 +156,9 @@ def test_a_frame_that_cannot_be_decoded_is_a_gap_at_its_own_index(tmp_path, dama
     assert all(abs(levels[t] - np.mean(frames[t])) < 1.5 for t in range(24)
                if levels[t] is not None), levels
     assert source.damage.as_dict() == {"frames_expected": 24, "frames_decoded": 21,
-                                       "frames_missing": [10, 11, 12], "decoding_ended_at": None}
+                                       "frames_missing": [10, 11, 12], "decoding_ended_at": None,
+                                       # intra-coded: no frame is predicted from a lost one
+                                       "frames_corrupt": [], "frames_suspect": []}
 
 
 def test_a_video_cut_short_says_where_decoding_stopped(tmp_path):
@@ -242,3 +244,53 @@ def test_a_limited_range_video_reads_as_its_luma_stretched(tmp_path):
     assert len(got) == 4
     for frame, luma in zip(got, lumas):
         np.testing.assert_array_equal(frame, _FULL_RANGE[luma])
+
+
+@pytest.fixture(scope="module")
+def damaged_mp4(tmp_path_factory):
+    """A runner as MPEG-4 Part 2 with 10 KB overwritten in the middle (decoded,
+    partly, with the decoder's corrupt mark), its truth and start points."""
+    from fantrack import synthetic
+    from fantrack.io.pointfiles import write_points_json
+    d = tmp_path_factory.mktemp("damaged")
+    seq = synthetic.runner(length=300, seed=2, size=(256, 256), figure_height=120.0)
+    path = d / "clip.mp4"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 100.0, (256, 256), False)
+    for f in seq.frames:
+        w.write(f)
+    w.release()
+    data = bytearray(path.read_bytes())
+    mid = len(data) // 2
+    data[mid:mid + 10_000] = np.random.default_rng(5).integers(0, 256, 10_000, np.uint8).tobytes()
+    path.write_bytes(bytes(data))
+    write_points_json(d / "clip.json", seq.points[:1], seq.names)
+    return path, seq
+
+
+def test_frames_decoded_damaged_are_gaps_and_those_after_them_are_doubted(damaged_mp4,
+                                                                          tmp_path, capsys):
+    import json
+    from fantrack.cli import main
+    from fantrack.io.frame_source import SUSPECT_CONFIDENCE
+    from fantrack.result import Result
+    from fantrack.status import Status
+    path, seq = damaged_mp4
+    out = tmp_path / "out"
+    assert main(["track", str(path), "--init", str(path.with_suffix(".json")),
+                 "--out", str(out), "--quiet", "--no-pictures"]) == 0
+    assert "frame(s) decoded damaged" in capsys.readouterr().err
+    info = json.loads((out / "result.json").read_text())
+    corrupt, suspect = info["frames_corrupt"], info["frames_suspect"]
+    assert corrupt and suspect, info
+    result, _ = Result.load(out / "result.npz")
+    gaps = sorted(set(corrupt) | set(info["frames_missing"]))
+    in_frame = (result.status[gaps[0] - 1] != Status.OUT_OF_FRAME)   # points there before
+    assert in_frame.any()
+    assert (result.status[gaps][:, in_frame] == Status.NO_FRAME).all()
+    assert np.isnan(result.points[gaps]).all()
+    assert (np.nan_to_num(result.confidence[suspect]) <= SUSPECT_CONFIDENCE).all()
+    # every point-frame of the damaged stretch with a point in view is flagged
+    from fantrack.review.flags import flagged
+    marked = flagged(result.status, result.confidence, result.points)
+    shown = result.status[gaps + suspect] != Status.OUT_OF_FRAME
+    assert marked[gaps + suspect][shown].all()

@@ -15,8 +15,11 @@ import shutil
 import sys
 import time
 
+import numpy as np
+
 from fantrack._validation import InputError, InputTypeError
 from fantrack.io.export import STORE_PREFIX, check_output_options, prepare_out_dir, write_outputs
+from fantrack.io.frame_source import SUSPECT_CONFIDENCE
 from fantrack.io.pointfiles import read_groups, read_links, read_points
 from fantrack.io.run_folder import locked, made_from
 from fantrack.io.sources import open_frames
@@ -281,6 +284,7 @@ def _track_unlocked(out, source, start_points, *, names, params, options, fps, v
     damage = getattr(source, "damage", None)
     if damage is not None:
         extra = dict(extra, **damage.as_dict())
+        _doubt_suspect_frames(result, damage.suspect)
     written = write_outputs(out, result, source, source=source.description, fps=fps,
                             scale=options.scale, cutoff=options.cutoff, elapsed=elapsed,
                             pictures=options.pictures, extra=extra, video_fps=video_fps,
@@ -303,6 +307,14 @@ def _not_written(out):
             return dict(json.load(fh).get("not_written") or {})
     except (OSError, ValueError, TypeError):
         return {}
+
+
+def _doubt_suspect_frames(result, suspect):
+    """Points in frames decoded from damaged ones keep at most
+    SUSPECT_CONFIDENCE, so that review flags them."""
+    frames = [t for t in suspect if t < result.n_frames]
+    if frames:
+        result.confidence[frames] = np.fmin(result.confidence[frames], SUSPECT_CONFIDENCE)
 
 
 def _keep_partial(out, exc, source, fps, elapsed, extra, options):

@@ -14,7 +14,11 @@ from dataclasses import dataclass, field
 
 from fantrack._validation import as_gray_frame
 
-__all__ = ["FrameSource", "Damage", "READ_AHEAD"]
+__all__ = ["FrameSource", "Damage", "READ_AHEAD", "SUSPECT_CONFIDENCE"]
+
+#: The most confidence a point in a suspect frame (Damage.suspect) keeps:
+#: below review's doubt threshold, so that each is flagged.
+SUSPECT_CONFIDENCE = 0.25
 
 
 @dataclass
@@ -32,6 +36,13 @@ class Damage:
     ended_at : int or None
         Where decoding stopped before ``expected`` (the file is cut short or
         damaged from there), else None.
+    corrupt : list of int
+        Frames the decoder gave back marked corrupt, and frames that differ
+        from both neighbours as no motion does (``fantrack.io.glitches``):
+        gaps (None in their place), as the missing ones.
+    suspect : list of int
+        Frames decoded from a damaged or missing frame before the next key
+        frame: tracked, their points' confidence lowered (``SUSPECT_CONFIDENCE``).
 
     Examples
     --------
@@ -44,10 +55,19 @@ class Damage:
     decoded: int = 0
     missing: list = field(default_factory=list)
     ended_at: int | None = None
+    corrupt: list = field(default_factory=list)
+    suspect: list = field(default_factory=list)
 
     def messages(self, what, max_frames=None):
         """One sentence per kind of damage, naming the frames (none when intact)."""
         out = []
+        if self.corrupt:
+            out.append(f"{what}: {len(self.corrupt)} frame(s) decoded damaged "
+                       f"({_shown(self.corrupt)}); they are gaps")
+        if self.suspect:
+            out.append(f"{what}: {len(self.suspect)} frame(s) decoded from damaged ones "
+                       f"({_shown(self.suspect)}); their points' confidence is lowered so "
+                       f"that review shows them")
         if self.missing:
             shown = ", ".join(map(str, self.missing[:10])) + (" ..." if len(self.missing) > 10 else "")
             out.append(f"{what}: {len(self.missing)} frame(s) could not be decoded ({shown}); "
@@ -63,7 +83,12 @@ class Damage:
     def as_dict(self):
         """For result.json."""
         return {"frames_expected": self.expected, "frames_decoded": self.decoded,
-                "frames_missing": list(self.missing), "decoding_ended_at": self.ended_at}
+                "frames_missing": list(self.missing), "decoding_ended_at": self.ended_at,
+                "frames_corrupt": list(self.corrupt), "frames_suspect": list(self.suspect)}
+
+
+def _shown(frames):
+    return ", ".join(map(str, frames[:10])) + (" ..." if len(frames) > 10 else "")
 
 
 @dataclass

@@ -15,6 +15,7 @@ import numpy as np
 from fantrack import _runtime
 from fantrack._validation import InputError
 from fantrack.io.frame_source import Damage, FrameSource
+from fantrack.io.glitches import without_glitches
 
 __all__ = ["timestamp_indexer"]
 
@@ -44,8 +45,9 @@ def open_video(path, max_frames):
         try:
             stream = container.streams.video[0]
             stream.thread_type = "AUTO"       # FFmpeg's own threads, outside the GIL
-            yield from _decoded(container, stream, source.damage, grey, avi_index(path, container,
-                                                                                   stream))
+            frames = _decoded(container, stream, source.damage, grey,
+                              avi_index(path, container, stream))
+            yield from without_glitches(frames, source.damage.corrupt) if grey else frames
         finally:
             container.close()
     source._open = read
@@ -100,15 +102,25 @@ def _decoded(container, stream, damage, grey, by_position=None):
     with ``by_position``, its packet's byte position); None for each index a
     damaged packet left without a frame. Records in ``damage`` what was
     missing and where decoding stopped early."""
-    position = 0
+    position, tainted = 0, False
     for index, frame in indexed_frames(container, stream, by_position):
         if index < position:            # a repeated or reordered timestamp: keep order
             index = position
         for gap in range(position, index):
             damage.missing.append(gap)
+            tainted = True              # later frames may be predicted from it
             yield None
         damage.decoded += 1
         position = index + 1
+        if frame.key_frame:
+            tainted = False
+        if frame.is_corrupt:
+            damage.corrupt.append(index)
+            tainted = True
+            yield None
+            continue
+        if tainted:
+            damage.suspect.append(index)
         yield pixels(frame, grey)
     if damage.expected is not None and position < damage.expected:
         damage.ended_at = position

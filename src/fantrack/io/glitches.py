@@ -1,0 +1,69 @@
+"""Frames a decoder gave back damaged without saying so: a frame that differs
+from both its neighbours far more than frames there differ from each other,
+while those neighbours agree with one another, is a decoding artefact (or a
+flash) rather than motion. Such frames become gaps, so that no point moves
+onto what is not there.
+"""
+from __future__ import annotations
+
+import collections
+
+import numpy as np
+
+__all__ = ["without_glitches", "GLITCH_FACTOR", "GLITCH_FLOOR"]
+
+#: A frame is a glitch when it differs from each neighbour by more than this
+#: times the recent frames' typical change ...
+GLITCH_FACTOR = 3.0
+#: ... and by more than this many grey levels (8-bit scale) on average ...
+GLITCH_FLOOR = 2.0
+#: ... while its two neighbours differ by less than this share of that.
+NEIGHBOURS_AGREE = 0.5
+#: Frames whose change sets the typical change (their median).
+RECENT = 31
+#: Every STRIDE-th pixel of every STRIDE-th row is compared.
+STRIDE = 4
+
+
+def _change(a, b, scale):
+    return float(np.mean(np.abs(a - b))) * scale
+
+
+def without_glitches(frames, found):
+    """``frames`` (grey arrays, or None for gaps) with each glitch replaced by
+    None and its index appended to ``found``; one frame of lookahead.
+
+    Examples
+    --------
+    >>> base = np.add.outer(np.arange(32), np.arange(64)) * 2
+    >>> frames = [base[:, k:k + 32].astype(np.uint8) for k in range(12)]   # moving slowly
+    >>> frames[6] = 255 - frames[6]                      # a damaged frame
+    >>> found = []
+    >>> [f is None for f in without_glitches(frames, found)].count(True), found
+    (1, [6])
+    """
+    recent = collections.deque(maxlen=RECENT)
+    held = []                         # (index, frame, its small copy) waiting for a neighbour
+    for index, frame in enumerate(frames):
+        small = None
+        if frame is not None:
+            scale = 255.0 / np.iinfo(frame.dtype).max if frame.dtype.kind == "u" else 1.0
+            small = frame[::STRIDE, ::STRIDE].astype(np.float32)
+        if len(held) == 2 and small is not None and held[0][2] is not None \
+                and held[1][2] is not None:
+            (_, _, before), (mid_index, _, mid) = held
+            into, out_of = _change(before, mid, scale), _change(mid, small, scale)
+            typical = float(np.median(recent)) if len(recent) >= 5 else None
+            if typical is not None and min(into, out_of) > max(GLITCH_FACTOR * typical,
+                                                               GLITCH_FLOOR) \
+                    and _change(before, small, scale) < NEIGHBOURS_AGREE * min(into, out_of):
+                found.append(mid_index)
+                held[1] = (mid_index, None, None)
+            else:
+                recent.append(into)
+        if len(held) == 2:
+            yield held[0][1]
+            held.pop(0)
+        held.append((index, frame, small))
+    for _, frame, _ in held:
+        yield frame
