@@ -165,6 +165,10 @@ def test_plot_with_a_too_short_video_leaves_no_overlay(clip, tmp_path, capsys):
     d, seq = clip
     out = tmp_path / "out"
     assert _track(d, out) == 0
+    info = json.loads((out / "result.json").read_text())
+    for key in ("frame_size", "first_frame_signature", "frames_seen"):   # a run that has none
+        del info[key]
+    (out / "result.json").write_text(json.dumps(info))
     np.save(tmp_path / "one.npy", seq.frames[:1])
     assert main(["plot", str(out), "--video", str(tmp_path / "one.npy")]) == 2
     assert "the frames end before frame" in capsys.readouterr().err
@@ -215,3 +219,26 @@ def test_a_frame_rate_too_low_is_refused_before_tracking(clip, tmp_path, capsys)
     assert _track(d, out, "run.json", "--fps", "1e-300", "--cutoff", "auto") == 2
     assert "fps=1e-300 is less than 1e-06 frames per second" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_another_video_for_a_run_is_refused(clip, tmp_path, capsys):
+    d, seq = clip
+    out = tmp_path / "out"
+    assert _track(d, out) == 0
+    from fantrack._validation import InputError
+    from fantrack.review.files import read_run
+    np.save(tmp_path / "big.npy", np.zeros((8, 320, 320), np.uint8))
+    np.save(tmp_path / "short.npy", seq.frames[:4])
+    np.save(tmp_path / "other.npy", 255 - seq.frames)          # same size, other pictures
+    np.save(tmp_path / "copy.npy", seq.frames)
+    for name, why in (("big", "frames of 320x320, but the run tracked frames of 160x160"),
+                      ("short", "4 frames, but the run tracked 8"),
+                      ("other", "its first frame differs from the run's")):
+        with pytest.raises(InputError, match=why):
+            read_run(str(out), str(tmp_path / f"{name}.npy"))
+        assert main(["plot", str(out), "--video", str(tmp_path / f"{name}.npy")]) == 2
+        assert why in capsys.readouterr().err
+        assert not (out / "overlay.mp4").exists()
+    assert read_run(str(out), str(tmp_path / "copy.npy"))[2] == str(tmp_path / "copy.npy")
+    assert main(["plot", str(out), "--video", str(tmp_path / "copy.npy")]) == 0
+    assert (out / "overlay.mp4").is_file()

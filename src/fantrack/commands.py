@@ -11,7 +11,7 @@ from fantrack.io.export import (OVERLAY_MAX_FPS, prepare_out_dir, write_frame_pi
                                 write_lossless_video, write_outputs)
 from fantrack.io.figures import save_kinematics_png
 from fantrack.io.kinematics_table import kinematics_table, write_kinematics_csv
-from fantrack.io.run_folder import locked
+from fantrack.io.run_folder import check_same_frames, locked
 from fantrack.io.sources import open_frames
 from fantrack.metrics import accuracy_table, point_errors
 from fantrack.progress import Progress
@@ -163,7 +163,20 @@ def _plot(args, result, meta, out, fps):
         written.append("kinematics.png")
         if args.video:
             source = open_frames(args.video, max_frames=result.n_frames)
+            check_same_frames(_run_info(args.result), source)
             write_frame_pictures(out, result, source, min(fps or 25.0, OVERLAY_MAX_FPS))
             written += ["overlay.mp4", "trajectories.png"]
     print(f"wrote {', '.join(written)} to {out}")
     return 0
+
+
+def _run_info(result_path):
+    """The result.json beside a result.npz (or in a run folder); {} when none is there."""
+    import json
+    folder = result_path if os.path.isdir(result_path) else os.path.dirname(result_path)
+    try:
+        with open(os.path.join(folder, "result.json")) as fh:
+            info = json.load(fh)
+    except (OSError, ValueError):
+        return {}
+    return info if isinstance(info, dict) else {}

@@ -21,7 +21,7 @@ from fantrack._validation import InputError, InputTypeError
 from fantrack.io.export import STORE_PREFIX, check_output_options, prepare_out_dir, write_outputs
 from fantrack.io.frame_source import SUSPECT_CONFIDENCE
 from fantrack.io.pointfiles import read_groups, read_links, read_points
-from fantrack.io.run_folder import locked, made_from
+from fantrack.io.run_folder import frames_record, locked, made_from
 from fantrack.io.sources import open_frames
 from fantrack.params import Params
 from fantrack.progress import Progress
@@ -261,9 +261,10 @@ def _track_unlocked(out, source, start_points, *, names, params, options, fps, v
     bar = progress or Progress(getattr(source, "expected_frames", None), enabled=not options.quiet)
     start = time.perf_counter()
     store = os.path.join(os.path.abspath(out), f"{STORE_PREFIX}{os.getpid()}")
+    first = []
     try:
-        result = track(source.grey_frames(), start_points, params=params, names=names,
-                       progress=bar, store=store, on_lost=on_lost)
+        result = track(_first_kept(source.grey_frames(), first), start_points, params=params,
+                       names=names, progress=bar, store=store, on_lost=on_lost)
     except BaseException as exc:
         if progress is None:
             bar.close()
@@ -285,6 +286,8 @@ def _track_unlocked(out, source, start_points, *, names, params, options, fps, v
     if damage is not None:
         extra = dict(extra, **damage.as_dict())
         _doubt_suspect_frames(result, damage.suspect)
+    if first:
+        extra = dict(extra, **frames_record(first[0], result.n_frames))
     written = write_outputs(out, result, source, source=source.description, fps=fps,
                             scale=options.scale, cutoff=options.cutoff, elapsed=elapsed,
                             pictures=options.pictures, extra=extra, video_fps=video_fps,
@@ -307,6 +310,14 @@ def _not_written(out):
             return dict(json.load(fh).get("not_written") or {})
     except (OSError, ValueError, TypeError):
         return {}
+
+
+def _first_kept(frames, first):
+    """``frames`` as they are, the first one that is there kept in ``first``."""
+    for frame in frames:
+        if frame is not None and not first:
+            first.append(frame.copy())
+        yield frame
 
 
 def _doubt_suspect_frames(result, suspect):

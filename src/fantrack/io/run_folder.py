@@ -1,6 +1,7 @@
-"""A run folder's guards: one writer at a time, and a record of what a run
-was made from, so that a run is taken for done only for the same input,
-start points and options.
+"""A run folder's guards: one writer at a time, a record of what a run was
+made from, so that a run is taken for done only for the same input, start
+points and options, and of the frames it saw, so that no other footage is
+taken for its input.
 """
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import os
 from fantrack.io.sources import input_kind
 
 __all__ = ["FolderBusy", "locked", "LOCK_NAME", "input_fingerprint", "file_fingerprint",
-           "made_from"]
+           "made_from", "frame_signature", "frames_record", "check_same_frames"]
 
 #: The lock file a run holds in its folder while it tracks and writes.
 LOCK_NAME = ".fantrack.lock"
@@ -170,3 +171,85 @@ def made_from(input, init, options):
     return {"input": input_fingerprint(input), "start_points": file_fingerprint(init),
             # JSON's own form (tuples as lists), as result.json gives it back
             "options": json.loads(json.dumps(values, default=str))}
+
+
+#: A frame's signature: its grey levels (8-bit scale) averaged over a
+#: SIGNATURE_SIZE x SIGNATURE_SIZE grid.
+SIGNATURE_SIZE = 16
+#: Mean difference (grey levels) up to which two signatures are one picture
+#: (the same footage re-encoded stays well within it).
+SIGNATURE_TOLERANCE = 8.0
+
+
+def frame_signature(frame):
+    """The signature of a grey frame (H, W), as result.json records it: a
+    list of SIGNATURE_SIZE rows of SIGNATURE_SIZE grey levels, 8-bit scale.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> sig = frame_signature(np.full((48, 64), 1000, np.uint16))
+    >>> len(sig), len(sig[0]), sig[0][0]
+    (16, 16, 3.9)
+    """
+    import cv2
+    import numpy as np
+    scale = 255.0 / np.iinfo(frame.dtype).max if frame.dtype.kind == "u" else 1.0
+    small = cv2.resize(np.asarray(frame, np.float32) * np.float32(scale),
+                       (SIGNATURE_SIZE, SIGNATURE_SIZE), interpolation=cv2.INTER_AREA)
+    return np.round(small.astype(np.float64), 1).tolist()
+
+
+def frames_record(frame, n_frames):
+    """What result.json records of the frames a run saw: the first frame's
+    size (width, height) and signature, and how many frames there were.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> record = frames_record(np.zeros((48, 64), np.uint8), 10)
+    >>> record["frame_size"], record["frames_seen"]
+    ([64, 48], 10)
+    """
+    return {"frame_size": [int(frame.shape[1]), int(frame.shape[0])],
+            "first_frame_signature": frame_signature(frame), "frames_seen": int(n_frames)}
+
+
+def check_same_frames(info, source, option="--video"):
+    """Raise InputError unless ``source`` (a FrameSource) holds the frames of
+    the run whose result.json is ``info``: the same size, at least as many
+    frames, and a first frame that looks the same. Runs recorded without
+    these (older ones) are not checked.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> import numpy as np
+    >>> from fantrack.io.sources import open_frames
+    >>> path = os.path.join(tempfile.mkdtemp(), "other.npy")
+    >>> np.save(path, np.zeros((10, 20, 20), np.uint8))
+    >>> check_same_frames(frames_record(np.zeros((48, 64), np.uint8), 10), open_frames(path))
+    Traceback (most recent call last):
+    ...
+    fantrack.InputError: --video array ... (10, 20, 20): frames of 20x20, but the run tracked frames of 64x48: not the run's input
+    """
+    import numpy as np
+    from fantrack._validation import InputError
+    size, signature = info.get("frame_size"), info.get("first_frame_signature")
+    if size is None or signature is None:
+        return
+    first = next((f for f in source.grey_frames() if f is not None), None)
+    what = f"{option} {source.description}"
+    if first is None:
+        raise InputError(f"{what}: no frame can be read")
+    if [first.shape[1], first.shape[0]] != list(size):
+        raise InputError(f"{what}: frames of {first.shape[1]}x{first.shape[0]}, but the run "
+                         f"tracked frames of {size[0]}x{size[1]}: not the run's input")
+    seen = info.get("frames_seen") or info.get("frames")
+    if source.n_frames is not None and seen is not None and source.n_frames < seen:
+        raise InputError(f"{what}: {source.n_frames} frames, but the run tracked {seen}: "
+                         f"not the run's input")
+    differs = float(np.mean(np.abs(np.asarray(frame_signature(first)) - np.asarray(signature))))
+    if differs > SIGNATURE_TOLERANCE:
+        raise InputError(f"{what}: its first frame differs from the run's (by {differs:.0f} "
+                         f"grey levels on average): not the run's input")

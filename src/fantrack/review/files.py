@@ -14,7 +14,8 @@ import numpy as np
 from fantrack._atomic import atomic_open
 from fantrack._validation import InputError
 from fantrack.io.export import WRITTEN_KEYS, write_outputs
-from fantrack.io.run_folder import locked
+from fantrack.io.run_folder import check_same_frames, locked
+from fantrack.io.sources import open_frames
 from fantrack.result import Result
 from fantrack.review.edits import Change, Conflict
 from fantrack.tracking.retrack import FIELDS, Patch
@@ -213,7 +214,9 @@ def read_run(run_dir, video=None):
         raise InputError(f"{run_dir!r} holds no result.npz: not a fantrack run folder")
     result, _ = Result.load(npz)
     info = read_json(os.path.join(run_dir, "result.json"))
-    if video is None:
+    if video is not None:
+        check_same_frames(info, open_frames(video))
+    else:
         video = info.get("input_path")
         if not video:
             raise InputError(f"{run_dir}/result.json records no input file (input: "
