@@ -242,3 +242,27 @@ def test_another_video_for_a_run_is_refused(clip, tmp_path, capsys):
     assert read_run(str(out), str(tmp_path / "copy.npy"))[2] == str(tmp_path / "copy.npy")
     assert main(["plot", str(out), "--video", str(tmp_path / "copy.npy")]) == 0
     assert (out / "overlay.mp4").is_file()
+
+
+def test_a_second_ctrl_c_during_the_partial_save_still_saves_it(clip, tmp_path, monkeypatch,
+                                                               capsys):
+    d, seq = clip
+    import fantrack.progress
+    from fantrack.io import export
+    original = fantrack.progress.Progress.__call__
+
+    def interrupted(self, frames_done):
+        if frames_done == 5:
+            raise KeyboardInterrupt                    # the first Ctrl-C, while tracking
+        original(self, frames_done)
+    monkeypatch.setattr(fantrack.progress.Progress, "__call__", interrupted)
+    _ctrl_c_during(monkeypatch, export, "write_dlc_csv")    # the second, while saving
+    out = tmp_path / "out"
+    assert _track(d, out) == 130
+    info = json.loads((out / "result.json").read_text())
+    assert info["complete"] is False and info["frames_done"] == 5
+    assert all((out / f).is_file() for f in info["files"])
+    assert {"points.csv", "result.npz", "points_dlc.csv", "kinematics.csv"} <= set(info["files"])
+    from fantrack.result import Result
+    assert Result.load(out / "result.npz")[0].n_frames == 5
+    assert "every file written is complete" in capsys.readouterr().err
