@@ -14,6 +14,7 @@ import os
 import shutil
 import sys
 import time
+import warnings
 
 import numpy as np
 
@@ -214,8 +215,22 @@ def track_input(input, init, out, options, *, on_lost=None):
     extra = {"input_path": os.path.abspath(input), "init_file": os.path.abspath(init),
              "video_fps": video_fps, "capture_fps": options.capture_fps,
              "made_from": made_from(input, init, options)}
+    camera = getattr(source, "camera", None)
+    if camera is not None:
+        extra["camera"] = camera
+        _say_overridden(camera, options)
     return track_into(out, source, start_points, names=names, params=params, options=options,
                       fps=fps, video_fps=video_fps, extra=extra, on_lost=on_lost)
+
+
+def _say_overridden(camera, options):
+    """A warning where --fps or --capture-fps overrides a camera's record rate."""
+    rate = camera.get("record_rate_hz")
+    for flag, value in (("--capture-fps", options.capture_fps), ("--fps", options.fps)):
+        if rate is not None and value is not None and value != rate:
+            warnings.warn(f"{flag} {value:g} overrides the record rate of the camera's header, "
+                          f"{rate:g} frames/s", stacklevel=3)
+            return
 
 
 def track_into(out, source, start_points, *, names, params, options, fps, video_fps, extra,

@@ -5,6 +5,7 @@ import cv2
 import numpy as np
 
 from fantrack._atomic import atomic_path
+from fantrack.io.display import display_range, to_8bit
 from fantrack.status import Status
 
 __all__ = ["figure_frames", "save_trajectories_png", "save_kinematics_png", "write_overlay",
@@ -106,7 +107,7 @@ def save_trajectories_png(path, result, frames_by_index):
     fig, axes = plt.subplots(2, 3, figsize=(12, 2 * 4 * aspect + 1.6), constrained_layout=True)
     letters = "abcdef"
     for ax, t, letter in zip(axes.flat, shown, letters):
-        ax.imshow(_grey(frames_by_index[t]), cmap="gray", vmin=0, vmax=_vmax(frames_by_index[t]))
+        ax.imshow(_shown(frames_by_index[t]), cmap="gray", vmin=0, vmax=255)
         for j, name in enumerate(result.names):
             x, y = result.points[t, j]
             if np.isfinite(x):
@@ -119,8 +120,7 @@ def save_trajectories_png(path, result, frames_by_index):
         ax.set_yticks([])
     traj_ax = axes.flat[len(shown)]
     last = shown[-1]
-    traj_ax.imshow(_grey(frames_by_index[last]), cmap="gray", vmin=0,
-                   vmax=_vmax(frames_by_index[last]), alpha=0.45)
+    traj_ax.imshow(_shown(frames_by_index[last]), cmap="gray", vmin=0, vmax=255, alpha=0.45)
     for j, name in enumerate(result.names):
         traj_ax.plot(result.points[:, j, 0], result.points[:, j, 1], "-", lw=1.4,
                      color=colours[j], label=name)   # NaN gaps stay gaps
@@ -139,9 +139,9 @@ def save_trajectories_png(path, result, frames_by_index):
     plt.close(fig)
 
 
-def _vmax(frame):
-    return 65535 if np.asarray(frame).dtype == np.uint16 else (
-        255 if np.asarray(frame).dtype == np.uint8 else None)
+def _shown(frame):
+    """A frame's grey image at 8 bits as the figures show it (deep ones stretched)."""
+    return to_8bit(_grey(frame))
 
 
 def save_kinematics_png(path, table):
@@ -219,7 +219,7 @@ def write_overlay(path, result, frames, fps=25.0):
     """
     colours = [tuple(int(255 * c) for c in rgba[2::-1]) for rgba in _point_colours(len(result.names))]
     writer = None
-    shape = None
+    shape = shown = None
     with atomic_path(path) as tmp:
         try:
             for t, frame in enumerate(frames):
@@ -230,7 +230,9 @@ def write_overlay(path, result, frames, fps=25.0):
                         continue
                     img = _missing_frame(shape, t)
                 else:
-                    img = _to_bgr8(frame)
+                    if shown is None:        # one stretch for the whole video: no flicker
+                        shown = display_range(frame)
+                    img = _to_bgr8(frame, shown)
                     shape = img.shape
                 if writer is None:
                     h, w = img.shape[:2]
@@ -252,13 +254,10 @@ def _missing_frame(shape, t):
     return img
 
 
-def _to_bgr8(frame):
-    f = np.asarray(frame)
-    if f.dtype == np.uint16:
-        f = (f >> 8).astype(np.uint8)
-    elif f.dtype != np.uint8:
-        lo, hi = float(np.min(f)), float(np.max(f))
-        f = ((f - lo) * (255.0 / (hi - lo) if hi > lo else 0.0)).astype(np.uint8)
+def _to_bgr8(frame, value_range=None):
+    """A frame as 8-bit BGR; deep frames stretched over ``value_range``
+    (:func:`fantrack.io.display.display_range`)."""
+    f = to_8bit(frame, value_range)
     if f.ndim == 2:
         return cv2.cvtColor(f, cv2.COLOR_GRAY2BGR)
     return np.ascontiguousarray(f[..., :3])

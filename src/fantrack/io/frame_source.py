@@ -108,6 +108,9 @@ class FrameSource:
         Stop after this many frames.
     damage : Damage or None
         For a video, what its last reading met (frames missing, an early end).
+    camera : dict or None
+        For a camera file (``fantrack.io.camera``), the numbers of its header:
+        record rate, resolution, bit depth, trigger frame.
 
     Examples
     --------
@@ -127,6 +130,7 @@ class FrameSource:
     _open: object
     max_frames: int | None = None
     damage: Damage | None = None
+    camera: dict | None = None
 
     def __iter__(self):
         """The frames as stored (grey or BGR colour), read ahead in a second thread;

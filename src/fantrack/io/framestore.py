@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from fantrack._validation import InputError, InputTypeError, as_gray_frame
+from fantrack.io.camera import camera_frames
 from fantrack.io.sources import input_kind
 from fantrack.io.video import avi_index, indexed_frames, pixels, timestamp_indexer
 
@@ -171,6 +172,9 @@ def open_store(path) -> FrameStore:
             raise InputError(f"{path}: array of shape {arr.shape}; need (T, H, W) or "
                              f"(T, H, W, 3) with T >= 1")
         return _store(f"array {path} {arr.shape}", _Array(arr), None)
+    if kind == "camera":
+        frames, numbers = camera_frames(path)
+        return _store(frames.description, _Array(frames), numbers.get("record_rate_hz"))
     video = _Video(path)
     return _store(f"video {path}", video, video.fps)
 

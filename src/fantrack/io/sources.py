@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from fantrack._validation import InputError
+from fantrack.io.camera import is_camera_file, open_camera
 from fantrack.io.frame_source import FrameSource
 from fantrack.io.video import open_video
 
@@ -67,13 +68,16 @@ def open_frames(path, max_frames=None) -> FrameSource:
         return _image_files(files, description, max_frames)
     if kind == "npy":
         return _npy(path, max_frames)
+    if kind == "camera":
+        return open_camera(path, max_frames)
     return open_video(path, max_frames)
 
 
 def input_kind(path):
     """What ``path`` names, for :func:`open_frames` and
     ``fantrack.io.framestore.open_store``: ``(kind, path, files, description)``
-    with kind 'images' (``files`` the images in natural order), 'npy' or
+    with kind 'images' (``files`` the images in natural order), 'npy',
+    'camera' (``fantrack.io.camera``: a Photron header or a TIFF stack) or
     'video' (``files`` and ``description`` None).
 
     Raises
@@ -103,6 +107,8 @@ def input_kind(path):
         return "images", path, files, f"{len(files)} images in {path}"
     if not os.path.exists(path):
         raise InputError(f"input {path!r} does not exist")
+    if is_camera_file(path):
+        return "camera", path, None, None
     return ("npy" if path.lower().endswith(".npy") else "video"), path, None, None
 
 

@@ -8,6 +8,7 @@ import cv2
 import numpy as np
 
 from fantrack._validation import InputError
+from fantrack.io.display import to_8bit
 from fantrack.review.flags import flagged
 from fantrack.status import Status
 from fantrack.tracking.tracker import JOINT_NAMES
@@ -53,9 +54,7 @@ def tracks(names, arrays, which, start, stop):
 
 def jpeg(frame, index, quality):
     """Frame ``index`` (grey or BGR, 8 or 16 bits) as JPEG bytes."""
-    if frame.dtype != np.uint8:             # deep frames: shown at 8 bits
-        top = float(np.max(frame)) or 1.0
-        frame = np.clip(frame.astype(np.float64) * (255.0 / top), 0, 255).astype(np.uint8)
+    frame = to_8bit(frame)                  # deep frames: stretched to 8 bits
     ok, data = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, quality])
     if not ok:
         raise InputError(f"frame {index} cannot be encoded as JPEG")
