@@ -185,3 +185,107 @@ def test_12_bit_frames_are_shown_stretched_not_dark(tmp_path, runner):
     ok, first = capture.read()
     capture.release()
     assert ok and abs(first.mean() - eight.mean()) < 25
+
+
+# ------------------------------------------------------------------- Phantom
+def pack_10bit(values):
+    """Four 10-bit values in five bytes, high bits first."""
+    v = values.reshape(-1, 4).astype(np.uint64)
+    word = (v[:, 0] << 30) | (v[:, 1] << 20) | (v[:, 2] << 10) | v[:, 3]     # 40 bits
+    return np.stack([(word >> s) & 0xFF for s in (32, 24, 16, 8, 0)], axis=1).astype(
+        np.uint8).reshape(-1)
+
+
+def write_cine(path, frames, bits, rate=20000, first=-5, flip=0, annotation=24):
+    """A greyscale .cine file from the format's documented layout."""
+    import struct
+    n, h, w = frames.shape
+    packed = bits in (10, 12)
+    setup = bytearray(0x163C + 100)
+    struct.pack_into("<HH", setup, 140, 0x5453, 0x163C)
+    struct.pack_into("<I", setup, 760, flip)
+    struct.pack_into("<I", setup, 768, rate)
+    struct.pack_into("<I", setup, 896, bits)
+    images = []
+    for f in frames:
+        stored = f if (flip == 0) == packed else f[::-1]       # plain: bottom row first
+        if bits == 8:
+            data = stored.astype(np.uint8).tobytes()
+        elif bits == 16:
+            data = stored.astype("<u2").tobytes()
+        elif bits == 12:
+            data = pack_12bit(stored).tobytes()
+        else:
+            data = pack_10bit(stored).tobytes()
+        images.append(struct.pack("<I", annotation) + bytes(annotation - 8)
+                      + struct.pack("<I", len(data)) + data)
+    off_bitmap, off_setup = 44, 84
+    off_offsets = off_setup + len(setup)
+    start = off_offsets + 8 * n
+    offsets, at = [], start
+    for image in images:
+        offsets.append(at)
+        at += len(image)
+    head = struct.pack("<2sHHHiIiIIIIII", b"CI", 44, 0, 1, first, n, first, n, off_bitmap,
+                       off_setup, off_offsets, 0, 1_766_534_400)
+    bitmap = struct.pack("<IiiHHIIiiII", 40, w, h, 1, 8 if bits == 8 else 16,
+                         0x100 if packed else 0, 0, 0, 0, 0, 0)
+    path.write_bytes(head + bitmap + bytes(setup) + struct.pack(f"<{n}q", *offsets)
+                     + b"".join(images))
+    return path
+
+
+@pytest.mark.parametrize("bits, flip", [(8, 0), (16, 0), (16, 1), (12, 0), (10, 0), (10, 1)])
+def test_cine_frames_read_back_at_their_depth_the_right_way_up(tmp_path, runner, bits, flip):
+    seq, deep = runner
+    frames = {8: seq.frames, 16: deep, 12: deep >> 4, 10: deep >> 6}[bits]
+    path = write_cine(tmp_path / "run.cine", frames, bits, flip=flip)
+    source = open_frames(path)
+    got = list(source.grey_frames())
+    assert all(np.array_equal(a, b) for a, b in zip(got, frames))
+    assert got[0].dtype == (np.uint8 if bits == 8 else np.uint16)
+    assert source.fps == 20000.0 and source.camera["trigger_frame"] == -5
+    assert source.camera["trigger_time"].startswith("2025-12-24T00:00:00")
+    store = open_store(path)
+    assert np.array_equal(store.frame(9), frames[9])
+    store.close()
+
+
+def test_a_cine_file_is_tracked_with_its_record_rate(tmp_path, runner):
+    seq, deep = runner
+    path = write_cine(tmp_path / "run.cine", deep >> 4, 12)
+    write_points_json(tmp_path / "run.json", seq.points[:1], seq.names)
+    out = tmp_path / "out"
+    assert main(["track", str(path), "--init", str(tmp_path / "run.json"), "--out", str(out),
+                 "--quiet", "--no-pictures"]) == 0
+    info = json.loads((out / "result.json").read_text())
+    assert info["fps"] == 20000.0 and info["camera"]["format"] == "Phantom CINE"
+    saved, _ = fantrack.Result.load(out / "result.npz")
+    assert np.array_equal(saved.points, fantrack.track(deep >> 4, seq.points[0]).points,
+                          equal_nan=True)
+
+
+@pytest.mark.parametrize("spoil, message", [
+    ("magic", "not a Phantom CINE file"),
+    ("colour", "a colour or JPEG-compressed CINE file"),
+    ("cut", "cut short"),
+    ("setup", "a camera setup fantrack does not know"),
+])
+def test_a_bad_cine_file_is_one_line(tmp_path, runner, capsys, spoil, message):
+    seq, _ = runner
+    path = write_cine(tmp_path / "run.cine", seq.frames, 8)
+    data = bytearray(path.read_bytes())
+    if spoil == "magic":
+        data[:2] = b"XX"
+    elif spoil == "colour":
+        data[4] = 2
+    elif spoil == "cut":
+        data = data[:-500]
+    else:
+        data[84 + 140] = 0
+    path.write_bytes(bytes(data))
+    write_points_json(tmp_path / "run.json", seq.points[:1], seq.names)
+    assert main(["track", str(path), "--init", str(tmp_path / "run.json"), "--out",
+                 str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err, err

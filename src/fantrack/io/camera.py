@@ -1,5 +1,5 @@
 """High-speed camera files as frame sources: Photron ``.cih``/``.cihx`` +
-``.mraw`` and multi-page TIFF stacks, each read a frame at a time at its own
+``.mraw``, Phantom ``.cine`` and multi-page TIFF stacks, each read a frame at a time at its own
 depth (uint8 or uint16), with the camera's numbers where the file has them.
 """
 from __future__ import annotations
@@ -11,7 +11,7 @@ from fantrack.io.frame_source import FrameSource
 __all__ = ["CAMERA_EXTENSIONS", "is_camera_file", "camera_frames", "open_camera"]
 
 #: File endings read as camera files (a TIFF file is a stack of its pages).
-CAMERA_EXTENSIONS = (".cih", ".cihx", ".tif", ".tiff")
+CAMERA_EXTENSIONS = (".cih", ".cihx", ".cine", ".tif", ".tiff")
 
 
 def is_camera_file(path):
@@ -48,6 +48,13 @@ def camera_frames(path):
         numbers = {"format": "Photron MRAW", **{k: frames.header[k] for k in (
             "record_rate_hz", "width", "height", "frames", "bits", "effective_bits",
             "trigger_frame")}}
+        return frames, numbers
+    if path.lower().endswith(".cine"):
+        from fantrack.io.phantom import CineFrames
+        frames = CineFrames(path)
+        numbers = {"format": "Phantom CINE", **{k: frames.header[k] for k in (
+            "record_rate_hz", "width", "height", "frames", "bits", "trigger_frame",
+            "trigger_time")}}
         return frames, numbers
     from fantrack.io.tiff_stack import TiffStack
     frames = TiffStack(path)

@@ -1,6 +1,6 @@
 """Photron high-speed camera files: a ``.cih`` (text) or ``.cihx`` (XML)
 header beside its ``.mraw`` frames, 8, 12 or 16 bits a pixel, read frame by
-frame from a memory map (12-bit frames unpacked one at a time).
+frame (12-bit frames unpacked one at a time), never the whole file.
 
 The header's numbers (record rate, trigger frame, bit depth) are the
 camera's own and are what kinematics use.
@@ -15,7 +15,7 @@ import numpy as np
 from fantrack._validation import InputError
 from fantrack.io.frame_source import FrameSource
 
-__all__ = ["PhotronFrames", "read_cih", "unpack_12bit"]
+__all__ = ["PhotronFrames", "read_cih", "unpack_12bit", "read_at"]
 
 #: The pixel layouts of an MRAW file this reader takes (Color Bit).
 BITS = (8, 12, 16)
@@ -150,8 +150,8 @@ def unpack_12bit(packed, count):
 
 class PhotronFrames:
     """The frames of a ``.cih``/``.cihx`` header's ``.mraw`` by index (uint8,
-    or uint16 for 12 and 16 bits), read from a memory map; ``header`` holds
-    the camera's numbers (:func:`read_cih`).
+    or uint16 for 12 and 16 bits), each read from the file when asked for;
+    ``header`` holds the camera's numbers (:func:`read_cih`).
 
     Raises
     ------
@@ -185,18 +185,45 @@ class PhotronFrames:
         if size < n * frame_bytes:
             raise InputError(f"{mraw}: {size} bytes, but the header announces {n} frames of "
                              f"{w}x{h} at {bits} bits ({n * frame_bytes} bytes)")
-        if bits == 12:
-            self._data = np.memmap(mraw, np.uint8, "r", shape=(n, frame_bytes))
-        else:
-            self._data = np.memmap(mraw, np.uint8 if bits == 8 else "<u2", "r", shape=(n, h, w))
+        self._file = open(mraw, "rb")
+        self._frame_bytes, self.n_frames = frame_bytes, n
         self.shape, self.dtype = (h, w), np.dtype(np.uint8 if bits == 8 else np.uint16)
         self.description = f"Photron {os.path.basename(path)} ({w}x{h}, {bits} bit)"
 
     def __len__(self):
-        return len(self._data)
+        return self.n_frames
 
     def __getitem__(self, index):
+        if not 0 <= index < self.n_frames:
+            raise IndexError(f"frame {index} of {self.n_frames}")
         h, w = self.shape
+        # Read, not memory-mapped: a long file's pages never pile up in memory.
+        raw = read_at(self._file, index * self._frame_bytes, self._frame_bytes)
         if self.header["bits"] == 12:
-            return unpack_12bit(self._data[index], w * h).reshape(h, w)
-        return np.array(self._data[index], dtype=self.dtype)
+            return unpack_12bit(raw, w * h).reshape(h, w)
+        return raw.view(np.uint8 if self.header["bits"] == 8 else "<u2").astype(
+            self.dtype, copy=False).reshape(h, w)
+
+    def close(self):
+        self._file.close()
+
+
+def read_at(file, offset, size):
+    """``size`` bytes of an open binary ``file`` from ``offset`` as a new uint8
+    array, read straight into it (positional: safe from several threads);
+    InputError where the file ends first.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryFile() as fh:
+    ...     _ = fh.write(bytes(range(10))); fh.flush()
+    ...     read_at(fh, 3, 4).tolist()
+    [3, 4, 5, 6]
+    """
+    out = np.empty(size, np.uint8)
+    got = os.preadv(file.fileno(), [out], offset)
+    if got < size:
+        raise InputError(f"{file.name}: ends at byte {offset + got}, inside a frame "
+                         f"({size} bytes from {offset}): cut short?")
+    return out
