@@ -172,7 +172,7 @@ def test_without_tifffile_a_tiff_stack_names_the_extra(tmp_path, runner, monkeyp
 
 def test_12_bit_frames_are_shown_stretched_not_dark(tmp_path, runner):
     import cv2
-    from fantrack.io.figures import write_overlay
+    from fantrack.io.overlay import write_overlay
     from fantrack.review.views import jpeg
     seq, deep = runner
     twelve = deep >> 4                                   # values up to 4,095 in 16-bit words

@@ -282,3 +282,20 @@ def test_the_page_works_under_its_own_content_security_policy(tmp_path, browser)
         page.close()
         server.stop()
         server.session.store.close()
+
+
+def test_play_steps_through_the_frames_and_pause_or_a_key_stops_it(review):
+    page, server, run, seq = review
+    page.select_option("#speed", "50")
+    page.click("#play")
+    page.wait_for_function("window.fantrackReview.frame >= 5", timeout=20_000)
+    assert page.evaluate("window.fantrackReview.playing")
+    page.click("#play")                                   # pause
+    stopped = page.evaluate("window.fantrackReview.frame")
+    page.wait_for_timeout(300)
+    assert page.evaluate("window.fantrackReview.frame") == stopped
+    assert page.inner_text("#play") == "play"
+    page.keyboard.press(" ")                              # space plays again
+    page.wait_for_function(f"window.fantrackReview.frame > {stopped}", timeout=20_000)
+    page.keyboard.press("ArrowLeft")                      # any other key pauses
+    assert not page.evaluate("window.fantrackReview.playing")

@@ -21,6 +21,8 @@ class Progress:
         False keeps it silent (``--quiet``).
     stream : file, optional
         Where to draw (default stderr).
+    label : str
+        What the work is, shown before the bar (say, "writing overlay.mp4").
 
     Examples
     --------
@@ -31,7 +33,8 @@ class Progress:
     ['25/100', 'frames', '5.0']
     """
 
-    def __init__(self, total=None, enabled=True, stream=None):
+    def __init__(self, total=None, enabled=True, stream=None, label=""):
+        self.label = f"{label} " if label else ""
         self.stream = stream or sys.stderr
         self.enabled = enabled and hasattr(self.stream, "isatty") and self.stream.isatty()
         self.total = total
@@ -58,11 +61,12 @@ class Progress:
             frac = min(self.done / self.total, 1.0)
             bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
             eta = (self.total - self.done) / rate if rate > 0 else float("inf")
-            return (f"[{bar}] {self.done}/{self.total} frames  {rate:6.1f} fps  "
+            return (f"{self.label}[{bar}] {self.done}/{self.total} frames  {rate:6.1f} fps  "
                     f"ETA {eta:5.0f} s")
-        return f"{self.done} frames  {rate:6.1f} fps"
+        return f"{self.label}{self.done} frames  {rate:6.1f} fps"
 
     def close(self):
-        if self.enabled:
+        """End the bar's line (a bar that never moved leaves none)."""
+        if self.enabled and self.done:
             self.stream.write("\r" + self.line() + "\n")
             self.stream.flush()

@@ -303,16 +303,21 @@ def _track_unlocked(out, source, start_points, *, names, params, options, fps, v
         _doubt_suspect_frames(result, damage.suspect)
     if first:
         extra = dict(extra, **frames_record(first[0], result.n_frames))
+    drawing = Progress(result.n_frames, enabled=not options.quiet and options.pictures,
+                       label="writing overlay.mp4")
+    writing = time.perf_counter()
     written = write_outputs(out, result, source, source=source.description, fps=fps,
                             scale=options.scale, cutoff=options.cutoff, elapsed=elapsed,
                             pictures=options.pictures, extra=extra, video_fps=video_fps,
-                            max_gap=options.max_gap)
+                            max_gap=options.max_gap, progress=drawing)
+    drawing.close()
     if not options.quiet:
         counts = ", ".join(f"{k} {v}" for k, v in result.counts().items() if v)
         print(f"tracked {len(names)} points through {result.n_frames} frames in {elapsed:.1f} s "
               f"({counts})")
         print(flag_summary(result.status, result.confidence, result.points, out))
-        print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {out}")
+        print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {out} in "
+              f"{time.perf_counter() - writing:.1f} s")
         for name, why in _not_written(out).items():
             print(f"not written: {name}: {why}")
     return result, written

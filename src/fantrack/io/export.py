@@ -13,7 +13,8 @@ from fantrack.io import ecosystem
 from fantrack.io.dlc import write_dlc_csv
 from fantrack._atomic import atomic_open, atomic_path, uninterrupted
 from fantrack._version import __version__
-from fantrack.io.figures import figure_frames, save_kinematics_png, save_trajectories_png, write_overlay
+from fantrack.io.figures import figure_frames, save_kinematics_png, save_trajectories_png
+from fantrack.io.overlay import write_overlay
 from fantrack.io.kinematics_table import kinematics_table, write_kinematics_csv
 from fantrack.status import Status
 
@@ -164,8 +165,9 @@ def write_lossless_video(path, frames, fps):
                 container.mux(packet)
 
 
-def write_frame_pictures(out_dir, result, frames, fps):
-    """overlay.mp4 and trajectories.png from one pass over the input frames.
+def write_frame_pictures(out_dir, result, frames, fps, progress=None):
+    """overlay.mp4 and trajectories.png from one pass over the input frames
+    (``progress`` called with the frames written).
 
     Returns their paths; raises ValueError when ``frames`` ends before the
     frames that trajectories.png shows.
@@ -196,7 +198,7 @@ def write_frame_pictures(out_dir, result, frames, fps):
 
     overlay = os.path.join(out_dir, "overlay.mp4")
     with atomic_path(overlay) as tmp:      # under its name only when the frames were enough
-        write_overlay(tmp, result, tap(), fps=fps)
+        write_overlay(tmp, result, tap(), fps=fps, progress=progress)
         if missing and kept:
             blank = np.zeros_like(next(iter(kept.values())))
             kept.update((t, blank) for t in missing)  # shown black, its points have no position
@@ -210,7 +212,7 @@ def write_frame_pictures(out_dir, result, frames, fps):
 
 def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cutoff=None,
                   video_fps=None, elapsed=None, extra=None, pictures=True, max_gap=0,
-                  extra_files=()):
+                  extra_files=(), progress=None):
     """Write every output file of a run into ``out_dir``; returns their paths.
 
     Parameters
@@ -232,6 +234,8 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
     extra_files : sequence of str
         Names of files of the run the caller wrote into ``out_dir`` itself
         (``edits.csv`` of a review), listed in result.json with the others.
+    progress : callable, optional
+        Called with the frames of the overlay video written so far.
 
     Files an earlier run wrote into ``out_dir`` (listed in its result.json)
     that this run does not write are removed, so that the folder never mixes
@@ -269,7 +273,8 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
             written.append(path("kinematics.png"))
         if pictures and frames is not None:
             written += write_frame_pictures(out_dir, result, frames,
-                                            min(video_fps or fps or 25.0, OVERLAY_MAX_FPS))
+                                            min(video_fps or fps or 25.0, OVERLAY_MAX_FPS),
+                                            progress=progress)
     except KeyboardInterrupt:
         with uninterrupted():      # the files written are whole: say the others are not
             _write_result_json(path("result.json"), result, dict(

@@ -1,27 +1,17 @@
-"""Pictures of a result: the paper's Fig. 1 view, kinematics plots, an overlay video."""
+"""Pictures of a result: the paper's Fig. 1 view and kinematics plots (the overlay video is
+:mod:`fantrack.io.overlay`)."""
 from __future__ import annotations
 
 import cv2
 import numpy as np
 
 from fantrack._atomic import atomic_path
-from fantrack.io.display import display_range, to_8bit
+from fantrack.io.display import to_8bit
 from fantrack.status import Status
 
-__all__ = ["figure_frames", "save_trajectories_png", "save_kinematics_png", "write_overlay",
-           "confidence_bgr", "STATUS_BGR"]
+__all__ = ["figure_frames", "save_trajectories_png", "save_kinematics_png", "confidence_bgr",
+           "point_colours"]
 
-# Status colours of the overlay video (BGR, as OpenCV draws).
-STATUS_BGR = {
-    Status.MANUAL: (255, 255, 255),
-    Status.TRACKED: (60, 220, 60),
-    Status.CORRECTED: (230, 200, 40),
-    Status.PREDICTED: (0, 160, 255),
-    Status.RECOVERED: (255, 120, 255),
-}
-# A missing frame of the input is shown as a grey frame saying so.
-_MISSING_GREY = 64
-_TRAIL = 15  # frames of trail behind each point in the overlay
 _PAPER_FRAMES = (0, 3, 6, 10, 14)   # the paper's frames 1, 4, 7, 11 and 15
 
 
@@ -32,8 +22,15 @@ def _mpl():
     return plt
 
 
-def _point_colours(n):
-    """Distinct RGBA colours: tab10/tab20 while they last, then an even spread of turbo."""
+def point_colours(n):
+    """``n`` distinct RGBA colours, one per point: tab10/tab20 while they last,
+    then an even spread of turbo.
+
+    Examples
+    --------
+    >>> len(point_colours(3)), len(set(point_colours(30)))
+    (3, 30)
+    """
     plt = _mpl()
     if n <= 20:
         cmap = plt.get_cmap("tab10" if n <= 10 else "tab20")
@@ -101,7 +98,7 @@ def save_trajectories_png(path, result, frames_by_index):
     shown = figure_frames(result.n_frames)
     shape = _grey(frames_by_index[shown[0]]).shape
     x0, x1, y0, y1 = _crop_box(result.points, shape)
-    colours = _point_colours(len(result.names))
+    colours = point_colours(len(result.names))
     aspect = (y1 - y0) / max(x1 - x0, 1)
     # Panels take the crop's shape, so the figure holds no empty bands.
     fig, axes = plt.subplots(2, 3, figsize=(12, 2 * 4 * aspect + 1.6), constrained_layout=True)
@@ -167,7 +164,7 @@ def save_kinematics_png(path, table):
     n_panels = 3 if table.angles else 2
     fig, axes = plt.subplots(n_panels, 1, figsize=(11, 3.2 * n_panels), sharex=True,
                              constrained_layout=True)
-    colours = _point_colours(len(table.names))
+    colours = point_colours(len(table.names))
     t = table.time
     for j, name in enumerate(table.names):
         axes[0].plot(t, table.speed[:, j], color=colours[j], lw=1.2, label=name)
@@ -196,95 +193,6 @@ def save_kinematics_png(path, table):
     plt.close(fig)
 
 
-def write_overlay(path, result, frames, fps=25.0):
-    """The input with each point, its recent trail and its status colour drawn on it.
-
-    Parameters
-    ----------
-    path : str
-        ``.mp4`` file to write (MPEG-4 Part 2 through OpenCV).
-    frames : iterable of ndarray
-        The input frames again, in order (grey or BGR).
-    fps : float
-
-    Examples
-    --------
-    >>> import os, tempfile
-    >>> from fantrack import synthetic, track
-    >>> seq = synthetic.runner(length=6, seed=1)
-    >>> path = os.path.join(tempfile.mkdtemp(), "overlay.mp4")
-    >>> write_overlay(path, track(seq.frames, seq.points[:3]), seq.frames)
-    >>> os.path.getsize(path) > 1000
-    True
-    """
-    colours = [tuple(int(255 * c) for c in rgba[2::-1]) for rgba in _point_colours(len(result.names))]
-    writer = None
-    shape = shown = None
-    with atomic_path(path) as tmp:
-        try:
-            for t, frame in enumerate(frames):
-                if t >= result.n_frames:
-                    break
-                if frame is None:            # a frame the input lacks: say so, keep the timing
-                    if shape is None:
-                        continue
-                    img = _missing_frame(shape, t)
-                else:
-                    if shown is None:        # one stretch for the whole video: no flicker
-                        shown = display_range(frame)
-                    img = _to_bgr8(frame, shown)
-                    shape = img.shape
-                if writer is None:
-                    h, w = img.shape[:2]
-                    writer = cv2.VideoWriter(tmp, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (w, h))
-                    if not writer.isOpened():
-                        raise OSError(f"OpenCV cannot write an mp4 video to {path}")
-                _draw_points(img, result, t, colours)
-                writer.write(img)
-        finally:
-            if writer is not None:
-                writer.release()
-
-
-def _missing_frame(shape, t):
-    """A grey BGR frame of ``shape`` that says frame t is missing from the input."""
-    img = np.full(shape, _MISSING_GREY, np.uint8)
-    cv2.putText(img, f"frame {t} missing (not decoded)", (10, shape[0] // 2),
-                cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
-    return img
-
-
-def _to_bgr8(frame, value_range=None):
-    """A frame as 8-bit BGR; deep frames stretched over ``value_range``
-    (:func:`fantrack.io.display.display_range`)."""
-    f = to_8bit(frame, value_range)
-    if f.ndim == 2:
-        return cv2.cvtColor(f, cv2.COLOR_GRAY2BGR)
-    return np.ascontiguousarray(f[..., :3])
-
-
-def _draw_points(img, result, t, colours):
-    scale = max(1, img.shape[0] // 512)
-    for j, name in enumerate(result.names):
-        trail = result.points[max(0, t - _TRAIL):t + 1, j]
-        good = np.isfinite(trail).all(axis=1)
-        for a, b, ok_a, ok_b in zip(trail[:-1], trail[1:], good[:-1], good[1:]):
-            if ok_a and ok_b:
-                cv2.line(img, _px(a), _px(b), colours[j], scale, cv2.LINE_AA, 4)
-        status = Status(int(result.status[t, j]))
-        if status in STATUS_BGR and good[-1]:
-            centre = _px(trail[-1])
-            cv2.circle(img, centre, 4 * scale * 16, STATUS_BGR[status], -1, cv2.LINE_AA, 4)
-            cv2.circle(img, centre, 4 * scale * 16, colours[j], scale, cv2.LINE_AA, 4)
-            cv2.circle(img, centre, 7 * scale * 16, confidence_bgr(result.confidence[t, j]),
-                       scale, cv2.LINE_AA, 4)
-            x, y = trail[-1]
-            cv2.putText(img, name, (int(x) + 6 * scale, int(y) - 6 * scale),
-                        cv2.FONT_HERSHEY_SIMPLEX, 0.4 * scale, colours[j], scale, cv2.LINE_AA)
-    cv2.putText(img, f"frame {t}", (8, 18 * scale), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale,
-                (255, 255, 255), scale, cv2.LINE_AA)
-
-
 def confidence_bgr(confidence):
     """The overlay's ring colour for a confidence in [0, 1]: red (0) through
     yellow (0.5) to green (1), as BGR.
@@ -296,7 +204,3 @@ def confidence_bgr(confidence):
     """
     c = float(np.clip(confidence, 0.0, 1.0))
     return (0, int(round(255 * min(1.0, 2 * c))), int(round(255 * min(1.0, 2 * (1 - c)))))
-
-
-def _px(p):
-    return (int(round(p[0] * 16)), int(round(p[1] * 16)))

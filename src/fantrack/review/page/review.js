@@ -440,6 +440,35 @@ function removePoint() {
   change("/api/remove", { frame, point: tracks[selected].name });
 }
 
+// ------------------------------------------------------------------ playing
+// Frames follow each other at the chosen rate, each once its picture has come
+// (a slow server plays slower, never skipping); any other action pauses.
+let playing = null;
+
+function play() {
+  if (playing !== null || !st || st.mode !== "review") return;
+  if (frame >= st.n_frames - 1) goTo(0);
+  $("play").textContent = "pause";
+  const step = () => {
+    if (playing === null) return;
+    if (frame >= st.n_frames - 1) { pause(); return; }
+    const next = frameImage(frame + 1);
+    if (next.complete || next.failed) goTo(frame + 1);
+    playing = setTimeout(step, 1000 / +$("speed").value);
+  };
+  playing = setTimeout(step, 1000 / +$("speed").value);
+}
+
+function pause() {
+  if (playing !== null) clearTimeout(playing);
+  playing = null;
+  $("play").textContent = "play";
+}
+
+$("play").onclick = () => {
+  if (playing === null) play(); else pause();
+  $("play").blur();          // so that space does not press it again
+};
 $("prev").onclick = () => goTo(frame - 1);
 $("next").onclick = () => goTo(frame + 1);
 $("next-flagged").onclick = () => nextFlagged(1);
@@ -450,7 +479,7 @@ $("undo").onclick = () => change("/api/undo", {});
 $("redo").onclick = () => change("/api/redo", {});
 $("save").onclick = () => change("/api/save", {});
 $("cancel").onclick = () => api("/api/cancel", {}).catch((e) => say(e.message, true));
-$("scrub").oninput = (e) => goTo(+e.target.value);
+$("scrub").oninput = (e) => { pause(); goTo(+e.target.value); };
 $("track").onclick = async () => {
   const points = {};
   for (const p of placed) points[p.name] = [p.x, p.y];
@@ -464,6 +493,8 @@ document.addEventListener("keydown", (e) => {
   if (e.target.tagName === "INPUT" && e.target.type !== "range") return;
   const k = e.key, mod = e.ctrlKey || e.metaKey;
   let done = true;
+  if (k === " ") { if (playing === null) play(); else pause(); e.preventDefault(); return; }
+  pause();
   if (k === "ArrowRight") goTo(frame + (e.shiftKey ? 10 : 1));
   else if (k === "ArrowLeft") goTo(frame - (e.shiftKey ? 10 : 1));
   else if (k === "Home") goTo(0);
@@ -508,6 +539,7 @@ function nearest(sx, sy) {
 
 canvas.addEventListener("mousedown", (e) => {
   if (!st) return;
+  pause();
   const [sx, sy] = eventXY(e);
   const j = e.button === 0 ? nearest(sx, sy) : null;
   if (j !== null && st.mode === "review") {
@@ -611,6 +643,7 @@ window.fantrackReview = {
   // [point name, first frame, frame after the last] of what the last change re-solved
   get changed() { return st ? st.changed : []; },
   get busy() { return polling !== null; },
+  get playing() { return playing !== null; },
   // whether the frame shown has its picture (drawn as it arrives)
   get frameLoaded() {
     const img = images.get(frame);
