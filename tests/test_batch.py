@@ -12,6 +12,8 @@ from fantrack import synthetic
 from fantrack.cli import main
 from fantrack.io.pointfiles import write_points_json
 
+from optional import needed
+
 
 @pytest.fixture(scope="module")
 def clips(tmp_path_factory):
@@ -103,7 +105,7 @@ def test_inputs_that_would_share_a_folder_are_refused(clips, tmp_path, capsys):
 
 
 def test_a_dask_cluster_gives_the_same_results_as_local_processes(clips, tmp_path):
-    import distributed
+    distributed = needed("distributed")
     inputs = [clips / "run0.npy", clips / "run1.npy"]
     local = fantrack.batch(inputs, tmp_path / "local", jobs=1, pictures=False)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
@@ -118,6 +120,7 @@ def test_a_dask_cluster_gives_the_same_results_as_local_processes(clips, tmp_pat
 
 
 def test_a_scheduler_that_cannot_be_reached_stops_the_batch_in_one_line(clips, tmp_path, capsys):
+    needed("distributed")
     out = tmp_path / "out"
     code, io = _batch(capsys, clips / "run0.npy", "--out", out, "--scheduler", "tcp://127.0.0.1:9")
     assert code == 2 and "cannot reach it" in io.err and len(io.err.strip().splitlines()) == 1

@@ -434,13 +434,15 @@ def test_a_run_into_an_earlier_runs_folder_leaves_none_of_its_files_behind(tmp_p
     (out / "notes.txt").write_text("the user's own file")
     assert _run(capsys, "track", tmp_path / "frames.npy", "--init", init, "--out", out,
                 "--quiet", "--no-pictures")[0] == 0
+    from fantrack.io.ecosystem import missing_libraries
+    nwb = [] if missing_libraries("points.nwb") else ["points.nwb"]     # (the nwb extra)
     left = sorted(p.name for p in out.iterdir())
-    assert left == ["kinematics.csv", "notes.txt", "points.analysis.h5", "points.csv",
-                    "points.nwb", "points_dlc.csv", "points_dlc.h5", "result.json",
-                    "result.npz"], left
+    assert left == sorted(["kinematics.csv", "notes.txt", "points.analysis.h5", "points.csv",
+                           "points_dlc.csv", "points_dlc.h5", "result.json",
+                           "result.npz"] + nwb), left
     assert json.loads((out / "result.json").read_text())["files"] == [
         "points.csv", "result.npz", "points_dlc.csv", "points_dlc.h5", "points.analysis.h5",
-        "points.nwb", "kinematics.csv", "result.json"]
+        *nwb, "kinematics.csv", "result.json"]
 
 
 def test_ctrl_c_during_tracking_keeps_the_frames_done_and_exits_130(tmp_path, capsys, small_run,

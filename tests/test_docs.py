@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import fantrack
+from optional import needed
 from test_installed import KERNEL_UNITS
 
 # Every module of the package and its subpackages but the compiled kernel's
@@ -18,8 +19,14 @@ MODULES = sorted(m.name.removeprefix("fantrack.")
                  if m.name.rsplit(".", 1)[-1] not in KERNEL_UNITS + ("__main__",))
 
 
+#: Modules whose examples use a library of the interop extra.
+EXAMPLES_NEED = {"io.ecosystem": ("pynwb", "ndx_pose")}
+
+
 @pytest.mark.parametrize("name", MODULES)
 def test_docstring_examples_run(name, tmp_path, monkeypatch):
+    for library in EXAMPLES_NEED.get(name, ()):
+        needed(library)
     monkeypatch.chdir(tmp_path)            # examples that write files leave nothing behind
     module = importlib.import_module(f"fantrack.{name}")
     result = doctest.testmod(module, extraglobs={"np": np}, report=True,

@@ -4,6 +4,8 @@ import json
 import numpy as np
 import pytest
 
+from optional import needed
+
 import fantrack
 from fantrack import Params, Status, synthetic
 from fantrack.io.ecosystem import write_dlc_h5, write_sleap_analysis_h5
@@ -39,7 +41,7 @@ def test_deeplabcut_h5_reads_back_with_pandas_in_dlc_layout(result, tmp_path):
 
 
 def test_sleap_analysis_h5_reads_back_with_sleap_io(result, tmp_path):
-    import sleap_io as sio
+    sio = needed("sleap_io")
     path = tmp_path / "points.analysis.h5"
     write_sleap_analysis_h5(path, result, "clip.mp4")
     labels = sio.load_analysis_h5(str(path))
@@ -65,7 +67,8 @@ def test_without_the_formats_extra_the_files_are_not_written_and_result_json_say
 
 
 def test_nwb_with_ndx_pose_reads_back_with_pynwb(result, tmp_path):
-    from pynwb import NWBHDF5IO
+    NWBHDF5IO = needed("pynwb").NWBHDF5IO
+    needed("ndx_pose")
     from fantrack.io.ecosystem import write_nwb
     path = tmp_path / "points.nwb"
     write_nwb(path, result, "clip.mp4", fps=250.0, links=(("hip", "knee"), ("knee", "ankle")))
@@ -86,8 +89,11 @@ def test_nwb_with_ndx_pose_reads_back_with_pynwb(result, tmp_path):
 
 
 def test_movement_reads_the_deeplabcut_and_sleap_files(result, tmp_path):
-    # movement needs a newer Python than fantrack does: where it cannot be installed, skip
-    load_poses = pytest.importorskip("movement.io.load_poses")
+    # (movement needs Python 3.11 or newer: on 3.10 the extra leaves it out)
+    import sys
+    if sys.version_info < (3, 11):
+        pytest.skip("movement needs Python 3.11 or newer")
+    load_poses = needed("movement.io.load_poses")
     write_dlc_h5(tmp_path / "points_dlc.h5", result)
     write_sleap_analysis_h5(tmp_path / "points.analysis.h5", result, "clip.mp4")
     for ds in (load_poses.from_dlc_file(tmp_path / "points_dlc.h5", fps=100),

@@ -79,4 +79,5 @@ def test_writing_pictures_shows_progress_and_the_closing_lines_time_it(tmp_path,
     assert "writing overlay.mp4 [" in bars.getvalue() and "12/12 frames" in bars.getvalue()
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].startswith("tracked 7 points through 12 frames in ")
-    assert lines[-1].startswith("wrote ") and lines[-1].endswith(" s")
+    wrote = [line for line in lines if line.startswith("wrote ")]
+    assert len(wrote) == 1 and wrote[0].endswith(" s") and "overlay.mp4" in wrote[0]

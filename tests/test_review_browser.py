@@ -299,3 +299,16 @@ def test_play_steps_through_the_frames_and_pause_or_a_key_stops_it(review):
     page.wait_for_function(f"window.fantrackReview.frame > {stopped}", timeout=20_000)
     page.keyboard.press("ArrowLeft")                      # any other key pauses
     assert not page.evaluate("window.fantrackReview.playing")
+
+
+def test_the_labels_on_the_frame_never_sit_on_each_other(review):
+    page, server, run, seq = review
+    for frame in (0, 40, 80):
+        page.evaluate(f"document.getElementById('scrub').value = {frame}")
+        page.dispatch_event("#scrub", "input")
+        boxes = page.evaluate("window.fantrackReview.labels")
+        assert len(boxes) >= 3
+        for a in range(len(boxes)):
+            for b in range(a + 1, len(boxes)):
+                A, B = boxes[a], boxes[b]
+                assert not (A[0] < B[2] and B[0] < A[2] and A[1] < B[3] and B[1] < A[3]), frame

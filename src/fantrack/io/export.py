@@ -248,8 +248,8 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
     >>> r = Result(np.zeros((3, 1, 2)), np.zeros((3, 1), np.int8), np.ones((3, 1)),
     ...            np.ones((3, 1)), ("p0",), Params())
     >>> paths = write_outputs(tempfile.mkdtemp(), r, None, source="by hand", pictures=False)
-    >>> sorted(os.path.basename(p) for p in paths)    # with the formats extra installed
-    ['kinematics.csv', 'points.analysis.h5', 'points.csv', 'points.nwb', 'points_dlc.csv', 'points_dlc.h5', 'result.json', 'result.npz']
+    >>> sorted(os.path.basename(p) for p in paths if not p.endswith((".h5", ".nwb")))
+    ['kinematics.csv', 'points.csv', 'points_dlc.csv', 'result.json', 'result.npz']
     """
     check_output_options(fps, scale, cutoff, max_gap)
     out_dir = prepare_out_dir(out_dir)

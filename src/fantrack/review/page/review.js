@@ -206,6 +206,7 @@ function draw() {
   drawLinks();
   tracks.forEach((p, j) => drawTrail(p, j));
   tracks.forEach((p, j) => drawPoint(p, j));
+  drawLabels();
 }
 
 function drawLinks() {
@@ -252,12 +253,48 @@ function drawPoint(p, j) {
   ctx.lineWidth = j === selected ? 2.5 : 1.5;
   ctx.strokeStyle = j === selected ? "#fff" : "#000";
   ctx.stroke();
+}
+
+// Spots a label may take around its point (offsets of its left end and
+// baseline, in marker radii), tried in turn.
+let lastLabels = [];
+const LABEL_SPOTS = [[1.6, -1.2], [-1.6, -1.2], [1.6, 2.6], [-1.6, 2.6], [2.2, 0.7], [-2.2, 0.7]];
+
+function drawLabels() {
+  // The selected point's label first, then the others at the first spot that
+  // covers no label and no point; a crowded frame shows fewer labels, never
+  // labels on top of each other (the list beside the frame names every point).
   ctx.font = "12px system-ui";
-  ctx.lineWidth = 3;
-  ctx.strokeStyle = "rgba(0,0,0,0.7)";
-  ctx.strokeText(p.name, sx + r + 3, sy - r);
-  ctx.fillStyle = "#fff";
-  ctx.fillText(p.name, sx + r + 3, sy - r);
+  lastLabels = [];
+  const shown = [];
+  tracks.forEach((p, j) => {
+    const q = position(p, frame);
+    if (q) shown.push([j, ...toScreen(...q)]);
+  });
+  shown.sort((a, b) => (b[0] === selected) - (a[0] === selected));
+  const taken = shown.map(([j, x, y]) => {
+    const r = j === selected ? 7 : 5;
+    return [x - r, y - r, x + r, y + r];
+  });
+  for (const [j, x, y] of shown) {
+    const name = tracks[j].name, r = j === selected ? 7 : 5;
+    const w = ctx.measureText(name).width, h = 12;
+    for (const [dx, dy] of LABEL_SPOTS) {
+      const left = dx > 0 ? x + dx * r : x + dx * r - w, base = y + dy * r;
+      const box = [left - 2, base - h, left + w + 2, base + 3];
+      if (taken.some((o) => box[0] < o[2] && o[0] < box[2] && box[1] < o[3] && o[1] < box[3])) {
+        continue;
+      }
+      taken.push(box);
+      lastLabels.push(box);
+      ctx.lineWidth = 3;
+      ctx.strokeStyle = "rgba(0,0,0,0.7)";
+      ctx.strokeText(name, left, base);
+      ctx.fillStyle = "#fff";
+      ctx.fillText(name, left, base);
+      break;
+    }
+  }
 }
 
 function drawPlaced() {
@@ -644,6 +681,8 @@ window.fantrackReview = {
   get changed() { return st ? st.changed : []; },
   get busy() { return polling !== null; },
   get playing() { return playing !== null; },
+  // the boxes [left, top, right, bottom] of the labels drawn on the frame shown
+  get labels() { return lastLabels; },
   // whether the frame shown has its picture (drawn as it arrives)
   get frameLoaded() {
     const img = images.get(frame);
