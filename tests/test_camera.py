@@ -196,12 +196,13 @@ def pack_10bit(values):
         np.uint8).reshape(-1)
 
 
-def write_cine(path, frames, bits, rate=20000, first=-5, flip=0, annotation=24):
-    """A greyscale .cine file from the format's documented layout."""
+def write_cine(path, frames, bits, rate=20000, first=-5, flip=0, annotation=24, times=None):
+    """A greyscale .cine file from the format's documented layout; with
+    ``times`` (s), a time block after the setup."""
     import struct
     n, h, w = frames.shape
     packed = bits in (10, 12)
-    setup = bytearray(0x163C + 100)
+    setup = bytearray(0x163C)
     struct.pack_into("<HH", setup, 140, 0x5453, 0x163C)
     struct.pack_into("<I", setup, 760, flip)
     struct.pack_into("<I", setup, 768, rate)
@@ -219,6 +220,12 @@ def write_cine(path, frames, bits, rate=20000, first=-5, flip=0, annotation=24):
             data = pack_10bit(stored).tobytes()
         images.append(struct.pack("<I", annotation) + bytes(annotation - 8)
                       + struct.pack("<I", len(data)) + data)
+    if times is not None:                      # an exposure block first, then the times
+        setup += struct.pack("<IHH", 8 + 4 * n, 1003, 1) + bytes(4 * n)
+        whole = np.floor(times)
+        stamps = ((whole.astype(np.uint64) + 1_766_534_400) << np.uint64(32)) | \
+            np.round((times - whole) * 2 ** 32).astype(np.uint64)
+        setup += struct.pack("<IHH", 8 + 8 * n, 1002, 0) + stamps.astype("<u8").tobytes()
     off_bitmap, off_setup = 44, 84
     off_offsets = off_setup + len(setup)
     start = off_offsets + 8 * n
@@ -289,3 +296,32 @@ def test_a_bad_cine_file_is_one_line(tmp_path, runner, capsys, spoil, message):
                  str(tmp_path / "out"), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err, err
+
+
+def test_a_cine_files_own_frame_times_drive_the_kinematics(tmp_path, runner):
+    seq, deep = runner
+    times = np.arange(10) / 20000.0
+    times[5:] += 0.5 / 20000.0                          # one frame came half an interval late
+    path = write_cine(tmp_path / "run.cine", seq.frames, 8, times=times)
+    source = open_frames(path)
+    assert np.allclose(source.frame_times, times, atol=1e-9)
+    write_points_json(tmp_path / "run.json", seq.points[:1], seq.names)
+    out = tmp_path / "out"
+    assert main(["track", str(path), "--init", str(tmp_path / "run.json"), "--out", str(out),
+                 "--quiet", "--no-pictures"]) == 0
+    info = json.loads((out / "result.json").read_text())
+    assert np.allclose(info["frame_times_s"], times, atol=1e-9)
+    import csv
+    rows = list(csv.DictReader(open(out / "kinematics.csv")))
+    assert np.allclose([float(r["time[s]"]) for r in rows], times, atol=1e-9)
+    saved, _ = fantrack.Result.load(out / "result.npz")
+    from fantrack.io.kinematics import derivatives_at
+    from fantrack.io.kinematics_table import measured_positions
+    vel, _ = derivatives_at(measured_positions(saved), times)
+    head = [float(r["head_vx[px/s]"]) if r["head_vx[px/s]"] else np.nan for r in rows]
+    assert np.allclose(head, vel[:, 0, 0], equal_nan=True)
+    # an explicit rate overrides the file's times: even steps again
+    assert main(["track", str(path), "--init", str(tmp_path / "run.json"), "--out",
+                 str(tmp_path / "even"), "--quiet", "--no-pictures", "--fps", "20000"]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "even" / "kinematics.csv")))
+    assert np.allclose([float(r["time[s]"]) for r in rows], np.arange(10) / 20000.0)

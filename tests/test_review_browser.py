@@ -312,3 +312,43 @@ def test_the_labels_on_the_frame_never_sit_on_each_other(review):
             for b in range(a + 1, len(boxes)):
                 A, B = boxes[a], boxes[b]
                 assert not (A[0] < B[2] and B[0] < A[2] and A[1] < B[3] and B[1] < A[3]), frame
+
+
+def test_a_scale_bar_an_origin_and_an_x_axis_marked_on_the_frame_are_saved(review):
+    import json
+    page, server, run, seq = review
+
+    def click(x, y):
+        sx, sy = page.evaluate(f"window.fantrackReview.screenOf({x}, {y})")
+        page.mouse.click(sx, sy)
+
+    version = page.evaluate("window.fantrackReview.state.version")
+    page.fill("#bar-mm", "25")
+    page.click("#cal-bar")
+    click(20, 30)
+    click(120, 30)                                        # 100 px = 25 mm
+    version = wait_idle(page, version)                    # (each one saves the run)
+    page.click("#cal-origin")
+    click(50, 60)
+    version = wait_idle(page, version)
+    page.click("#cal-axis")
+    (ax, ay), (bx, by) = (page.evaluate(f"window.fantrackReview.screenOf({x}, {y})")
+                          for x, y in ((50, 60), (50, 160)))
+    page.mouse.move(ax, ay)
+    page.mouse.down()
+    page.mouse.move(bx, by, steps=4)
+    page.mouse.up()
+    version = wait_idle(page, version)
+    with open(os.path.join(run, "result.json")) as fh:
+        saved = json.load(fh)["calibration"]
+    assert saved["mm_per_px"] == pytest.approx(0.25, rel=0.02)
+    assert saved["origin_px"] == pytest.approx([50, 60], abs=2.5)     # (a screen pixel)
+    assert saved["x_axis_deg"] == pytest.approx(90, abs=1.5)
+    with open(os.path.join(run, "kinematics.csv")) as fh:
+        assert "_x[mm]" in fh.readline()
+    assert "mm/px" in page.inner_text("#calibration-text")
+    page.click("#cal-clear")
+    wait_idle(page, version)
+    with open(os.path.join(run, "kinematics.csv")) as fh:
+        assert "_x[px]" in fh.readline()
+    assert page.evaluate("window.fantrackReview.state.calibration") is None

@@ -10,6 +10,7 @@ import warnings
 
 from fantrack import commands
 from fantrack._version import __version__
+from fantrack.io.calibration import parse_numbers
 from fantrack.params import CHOICES, Params
 from fantrack.run import InternalError, UserError
 from fantrack.tracking.tracker import SKELETON, TrackingLost
@@ -258,6 +259,15 @@ def _track_options(p):
 def _common_outputs(p, with_quiet=True):
     p.add_argument("--scale", type=float, default=None, metavar="M_PER_PX",
                    help="metres per pixel: kinematics in m/s and m/s^2 (needs a frame rate)")
+    p.add_argument("--scale-bar", type=_numbers(5, "--scale-bar"), default=None,
+                   metavar="X1,Y1,X2,Y2,MM",
+                   help="two pixel positions a known length (mm) apart: kinematics in mm, "
+                        "mm/s and mm/s^2 (not with --scale)")
+    p.add_argument("--origin", type=_numbers(2, "--origin"), default=None, metavar="X,Y",
+                   help="pixel position of the lab frame's origin for kinematics")
+    p.add_argument("--x-axis", type=_numbers(4, "--x-axis"), default=None,
+                   metavar="X1,Y1,X2,Y2", help="two pixel positions along the lab's x axis "
+                   "(its y axis a quarter turn anticlockwise on the screen)")
     p.add_argument("--cutoff", type=parse_cutoff, default=None, metavar="HZ|auto",
                    help="zero-lag Butterworth low-pass cut-off for kinematics (needs a frame "
                         "rate); 'auto' chooses it by Winter's residual analysis")
@@ -269,6 +279,17 @@ def _common_outputs(p, with_quiet=True):
                    help="skip overlay.mp4, trajectories.png and kinematics.png")
     if with_quiet:
         p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+
+
+def _numbers(count, flag):
+    """An argparse type: ``count`` comma-separated numbers."""
+    def parse(text):
+        try:
+            return parse_numbers(text, count, flag)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc).split(": ", 1)[1]) from None
+    parse.__name__ = flag.lstrip("-").replace("-", "_")
+    return parse
 
 
 def parse_folder(text):

@@ -7,6 +7,7 @@ import sys
 import time
 
 from fantrack import synthetic
+from fantrack.io.calibration import Calibration
 from fantrack.io.export import (OVERLAY_MAX_FPS, prepare_out_dir, write_frame_pictures,
                                 write_lossless_video, write_outputs)
 from fantrack.io.figures import save_kinematics_png
@@ -17,7 +18,7 @@ from fantrack.metrics import accuracy_table, point_errors
 from fantrack.progress import Progress
 from fantrack.review.flags import flag_summary
 from fantrack.result import Result
-from fantrack.run import RunOptions, UserError, check_outputs, track_input
+from fantrack.run import RunOptions, UserError, calibration_of, check_outputs, track_input
 from fantrack.tracking.sequence import track
 
 # The command line's own: each takes the parsed arguments; the API is fantrack.track & co.
@@ -55,7 +56,8 @@ def _demo(args):
     written = write_outputs(args.out, result, seq.frames, source=f"synthetic runner seed {args.seed}",
                             fps=seq.fps, scale=args.scale, cutoff=args.cutoff, elapsed=elapsed,
                             pictures=not args.no_pictures, max_gap=args.max_gap,
-                            extra={"input_path": video}, extra_files=("input.mkv",))
+                            extra={"input_path": video}, extra_files=("input.mkv",),
+                            calibration=calibration_of(args))
     if not args.quiet:
         print(f"tracking took {elapsed:.2f} s, {elapsed / n_pf * 1e6:.0f} us per point-frame")
         print(flag_summary(result.status, result.confidence, result.points, args.out))
@@ -153,9 +155,17 @@ def plot(args) -> int:
 
 
 def _plot(args, result, meta, out, fps):
-    scale = args.scale if args.scale is not None else meta.get("scale_m_per_px")
+    calibration = calibration_of(args)
+    if calibration is None and args.scale is None:     # the run's own, where it has one
+        calibration = Calibration.from_dict(meta.get("calibration"))
+    scale = args.scale if args.scale is not None else (
+        meta.get("scale_m_per_px") if calibration is None else None)
     cutoff = args.cutoff if args.cutoff is not None else meta.get("cutoff_hz")
-    table = kinematics_table(result, fps=fps, scale=scale, cutoff=cutoff, max_gap=args.max_gap)
+    times = _run_info(args.result).get("frame_times_s")
+    table = kinematics_table(result, fps=fps, scale=scale, cutoff=cutoff, max_gap=args.max_gap,
+                             calibration=calibration,
+                             times=times if fps and times and len(times) >= result.n_frames
+                             else None)
     write_kinematics_csv(os.path.join(out, "kinematics.csv"), table)
     written = ["kinematics.csv"]
     if not args.no_pictures:

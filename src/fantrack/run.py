@@ -19,6 +19,7 @@ import warnings
 import numpy as np
 
 from fantrack._validation import InputError, InputTypeError
+from fantrack.io.calibration import Calibration
 from fantrack.io.export import STORE_PREFIX, check_output_options, prepare_out_dir, write_outputs
 from fantrack.io.frame_source import SUSPECT_CONFIDENCE
 from fantrack.io.pointfiles import read_groups, read_links, read_points
@@ -85,6 +86,9 @@ class RunOptions:
     scale, cutoff, max_gap
         Metres per pixel, the low-pass cut-off (Hz or 'auto') and the longest
         gap (frames) kinematics fill.
+    calibration : Calibration, optional
+        A scale bar, origin and x axis for kinematics in mm in the lab's axes
+        (:class:`fantrack.io.calibration.Calibration`; not with ``scale``).
     pictures : bool
         Write overlay.mp4, trajectories.png and kinematics.png.
     quiet : bool
@@ -107,6 +111,7 @@ class RunOptions:
     max_gap: int = 0
     pictures: bool = True
     quiet: bool = False
+    calibration: Calibration | None = None
 
     @classmethod
     def of(cls, params=None, **options):
@@ -121,7 +126,8 @@ class RunOptions:
         return cls(params={f.name: getattr(args, f.name) for f in dataclasses.fields(Params)},
                    fps=args.fps, capture_fps=args.capture_fps, max_frames=args.max_frames,
                    scale=args.scale, cutoff=args.cutoff, max_gap=args.max_gap,
-                   pictures=not args.no_pictures, quiet=args.quiet)
+                   pictures=not args.no_pictures, quiet=args.quiet,
+                   calibration=calibration_of(args))
 
     def check(self):
         """Raise UserError naming the option unless every option can be used,
@@ -138,6 +144,21 @@ class RunOptions:
         for flag, value in (("--fps", self.fps), ("--capture-fps", self.capture_fps)):
             if value is not None:
                 _check_option(flag, value, check_output_options, fps=value)
+
+
+def calibration_of(args):
+    """The :class:`~fantrack.io.calibration.Calibration` the options give, or
+    None; UserError naming the option that cannot be used."""
+    bar, origin, axis = args.scale_bar, args.origin, args.x_axis
+    if bar is None and origin is None and axis is None:
+        return None
+    if bar is not None and args.scale is not None:
+        raise UserError("--scale-bar and --scale: give one scale, not both")
+    try:
+        return Calibration.of(scale_bar=None if bar is None else (bar[:2], bar[2:4], bar[4]),
+                              origin=origin, x_axis=None if axis is None else (axis[:2], axis[2:]))
+    except ValueError as exc:
+        raise UserError(f"--scale-bar/--origin/--x-axis: {exc}") from None
 
 
 def _check_option(flag, value, check, **kwargs):
@@ -219,6 +240,10 @@ def track_input(input, init, out, options, *, on_lost=None):
     if camera is not None:
         extra["camera"] = camera
         _say_overridden(camera, options)
+    times = getattr(source, "frame_times", None)
+    if times is not None and options.fps is None and options.capture_fps is None:
+        # the camera's own time of each frame: kinematics over the true intervals
+        extra["frame_times_s"] = np.round(times, 12).tolist()
     return track_into(out, source, start_points, names=names, params=params, options=options,
                       fps=fps, video_fps=video_fps, extra=extra, on_lost=on_lost)
 
@@ -309,7 +334,8 @@ def _track_unlocked(out, source, start_points, *, names, params, options, fps, v
     written = write_outputs(out, result, source, source=source.description, fps=fps,
                             scale=options.scale, cutoff=options.cutoff, elapsed=elapsed,
                             pictures=options.pictures, extra=extra, video_fps=video_fps,
-                            max_gap=options.max_gap, progress=drawing)
+                            max_gap=options.max_gap, progress=drawing,
+                            calibration=options.calibration)
     drawing.close()
     if not options.quiet:
         counts = ", ".join(f"{k} {v}" for k, v in result.counts().items() if v)
@@ -362,6 +388,7 @@ def _keep_partial(out, exc, source, fps, elapsed, extra, options):
     written = write_outputs(out, partial, None, source=source.description, fps=fps,
                             scale=options.scale, cutoff=options.cutoff, elapsed=elapsed,
                             pictures=False, max_gap=options.max_gap,
+                            calibration=options.calibration,
                             extra=dict(extra, complete=False, frames_done=partial.n_frames,
                                        stopped_by=reason))
     return (f"kept the {partial.n_frames} frames tracked before it stopped: "

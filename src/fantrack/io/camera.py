@@ -87,4 +87,5 @@ def open_camera(path, max_frames=None):
     source = FrameSource(frames.description, len(frames), numbers.get("record_rate_hz"), read,
                          max_frames)
     source.camera = numbers
+    source.frame_times = getattr(frames, "header", {}).get("frame_times")
     return source

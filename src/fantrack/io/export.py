@@ -33,7 +33,7 @@ STORE_PREFIX = ".frames-"
 #: The keys of result.json that :func:`write_outputs` writes itself; the
 #: others are its caller's (``extra``), which a rewrite of the run carries over.
 WRITTEN_KEYS = frozenset({
-    "input", "fps", "scale_m_per_px", "cutoff_hz", "cutoff_chosen_by_residual_analysis",
+    "input", "fps", "scale_m_per_px", "calibration", "cutoff_hz", "cutoff_chosen_by_residual_analysis",
     "max_gap", "interpolated_point_frames", "complete", "fantrack_version", "frames", "points",
     "params", "status_counts", "status_counts_per_point", "elapsed_s", "files", "not_written"})
 #: Frame rates above this are taken for a typing error (the fastest cameras
@@ -212,7 +212,7 @@ def write_frame_pictures(out_dir, result, frames, fps, progress=None):
 
 def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cutoff=None,
                   video_fps=None, elapsed=None, extra=None, pictures=True, max_gap=0,
-                  extra_files=(), progress=None):
+                  extra_files=(), progress=None, calibration=None):
     """Write every output file of a run into ``out_dir``; returns their paths.
 
     Parameters
@@ -236,6 +236,9 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
         (``edits.csv`` of a review), listed in result.json with the others.
     progress : callable, optional
         Called with the frames of the overlay video written so far.
+    calibration : Calibration, optional
+        Kinematics in its lab frame (mm with a scale bar), recorded in
+        result.json as ``calibration``.
 
     Files an earlier run wrote into ``out_dir`` (listed in its result.json)
     that this run does not write are removed, so that the folder never mixes
@@ -255,8 +258,11 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
     out_dir = prepare_out_dir(out_dir)
     path = lambda name: os.path.join(out_dir, name)
     earlier = _files_of_earlier_run(path("result.json"))
-    table = kinematics_table(result, fps=fps, scale=scale, cutoff=cutoff, max_gap=max_gap)
-    meta = {"input": source, "fps": fps, "scale_m_per_px": scale, "cutoff_hz": table.cutoff,
+    table = kinematics_table(result, fps=fps, scale=scale, cutoff=cutoff, max_gap=max_gap,
+                             calibration=calibration, times=_frame_times(extra, result, fps))
+    meta = {"input": source, "fps": fps, "scale_m_per_px": scale,
+            "calibration": None if calibration is None else calibration.as_dict(),
+            "cutoff_hz": table.cutoff,
             "cutoff_chosen_by_residual_analysis": table.cutoff_chosen, "max_gap": max_gap,
             "interpolated_point_frames": int(np.count_nonzero(table.interpolated))}
     video = (extra or {}).get("input_path", source)      # the input's path where known
@@ -289,6 +295,15 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
         _remove_stale(out_dir, earlier - set(files), video)
     written.append(path("result.json"))
     return written
+
+
+def _frame_times(extra, result, fps):
+    """The frames' own times a run keeps (``frame_times_s``: a camera file's),
+    where they cover its frames and a rate is known; else None."""
+    times = (extra or {}).get("frame_times_s")
+    if fps is None or not isinstance(times, list) or len(times) < result.n_frames:
+        return None
+    return np.asarray(times[:result.n_frames], dtype=np.float64)
 
 
 def _write_data_files(out_dir, result, table, meta, video, fps):

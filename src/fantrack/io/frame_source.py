@@ -111,6 +111,9 @@ class FrameSource:
     camera : dict or None
         For a camera file (``fantrack.io.camera``), the numbers of its header:
         record rate, resolution, bit depth, trigger frame.
+    frame_times : ndarray or None
+        Each frame's time in seconds since the first's, where the file keeps
+        them (a CINE file's time block).
 
     Examples
     --------
@@ -131,6 +134,7 @@ class FrameSource:
     max_frames: int | None = None
     damage: Damage | None = None
     camera: dict | None = None
+    frame_times: object = None
 
     def __iter__(self):
         """The frames as stored (grey or BGR colour), read ahead in a second thread;

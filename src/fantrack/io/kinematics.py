@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-__all__ = ["butterworth_lowpass", "residual_cutoff", "fill_gaps", "derivatives", "joint_angle",
+__all__ = ["derivatives_at", "butterworth_lowpass", "residual_cutoff", "fill_gaps", "derivatives", "joint_angle",
            "DEFAULT_ANGLES", "runs_of_finite"]
 
 #: Joint angles of the default skeleton: (name, (proximal, vertex, distal)).
@@ -219,6 +219,40 @@ def fill_gaps(positions, max_gap):
                 flat[before_end:after_start, k, c] = np.polyval(coeffs, missing)
             filled_at[before_end:after_start, k] = True
     return flat.reshape(pos.shape), filled_at.reshape((len(pos),) + pos.shape[1:-1])
+
+
+def derivatives_at(positions, times, scale=None):
+    """:func:`derivatives` at the frames' own times (s): central differences
+    over uneven steps, the same as :func:`derivatives` where they are even.
+
+    Parameters
+    ----------
+    positions : array_like, shape (T, 2) or (T, J, 2)
+    times : array_like, shape (T,)
+        Increasing, in seconds.
+    scale : float, optional
+        Length per pixel (or 1 for positions already in their unit).
+
+    Examples
+    --------
+    >>> p = np.array([(0.0, 0.0), (1.0, 0.0), (4.0, 0.0), (9.0, 0.0)])
+    >>> vel, acc = derivatives_at(p, np.array([0.0, 0.1, 0.2, 0.3]))
+    >>> np.round(vel[:, 0], 9).tolist(), np.round(acc[:, 0], 9).tolist()
+    ([nan, 20.0, 40.0, nan], [nan, 200.0, 200.0, nan])
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    t = np.asarray(times, dtype=np.float64)[:len(p)]
+    vel = np.full_like(p, np.nan)
+    acc = np.full_like(p, np.nan)
+    if len(p) >= 3:
+        shape = (-1,) + (1,) * (p.ndim - 1)
+        before = (t[1:-1] - t[:-2]).reshape(shape)
+        after = (t[2:] - t[1:-1]).reshape(shape)
+        vel[1:-1] = (p[2:] - p[:-2]) / (before + after) + 0.0 * p[1:-1]
+        acc[1:-1] = 2.0 * ((p[2:] - p[1:-1]) / after - (p[1:-1] - p[:-2]) / before) \
+            / (before + after)
+    factor = 1.0 if scale is None else float(scale)
+    return vel * factor, acc * factor
 
 
 def derivatives(positions, fps=None, scale=None):

@@ -8,8 +8,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fantrack._atomic import atomic_open
-from fantrack.io.kinematics import (DEFAULT_ANGLES, butterworth_lowpass, derivatives, fill_gaps,
-                                    joint_angle, residual_cutoff)
+from fantrack.io.kinematics import (DEFAULT_ANGLES, butterworth_lowpass, derivatives,
+                                    derivatives_at, fill_gaps, joint_angle, residual_cutoff)
 from fantrack.result import csv_number
 from fantrack.status import Status
 
@@ -50,6 +50,7 @@ class KinematicsTable:
     cutoff: float | None = None
     interpolated: np.ndarray = None
     cutoff_chosen: bool = False
+    position_unit: str = "px"
 
 
 def measured_positions(result):
@@ -59,7 +60,8 @@ def measured_positions(result):
     return np.where(measured[..., None], result.points, np.nan)
 
 
-def kinematics_table(result, fps=None, scale=None, cutoff=None, max_gap=0):
+def kinematics_table(result, fps=None, scale=None, cutoff=None, max_gap=0, calibration=None,
+                     times=None):
     """Velocity, acceleration and joint angles of a result.
 
     Parameters
@@ -72,6 +74,14 @@ def kinematics_table(result, fps=None, scale=None, cutoff=None, max_gap=0):
     cutoff : float, optional
         Zero-lag Butterworth low-pass cut-off in Hz applied to the positions
         first (requires ``fps``).
+    calibration : Calibration, optional
+        A frame of reference on the image (:class:`fantrack.io.calibration.Calibration`):
+        positions in its lab frame, in mm where it has a scale (mm/s, mm/s^2);
+        not with ``scale``.
+    times : array_like, shape (>= T,), optional
+        Each frame's time in seconds (a camera file's own time stamps): the
+        time column, and the derivatives over the frames' true intervals; the
+        low-pass runs at the mean rate. Needs ``fps`` (the nominal rate).
 
     Examples
     --------
@@ -86,7 +96,14 @@ def kinematics_table(result, fps=None, scale=None, cutoff=None, max_gap=0):
         raise ValueError("a low-pass cutoff in Hz needs the frame rate: give fps")
     if scale is not None and fps is None:
         raise ValueError("a scale in m/px gives m/s only with the frame rate: give fps too")
+    if scale is not None and calibration is not None:
+        raise ValueError("give a scale in m/px or a calibration, not both")
+    if times is not None and (fps is None or len(times) < result.n_frames
+                              or not np.all(np.diff(np.asarray(times)[:result.n_frames]) > 0)):
+        raise ValueError("times must give every frame an increasing time, with fps")
     pos = measured_positions(result)
+    if calibration is not None:
+        pos = calibration.to_lab(pos)
     interpolated = np.zeros(result.status.shape, dtype=bool)
     if max_gap > 0:
         pos, interpolated = fill_gaps(pos, max_gap)
@@ -96,13 +113,14 @@ def kinematics_table(result, fps=None, scale=None, cutoff=None, max_gap=0):
         cutoff = residual_cutoff(flat, fps)[0] if np.isfinite(flat).any() else None
     if cutoff is not None:
         pos = butterworth_lowpass(pos.reshape(len(pos), -1), cutoff, fps).reshape(pos.shape)
-    vel, acc = derivatives(pos, fps=fps, scale=scale)
-    if fps is None:
-        units = ("px/frame", "px/frame^2")
-    elif scale is None:
-        units = ("px/s", "px/s^2")
+    if times is not None:
+        times = np.asarray(times, dtype=np.float64)[:result.n_frames]
+        vel, acc = derivatives_at(pos, times, scale=scale)
     else:
-        units = ("m/s", "m/s^2")
+        vel, acc = derivatives(pos, fps=fps, scale=scale)
+    length = calibration.unit if calibration is not None else "m" if scale is not None else "px"
+    per = "s" if fps is not None else "frame"
+    units = (f"{length}/{per}", f"{length}/{per}^2")
     frames = np.arange(result.n_frames)
     index = {n: j for j, n in enumerate(result.names)}
     angles = {}
@@ -111,12 +129,13 @@ def kinematics_table(result, fps=None, scale=None, cutoff=None, max_gap=0):
             angles[name] = joint_angle(pos[:, index[a]], pos[:, index[b]], pos[:, index[c]])
     return KinematicsTable(
         names=result.names, frame=frames,
-        time=frames / fps if fps else frames.astype(float),
+        time=times if times is not None else frames / fps if fps else frames.astype(float),
         time_unit="time (s)" if fps else "frame",
         positions=pos, velocity=vel, speed=np.hypot(vel[..., 0], vel[..., 1]),
         acceleration_vector=acc, acceleration=np.hypot(acc[..., 0], acc[..., 1]),
         speed_unit=units[0], acceleration_unit=units[1], angles=angles, cutoff=cutoff,
-        interpolated=interpolated, cutoff_chosen=chosen)
+        interpolated=interpolated, cutoff_chosen=chosen,
+        position_unit=calibration.unit if calibration is not None else "px")
 
 
 def write_kinematics_csv(path, table):
@@ -134,10 +153,10 @@ def write_kinematics_csv(path, table):
     >>> open(path).readline().split(",")[:3]
     ['frame', 'p0_x[px]', 'p0_y[px]']
     """
-    v, a = table.speed_unit, table.acceleration_unit
+    v, a, p = table.speed_unit, table.acceleration_unit, table.position_unit
     header = ["frame"] + (["time[s]"] if table.time_unit.startswith("time") else [])
     for n in table.names:
-        header += [f"{n}_x[px]", f"{n}_y[px]", f"{n}_vx[{v}]", f"{n}_vy[{v}]", f"{n}_speed[{v}]",
+        header += [f"{n}_x[{p}]", f"{n}_y[{p}]", f"{n}_vx[{v}]", f"{n}_vy[{v}]", f"{n}_speed[{v}]",
                    f"{n}_ax[{a}]", f"{n}_ay[{a}]", f"{n}_acceleration[{a}]", f"{n}_interpolated"]
     header += [f"{name}_angle[deg]" for name in table.angles]
     filled = (table.interpolated if table.interpolated is not None

@@ -27,6 +27,8 @@ __all__ = ["CineFrames", "read_cine_header", "unpack_10bit"]
 SETUP_MARK, SETUP_FLIP, SETUP_RATE, SETUP_REAL_BITS = 140, 760, 768, 896
 #: The setup's length from which it holds those fields.
 SETUP_LENGTH = 0x163C
+#: Tagged blocks: each image's time; range data (after which no block is read).
+TIME_BLOCK, RANGE_BLOCK = 1002, 1004
 #: Bitmap compression: plain pixels, or packed (10 or 12 bits, high bits first).
 PLAIN, PACKED = 0, 0x100
 
@@ -61,7 +63,8 @@ def read_cine_header(path):
         each pixel's value: 8, 10, 12 or 16), ``packed``, ``bottom_up``,
         ``trigger_frame`` (the first frame's number relative to the trigger),
         ``trigger_time`` (ISO 8601, UTC), ``offsets`` (ndarray of int64: each
-        image's position).
+        image's position), ``frame_times`` (ndarray: each image's time in
+        seconds since the first's, from the file's time block; None without one).
 
     Raises
     ------
@@ -115,13 +118,39 @@ def read_cine_header(path):
     if width < 1 or height == 0 or rate < 1:
         raise InputError(f"{path}: frames of {width}x{height} at {rate} frames/s")
     trigger = datetime.datetime.fromtimestamp(seconds + fraction / 2 ** 32, datetime.timezone.utc)
+    times = _frame_times(path, off_setup + length, off_offsets, count)
     return {"record_rate_hz": float(rate), "width": int(width), "height": abs(int(height)),
             "frames": int(count), "bits": int(real_bits if packing == PACKED else bit_count),
             "packed": packing == PACKED,
             # plain frames are stored bottom row first unless flipped; packed ones the reverse
             "bottom_up": (flip == 0) != (packing == PACKED),
             "trigger_frame": int(first_no), "trigger_time": trigger.isoformat(),
-            "offsets": offsets[:count].copy()}
+            "offsets": offsets[:count].copy(), "frame_times": times}
+
+
+def _frame_times(path, start, end, count):
+    """Each image's time (seconds since the first image's) from the file's
+    time block (tagged block 1002: a TIME64 per image, whole seconds in the
+    high 32 bits, their fraction in the low), or None where it has none. The
+    tagged blocks follow the setup: a 32-bit size (header included), a 16-bit
+    type and a 16-bit flag saying whether another block follows."""
+    try:
+        with open(path, "rb") as fh:
+            while start + 8 <= end:
+                fh.seek(start)
+                size, kind, more = struct.unpack("<IHH", fh.read(8))
+                if size < 8 or start + size > end:
+                    return None
+                if kind == TIME_BLOCK and size - 8 == 8 * count:
+                    stamps = np.frombuffer(fh.read(8 * count), "<u8").astype(np.int64)
+                    # (as 32.32 fixed point, from the first: no float64 rounding of the epoch)
+                    return (stamps - stamps[0]).astype(np.float64) / 2.0 ** 32
+                if kind == RANGE_BLOCK or not more:
+                    return None
+                start += size
+    except (OSError, struct.error):
+        return None
+    return None
 
 
 class CineFrames:

@@ -13,6 +13,7 @@ import numpy as np
 
 from fantrack._atomic import atomic_open
 from fantrack._validation import InputError
+from fantrack.io.calibration import Calibration
 from fantrack.io.export import WRITTEN_KEYS, write_outputs
 from fantrack.io.run_folder import check_same_frames, locked
 from fantrack.io.sources import open_frames
@@ -174,6 +175,7 @@ def write_reviewed(run_dir, info, result, edits, frames):
                       video_fps=info.get("video_fps"), elapsed=info.get("elapsed_s"), extra=extra,
                       pictures="kinematics.png" in listed or "overlay.mp4" in listed,
                       max_gap=info.get("max_gap") or 0,
+                      calibration=Calibration.from_dict(info.get("calibration")),
                       extra_files=("edits.csv",) + tuple(f for f in listed if f == "input.mkv"))
     return read_json(os.path.join(run_dir, "result.json"))
 

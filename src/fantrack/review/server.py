@@ -248,6 +248,8 @@ class _Handler(http.server.BaseHTTPRequestHandler):
                 direction=_field(body, "direction", "forward"),
                 limit=_field(body, "limit", None)).as_dict()},
             "/api/save": lambda: {"job": session.save(_field(body, "version")).as_dict()},
+            "/api/calibrate": lambda: {"job": session.save(
+                _field(body, "version"), calibration=_field(body, "calibration")).as_dict()},
             "/api/cancel": lambda: {"job": session.cancel().as_dict()},
             "/api/start": lambda: {"job": session.start_tracking(
                 _field(body, "points")).as_dict()},

@@ -19,6 +19,7 @@ import threading
 import warnings
 
 from fantrack._validation import InputError
+from fantrack.io.calibration import Calibration
 from fantrack.io.framestore import open_store
 from fantrack.params import Params
 from fantrack.review import files
@@ -28,6 +29,9 @@ from fantrack.review.jobs import JobRunner
 from fantrack.review.placing import StoreSource, inside, placed_points, track_placed
 from fantrack.run import RunOptions
 from fantrack.tracking.retrack import FIELDS, result_from, retrack
+
+#: ``save``'s calibration when it keeps the run's own.
+KEEP = object()
 
 __all__ = ["ReviewSession", "Busy"]
 
@@ -163,8 +167,7 @@ class ReviewSession:
             return self.edits.changes_since(version)
 
     def frame_jpeg(self, index, quality=90):
-        """Frame ``index`` as JPEG bytes (colour as stored), or None where the
-        input has no picture for it."""
+        """Frame ``index`` as JPEG bytes (colour as stored); None where it has no picture."""
         frame = self.store.frame(index, grey=False)
         return None if frame is None else views.jpeg(frame, index, quality)
 
@@ -222,9 +225,9 @@ class ReviewSession:
                     return self.edits.message
             return self._jobs.start(f"re-track {direction}", work)
 
-    def save(self, version):
-        """Start writing the run's files (a Job): points.csv and the other
-        data files, the pictures the run had, edits.csv and result.json."""
+    def save(self, version, calibration=KEEP):
+        """Start writing the run's files (a Job): the data files, the pictures the run had,
+        edits.csv and result.json; a ``calibration`` (a dict; None: pixels) is kept from now on."""
         with self._lock:
             if self.mode != "review":
                 raise InputError("nothing to save yet: track first")
@@ -232,6 +235,8 @@ class ReviewSession:
             self._check_idle()
             npz = os.path.join(self.run_dir, "result.npz")
             files.check_unchanged(npz, self._fingerprint)
+            if calibration is not KEEP:
+                self.info["calibration"] = Calibration.checked(calibration)
             result = result_from(self.arrays, self.result)
             edits = self._earlier_edits + self.edits.unsaved_edits()
             top = self.edits.top_id()
@@ -306,3 +311,4 @@ class ReviewSession:
             self.edits.commit(change)
             warnings.warn(f"restored {len(change.edits)} unsaved edits of an earlier review of "
                           f"{self.run_dir} (undo drops them; save keeps them)", stacklevel=3)
+

@@ -34,6 +34,7 @@ def state(session):
         "message": session.message, "joint_names": list(JOINT_NAMES),
         "statuses": [s.label for s in Status], "files": session.files(),
         "changed": session.edits.last_moved(),
+        "calibration": session.info.get("calibration"),
     }
 
 

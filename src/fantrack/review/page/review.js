@@ -207,6 +207,7 @@ function draw() {
   tracks.forEach((p, j) => drawTrail(p, j));
   tracks.forEach((p, j) => drawPoint(p, j));
   drawLabels();
+  drawCalibration();
 }
 
 function drawLinks() {
@@ -387,6 +388,7 @@ function showState() {
   $("redo").disabled = !st.redo;
   $("redo").title = st.redo ? `redo ${st.redo} (Ctrl+Shift+Z)` : "nothing to redo";
   $("save").textContent = st.dirty ? "save *" : "save";
+  showCalibration();
   if (st.message) say(st.message);
   $("files").innerHTML = "";
   for (const f of st.files) {
@@ -477,6 +479,84 @@ function removePoint() {
   change("/api/remove", { frame, point: tracks[selected].name });
 }
 
+// ------------------------------------------------------------------ calibration
+// A scale bar (two clicks a known length apart), an origin (a click) and an x
+// axis (a drag) on the image; each, once marked, rewrites the run's files with
+// kinematics in mm in the lab frame (the server checks and saves it).
+let calibrating = null, calPoints = [];
+
+function calibration() {
+  return Object.assign({ mm_per_px: null, origin_px: [0, 0], x_axis_deg: 0 },
+                       st.calibration || {});
+}
+
+function startCalibrating(kind) {
+  if (!st || st.mode !== "review") return;
+  calibrating = kind;
+  calPoints = [];
+  say({ bar: "click one end of the bar, then the other",
+        origin: "click the origin",
+        axis: "drag from the origin along the x axis" }[kind]);
+}
+
+function calibrationClick(x, y) {
+  calPoints.push([x, y]);
+  const cal = calibration();
+  if (calibrating === "origin") {
+    cal.origin_px = [x, y];
+  } else if (calPoints.length < 2) {
+    draw();
+    return;
+  } else {
+    const [[x1, y1], [x2, y2]] = calPoints;
+    const px = Math.hypot(x2 - x1, y2 - y1);
+    if (px < 1) { say("the two points must be at least 1 px apart", true); calPoints = []; return; }
+    if (calibrating === "bar") {
+      const mm = +$("bar-mm").value;
+      if (!(mm > 0)) { say("give the bar's length in mm first", true); calPoints = []; return; }
+      cal.mm_per_px = mm / px;
+    } else {
+      cal.x_axis_deg = Math.atan2(y2 - y1, x2 - x1) * 180 / Math.PI;
+    }
+  }
+  calibrating = null;
+  calPoints = [];
+  change("/api/calibrate", { calibration: cal });
+}
+
+function showCalibration() {
+  const c = st && st.calibration;
+  $("calibration-text").textContent = !c ? "pixels, the image's axes"
+    : `${c.mm_per_px ? `${c.mm_per_px.toPrecision(4)} mm/px` : "pixels"}, origin ` +
+      `(${c.origin_px.map((v) => v.toFixed(1)).join(", ")}), x axis ${(+c.x_axis_deg).toFixed(1)}°`;
+}
+
+function drawCalibration() {
+  const c = st.calibration;
+  ctx.lineWidth = 2;
+  ctx.strokeStyle = "#ff0";
+  ctx.fillStyle = "#ff0";
+  for (const [x, y] of calPoints) {
+    const [sx, sy] = toScreen(x, y);
+    ctx.strokeRect(sx - 4, sy - 4, 8, 8);
+  }
+  if (!c) return;
+  const [ox, oy] = toScreen(...c.origin_px), a = c.x_axis_deg * Math.PI / 180;
+  const ends = [[Math.cos(a), Math.sin(a), "x"], [Math.sin(a), -Math.cos(a), "y"]];
+  for (const [dx, dy, name] of ends) {
+    ctx.beginPath();
+    ctx.moveTo(ox, oy);
+    ctx.lineTo(ox + 40 * dx, oy + 40 * dy);
+    ctx.stroke();
+    ctx.fillText(name, ox + 46 * dx - 3, oy + 46 * dy + 4);
+  }
+}
+
+$("cal-bar").onclick = () => startCalibrating("bar");
+$("cal-origin").onclick = () => startCalibrating("origin");
+$("cal-axis").onclick = () => startCalibrating("axis");
+$("cal-clear").onclick = () => change("/api/calibrate", { calibration: null });
+
 // ------------------------------------------------------------------ playing
 // Frames follow each other at the chosen rate, each once its picture has come
 // (a slow server plays slower, never skipping); any other action pauses.
@@ -532,7 +612,8 @@ document.addEventListener("keydown", (e) => {
   let done = true;
   if (k === " ") { if (playing === null) play(); else pause(); e.preventDefault(); return; }
   pause();
-  if (k === "ArrowRight") goTo(frame + (e.shiftKey ? 10 : 1));
+  if (k === "Escape" && calibrating) { calibrating = null; calPoints = []; say(""); draw(); }
+  else if (k === "ArrowRight") goTo(frame + (e.shiftKey ? 10 : 1));
   else if (k === "ArrowLeft") goTo(frame - (e.shiftKey ? 10 : 1));
   else if (k === "Home") goTo(0);
   else if (k === "End") goTo(st.n_frames - 1);
@@ -578,6 +659,11 @@ canvas.addEventListener("mousedown", (e) => {
   if (!st) return;
   pause();
   const [sx, sy] = eventXY(e);
+  if (calibrating && e.button === 0) {
+    calibrationClick(...toImage(sx, sy));
+    e.preventDefault();
+    return;
+  }
   const j = e.button === 0 ? nearest(sx, sy) : null;
   if (j !== null && st.mode === "review") {
     selected = j;
@@ -607,6 +693,11 @@ window.addEventListener("mousemove", (e) => {
 });
 
 window.addEventListener("mouseup", (e) => {
+  if (calibrating === "axis" && calPoints.length === 1) {
+    const [sx, sy] = eventXY(e);
+    calibrationClick(...toImage(sx, sy));
+    return;
+  }
   if (!drag) return;
   const d = drag;
   drag = null;
