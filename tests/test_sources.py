@@ -294,3 +294,32 @@ def test_frames_decoded_damaged_are_gaps_and_those_after_them_are_doubted(damage
     marked = flagged(result.status, result.confidence, result.points)
     shown = result.status[gaps + suspect] != Status.OUT_OF_FRAME
     assert marked[gaps + suspect][shown].all()
+
+
+def test_a_gap_in_the_timestamps_alone_doubts_no_frame(tmp_path):
+    """A recording that skipped frames (timestamps 10 and 11 absent, every
+    packet whole) has a gap there, and no frame after it is taken for one
+    decoded from damage."""
+    import av
+    from fractions import Fraction
+    path = tmp_path / "skipped.mp4"
+    frames = _numbered_frames()
+    with av.open(str(path), "w") as container:
+        stream = container.add_stream("libx264", rate=25)
+        stream.height, stream.width = frames[0].shape
+        stream.pix_fmt = "yuv420p"
+        stream.codec_context.time_base = Fraction(1, 25)
+        for t, f in enumerate(frames):
+            if t in (10, 11):
+                continue
+            frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(f), format="gray")
+            frame.pts = t
+            for packet in stream.encode(frame):
+                container.mux(packet)
+        for packet in stream.encode():
+            container.mux(packet)
+    source = open_frames(path)
+    with pytest.warns(UserWarning, match="could not be decoded"):
+        got = list(source.grey_frames())
+    assert source.damage.suspect == [] and source.damage.corrupt == []
+    assert 10 in [t for t, f in enumerate(got) if f is None]      # the gap is there

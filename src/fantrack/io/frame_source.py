@@ -41,7 +41,8 @@ class Damage:
         from both neighbours as no motion does (``fantrack.io.glitches``):
         gaps (None in their place), as the missing ones.
     suspect : list of int
-        Frames decoded from a damaged or missing frame before the next key
+        Frames decoded after a packet that could not be decoded or a corrupt
+        frame, before the next key
         frame: tracked, their points' confidence lowered (``SUSPECT_CONFIDENCE``).
 
     Examples

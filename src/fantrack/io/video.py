@@ -102,13 +102,18 @@ def _decoded(container, stream, damage, grey, by_position=None):
     with ``by_position``, its packet's byte position); None for each index a
     damaged packet left without a frame. Records in ``damage`` what was
     missing and where decoding stopped early."""
-    position, tainted = 0, False
-    for index, frame in indexed_frames(container, stream, by_position):
+    position, tainted, failed = 0, False, []
+    for index, frame in indexed_frames(container, stream, by_position, failed):
         if index < position:            # a repeated or reordered timestamp: keep order
             index = position
+        if failed:
+            # Packets that could not be decoded: the frames after them may be
+            # predicted from what they held. (A gap in the timestamps alone, as
+            # a variable-rate recording has, is no damage.)
+            tainted = True
+            failed.clear()
         for gap in range(position, index):
             damage.missing.append(gap)
-            tainted = True              # later frames may be predicted from it
             yield None
         damage.decoded += 1
         position = index + 1
@@ -126,11 +131,12 @@ def _decoded(container, stream, damage, grey, by_position=None):
         damage.ended_at = position
 
 
-def indexed_frames(container, stream, by_position=None):
+def indexed_frames(container, stream, by_position=None, failed=None):
     """``(index, frame)`` for each frame the stream decodes from where the
     container stands, the index from the frame's timestamp (or, with
     ``by_position``, its packet's byte position); None as the index where
-    neither tells. Damaged packets are skipped; a damaged container ends it."""
+    neither tells. Damaged packets are skipped (their positions appended to
+    the list ``failed``, where given); a damaged container ends it."""
     packets = container.demux(stream)
     index_of = timestamp_indexer(stream)
     counted = -1
@@ -145,6 +151,8 @@ def indexed_frames(container, stream, by_position=None):
         try:
             frames = packet.decode()
         except av.error.FFmpegError:
+            if failed is not None:
+                failed.append(packet.pos)
             continue                        # its frames are missing: the next timestamp says
         for frame in frames:
             index = known if known is not None else index_of(frame.pts)
