@@ -42,8 +42,8 @@ class Damage:
         gaps (None in their place), as the missing ones.
     suspect : list of int
         Frames decoded after a packet that could not be decoded or a corrupt
-        frame, before the next key
-        frame: tracked, their points' confidence lowered (``SUSPECT_CONFIDENCE``).
+        frame, before the next key frame: tracked, their points' confidence
+        lowered (``SUSPECT_CONFIDENCE``).
 
     Examples
     --------
