@@ -325,3 +325,20 @@ def test_a_cine_files_own_frame_times_drive_the_kinematics(tmp_path, runner):
                  str(tmp_path / "even"), "--quiet", "--no-pictures", "--fps", "20000"]) == 0
     rows = list(csv.DictReader(open(tmp_path / "even" / "kinematics.csv")))
     assert np.allclose([float(r["time[s]"]) for r in rows], np.arange(10) / 20000.0)
+
+
+def test_the_nwb_file_carries_a_cine_files_own_frame_times(tmp_path, runner):
+    from optional import needed
+    NWBHDF5IO = needed("pynwb").NWBHDF5IO
+    needed("ndx_pose")
+    seq, _ = runner
+    times = np.arange(10) / 20000.0
+    times[5:] += 0.5 / 20000.0
+    path = write_cine(tmp_path / "run.cine", seq.frames, 8, times=times)
+    write_points_json(tmp_path / "run.json", seq.points[:1], seq.names)
+    out = tmp_path / "out"
+    assert main(["track", str(path), "--init", str(tmp_path / "run.json"), "--out", str(out),
+                 "--quiet", "--no-pictures"]) == 0
+    with NWBHDF5IO(str(out / "points.nwb"), "r") as io:
+        series = io.read().processing["behavior"]["PoseEstimation"].pose_estimation_series
+        assert np.allclose(series["head"].timestamps[:], times, atol=1e-9)

@@ -130,12 +130,13 @@ def write_sleap_analysis_h5(path, result, video_path=""):
             f.create_dataset("provenance", data=json.dumps({"software": "fantrack"}))
 
 
-def write_nwb(path, result, source="", fps=None, links=()):
+def write_nwb(path, result, source="", fps=None, links=(), times=None):
     """NWB with ndx-pose: a ``behavior`` processing module holding a Skeleton
     (the points, and ``links`` as its edges) and a PoseEstimation of one
     PoseEstimationSeries per point: (T, 2) positions in pixels, the confidence
     as its confidence, sampled at ``fps`` (1 when the rate is unknown, so
-    that time is the frame index; the series' comments say so).
+    that time is the frame index; the series' comments say so), or at the
+    frames' own ``times`` (seconds, a camera file's) where given.
 
     Examples
     --------
@@ -167,14 +168,17 @@ def write_nwb(path, result, source="", fps=None, links=()):
     skeleton = Skeleton(name="fantrack", nodes=names, edges=edges)
     behavior.add(Skeletons(skeletons=[skeleton]))
     scores = _scores(result)
-    rate = float(fps) if fps else 1.0
+    if times is not None:           # the camera's own time of each frame
+        timing = {"timestamps": np.asarray(times, dtype=np.float64)[:result.n_frames]}
+    else:
+        timing = {"rate": float(fps) if fps else 1.0, "starting_time": 0.0}
     series = [PoseEstimationSeries(
         name=name, description=f"{name}, tracked by fantrack", data=result.points[:, j],
         unit="pixels", reference_frame="(0, 0) is the centre of the top-left pixel, y down",
         confidence=scores[:, j],
         confidence_definition="fantrack's estimate that the point lies within 4 px of the truth",
-        rate=rate, starting_time=0.0,
-        comments="" if fps else "the frame rate was not known: time is the frame index")
+        comments="" if fps or times is not None else
+        "the frame rate was not known: time is the frame index", **timing)
         for j, name in enumerate(names)]
     estimation = PoseEstimation(
         name="PoseEstimation", pose_estimation_series=series,

@@ -314,7 +314,7 @@ def _write_data_files(out_dir, result, table, meta, video, fps):
     result.save(path("result.npz"), **meta)
     write_dlc_csv(path("points_dlc.csv"), result)
     written = [path("points.csv"), path("result.npz"), path("points_dlc.csv")]
-    more, not_written = _write_ecosystem_files(out_dir, result, video, fps)
+    more, not_written = _write_ecosystem_files(out_dir, result, video, fps, table)
     write_kinematics_csv(path("kinematics.csv"), table)
     return written + more + [path("kinematics.csv")], not_written
 
@@ -336,15 +336,18 @@ def _mark_rewriting(result_json, earlier):
         json.dump(info, fh, indent=2)
 
 
-def _write_ecosystem_files(out_dir, result, video, fps):
+def _write_ecosystem_files(out_dir, result, video, fps, table):
     """The DLC HDF5, SLEAP analysis and NWB files whose libraries are
-    installed; returns their paths and, for the others, why not."""
+    installed (the NWB file timed as ``table``, the kinematics, are); returns
+    their paths and, for the others, why not."""
+    times = table.time if table.own_times else None
     written, not_written = [], {}
     for name, write in (("points_dlc.h5", lambda p: ecosystem.write_dlc_h5(p, result)),
                         ("points.analysis.h5",
                          lambda p: ecosystem.write_sleap_analysis_h5(p, result, video)),
                         ("points.nwb", lambda p: ecosystem.write_nwb(
-                            p, result, video, fps, result.params.links))):
+                            p, result, video, fps, result.params.links,
+                            times=times))):
         missing = ecosystem.missing_libraries(name)
         if missing:
             not_written[name] = (f"needs {', '.join(missing)}: pip install "

@@ -24,7 +24,8 @@ class KinematicsTable:
     position (not tracked, lost, out of frame, or only predicted) or a
     neighbouring frame is missing, unless a short gap was filled
     (``interpolated``, (T, J) bool). ``cutoff`` is the low-pass cut-off used
-    (Hz), chosen by residual analysis where ``cutoff_chosen``.
+    (Hz), chosen by residual analysis where ``cutoff_chosen``; ``own_times``
+    where ``time`` is the frames' own (a camera file's), not the rate's.
 
     Examples
     --------
@@ -51,6 +52,7 @@ class KinematicsTable:
     interpolated: np.ndarray = None
     cutoff_chosen: bool = False
     position_unit: str = "px"
+    own_times: bool = False
 
 
 def measured_positions(result):
@@ -135,7 +137,8 @@ def kinematics_table(result, fps=None, scale=None, cutoff=None, max_gap=0, calib
         acceleration_vector=acc, acceleration=np.hypot(acc[..., 0], acc[..., 1]),
         speed_unit=units[0], acceleration_unit=units[1], angles=angles, cutoff=cutoff,
         interpolated=interpolated, cutoff_chosen=chosen,
-        position_unit=calibration.unit if calibration is not None else "px")
+        position_unit=calibration.unit if calibration is not None else "px",
+        own_times=times is not None)
 
 
 def write_kinematics_csv(path, table):
