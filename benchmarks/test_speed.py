@@ -288,6 +288,53 @@ def test_tracker_box_predict(benchmark, runner300):
                        rounds=3, iterations=1)
 
 
+# ------------------------------------------------------------ points lost
+@pytest.fixture(scope="module")
+def runner_one_lost():
+    """A 300-frame runner in which one joint of seven (the shoulder) is lost
+    from the start for 99% of the run: 14% of the point-frames lost."""
+    from fantrack import synthetic
+    import suite
+    seq = synthetic.runner(**dict(suite.CONDITIONS["plain"], length=300, seed=12))
+    return list(seq.frames), seq.points
+
+
+@pytest.mark.parametrize("tracker", ["fantrack", "klt", "box"])
+def test_tracker_with_a_point_lost(benchmark, runner_one_lost, tracker):
+    frames, truth = runner_one_lost
+    benchmark.group = "tracker 7 joints x 300, one lost"
+    benchmark.extra_info.update(role="ours" if tracker == "fantrack" else "peer",
+                                point_frames=_pf(frames, truth))
+    run = {"fantrack": lambda: fantrack.track(frames, truth[:3]),
+           "klt": lambda: peers.klt(frames, truth[:3]),
+           "box": lambda: peers.box_tracker(frames, truth[:3], 12, fantrack.Params().u, True)}
+    benchmark.pedantic(run[tracker], rounds=3, iterations=1)
+
+
+def _quarter_lost(n_frames=40, n_points=200):
+    """The scaling scene's texture with 200 points, a quarter of them on a
+    strip that turns flat grey after frame 3 (lost there for good)."""
+    frames = [f.copy() for f in _texture_sequence(n_frames)]
+    side = int(np.ceil(np.sqrt(n_points)))
+    g = np.linspace(60, 440, side)
+    pts = np.array([(x, y) for y in g for x in g][:n_points])
+    strip = pts[:, 1] >= np.quantile(pts[:, 1], 0.75)          # the bottom quarter's rows
+    top = int(pts[strip, 1].min()) - 12
+    for f in frames[4:]:
+        f[top:] = 128
+    return frames, np.stack([pts + (3.0 * t, 0.0) for t in range(3)]), int(strip.sum())
+
+
+@pytest.mark.parametrize("tracker", ["fantrack", "klt"])
+def test_scaling_200_points_a_quarter_lost(benchmark, tracker):
+    frames, init, lost = _quarter_lost()
+    benchmark.group = "scaling: 200 points, a quarter lost"
+    benchmark.extra_info.update(role="ours" if tracker == "fantrack" else "peer",
+                                point_frames=37 * init.shape[1], lost_points=lost)
+    run = fantrack.track if tracker == "fantrack" else peers.klt
+    benchmark.pedantic(run, args=(frames, init), rounds=2, iterations=1)
+
+
 # -------------------------------------------------------------- end to end
 @pytest.fixture(scope="module")
 def runner_video(tmp_path_factory, runner300):
