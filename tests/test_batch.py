@@ -252,8 +252,14 @@ def _wait_for(condition, timeout=60.0):
 
 
 def _tracking_started(out, names):
-    return all(any(p.name.startswith(".frames-") for p in (out / n).glob(".*"))
-               for n in names if (out / n).is_dir()) and all((out / n).is_dir() for n in names)
+    """Whether each input has frames tracked (its streamed frames folder holds a file)."""
+    def streamed(name):
+        return any(any(f.is_file() for f in folder.iterdir())
+                   for folder in (out / name).glob(".frames-*") if folder.is_dir())
+    try:
+        return all((out / n).is_dir() and streamed(n) for n in names)
+    except OSError:             # a folder that went meanwhile: not yet
+        return False
 
 
 @pytest.mark.skipif(not hasattr(os, "killpg"), reason="process groups")
