@@ -243,8 +243,14 @@ class Recovery:
             self.went(j, frames.index)
             record.set_point(j, Status.OUT_OF_FRAME)
             return
-        taken, match = self._reacquire_near(j, m, frames, record,
-                                            LOST_BOX * p.reacquire_radius)
+        taken = match = None
+        # The wide search, the costly part, at frames 0, 1, 3, 7, ... of a
+        # stretch without a match, and whenever a person is to be asked (the
+        # question offers what it found).
+        k = int(self._points.n_predicted[j])
+        if k & (k + 1) == 0 or (self.on_lost is not None and self.asking.may_ask(j, frames.index)):
+            taken, match = self._reacquire_near(j, m, frames, record,
+                                                LOST_BOX * p.reacquire_radius)
         if taken:
             return
         if self.on_lost is not None and not self.asking.may_ask(j, frames.index):
