@@ -13,7 +13,6 @@ import xml.etree.ElementTree as ElementTree
 import numpy as np
 
 from fantrack._validation import InputError
-from fantrack.io.frame_source import FrameSource
 
 __all__ = ["PhotronFrames", "read_cih", "unpack_12bit", "read_at"]
 
