@@ -252,9 +252,10 @@ def _wait_for(condition, timeout=60.0):
 
 
 def _tracking_started(out, names):
-    """Whether each input has frames tracked (its streamed frames folder holds a file)."""
+    """Whether each input has frames tracked: its streamed frames' files (made
+    empty when the run starts) hold some."""
     def streamed(name):
-        return any(any(f.is_file() for f in folder.iterdir())
+        return any(any(f.is_file() and f.stat().st_size > 0 for f in folder.iterdir())
                    for folder in (out / name).glob(".frames-*") if folder.is_dir())
     try:
         return all((out / n).is_dir() and streamed(n) for n in names)
@@ -270,8 +271,10 @@ def test_ctrl_c_stops_the_batch_without_starting_another_input(slow_clips, tmp_p
     assert _wait_for(lambda: _tracking_started(out, ["in0", "in1"])), proc.stderr
     os.killpg(proc.pid, signal.SIGINT)                    # Ctrl-C reaches the whole group
     proc.wait(timeout=60)
+    err = proc.stderr.read()
     assert not (out / "in2").exists() and not (out / "in3").exists()
     for name in ("in0", "in1"):                            # the inputs in hand kept their frames
+        assert (out / name / "result.json").exists(), err
         info = json.loads((out / name / "result.json").read_text())
         assert info["complete"] is False and 0 < info["frames_done"] < 4500
 
