@@ -75,6 +75,8 @@ def test_the_closing_lines_name_what_was_not_written(clip, tmp_path, monkeypatch
                  "--out", str(tmp_path / "out"), "--no-pictures"]) == 0
     text = capsys.readouterr().out
     assert 'not written: points.nwb: needs pynwb: pip install "fantrack[nwb]"' in text
+    assert main(["demo", "--frames", "5", "--out", str(tmp_path / "demo"), "--no-pictures"]) == 0
+    assert 'not written: points.nwb: needs pynwb' in capsys.readouterr().out
 
 
 def _track(d, out, init="run.json", *more):

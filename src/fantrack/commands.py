@@ -8,8 +8,8 @@ import time
 
 from fantrack import synthetic
 from fantrack.io.calibration import Calibration
-from fantrack.io.export import (OVERLAY_MAX_FPS, prepare_out_dir, write_frame_pictures,
-                                write_lossless_video, write_outputs)
+from fantrack.io.export import (OVERLAY_MAX_FPS, not_written, prepare_out_dir,
+                                write_frame_pictures, write_lossless_video, write_outputs)
 from fantrack.io.figures import save_kinematics_png
 from fantrack.io.kinematics_table import kinematics_table, write_kinematics_csv
 from fantrack.io.run_folder import check_same_frames, locked
@@ -62,6 +62,8 @@ def _demo(args):
         print(f"tracking took {elapsed:.2f} s, {elapsed / n_pf * 1e6:.0f} us per point-frame")
         print(flag_summary(result.status, result.confidence, result.points, args.out))
         print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {args.out}")
+        for name, why in not_written(args.out).items():
+            print(f"not written: {name}: {why}")
     return 0
 
 

@@ -8,7 +8,6 @@ frames it tracked, marked ``"complete": false``.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import os
 import shutil
@@ -20,7 +19,8 @@ import numpy as np
 
 from fantrack._validation import InputError, InputTypeError
 from fantrack.io.calibration import Calibration
-from fantrack.io.export import STORE_PREFIX, check_output_options, prepare_out_dir, write_outputs
+from fantrack.io.export import (STORE_PREFIX, check_output_options, not_written,
+                                prepare_out_dir, write_outputs)
 from fantrack.io.frame_source import SUSPECT_CONFIDENCE
 from fantrack.io.pointfiles import read_groups, read_links, read_points
 from fantrack.io.run_folder import frames_record, locked, made_from
@@ -344,18 +344,9 @@ def _track_unlocked(out, source, start_points, *, names, params, options, fps, v
         print(flag_summary(result.status, result.confidence, result.points, out))
         print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {out} in "
               f"{time.perf_counter() - writing:.1f} s")
-        for name, why in _not_written(out).items():
+        for name, why in not_written(out).items():
             print(f"not written: {name}: {why}")
     return result, written
-
-
-def _not_written(out):
-    """The files result.json says were not written, and why."""
-    try:
-        with open(os.path.join(out, "result.json")) as fh:
-            return dict(json.load(fh).get("not_written") or {})
-    except (OSError, ValueError, TypeError):
-        return {}
 
 
 def _first_kept(frames, first):

@@ -18,7 +18,7 @@ from fantrack.io.overlay import write_overlay
 from fantrack.io.kinematics_table import kinematics_table, write_kinematics_csv
 from fantrack.status import Status
 
-__all__ = ["write_frame_pictures", "write_outputs", "check_output_options",
+__all__ = ["write_frame_pictures", "write_outputs", "check_output_options", "not_written",
            "prepare_out_dir", "OUTPUT_FILES", "WRITTEN_KEYS", "OVERLAY_MAX_FPS", "STORE_PREFIX"]
 
 #: Every file a run may write into its output folder.
@@ -388,6 +388,23 @@ def _remove_stale(out_dir, names, video):
             os.unlink(path)
         except FileNotFoundError:
             pass
+
+
+def not_written(out_dir):
+    """The files the result.json in ``out_dir`` says were not written, and
+    why (a name -> reason dict; empty when there is none).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> not_written(tempfile.mkdtemp())
+    {}
+    """
+    try:
+        with open(os.path.join(out_dir, "result.json")) as fh:
+            return dict(json.load(fh).get("not_written") or {})
+    except (OSError, ValueError, TypeError, AttributeError):
+        return {}
 
 
 def _files_of_earlier_run(result_json):
