@@ -8,8 +8,9 @@ import time
 
 from fantrack import synthetic
 from fantrack.io.calibration import Calibration
-from fantrack.io.export import (OVERLAY_MAX_FPS, not_written, prepare_out_dir,
-                                write_frame_pictures, write_lossless_video, write_outputs)
+from fantrack.io.export import (OVERLAY_MAX_FPS, frame_times, not_written, prepare_out_dir,
+                                run_record, write_frame_pictures, write_lossless_video,
+                                write_outputs)
 from fantrack.io.figures import save_kinematics_png
 from fantrack.io.kinematics_table import kinematics_table, write_kinematics_csv
 from fantrack.io.run_folder import check_same_frames, locked
@@ -152,22 +153,21 @@ def plot(args) -> int:
     out = args.out or os.path.dirname(os.path.abspath(path))
     fps = meta.get("fps")
     _check_outputs(fps, args, rate_from="the saved result")
+    # The run's result.json, where it has one: its frame times, the frames it saw.
+    info = run_record(os.path.dirname(os.path.abspath(path)))
     with locked(prepare_out_dir(out, clean=False)):
-        return _plot(args, result, meta, prepare_out_dir(out), fps)
+        return _plot(args, result, meta, info, prepare_out_dir(out), fps)
 
 
-def _plot(args, result, meta, out, fps):
+def _plot(args, result, meta, info, out, fps):
     calibration = calibration_of(args)
     if calibration is None and args.scale is None:     # the run's own, where it has one
         calibration = Calibration.from_dict(meta.get("calibration"))
     scale = args.scale if args.scale is not None else (
         meta.get("scale_m_per_px") if calibration is None else None)
     cutoff = args.cutoff if args.cutoff is not None else meta.get("cutoff_hz")
-    times = _run_info(args.result).get("frame_times_s")
     table = kinematics_table(result, fps=fps, scale=scale, cutoff=cutoff, max_gap=args.max_gap,
-                             calibration=calibration,
-                             times=times if fps and times and len(times) >= result.n_frames
-                             else None)
+                             calibration=calibration, times=frame_times(info, result, fps))
     write_kinematics_csv(os.path.join(out, "kinematics.csv"), table)
     written = ["kinematics.csv"]
     if not args.no_pictures:
@@ -175,20 +175,9 @@ def _plot(args, result, meta, out, fps):
         written.append("kinematics.png")
         if args.video:
             source = open_frames(args.video, max_frames=result.n_frames)
-            check_same_frames(_run_info(args.result), source)
+            check_same_frames(info, source)
             write_frame_pictures(out, result, source, min(fps or 25.0, OVERLAY_MAX_FPS))
             written += ["overlay.mp4", "trajectories.png"]
     print(f"wrote {', '.join(written)} to {out}")
     return 0
 
-
-def _run_info(result_path):
-    """The result.json beside a result.npz (or in a run folder); {} when none is there."""
-    import json
-    folder = result_path if os.path.isdir(result_path) else os.path.dirname(result_path)
-    try:
-        with open(os.path.join(folder, "result.json")) as fh:
-            info = json.load(fh)
-    except (OSError, ValueError):
-        return {}
-    return info if isinstance(info, dict) else {}

@@ -19,6 +19,7 @@ from fantrack.io.kinematics_table import kinematics_table, write_kinematics_csv
 from fantrack.status import Status
 
 __all__ = ["write_frame_pictures", "write_outputs", "check_output_options", "not_written",
+           "run_record", "frame_times",
            "prepare_out_dir", "OUTPUT_FILES", "WRITTEN_KEYS", "OVERLAY_MAX_FPS", "STORE_PREFIX"]
 
 #: Every file a run may write into its output folder.
@@ -257,9 +258,9 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
     check_output_options(fps, scale, cutoff, max_gap)
     out_dir = prepare_out_dir(out_dir)
     path = lambda name: os.path.join(out_dir, name)
-    earlier = _files_of_earlier_run(path("result.json"))
+    earlier = _files_of_earlier_run(out_dir)
     table = kinematics_table(result, fps=fps, scale=scale, cutoff=cutoff, max_gap=max_gap,
-                             calibration=calibration, times=_frame_times(extra, result, fps))
+                             calibration=calibration, times=frame_times(extra, result, fps))
     meta = {"input": source, "fps": fps, "scale_m_per_px": scale,
             "calibration": None if calibration is None else calibration.as_dict(),
             "cutoff_hz": table.cutoff,
@@ -272,7 +273,7 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
         with uninterrupted():
             # From here until the last result.json the folder is marked as being
             # rewritten: never an earlier run's record beside this run's files.
-            _mark_rewriting(path("result.json"), earlier)
+            _mark_rewriting(out_dir, earlier)
             written, not_written = _write_data_files(out_dir, result, table, meta, video, fps)
         if pictures:
             save_kinematics_png(path("kinematics.png"), table)
@@ -297,10 +298,22 @@ def write_outputs(out_dir, result, frames, *, source, fps=None, scale=None, cuto
     return written
 
 
-def _frame_times(extra, result, fps):
-    """The frames' own times a run keeps (``frame_times_s``: a camera file's),
-    where they cover its frames and a rate is known; else None."""
-    times = (extra or {}).get("frame_times_s")
+def frame_times(record, result, fps):
+    """The frames' own times a run keeps (``frame_times_s`` of its result.json
+    ``record``: a camera file's), where they cover ``result``'s frames and a
+    rate is known; else None.
+
+    Examples
+    --------
+    >>> from fantrack import Params, Result
+    >>> r = Result(np.zeros((3, 1, 2)), np.zeros((3, 1), np.int8), np.ones((3, 1)),
+    ...            np.ones((3, 1)), ("p0",), Params())
+    >>> frame_times({"frame_times_s": [0.0, 0.1, 0.25, 0.3]}, r, 10.0).tolist()
+    [0.0, 0.1, 0.25]
+    >>> frame_times({"frame_times_s": [0.0, 0.1]}, r, 10.0) is None     # too few
+    True
+    """
+    times = (record or {}).get("frame_times_s")
     if fps is None or not isinstance(times, list) or len(times) < result.n_frames:
         return None
     return np.asarray(times[:result.n_frames], dtype=np.float64)
@@ -319,20 +332,16 @@ def _write_data_files(out_dir, result, table, meta, video, fps):
     return written + more + [path("kinematics.csv")], not_written
 
 
-def _mark_rewriting(result_json, earlier):
+def _mark_rewriting(out_dir, earlier):
     """Mark the run in a folder as incomplete before its files are replaced
     (a result.json that says so and lists every file of the earlier run, for
     the next run to remove); nothing when the folder holds no run."""
-    try:
-        with open(result_json) as fh:
-            info = json.load(fh)
-    except (OSError, ValueError):
-        return
-    if not isinstance(info, dict):
+    info = run_record(out_dir)
+    if not info:
         return
     info.update(complete=False, stopped_by="stopped while a new run's files were written",
                 files=sorted(earlier))
-    with atomic_open(result_json, "w") as fh:
+    with atomic_open(os.path.join(out_dir, "result.json"), "w") as fh:
         json.dump(info, fh, indent=2)
 
 
@@ -390,6 +399,24 @@ def _remove_stale(out_dir, names, video):
             pass
 
 
+def run_record(out_dir):
+    """The result.json of the run in ``out_dir`` as a dict; {} where there is
+    none or it cannot be read (a folder without a run, or a damaged record).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> run_record(tempfile.mkdtemp())
+    {}
+    """
+    try:
+        with open(os.path.join(out_dir, "result.json")) as fh:
+            info = json.load(fh)
+    except (OSError, ValueError):
+        return {}
+    return info if isinstance(info, dict) else {}
+
+
 def not_written(out_dir):
     """The files the result.json in ``out_dir`` says were not written, and
     why (a name -> reason dict; empty when there is none).
@@ -400,19 +427,14 @@ def not_written(out_dir):
     >>> not_written(tempfile.mkdtemp())
     {}
     """
-    try:
-        with open(os.path.join(out_dir, "result.json")) as fh:
-            return dict(json.load(fh).get("not_written") or {})
-    except (OSError, ValueError, TypeError, AttributeError):
-        return {}
+    reasons = run_record(out_dir).get("not_written")
+    return dict(reasons) if isinstance(reasons, dict) else {}
 
 
-def _files_of_earlier_run(result_json):
+def _files_of_earlier_run(out_dir):
     """fantrack's own outputs that an earlier run's result.json lists."""
-    try:
-        with open(result_json) as fh:
-            files = json.load(fh).get("files", [])
-    except (OSError, ValueError, AttributeError):
+    files = run_record(out_dir).get("files", [])
+    if not isinstance(files, list):
         return set()
     return {f for f in files if isinstance(f, str) and f in OUTPUT_FILES}
 

@@ -70,8 +70,8 @@ class Damage:
                        f"({_shown(self.suspect)}); their points' confidence is lowered so "
                        f"that review shows them")
         if self.missing:
-            shown = ", ".join(map(str, self.missing[:10])) + (" ..." if len(self.missing) > 10 else "")
-            out.append(f"{what}: {len(self.missing)} frame(s) could not be decoded ({shown}); "
+            out.append(f"{what}: {len(self.missing)} frame(s) could not be decoded "
+                       f"({_shown(self.missing)}); "
                        f"they are gaps at their own indices, later frames keep theirs")
         if self.ended_at is not None and (max_frames is None or self.ended_at < max_frames):
             short = self.expected - self.ended_at
