@@ -19,9 +19,9 @@ import struct
 import numpy as np
 
 from fantrack._validation import InputError
-from fantrack.io.photron import read_at, unpack_12bit
+from fantrack.io.packed import read_at, unpack_10bit, unpack_12bit
 
-__all__ = ["CineFrames", "read_cine_header", "unpack_10bit"]
+__all__ = ["CineFrames", "read_cine_header"]
 
 #: Offsets within the camera setup of the fields read.
 SETUP_MARK, SETUP_FLIP, SETUP_RATE, SETUP_REAL_BITS = 140, 760, 768, 896
@@ -31,26 +31,6 @@ SETUP_LENGTH = 0x163C
 TIME_BLOCK, RANGE_BLOCK = 1002, 1004
 #: Bitmap compression: plain pixels, or packed (10 or 12 bits, high bits first).
 PLAIN, PACKED = 0, 0x100
-
-
-def unpack_10bit(packed, count):
-    """``count`` 10-bit values from ``packed`` bytes (five bytes, four values,
-    high bits first) as uint16.
-
-    Examples
-    --------
-    >>> bits = "1111111111" "0000000001" "1000000000" "0101010101"
-    >>> data = np.array([int(bits[i:i + 8], 2) for i in range(0, 40, 8)], np.uint8)
-    >>> unpack_10bit(data, 4).tolist()
-    [1023, 1, 512, 341]
-    """
-    b = np.asarray(packed, np.uint8)[: (count + 3) // 4 * 5].reshape(-1, 5).astype(np.uint16)
-    out = np.empty((len(b), 4), np.uint16)
-    out[:, 0] = (b[:, 0] << 2) | (b[:, 1] >> 6)
-    out[:, 1] = ((b[:, 1] & 0x3F) << 4) | (b[:, 2] >> 4)
-    out[:, 2] = ((b[:, 2] & 0x0F) << 6) | (b[:, 3] >> 2)
-    out[:, 3] = ((b[:, 3] & 0x03) << 8) | b[:, 4]
-    return out.reshape(-1)[:count]
 
 
 def read_cine_header(path):

@@ -13,8 +13,9 @@ import xml.etree.ElementTree as ElementTree
 import numpy as np
 
 from fantrack._validation import InputError
+from fantrack.io.packed import read_at, unpack_12bit
 
-__all__ = ["PhotronFrames", "read_cih", "unpack_12bit", "read_at"]
+__all__ = ["PhotronFrames", "read_cih"]
 
 #: The pixel layouts of an MRAW file this reader takes (Color Bit).
 BITS = (8, 12, 16)
@@ -131,22 +132,6 @@ def _cihx_entries(path):
     return entries
 
 
-def unpack_12bit(packed, count):
-    """``count`` 12-bit values from ``packed`` bytes (three bytes, two values,
-    the first value's high bits first, as Photron stores them) as uint16.
-
-    Examples
-    --------
-    >>> unpack_12bit(np.array([0xAB, 0xCD, 0xEF], np.uint8), 2).tolist() == [0xABC, 0xDEF]
-    True
-    """
-    triples = np.asarray(packed, np.uint8)[: count // 2 * 3].reshape(-1, 3).astype(np.uint16)
-    out = np.empty((len(triples), 2), np.uint16)
-    out[:, 0] = (triples[:, 0] << 4) | (triples[:, 1] >> 4)
-    out[:, 1] = ((triples[:, 1] & 0x0F) << 8) | triples[:, 2]
-    return out.reshape(-1)[:count]
-
-
 class PhotronFrames:
     """The frames of a ``.cih``/``.cihx`` header's ``.mraw`` by index (uint8,
     or uint16 for 12 and 16 bits), each read from the file when asked for;
@@ -205,24 +190,3 @@ class PhotronFrames:
 
     def close(self):
         self._file.close()
-
-
-def read_at(file, offset, size):
-    """``size`` bytes of an open binary ``file`` from ``offset`` as a new uint8
-    array, read straight into it (positional: safe from several threads);
-    InputError where the file ends first.
-
-    Examples
-    --------
-    >>> import tempfile
-    >>> with tempfile.TemporaryFile() as fh:
-    ...     _ = fh.write(bytes(range(10))); fh.flush()
-    ...     read_at(fh, 3, 4).tolist()
-    [3, 4, 5, 6]
-    """
-    out = np.empty(size, np.uint8)
-    got = os.preadv(file.fileno(), [out], offset)
-    if got < size:
-        raise InputError(f"{file.name}: ends at byte {offset + got}, inside a frame "
-                         f"({size} bytes from {offset}): cut short?")
-    return out
