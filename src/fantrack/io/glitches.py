@@ -43,27 +43,31 @@ def without_glitches(frames, found):
     (1, [6])
     """
     recent = collections.deque(maxlen=RECENT)
-    held = []                         # (index, frame, its small copy) waiting for a neighbour
+    # Frames waiting for a neighbour: [index, frame, its small copy, its change
+    # from the frame before (None where either has no picture)]; each change
+    # between neighbours is measured once.
+    held = []
     for index, frame in enumerate(frames):
-        small = None
+        small = into = None
         if frame is not None:
             scale = 255.0 / np.iinfo(frame.dtype).max if frame.dtype.kind == "u" else 1.0
             small = frame[::STRIDE, ::STRIDE].astype(np.float32)
-        if len(held) == 2 and small is not None and held[0][2] is not None \
-                and held[1][2] is not None:
-            (_, _, before), (mid_index, _, mid) = held
-            into, out_of = _change(before, mid, scale), _change(mid, small, scale)
+            if held and held[-1][2] is not None:
+                into = _change(held[-1][2], small, scale)
+        if len(held) == 2 and into is not None and held[1][3] is not None:
+            (_, _, before, _), (mid_index, _, _, mid_into) = held
             typical = float(np.median(recent)) if len(recent) >= 5 else None
-            if typical is not None and min(into, out_of) > max(GLITCH_FACTOR * typical,
-                                                               GLITCH_FLOOR) \
-                    and _change(before, small, scale) < NEIGHBOURS_AGREE * min(into, out_of):
+            if typical is not None and min(mid_into, into) > max(GLITCH_FACTOR * typical,
+                                                                 GLITCH_FLOOR) \
+                    and _change(before, small, scale) < NEIGHBOURS_AGREE * min(mid_into, into):
                 found.append(mid_index)
-                held[1] = (mid_index, None, None)
+                held[1] = [mid_index, None, None, None]
+                into = None              # no picture before this frame to compare with now
             else:
-                recent.append(into)
+                recent.append(mid_into)
         if len(held) == 2:
             yield held[0][1]
             held.pop(0)
-        held.append((index, frame, small))
-    for _, frame, _ in held:
+        held.append([index, frame, small, into])
+    for _, frame, _, _ in held:
         yield frame
