@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 
-from fantrack.io.pointfiles import read_points, write_points_json
+from fantrack.io.pointfiles import read_keyframes, read_points, write_points_json
 
 
 def _write(path, text):
@@ -30,10 +30,26 @@ def test_csv_three_frames_and_extra_columns(tmp_path):
 
 def test_csv_with_a_point_missing_in_frame_one_starts_from_frame_zero(tmp_path):
     text = "frame,point,x,y\n0,a,1,2\n1,a,2,3\n2,a,3,4\n0,b,5,6\n1,b,,\n2,b,7,8\n"
-    with pytest.warns(UserWarning, match=r"beyond frame 0 \(a in frame 1, 2; b in frame 2\) "
-                                         r"are not used"):
-        init, names = read_points(_write(tmp_path / "p.csv", text))
+    path = _write(tmp_path / "p.csv", text)
+    init, names = read_points(path)
     assert init.shape == (2, 2) and init.tolist() == [[1, 2], [5, 6]]
+    # Its positions in frames 1 and 2 are placements there.
+    keyframes = read_keyframes(path)
+    assert sorted(keyframes) == [1, 2]
+    assert keyframes[1].tolist()[0] == [2, 3] and np.isnan(keyframes[1][1]).all()
+    assert keyframes[2].tolist() == [[3, 4], [7, 8]]
+
+
+def test_a_runs_points_csv_gives_its_placements_only(tmp_path):
+    rows = ["frame,point,x,y,status"]
+    for f in range(6):
+        rows.append(f"{f},a,{10 + f},20,{'manual' if f in (0, 4) else 'tracked'}")
+    rows.append("5,b,1,1,")                                     # no status: placed
+    rows += ["0,b,50,60,manual"]
+    keyframes = read_keyframes(_write(tmp_path / "p.csv", "\n".join(rows) + "\n"))
+    assert sorted(keyframes) == [4, 5]          # (frames 1-2, tracked, start the run)
+    assert keyframes[4][0].tolist() == [14, 20] and np.isnan(keyframes[4][1]).all()
+    assert keyframes[5][1].tolist() == [1, 1] and np.isnan(keyframes[5][0]).all()
 
 
 def test_json_both_forms_and_round_trip(tmp_path):

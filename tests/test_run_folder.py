@@ -178,27 +178,40 @@ def test_plot_with_a_too_short_video_leaves_no_overlay(clip, tmp_path, capsys):
     assert not list(out.glob(".overlay*"))
 
 
-def test_start_points_on_frames_0_and_2_only_are_said_to_be_unused(clip, tmp_path, capsys):
+def _statuses(path, point):
+    import csv
+    return {int(r["frame"]): (r["status"], r["x"], r["y"]) for r in csv.DictReader(open(path))
+            if r["point"] == point}
+
+
+def test_start_points_on_frames_0_and_2_only_place_the_point_in_frame_2(clip, tmp_path, capsys):
     d, seq = clip
     init = tmp_path / "init.csv"
     init.write_text("frame,point,x,y\n0,head,40,50\n2,head,41,52\n0,knee,60,70\n")
     code = main(["track", str(d / "run.npy"), "--init", str(init), "--out",
                  str(tmp_path / "out"), "--quiet", "--no-pictures"])
     assert code == 0
-    err = capsys.readouterr().err
-    assert "positions beyond frame 0 (head in frame 2) are not used" in err
-    import csv
-    rows = list(csv.DictReader(open(tmp_path / "out" / "points.csv")))
-    assert [r["status"] for r in rows if r["frame"] == "2" and r["point"] == "head"] != ["manual"]
+    assert "not used" not in capsys.readouterr().err
+    head = _statuses(tmp_path / "out" / "points.csv", "head")
+    assert head[2] == ("manual", "41.0", "52.0") and head[1][0] != "manual"
 
 
-def test_start_points_after_frame_2_are_said_to_be_unused(clip, tmp_path, capsys):
+def test_start_points_after_frame_2_are_keyframes(clip, tmp_path, capsys):
     d, seq = clip
     init = tmp_path / "init.csv"
-    init.write_text("frame,point,x,y\n0,head,40,50\n5,head,41,52\n6,head,41,53\n")
+    x, y = seq.points[5, 0]
+    init.write_text(f"frame,point,x,y\n0,head,{seq.points[0, 0, 0]},{seq.points[0, 0, 1]}\n"
+                    f"5,head,{x},{y}\n")
     assert main(["track", str(d / "run.npy"), "--init", str(init), "--out",
                  str(tmp_path / "out"), "--quiet", "--no-pictures"]) == 0
-    assert "positions on frame(s) 5-6 are not used" in capsys.readouterr().err
+    head = _statuses(tmp_path / "out" / "points.csv", "head")
+    assert head[5][0] == "manual" and (float(head[5][1]), float(head[5][2])) == (x, y)
+    # A run's own points.csv places again only what was placed in it.
+    again = tmp_path / "again"
+    assert main(["track", str(d / "run.npy"), "--init", str(tmp_path / "out" / "points.csv"),
+                 "--out", str(again), "--quiet", "--no-pictures"]) == 0
+    statuses = {t: s for t, (s, _, _) in _statuses(again / "points.csv", "head").items()}
+    assert [t for t, s in statuses.items() if s == "manual"] == [0, 1, 2, 5]   # (it starts from 0-2)
 
 
 @pytest.mark.parametrize("command", ["track", "demo", "batch", "plot"])

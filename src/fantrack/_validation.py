@@ -185,6 +185,34 @@ def check_window_fits(shape, u, v):
             f"the {shape[1]}x{shape[0]} frames")
 
 
+def check_placements(placed, n_points, shape, u, v, names, frame_index):
+    """Validate points a person placed in one frame while tracking: a (J, 2)
+    array of (x, y), NaN rows for the points not placed there. Returns it as
+    float64; raises when its shape is wrong, a row is half NaN or a placed
+    point's (2u+1) x (2v+1) window leaves the (H, W) frame."""
+    arr = np.asarray(placed, dtype=np.float64) if not isinstance(placed, np.ndarray) \
+        or placed.dtype != np.float64 else placed
+    if arr.shape != (n_points, 2):
+        raise InputError(f"placed in frame {frame_index} must have shape ({n_points}, 2), one "
+                         f"(x, y) per point (NaN for those not placed), got {arr.shape}")
+    given = np.isfinite(arr)
+    half = given.any(axis=1) & ~given.all(axis=1)
+    if half.any():
+        j = int(np.flatnonzero(half)[0])
+        raise InputError(f"placed point {names[j]!r} in frame {frame_index} has one coordinate "
+                         f"only: give (x, y), or NaN for both")
+    height, width = shape
+    x, y = arr[:, 0], arr[:, 1]
+    with np.errstate(invalid="ignore"):
+        off = given.all(axis=1) & ~((u <= x) & (x <= width - 1 - u) & (v <= y) & (y <= height - 1 - v))
+    if off.any():
+        j = int(np.flatnonzero(off)[0])
+        raise InputError(f"placed point {names[j]!r} in frame {frame_index} at ({x[j]:g}, {y[j]:g}): "
+                         f"its {2 * u + 1}x{2 * v + 1} window leaves the {width}x{height} frame; x "
+                         f"must be in [{u}, {width - 1 - u}] and y in [{v}, {height - 1 - v}]")
+    return arr
+
+
 def check_start_points(placed, shape, u, v, names):
     """Which placed points (S, J, 2) can be tracked in the (H, W) frames.
 

@@ -22,13 +22,15 @@ from fantrack.io.calibration import Calibration
 from fantrack.io.export import (STORE_PREFIX, check_output_options, not_written,
                                 prepare_out_dir, write_outputs)
 from fantrack.io.frame_source import SUSPECT_CONFIDENCE
-from fantrack.io.pointfiles import read_groups, read_links, read_points
+from fantrack.io.framestore import open_store
+from fantrack.io.pointfiles import read_groups, read_keyframes, read_links, read_points
 from fantrack.io.run_folder import frames_record, locked, made_from
 from fantrack.io.sources import open_frames
 from fantrack.params import Params
 from fantrack.progress import Progress
 from fantrack.review.flags import flag_summary
 from fantrack.tracking.asking import TrackingLost
+from fantrack.tracking.keyframes import track_keyframes
 from fantrack.tracking.sequence import track
 
 __all__ = ["RunOptions", "UserError", "InternalError", "track_input", "track_into",
@@ -221,6 +223,7 @@ def track_input(input, init, out, options, *, on_lost=None):
     """
     source = open_frames(input, max_frames=options.max_frames)
     start_points, names = read_points(init)
+    keyframes = read_keyframes(init)
     values = dict(options.params)
     if not values.get("groups"):
         values["groups"] = read_groups(init)     # a `group` column of the file
@@ -244,8 +247,19 @@ def track_input(input, init, out, options, *, on_lost=None):
     if times is not None and options.fps is None and options.capture_fps is None:
         # the camera's own time of each frame: kinematics over the true intervals
         extra["frame_times_s"] = np.round(times, 12).tolist()
-    return track_into(out, source, start_points, names=names, params=params, options=options,
-                      fps=fps, video_fps=video_fps, extra=extra, on_lost=on_lost)
+    by_index = None
+    if keyframes:
+        # The backward run reads the input again by index.
+        by_index = open_store(input)
+        if options.max_frames is not None:
+            by_index = by_index.head(options.max_frames)
+    try:
+        return track_into(out, source, start_points, names=names, params=params,
+                          options=options, fps=fps, video_fps=video_fps, extra=extra,
+                          on_lost=on_lost, keyframes=keyframes, by_index=by_index)
+    finally:
+        if by_index is not None:
+            by_index.close()
 
 
 def _say_overridden(camera, options):
@@ -259,7 +273,7 @@ def _say_overridden(camera, options):
 
 
 def track_into(out, source, start_points, *, names, params, options, fps, video_fps, extra,
-               on_lost=None, progress=None, keep_partial=True):
+               on_lost=None, progress=None, keep_partial=True, keyframes=None, by_index=None):
     """Track ``start_points`` ((J, 2) or (K, J, 2), (x, y)) through ``source``
     and write every output into the run folder ``out``; returns the
     :class:`~fantrack.Result` and the paths written.
@@ -271,7 +285,10 @@ def track_into(out, source, start_points, *, names, params, options, fps, video_
     that memory stays flat. ``progress`` (called with the frames done)
     defaults to a bar on the terminal; with ``keep_partial`` a run stopped
     midway writes the frames it tracked, marked incomplete, else the
-    exception goes on unchanged.
+    exception goes on unchanged. ``keyframes`` (frame -> (J, 2), NaN rows
+    for points not placed there) are tracked both ways
+    (:func:`~fantrack.tracking.keyframes.track_keyframes`), the backward run
+    reading ``by_index`` (the same frames as a FrameStore).
 
     Examples
     --------
@@ -292,19 +309,29 @@ def track_into(out, source, start_points, *, names, params, options, fps, video_
         prepare_out_dir(out)
         return _track_unlocked(out, source, start_points, names=names, params=params,
                                options=options, fps=fps, video_fps=video_fps, extra=extra,
-                               on_lost=on_lost, progress=progress, keep_partial=keep_partial)
+                               on_lost=on_lost, progress=progress, keep_partial=keep_partial,
+                               keyframes=keyframes, by_index=by_index)
 
 
 def _track_unlocked(out, source, start_points, *, names, params, options, fps, video_fps, extra,
-                    on_lost, progress, keep_partial):
+                    on_lost, progress, keep_partial, keyframes, by_index):
     """:func:`track_into` once the folder is locked and cleaned."""
-    bar = progress or Progress(getattr(source, "expected_frames", None), enabled=not options.quiet)
+    expected = getattr(source, "expected_frames", None)
+    if keyframes and expected is not None:
+        expected += max(keyframes) + 1                    # and the backward run
+    bar = progress or Progress(expected, enabled=not options.quiet)
     start = time.perf_counter()
     store = os.path.join(os.path.abspath(out), f"{STORE_PREFIX}{os.getpid()}")
     first = []
     try:
-        result = track(_first_kept(source.grey_frames(), first), start_points, params=params,
-                       names=names, progress=bar, store=store, on_lost=on_lost)
+        if keyframes:
+            result = track_keyframes(_first_kept(source.grey_frames(), first), start_points,
+                                     keyframes, params=params, names=names, on_lost=on_lost,
+                                     progress=bar, backward_frames=by_index)
+        else:
+            result = track(_first_kept(source.grey_frames(), first), start_points,
+                           params=params, names=names, progress=bar, store=store,
+                           on_lost=on_lost)
     except BaseException as exc:
         if progress is None:
             bar.close()

@@ -115,6 +115,21 @@ class FrameStore:
                 index = a + offset if step == 1 else b - 1 - offset
                 yield None if frame is None else self._as_asked(frame, grey, index)
 
+    def head(self, n):
+        """The first ``n`` frames (all when there are fewer) as a FrameStore
+        reading the same input; closing either closes both.
+
+        Examples
+        --------
+        >>> store = FrameStore("array", 5, (2, 2), None, _Array(np.zeros((5, 2, 2), np.uint8)))
+        >>> store.head(3).n_frames, store.head(9).n_frames
+        (3, 5)
+        """
+        head = FrameStore(self.description, min(int(n), self.n_frames), self.shape, self.fps,
+                          self._backend)
+        head._lock = self._lock
+        return head
+
     def close(self):
         """Release the input (a video's decoder)."""
         with self._lock:

@@ -17,13 +17,12 @@ import csv
 import json
 import math
 import os
-import warnings
 
 import numpy as np
 
 from fantrack._atomic import atomic_open
 
-__all__ = ["read_points", "read_groups", "read_links", "write_points_json"]
+__all__ = ["read_points", "read_keyframes", "read_groups", "read_links", "write_points_json"]
 
 
 def read_points(path):
@@ -64,18 +63,53 @@ def read_points(path):
     missing = [n for n, frames in per_point.items() if 0 not in frames]
     if missing:
         raise ValueError(f"{path}: point(s) {', '.join(missing)} have no position in frame 0")
-    if all(all(f in frames for f in (0, 1, 2)) for frames in per_point.values()):
+    if _start_frames(per_point) == 3:
         init = np.array([[per_point[n][f] for n in names] for f in (0, 1, 2)], dtype=np.float64)
     else:
-        partial = {n: sorted(set(frames) & {1, 2}) for n, frames in per_point.items()}
-        partial = {n: f for n, f in partial.items() if f}
-        if partial:
-            shown = "; ".join(f"{n} in frame {', '.join(map(str, f))}" for n, f in partial.items())
-            warnings.warn(f"{path}: the positions beyond frame 0 ({shown}) are not used: a "
-                          f"run starts from frames 0-2 only where every point has a position "
-                          f"in each of them, else from frame 0", stacklevel=2)
         init = np.array([per_point[n][0] for n in names], dtype=np.float64)
     return init, names
+
+
+def read_keyframes(path):
+    """Placements after the start frames in a points CSV: the rows on later
+    frames (or on frames 1-2 where the run starts from frame 0 alone) whose
+    ``status`` is ``manual`` or not given. A run's own points.csv so gives
+    the placements of that run (its start and a person's corrections), not
+    every position it tracked.
+
+    Returns
+    -------
+    dict of int to ndarray of shape (J, 2)
+        Frame index -> (x, y) per point in :func:`read_points`' order, NaN
+        rows for the points not placed there; empty for a JSON file.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> path = os.path.join(tempfile.mkdtemp(), "points.csv")
+    >>> _ = open(path, "w").write("frame,point,x,y\\n0,head,10,20\\n0,knee,30,40\\n"
+    ...                           "99,knee,35,41\\n")
+    >>> read_keyframes(path)[99].tolist()
+    [[nan, nan], [35.0, 41.0]]
+    """
+    path = os.fspath(path)
+    if path.lower().endswith(".json"):
+        return {}
+    placed = set()
+    per_point = _read_csv(path, placed)
+    names = tuple(per_point)
+    first = _start_frames({n: [f for f in frames if f <= 2] for n, frames in per_point.items()})
+    out = {}
+    for j, name in enumerate(names):
+        for frame, xy in per_point[name].items():
+            if frame >= first and (name, frame) in placed:
+                out.setdefault(frame, np.full((len(names), 2), np.nan))[j] = xy
+    return dict(sorted(out.items()))
+
+
+def _start_frames(per_point):
+    """3 when every point has a position in each of frames 0-2, else 1."""
+    return 3 if all(all(f in frames for f in (0, 1, 2)) for frames in per_point.values()) else 1
 
 
 def read_groups(path):
@@ -183,8 +217,11 @@ def _json_structure(path, key):
     return value
 
 
-def _read_csv(path):
-    per_point, seen, later = {}, {}, set()
+def _read_csv(path, placed=None):
+    """point -> {frame: (x, y)} of a points CSV's frames 0-2; with a set
+    ``placed`` given, of every frame, and ``placed`` gets the (point, frame)
+    of the rows placed by a person (status ``manual`` or none)."""
+    per_point, seen = {}, {}
     with open(path, newline="") as fh:
         reader = csv.DictReader(fh)
         needed = {"frame", "point", "x", "y"}
@@ -209,22 +246,12 @@ def _read_csv(path):
                 continue  # a frame without a position does not start a run
             if frame < 0:
                 raise ValueError(f"{path}, line {line}: frame {frame} is before the first, 0")
-            if frame > 2:
-                later.add(frame)
+            if placed is None and frame > 2:
                 continue
             per_point[name][frame] = _pair(row["x"], row["y"], f"{path}, line {line}")
-    if later:
-        warnings.warn(f"{path}: the positions on frame(s) {_frames_shown(later)} are not used: "
-                      f"a run starts from frame 0, or from frames 0-2", stacklevel=3)
+            if placed is not None and (row.get("status") or "").strip().lower() in ("", "manual"):
+                placed.add((name, frame))
     return per_point
-
-
-def _frames_shown(frames):
-    """'3' or '3-40' or '3, 7, 12 ...' for a set of frame numbers."""
-    frames = sorted(frames)
-    if frames == list(range(frames[0], frames[-1] + 1)):
-        return f"{frames[0]}-{frames[-1]}" if len(frames) > 1 else str(frames[0])
-    return ", ".join(map(str, frames[:5])) + (" ..." if len(frames) > 5 else "")
 
 
 def _read_json(path):

@@ -178,12 +178,19 @@ class Asking:
         pts.ask_gap[j] = 1 if pts.ask_streak[j] < ASK_STREAK else min(
             2 ** (pts.ask_streak[j] - ASK_STREAK + 1), ASK_GAP_MAX)
         pts.answered_at[j] = frames.index
+        self.place(j, point, frames, record)
+        return True
+
+    def place(self, j, point, frames, record):
+        """Point j placed by a person at (x, y) ``point`` in this frame (status
+        MANUAL): its windows there join its references, its neighbours'
+        distances are taken afresh and the trajectory is smoothed again
+        around it."""
         self._points.placed(j, *self._matcher.placed_windows(frames.current, point), frames.index)
         self._neighbours.forget(j)
         self._schedule.add(j, frames.index)
         record.clear_point(j, Status.MANUAL)
         record.set_point(j, Status.MANUAL, point)
-        return True
 
     def _check_answer(self, answer, event, shape):
         p = self.params

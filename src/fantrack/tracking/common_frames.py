@@ -94,7 +94,7 @@ class CommonFrames:
 
     def frames_to_read(self):
         """How many frames the batch call should read before taking them
-        (``Tracker._advance_frames``): up to and including the next frame in
+        (``fantrack.tracking.feeding.advance_frames``): up to and including the next frame in
         which the neighbours are tested (settled several at a time are only
         the frames between tests), at most the compiled call's
         ``max_frames`` + 1; 1 when frames cannot be settled several at a

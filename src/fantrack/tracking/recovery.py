@@ -139,6 +139,22 @@ class Recovery:
             elif np.all(np.isfinite(pts.last_seen[j])):
                 self.reacquire(j, pts.last_seen[j], frames, record, LOST_BOX * p.reacquire_radius)
 
+    def place(self, placed, frames, record):
+        """Points a person placed in this frame ((J, 2) (x, y), NaN rows for
+        those not placed) stand there, status MANUAL, whatever the step found:
+        their windows join their references and a point lost is searched
+        again. A point moved further than ``GROUP_TOLERANCE`` px from where the
+        step had it (or that had no position) starts its motion there, so
+        that the jump is not taken for its speed."""
+        for j in np.flatnonzero(np.isfinite(placed).all(axis=1)).tolist():
+            point = placed[j]
+            here = record.tracked[j]
+            if not (self._points.active[j] and np.all(np.isfinite(here))
+                    and np.hypot(*(here - point)) <= GROUP_TOLERANCE):
+                self._points.recovered(j, self._matcher.cut(frames.current, point)[0],
+                                       frames.index)
+            self.asking.place(j, point, frames, record)
+
     def went(self, j, frame_index):
         """Point j is lost or out of frame from ``frame_index``: not searched by
         the frame step; :meth:`look_for_lost` looks for it from time to time."""

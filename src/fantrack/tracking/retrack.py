@@ -36,11 +36,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from fantrack._validation import InputError, InputTypeError
-from fantrack.matching._numpy_kernel import is_flat
-from fantrack.method.similarity import cut_template, kernel_frame, window_inside
+from fantrack.method.similarity import kernel_frame
 from fantrack.result import Result
 from fantrack.method.smoothing import JOIN_PX
 from fantrack.status import Status
+from fantrack.tracking.placed_windows import LIKENESS_REFERENCES, likeness, unit_window
 from fantrack.tracking.tracker import Tracker
 
 __all__ = ["Patch", "retrack", "apply_patch", "REJOIN_FRAMES", "FIELDS"]
@@ -50,10 +50,6 @@ REJOIN_FRAMES = 5
 
 #: The per-frame arrays of a Result a patch carries, by field name.
 FIELDS = ("points", "status", "phi", "score", "reference_phi", "confidence")
-
-#: A re-track's frames are scored against at most this many of the point's
-#: placements, the nearest to the correction.
-LIKENESS_REFERENCES = 8
 
 #: Positions before the start this confident give the re-track its speed.
 TRUSTED = 0.5
@@ -198,7 +194,8 @@ class _Likeness:
         rows = []
         for t in placed[:LIKENESS_REFERENCES]:
             image = store.frame(int(t))
-            row = None if image is None else self._unit(kernel_frame(image), result.points[t, j])
+            row = None if image is None else unit_window(kernel_frame(image),
+                                                         result.points[t, j], self.u, self.v)
             if row is not None:
                 rows.append(row)
         n = (2 * self.u + 1) * (2 * self.v + 1)
@@ -209,26 +206,8 @@ class _Likeness:
         """Score the old and the new (x, y) in the frame ``image`` (None: a
         frame that could not be decoded, where neither is scored)."""
         frame = None if image is None else kernel_frame(image)
-        self.old.append(0.0 if frame is None else self._score(frame, old))
-        self.new.append(0.0 if frame is None else self._score(frame, new))
-
-    def _unit(self, frame, xy):
-        """The window at ``xy`` less its mean, scaled to unit length, as a
-        row; None where there is none or it is flat."""
-        if not np.all(np.isfinite(xy)) or not window_inside(
-                np.asarray(xy, dtype=np.float64)[None], frame.shape, self.u, self.v)[0]:
-            return None
-        window = cut_template(frame, xy, self.u, self.v)
-        if is_flat(window):
-            return None
-        row = (window - window.mean()).ravel()
-        return row / np.linalg.norm(row)
-
-    def _score(self, frame, xy):
-        if len(self.references) == 0:
-            return 0.0
-        row = self._unit(frame, xy)
-        return 0.0 if row is None else float(np.clip(np.max(self.references @ row), -1.0, 1.0))
+        self.old.append(likeness(self.references, frame, old, self.u, self.v))
+        self.new.append(likeness(self.references, frame, new, self.u, self.v))
 
 
 def _better_until(new, old, new_xy, old_xy, start_xy):

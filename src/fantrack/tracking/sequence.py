@@ -10,6 +10,9 @@ from __future__ import annotations
 import numpy as np
 
 from fantrack.result import Result
+from fantrack.params import Params
+from fantrack.tracking.feeding import advance_frames
+from fantrack.tracking.keyframes import track_keyframes
 from fantrack.tracking.tracker import Tracker
 from fantrack._validation import InputError, InputTypeError, as_points
 
@@ -17,7 +20,7 @@ __all__ = ["track"]
 
 
 def track(frames, init, *, params=None, names=None, on_lost=None, progress=None,
-          store=None) -> Result:
+          store=None, keyframes=None) -> Result:
     """Track hand-placed points through a whole sequence.
 
     Parameters
@@ -37,7 +40,15 @@ def track(frames, init, *, params=None, names=None, on_lost=None, progress=None,
     progress : callable, optional
         Called as ``progress(frames_done)`` after each frame.
     store : str or path-like, optional
-        Stream settled frames to this folder (see :class:`Tracker`).
+        Stream settled frames to this folder (see :class:`Tracker`); not
+        with ``keyframes``.
+    keyframes : dict of int to array_like of shape (J, 2), optional
+        Points placed in later frames (frame index -> (x, y) per point, NaN
+        rows for those not placed there), the last frame for example: each
+        stretch between two placements of a point is tracked both ways and
+        the directions fused
+        (:func:`~fantrack.tracking.keyframes.track_keyframes`). ``frames``
+        must then be an array or a sequence (it is read twice).
 
     Returns
     -------
@@ -60,6 +71,12 @@ def track(frames, init, *, params=None, names=None, on_lost=None, progress=None,
     >>> bool(np.hypot(*(result.points[19, 0] - seq.points[19, 0])) < 2)
     True
     """
+    if keyframes is not None:
+        if store is not None:
+            raise InputError("store cannot be used with keyframes: the frames between two "
+                             "placements are revised after the whole sequence is tracked")
+        return track_keyframes(frames, init, keyframes, params=params or Params(), names=names,
+                               on_lost=on_lost, progress=progress)
     tracker = Tracker(params=params, names=names, on_lost=on_lost, store=store)
     init_arr = as_points(init, "init")
     n_start = 3 if init_arr.ndim == 3 else 1
@@ -87,31 +104,13 @@ def _track_all(tracker, iterator, done, progress):
         # several in one compiled call; a frame that cannot be read
         # stops the run after those read before it are tracked.
         chunk, ended, error = _read_some(iterator, tracker._common.frames_to_read())
-        for _ in _advance_frames(tracker, chunk):
+        for _ in advance_frames(tracker, chunk):
             done += 1
             if progress is not None:
                 progress(done)
         if error is not None:
             raise error
     return done
-
-
-def _advance_frames(tracker, frames):
-    """``tracker._advance`` of each of ``frames`` (a list, in order), yielding
-    after each; runs of common frames settled several at a time in one
-    compiled call (``Tracker._settle_common``), the same to the bit as one
-    at a time. What ``_advance`` raises for a frame is raised there,
-    the frames before it taken."""
-    i = 0
-    while i < len(frames):
-        settled = tracker._settle_common(frames, i)
-        for _ in range(settled):
-            yield
-        i += settled
-        if i < len(frames):
-            tracker._advance(frames[i])
-            i += 1
-            yield
 
 
 def _attach_partial(exc, tracker):

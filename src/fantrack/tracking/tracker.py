@@ -33,8 +33,9 @@ from fantrack.result import Result
 from fantrack.method.smoothing import SmoothingSchedule
 from fantrack.tracking.backtrack import track_back
 from fantrack.status import Status
-from fantrack._validation import (InputTypeError, as_gray_frame, check_names, check_start_points,
-                                  check_window_fits, start_frames)
+from fantrack._validation import (InputError, InputTypeError, as_gray_frame, check_names,
+                                  check_placements, check_start_points, check_window_fits,
+                                  start_frames)
 
 #: Status.MANUAL as a plain int: quicker to compare with the status array every frame.
 _MANUAL = int(Status.MANUAL)
@@ -173,7 +174,7 @@ class Tracker:
             and not self._recovery.groups.any, self._matcher, self._points, self._history,
             self._prep, self._schedule, self._recovery.neighbours, self._bodies)
 
-    def update(self, frame):
+    def update(self, frame, placed=None):
         """Track every active point into the next frame.
 
         Parameters
@@ -183,6 +184,10 @@ class Tracker:
             decoded): it gets a row in which every point still searched has
             status NO_FRAME and no position, and their motion carries on
             across it.
+        placed : array_like, shape (J, 2), optional
+            (x, y) where a person placed points in this frame, NaN rows for
+            the others: those stand there (status MANUAL) and are tracked on
+            from there, a lost one too. Not with a missing frame.
 
         Returns
         -------
@@ -190,15 +195,21 @@ class Tracker:
             (x, y) per point in this frame; NaN where it has none.
         status : ndarray of int8, shape (J,)
         """
-        self._advance(frame)
+        self._advance(frame, placed)
         return self._latest()
 
-    def _advance(self, frame):
+    def _advance(self, frame, placed=None):
         """:meth:`update` without making its return value (the batch call
         reads only the result at the end)."""
         if not self._started:
             raise RuntimeError("call start(frames, init) before update(frame)")
         index = len(self._history)
+        if placed is not None:
+            if frame is None:
+                raise InputError(f"points placed in frame {index}, which is missing: a point "
+                                 f"can be placed only where there is a frame")
+            placed = check_placements(placed, len(self.names), self._prep.shape,
+                                      self.params.u, self.params.v, self.names, index)
         if frame is None:
             self._skip()
             return
@@ -225,6 +236,8 @@ class Tracker:
                 self._bodies.hold(frames, record)
             if not pts.all_active() and self.params.reacquire_radius > 0:
                 self._recovery.look_for_due(frames, record)
+            if placed is not None:
+                self._recovery.place(placed, frames, record)
         except BaseException:
             # TrackingLost, an error in on_lost, Ctrl-C: the frame still gets its
             # row, so that rows keep matching the frames fed; the points it
