@@ -5,7 +5,7 @@ import pytest
 
 import fantrack
 from fantrack import Status, synthetic
-from fantrack.tracking.keyframes import fuse_paths
+from fantrack.tracking.fusion import fuse_paths
 
 NAN = np.nan
 

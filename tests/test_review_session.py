@@ -456,3 +456,48 @@ def test_a_retrack_over_a_frame_that_cannot_be_decoded_goes_on_past_it():
     patch = retrack(result_from(arrays, run), _StoreWithAGap(seq.frames, 25), j, 20)
     assert patch.start == 21 and patch.stop > 25
     assert patch.values["status"][25 - 21] == Status.NO_FRAME
+
+
+def test_a_retrack_that_strays_and_comes_back_keeps_the_old_frames_between(tmp_path,
+                                                                            monkeypatch):
+    """A re-track that is right after the correction, strays 12 px for frames
+    16-20 and comes back takes over the frames where it is right (where the old
+    track slipped, 11-13 and 25-28) and leaves the old ones where it strayed:
+    one path through both, not one crossover."""
+    from fantrack import synthetic, track
+    from fantrack.tracking import retrack as retrack_module
+    seq = synthetic.runner(length=40, seed=3)
+    np.save(tmp_path / "frames.npy", seq.frames)
+    run = track(seq.frames, seq.points[:3], names=seq.names)
+    j = seq.names.index("knee")
+    arrays = result_arrays(run)
+    arrays["points"][3:40, j] = seq.points[3:40, j]           # the old track: right...
+    arrays["points"][11:14, j] += (9.0, 0.0)                  # ...but where it slipped
+    arrays["points"][25:29, j] += (9.0, 0.0)                  # (twice)
+    arrays["points"][10, j] = seq.points[10, j]
+    arrays["status"][10, j], arrays["confidence"][10, j] = Status.MANUAL, 1.0
+    old = result_from(arrays, run)
+    def straying(result, store, jj, frame, end, step, lead, reason, progress, cancelled, likeness):
+        # The re-track's frames, as a one-point run after its lead-in rows.
+        n, first = end - frame - 1, len(lead)
+        points = np.full((first + n, 1, 2), np.nan)
+        points[:first, 0] = lead
+        points[first:, 0] = seq.points[frame + 1:end, jj]
+        points[first + 5:first + 10, 0] += (0.0, 12.0)        # frames 16-20
+        for k, t in enumerate(range(frame + 1, end)):
+            likeness.add(store.frame(t), result.points[t, jj], points[first + k, 0])
+        ones = np.ones((first + n, 1))
+        new = Result(points=points, status=np.full((first + n, 1), Status.TRACKED,
+                                                  np.int8),
+                    phi=ones, score=ones, names=(result.names[jj],),
+                    params=result.params, reference_phi=ones, confidence=ones)
+        return new, n, reason
+
+    monkeypatch.setattr(retrack_module, "_track_span", straying)
+    with open_store(str(tmp_path / "frames.npy")) as store:
+        patch = retrack(old, store, j, 10, direction="forward")
+    got = np.array(arrays["points"][:, j])
+    got[patch.start:patch.stop] = patch.values["points"]
+    assert errors(got[11:14], seq.points[11:14, j]).max() < 0.5        # the slips mended
+    assert errors(got[25:29], seq.points[25:29, j]).max() < 0.5
+    assert np.array_equal(got[16:21], seq.points[16:21, j])             # the old frames kept

@@ -14,15 +14,17 @@ its trajectory only as far as it needs to. It stops
   the old values, to be looked at),
 * at ``limit`` frames, at the end of the frames, or when cancelled.
 
-Of the frames re-tracked, it takes over the first ones only as far as they
-look more like the point than the old ones: each old and new position is
-scored by its window's likeness to the point's windows where a person placed
-it (the ``LIKENESS_REFERENCES`` placements nearest to the correction, the
-correction included), and the patch ends at the one crossover from new to old
-that keeps the most likeness in all, less a cost for the jump each join would
-make. So a re-track does not replace a stretch of old positions that looked
-more like the point than what would replace them (the patch's reason is then
-'kept').
+Of the frames re-tracked, it takes over only those that look more like the
+point than the old ones: each old and new position is scored by its window's
+likeness to the point's windows where a person placed it (the
+``LIKENESS_REFERENCES`` placements nearest to the correction, the correction
+included), and each frame takes the new or the old position along the one
+path from the correction to the old frame after the span that keeps the most
+likeness, less a cost for every jump it makes
+(:func:`fantrack.tracking.fusion.fuse_paths`). So a re-track does not replace
+a stretch of old positions that looked more like the point than what would
+replace them; where the old frames after the last new one taken stay, the
+patch's reason is 'kept'.
 
 The outcome is a :class:`Patch`: the point's new rows over a span of frames,
 applied with :func:`apply_patch`, so that the caller can keep the old rows for
@@ -40,6 +42,7 @@ from fantrack.method.similarity import kernel_frame
 from fantrack.result import Result
 from fantrack.method.smoothing import JOIN_PX
 from fantrack.status import Status
+from fantrack.tracking.fusion import fuse_paths
 from fantrack.tracking.placed_windows import LIKENESS_REFERENCES, likeness, unit_window
 from fantrack.tracking.tracker import Tracker
 
@@ -159,12 +162,21 @@ def retrack(result, store, point, frame, *, direction="forward", limit=None, pro
     inside = (replaced >= 0) & (replaced < result.n_frames)
     old_xy = np.full((keep + 1, 2), np.nan)
     old_xy[inside] = result.points[replaced[inside], j]
-    better = _better_until(likeness.new[:keep], likeness.old[:keep],
-                           new.points[first:first + keep, 0], old_xy, result.points[frame, j])
-    if better < keep:
-        keep, reason = better, "kept"
+    # The new (0) or the old (1) position, frame by frame: the path from the
+    # correction to the old track after the span that keeps the most likeness.
+    path = fuse_paths(np.stack([new.points[first:first + keep, 0], old_xy[:keep]]),
+                      np.stack([likeness.new[:keep], likeness.old[:keep]]),
+                      result.points[frame, j], old_xy[keep])
+    taken = np.flatnonzero(path == 0)
+    last = int(taken[-1]) + 1 if taken.size else 0
+    if last < keep:
+        keep, reason = last, "kept"
     rows = list(range(first, first + keep))
-    return _patch(j, frame + step, frame + step * (keep + 1), step, rows, reason, new)
+    patch = _patch(j, frame + step, frame + step * (keep + 1), step, rows, reason, new)
+    kept_old = replaced[:keep][path[:keep] == 1]
+    for name in FIELDS:
+        patch.values[name][kept_old - patch.start] = np.asarray(getattr(result, name))[kept_old, j]
+    return patch
 
 
 def _kept(new, first, done, reason):
@@ -208,53 +220,6 @@ class _Likeness:
         frame = None if image is None else kernel_frame(image)
         self.old.append(likeness(self.references, frame, old, self.u, self.v))
         self.new.append(likeness(self.references, frame, new, self.u, self.v))
-
-
-def _better_until(new, old, new_xy, old_xy, start_xy):
-    """How many of the K re-tracked frames to take over the old ones: the one
-    crossover from new to old that keeps the most likeness in all, less what
-    the jumps it makes cost, the latest of equals (a re-track a person asked
-    for replaces what it is no worse than).
-
-    Parameters
-    ----------
-    new, old : array_like, shape (K,)
-        The likeness of the new and of the old position in each re-tracked
-        frame, in the order tracked.
-    new_xy : ndarray, shape (K, 2)
-        The new (x, y), in the same order.
-    old_xy : ndarray, shape (K + 1, 2)
-        The old (x, y), and the old position in the frame after them (NaN
-        where there is none).
-    start_xy : ndarray, shape (2,)
-        Where the re-track started (the correction).
-
-    Taking k frames joins ``start_xy`` or the k-th new position to the old
-    position after it; a join further than ``JOIN_PX`` costs one frame's
-    likeness for every ``JOIN_PX`` beyond (positions a frame apart do not
-    jump), so that a re-track which ends away from the old track, or the old
-    track leaving the correction with a jump, weighs against it.
-
-    Examples
-    --------
-    >>> nan = float("nan")
-    >>> xy = np.zeros((5, 2))
-    >>> _better_until([0.9, 0.9, 0.5, 0.4], [0.2, 0.9, 0.8, 0.9], xy[:4], xy, xy[0])
-    2
-    >>> far = np.array([[0.0, 0.0], [0.0, 0.0], [30.0, 0.0]])
-    >>> _better_until([0.9, 0.9], [0.8, 0.8], np.zeros((2, 2)), far, np.zeros(2))
-    1
-    >>> _better_until([], [], np.zeros((0, 2)), np.full((1, 2), nan), np.zeros(2))
-    0
-    """
-    new = np.nan_to_num(np.asarray(new, dtype=np.float64))
-    old = np.nan_to_num(np.asarray(old, dtype=np.float64))
-    gain = np.concatenate(([0.0], np.cumsum(new - old)))
-    before = np.vstack((np.asarray(start_xy, dtype=np.float64)[None], new_xy))
-    jump = np.hypot(*(before - old_xy).T)
-    cost = np.where(np.isfinite(jump), np.maximum(jump - JOIN_PX, 0.0) / JOIN_PX, 0.0)
-    score = gain - cost
-    return int(np.flatnonzero(score >= score.max() - 1e-12)[-1])
 
 
 def _check_request(result, store, j, frame, direction, limit):
