@@ -47,6 +47,27 @@ def test_the_map_is_the_numpy_reference_on_random_cases(dtype):
 
 
 @pytest.mark.parametrize("dtype", DTYPES)
+def test_one_valued_and_nearly_one_valued_windows_score_as_the_reference(dtype):
+    # Patches of one value (found flat at once) beside patches where one pixel
+    # differs by the least step (re-summed), across several tiles of the map.
+    rng = np.random.default_rng(11 + list(DTYPES).index(dtype))
+    step = 0.05 if dtype in (np.float32, np.float64) else 1      # (still well conditioned)
+    for case in range(6):
+        H, W = (int(n) for n in rng.integers(40, 110, 2))
+        box = _texture(rng, (H, W), dtype)
+        for _ in range(4):
+            y, x = int(rng.integers(0, H - 12)), int(rng.integers(0, W - 12))
+            box[y:y + 20, x:x + 25] = box[y, x]
+            if case % 2:
+                box[y + 5, x + 7] = box[y, x] + np.asarray(step, dtype=box.dtype)
+        h, w = int(rng.integers(1, 10)), int(rng.integers(1, 10))
+        refs = rng.uniform(0, 255, (int(rng.integers(1, 4)), h, w))
+        got, want = ncc_map(refs, box), ncc_map_reference(refs, box)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+        assert np.count_nonzero(got == 0.0) > 0
+
+
+@pytest.mark.parametrize("dtype", DTYPES)
 def test_each_window_scores_as_the_kernels_ncc_at_its_centre(dtype):
     rng = np.random.default_rng(7)
     box = _texture(rng, (40, 52), dtype)

@@ -219,6 +219,41 @@ def ncc_patch(const double[:, ::1] template, const pixel_t[:, ::1] frame,
 cdef Py_ssize_t MAP_TILE_ROWS = 32, MAP_TILE_COLS = 64
 
 
+cdef inline void _changes(const double[:, ::1] vals, Py_ssize_t bw, Py_ssize_t bh,
+                          double[:, ::1] ih, double[:, ::1] iv) noexcept nogil:
+    """Integral images (zero first row and column) of where the bw x bh
+    ``vals`` change: ``ih`` counts pixels unlike their right neighbour, ``iv``
+    pixels unlike the one below (small whole numbers: exact in float64)."""
+    cdef Py_ssize_t i, j
+    cdef double h, w
+    for i in range(bw + 1):
+        ih[0, i] = 0.0
+        iv[0, i] = 0.0
+    for j in range(bh):
+        ih[j + 1, 0] = 0.0
+        iv[j + 1, 0] = 0.0
+        h = 0.0
+        w = 0.0
+        for i in range(bw):
+            if i + 1 < bw and vals[j, i] != vals[j, i + 1]:
+                h += 1.0
+            if j + 1 < bh and vals[j, i] != vals[j + 1, i]:
+                w += 1.0
+            ih[j + 1, i + 1] = ih[j, i + 1] + h
+            iv[j + 1, i + 1] = iv[j, i + 1] + w
+
+
+cdef inline bint _constant(const double[:, ::1] ih, const double[:, ::1] iv, Py_ssize_t x,
+                           Py_ssize_t y, Py_ssize_t wu, Py_ssize_t wv) noexcept nogil:
+    """Whether the wu x wv window at corner (x, y) holds one value only (see
+    :func:`_changes`): no pixel unlike its right neighbour within the window's
+    rows and first wu - 1 columns, none unlike the one below within its first
+    wv - 1 rows."""
+    cdef double across = ih[y + wv, x + wu - 1] - ih[y, x + wu - 1] - ih[y + wv, x] + ih[y, x]
+    cdef double down = iv[y + wv - 1, x + wu] - iv[y, x + wu] - iv[y + wv - 1, x] + iv[y, x]
+    return across == 0.0 and down == 0.0
+
+
 def ncc_map(const double[:, :, ::1] references, const pixel_t[:, ::1] box,
             double[:, ::1] out):
     """The highest zero-mean NCC of any of the K (h, w) ``references`` against
@@ -230,7 +265,10 @@ def ncc_map(const double[:, :, ::1] references, const pixel_t[:, ::1] box,
     integral images of the tile's values, shifted by the first reference's
     mean, give every window's sum and centred square sum for all the
     references, a window too near their rounding summed again around its own
-    mean (once, whichever references follow); each reference's cross sums and
+    mean (once, whichever references follow), or found flat at once where it
+    holds one value only (a flat background, a saturated or black patch,
+    the mirrored border: the same score, without the re-summing); each
+    reference's cross sums and
     NCC are then formed a row of windows at once (the vector normalisation,
     the same bits as one window at a time). The wide searches of
     ``fantrack.tracking.reacquire`` run on it.
@@ -239,6 +277,7 @@ def ncc_map(const double[:, :, ::1] references, const pixel_t[:, ::1] box,
     cdef Py_ssize_t wu = references.shape[2], H = box.shape[0], W = box.shape[1]
     cdef Py_ssize_t rows, cols, k, y, c, r0, c0, tr, tc, n_live = 0
     cdef double trust, t, n, shift = 0.0
+    cdef bint changes_made
     cdef Template a
     cdef ft_norm kn
     if K < 1 or wv < 1 or wu < 1:
@@ -258,6 +297,10 @@ def ncc_map(const double[:, :, ::1] references, const pixel_t[:, ::1] box,
     cdef double[:, ::1] isum = _alloc2(tile_rows + wv, tile_cols + wu)
     cdef double[:, ::1] isq = _alloc2(tile_rows + wv, tile_cols + wu)
     cdef double[:, ::1] vals = _alloc2(tile_rows + wv, tile_cols + wu)
+    # Where the tile's values change: a window of one value is flat without
+    # the re-summing (the common case of a window too near the rounding).
+    cdef double[:, ::1] ih = _alloc2(tile_rows + wv, tile_cols + wu)
+    cdef double[:, ::1] iv = _alloc2(tile_rows + wv, tile_cols + wu)
     cdef double[:, :, ::1] zeroed = np.empty((K, wv, wu))
     cdef Template* live = <Template*>malloc(K * sizeof(Template))
     cdef Py_ssize_t* which = <Py_ssize_t*>malloc(K * sizeof(Py_ssize_t))
@@ -296,6 +339,7 @@ def ncc_map(const double[:, :, ::1] references, const pixel_t[:, ::1] box,
                         tc = min(tile_cols, cols - c0)
                         trust = _integrals(box, shift, c0, r0, tc + wu - 1, tr + wv - 1, n,
                                            isum, isq, vals)
+                        changes_made = False
                         for y in range(tr):
                             for c in range(tc):
                                 exact[2, c] = 0.0
@@ -312,8 +356,16 @@ def ncc_map(const double[:, :, ::1] references, const pixel_t[:, ::1] box,
                                         # Too near the rounding: the window's own sums
                                         # (made once for all the references).
                                         if exact[2, c] == 0.0:
-                                            _window_moments(vals, c, y, wu, wv, &exact[0, c],
-                                                            &exact[1, c])
+                                            if not changes_made:    # (made once a tile needs them)
+                                                _changes(vals, tc + wu - 1, tr + wv - 1, ih, iv)
+                                                changes_made = True
+                                            if _constant(ih, iv, c, y, wu, wv):
+                                                # (Its re-summed spread is 0 or rounding: flat.)
+                                                exact[0, c] = vals[y, c] * n
+                                                exact[1, c] = 0.0
+                                            else:
+                                                _window_moments(vals, c, y, wu, wv, &exact[0, c],
+                                                                &exact[1, c])
                                             exact[2, c] = 1.0
                                         if _flat_shifted(exact[1, c], exact[0, c] / n + shift, shift, n):
                                             t = 0.0
