@@ -278,9 +278,14 @@ class Recovery:
                 self._points.n_predicted[j] += 1
                 record.set_point(j, Status.PREDICTED, hist[-1])
             return
-        offered = np.empty((0, 2)) if match is None else match.point[None].astype(np.float64)
-        event = self.asking.event(j, hist, frames, best_phi, "lost", np.full(2, np.nan), 0.0, offered)
-        if self.asking.answer(j, event, frames, record) or self.carry(j, frames, record):
+        # (The question, with its fan, is made only for someone to read it.)
+        event = None
+        if self.on_lost is not None or p.policy == "raise":
+            offered = np.empty((0, 2)) if match is None else match.point[None].astype(np.float64)
+            event = self.asking.event(j, hist, frames, best_phi, "lost", np.full(2, np.nan), 0.0,
+                                      offered)
+        if (event is not None and self.asking.answer(j, event, frames, record)) \
+                or self.carry(j, frames, record):
             return
         if p.policy == "raise":
             raise TrackingLost(event)
