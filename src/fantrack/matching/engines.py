@@ -223,8 +223,10 @@ class Matcher:
                 self.context_of(frame, centre) if contexts else None)
 
     def context_of(self, frame, centre):
-        """The contexts (K, 4v+1, 4u+1) of a window centred at (x, y) ``centre``."""
-        return context_bank(frame, centre, self.params.u, self.params.v)
+        """The context (1, 4v+1, 4u+1) of a window centred at (x, y) ``centre``:
+        unrotated (the coarse level of a wide search matches only it; the
+        rotated references refine its peaks)."""
+        return context_bank(frame, centre, self.params.u, self.params.v, rotations=())
 
     @property
     def reach(self):

@@ -264,7 +264,7 @@ def placed_states(params, matcher, start, points, fits, placed_at):
     """
     side = (2 * params.v + 1, 2 * params.u + 1)
     k = 1 + len(ROTATIONS)
-    contexts = np.zeros((len(points), k) + context_shape(params.u, params.v))
+    contexts = np.zeros((len(points), 1) + context_shape(params.u, params.v))
     empty = (np.zeros(side), np.zeros(2), np.zeros((k,) + side), None)
     windows, offsets, references, _ = zip(*(
         matcher.placed_windows(start, point, contexts=False) if ok else empty

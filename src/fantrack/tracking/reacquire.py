@@ -119,13 +119,15 @@ def crop_mirrored(frame, x0, x1, y0, y1):
 
 
 def _coarse_guesses(frame, contexts, x0, x1, y0, y1, ncc_map):
-    """Where, at half resolution, the ``contexts`` (K, 4v+1, 4u+1) match best
-    for a point in [x0, x1] x [y0, y1]: up to COARSE_PEAKS separate (x, y)
-    guesses at full resolution, best first."""
+    """Where, at half resolution, the first (unrotated) of the ``contexts``
+    (K, 4v+1, 4u+1) matches best for a point in [x0, x1] x [y0, y1]: up to
+    COARSE_PEAKS separate (x, y) guesses at full resolution, best first. (The
+    rotated ones too found no more points on the benchmark, at five times the
+    work: the rotated references refine the guesses.)"""
     rows, cols = contexts.shape[1:]
     cv_, cu = rows // 2, cols // 2
     coarse = cv2.pyrDown(crop_mirrored(frame, x0 - cu, x1 + cu, y0 - cv_, y1 + cv_))
-    refs = [cv2.pyrDown(np.ascontiguousarray(c, dtype=np.float32)) for c in contexts]
+    refs = [cv2.pyrDown(np.ascontiguousarray(c, dtype=np.float32)) for c in contexts[:1]]
     if coarse.shape[0] < refs[0].shape[0] or coarse.shape[1] < refs[0].shape[1]:
         return []
     # Coarse pixel i is full pixel 2i, and a context's centre 2u its coarse
@@ -139,10 +141,10 @@ def search(frame, references, centre, radius, contexts=None,
     """The references' best match within ``radius`` px (a square) of ``centre``.
 
     With ``contexts`` given, a box wider than COARSE_RADIUS is searched coarse
-    to fine: the contexts, halved to the windows' size, are matched over the
-    halved box; its COARSE_PEAKS best separate peaks are refined with the
-    references at full resolution, and the best separate peak among them is
-    the ``second`` of the result.
+    to fine: the unrotated context, halved to the windows' size, is matched
+    over the halved box; its COARSE_PEAKS best separate peaks are refined with
+    the references (rotated too) at full resolution, and the best separate
+    peak among them is the ``second`` of the result.
 
     Parameters
     ----------
@@ -152,8 +154,9 @@ def search(frame, references, centre, radius, contexts=None,
         (x, y) the box is centred on.
     radius : int
     contexts : ndarray, shape (K, 4v+1, 4u+1), or callable, optional
-        ``fantrack.method.references.context_bank``; a callable returning them is
-        called only when the box is searched coarse to fine.
+        ``fantrack.method.references.context_bank`` (its first, unrotated, is
+        used); a callable returning them is called only when the box is
+        searched coarse to fine.
     ncc_map : callable, optional
         The engine's NCC map (:func:`ncc_scores`).
 
