@@ -197,3 +197,19 @@ def test_the_command_line_reads_a_video_backwards_for_its_keyframes(tmp_path):
                               keyframes={39: seq.points[39]})
     np.testing.assert_allclose(result.points, expected.points, atol=1e-9)
     assert np.array_equal(result.status, expected.status)
+
+
+def test_a_placement_that_moves_a_point_does_not_become_its_speed():
+    # The long runner's hip (tuning seed 0) is 6 px off in frame 27; placed
+    # back there, it is tracked on from there (kept in its motion, the 6 px
+    # jump sent the next frame's search 13 px astray).
+    seq = synthetic.runner(length=600, seed=0)
+    frames, truth = seq.frames[:40], seq.points[:40]
+    hip = seq.names.index("hip")
+    forwards = fantrack.track(frames, truth[:3])
+    assert np.hypot(*(forwards.points[27, hip] - truth[27, hip])) > 5.0
+    placed = np.full((7, 2), NAN)
+    placed[hip] = truth[27, hip]
+    r = fantrack.track(frames, truth[:3], keyframes={27: placed})
+    err = np.hypot(*(r.points[28:36, hip] - truth[28:36, hip]).T)
+    assert err.max() < 2.0

@@ -14,6 +14,7 @@ import numpy as np
 
 from fantrack.matching._numpy_kernel import best_reference_ncc
 from fantrack.method import motion
+from fantrack.method.smoothing import JOIN_PX
 from fantrack.method.similarity import window_inside
 from fantrack.status import Status
 from fantrack.tracking import reacquire
@@ -143,14 +144,15 @@ class Recovery:
         """Points a person placed in this frame ((J, 2) (x, y), NaN rows for
         those not placed) stand there, status MANUAL, whatever the step found:
         their windows join their references and a point lost is searched
-        again. A point moved further than ``GROUP_TOLERANCE`` px from where the
-        step had it (or that had no position) starts its motion there, so
-        that the jump is not taken for its speed."""
+        again. A point moved further than ``JOIN_PX`` from where the step had
+        it (or that had no position) starts its motion there, so that the jump
+        is not taken for its speed (a 6 px correction of the runner's hip,
+        kept in its motion, sent the next frame's fan 13 px astray)."""
         for j in np.flatnonzero(np.isfinite(placed).all(axis=1)).tolist():
             point = placed[j]
             here = record.tracked[j]
             if not (self._points.active[j] and np.all(np.isfinite(here))
-                    and np.hypot(*(here - point)) <= GROUP_TOLERANCE):
+                    and np.hypot(*(here - point)) <= JOIN_PX):
                 self._points.recovered(j, self._matcher.cut(frames.current, point)[0],
                                        frames.index)
             self.asking.place(j, point, frames, record)
