@@ -262,11 +262,13 @@ class Recovery:
             record.set_point(j, Status.OUT_OF_FRAME)
             return
         taken = match = None
-        # The wide search, the costly part, at frames 0, 1, 3, 7, ... of a
-        # stretch without a match, and whenever a person is to be asked (the
-        # question offers what it found).
+        # The wide search, the costly part, at frames 0, 7, 15, 31, ... of a
+        # stretch without a match (also at 1 and 3 it found nothing more on
+        # the benchmark's suite and clips), and whenever a person is to be
+        # asked (the question offers what it found).
         k = int(self._points.n_predicted[j])
-        if k & (k + 1) == 0 or (self.on_lost is not None and self.asking.may_ask(j, frames.index)):
+        if k == 0 or (k >= 7 and k & (k + 1) == 0) or (
+                self.on_lost is not None and self.asking.may_ask(j, frames.index)):
             taken, match = self._reacquire_near(j, m, frames, record,
                                                 LOST_BOX * p.reacquire_radius)
         if taken:
