@@ -145,9 +145,8 @@ class Recovery:
         those not placed) stand there, status MANUAL, whatever the step found:
         their windows join their references and a point lost is searched
         again. A point moved further than ``JOIN_PX`` from where the step had
-        it (or that had no position) starts its motion there, so that the jump
-        is not taken for its speed (a 6 px correction of the runner's hip,
-        kept in its motion, sent the next frame's fan 13 px astray)."""
+        it (or that had no position) starts its motion there: the jump is not
+        its speed."""
         for j in np.flatnonzero(np.isfinite(placed).all(axis=1)).tolist():
             point = placed[j]
             here = record.tracked[j]
@@ -263,9 +262,8 @@ class Recovery:
             return
         taken = match = None
         # The wide search, the costly part, at frames 0, 7, 15, 31, ... of a
-        # stretch without a match (also at 1 and 3 it found nothing more on
-        # the benchmark's suite and clips), and whenever a person is to be
-        # asked (the question offers what it found).
+        # stretch without a match (at 1 and 3 too it found nothing more on the
+        # benchmark), and whenever a person is asked (offered what it found).
         k = int(self._points.n_predicted[j])
         if k == 0 or (k >= 7 and k & (k + 1) == 0) or (
                 self.on_lost is not None and self.asking.may_ask(j, frames.index)):
