@@ -235,6 +235,42 @@ def test_a_new_input_is_placed_by_clicks_and_tracked_from_the_page(tmp_path, bro
         session.store.close()
 
 
+def test_points_placed_in_a_later_frame_too_are_keyframes(tmp_path, browser):
+    from fantrack import Status, synthetic
+    seq = synthetic.runner(length=40, seed=4)
+    np.save(tmp_path / "clip.npy", seq.frames)
+    session = ReviewSession.of_input(str(tmp_path / "clip.npy"), str(tmp_path / "run"))
+    server = ReviewServer(session)
+    server.quiet = True
+    server.start()
+    page = browser.new_page(viewport={"width": 1280, "height": 800}, bypass_csp=True)
+    try:
+        page.goto(server.url)
+        page.wait_for_function("window.fantrackReview && window.fantrackReview.ready")
+        for x, y in seq.points[0][:3]:                  # head, shoulder, elbow on frame 0
+            page.mouse.click(*page.evaluate(f"window.fantrackReview.screenOf({x}, {y})"))
+        page.keyboard.press("End")                      # the last frame: the same three again
+        page.wait_for_function("window.fantrackReview.frame === 39")
+        assert page.input_value("#point-name") == "head"
+        for x, y in seq.points[39][:3]:
+            page.mouse.click(*page.evaluate(f"window.fantrackReview.screenOf({x}, {y})"))
+        assert page.input_value("#point-name") == ""    # every point placed here
+        assert page.locator("#placed li").count() == 6
+        assert "elbow in frame 39" in page.inner_text("#placed")
+        page.click("#track")
+        page.wait_for_function("window.fantrackReview.state.mode === 'review' && "
+                               "!window.fantrackReview.busy", timeout=120_000)
+        status = session.arrays["status"]
+        assert np.all(status[39] == Status.MANUAL) and np.all(status[0] == Status.MANUAL)
+        assert not np.any(status[1:39] == Status.MANUAL)
+        err = np.hypot(*(session.arrays["points"][39] - seq.points[39, :3]).T)
+        assert err.max() < 1.0
+    finally:
+        page.close()
+        server.stop()
+        session.store.close()
+
+
 def test_placing_shows_only_what_placing_needs(tmp_path, browser):
     np.save(tmp_path / "clip.npy", np.zeros((5, 64, 80), np.uint8))
     session = ReviewSession.of_input(str(tmp_path / "clip.npy"), str(tmp_path / "run"))

@@ -501,3 +501,25 @@ def test_a_retrack_that_strays_and_comes_back_keeps_the_old_frames_between(tmp_p
     assert errors(got[11:14], seq.points[11:14, j]).max() < 0.5        # the slips mended
     assert errors(got[25:29], seq.points[25:29, j]).max() < 0.5
     assert np.array_equal(got[16:21], seq.points[16:21, j])             # the old frames kept
+
+
+@pytest.mark.parametrize("keyframes, message", [
+    ({"0": {"head": [10, 10]}}, "frame 0 is the start's"),
+    ({"99": {"head": [10, 10]}}, "frames are 0 to"),
+    ({"x": {"head": [10, 10]}}, "not a frame number"),
+    ({"5": {"tail": [10, 10]}}, "not placed on frame 0"),
+    ({"5": {"head": [10, 10, 3]}}, r"\[x, y\]"),
+    ({"5": {"head": [1e6, 10]}}, "outside the frame"),
+    ({"5": {}}, "object"),
+    ([5], "object"),
+])
+def test_later_placements_that_cannot_be_used_are_refused_before_tracking(tmp_path, keyframes,
+                                                                           message):
+    np.save(tmp_path / "clip.npy", np.zeros((8, 40, 50), np.uint8))
+    session = ReviewSession.of_input(str(tmp_path / "clip.npy"), str(tmp_path / "run"))
+    try:
+        with pytest.raises(InputError, match=message):
+            session.start_tracking({"head": [20, 20]}, keyframes=keyframes)
+        assert session.mode == "place" and not os.path.exists(tmp_path / "run" / "result.json")
+    finally:
+        session.store.close()

@@ -11,7 +11,7 @@ from fantrack.params import Params
 from fantrack.review.jobs import Cancelled
 from fantrack.run import track_into
 
-__all__ = ["placed_points", "coordinate", "inside"]
+__all__ = ["placed_points", "placed_keyframes", "coordinate", "inside"]
 
 
 class StoreSource:
@@ -21,13 +21,14 @@ class StoreSource:
 
     damage = None
 
-    def __init__(self, store, job, n):
+    def __init__(self, store, job, n, total=None):
         self.store, self.job, self.n = store, job, n
+        self.total = n if total is None else total       # (keyframes: both runs)
         self.description = store.description
         self.expected_frames = n
 
     def progress(self, done):
-        self.job.progress(done, self.n)
+        self.job.progress(done, self.total)
         if self.job.cancel.is_set():
             raise Cancelled()
 
@@ -70,6 +71,49 @@ def placed_points(points):
     return names, np.array(xy)
 
 
+def placed_keyframes(keyframes, names, n_frames, shape):
+    """The later placements made on the page, checked: ``{frame: {name: [x, y]}}``
+    (frames as JSON keys) to ``{frame: (J, 2)}`` in ``names``' order, NaN rows
+    for the points not placed in a frame.
+
+    Examples
+    --------
+    >>> kf = placed_keyframes({"9": {"knee": [3, 4]}}, ["head", "knee"], 10, (20, 30))
+    >>> list(kf), kf[9].tolist()
+    ([9], [[nan, nan], [3.0, 4.0]])
+    >>> placed_keyframes({"0": {"knee": [3, 4]}}, ["head", "knee"], 10, (20, 30))
+    Traceback (most recent call last):
+    ...
+    fantrack.InputError: keyframes: frame 0 is the start's; later placements go on frames 1 to 9
+    """
+    if keyframes is None:
+        return {}
+    if not isinstance(keyframes, dict):
+        raise InputError("keyframes must be an object {frame: {name: [x, y]}}")
+    out = {}
+    for key, points in keyframes.items():
+        try:
+            frame = int(key)
+        except (TypeError, ValueError):
+            raise InputError(f"keyframes: frame {key!r} is not a frame number") from None
+        if not 1 <= frame < n_frames:
+            raise InputError(f"keyframes: frame {frame} is the start's; later placements go on "
+                             f"frames 1 to {n_frames - 1}" if frame == 0 else
+                             f"keyframes: frame {frame}: frames are 0 to {n_frames - 1}")
+        if not isinstance(points, dict) or not points:
+            raise InputError(f"keyframes: frame {frame} must be an object {{name: [x, y]}}")
+        rows = np.full((len(names), 2), np.nan)
+        for name, p in points.items():
+            if name not in names:
+                raise InputError(f"keyframes: frame {frame} places {name!r}, which is not placed "
+                                 f"on frame 0 (points: {', '.join(names)})")
+            if not isinstance(p, (list, tuple)) or len(p) != 2:
+                raise InputError(f"keyframes: {name!r} in frame {frame}: [x, y], got {p!r}")
+            rows[names.index(name)] = inside(p[0], p[1], shape)
+        out[frame] = rows
+    return dict(sorted(out.items()))
+
+
 def coordinate(value, name):
     """``value`` as a float, checked: a finite number (of pixels).
 
@@ -110,19 +154,23 @@ def inside(x, y, shape):
     return x, y
 
 
-def track_placed(store, job, run_dir, names, start_points, options, input_path):
+def track_placed(store, job, run_dir, names, start_points, options, input_path,
+                 keyframes=None):
     """Track ``start_points`` ((J, 2) as (x, y) in frame 0, named ``names``)
     through ``store`` into ``run_dir`` with ``options`` (a
-    :class:`~fantrack.run.RunOptions`), as ``job``'s work; the Result, or
-    None when the job was cancelled (then nothing is written)."""
-    job.total = store.n_frames
-    source = StoreSource(store, job, store.n_frames)
+    :class:`~fantrack.run.RunOptions`), as ``job``'s work, with the later
+    placements ``keyframes`` (:func:`placed_keyframes`) tracked both ways; the
+    Result, or None when the job was cancelled (then nothing is written)."""
+    total = store.n_frames + (max(keyframes) + 1 if keyframes else 0)
+    job.total = total
+    source = StoreSource(store, job, store.n_frames, total)
     try:
         result, _ = track_into(run_dir, source, start_points, names=names,
                                params=Params(**options.params), options=options,
                                fps=store.fps, video_fps=store.fps,
                                extra={"input_path": input_path},
-                               progress=source.progress, keep_partial=False)
+                               progress=source.progress, keep_partial=False,
+                               keyframes=keyframes or None, by_index=store)
     except Cancelled:
         return None
     return result

@@ -252,7 +252,7 @@ class _Handler(http.server.BaseHTTPRequestHandler):
                 _field(body, "version"), calibration=_field(body, "calibration")).as_dict()},
             "/api/cancel": lambda: {"job": session.cancel().as_dict()},
             "/api/start": lambda: {"job": session.start_tracking(
-                _field(body, "points")).as_dict()},
+                _field(body, "points"), keyframes=body.get("keyframes")).as_dict()},
         }
         if path not in actions:
             if path in ("/api/state", "/api/tracks", "/api/job") or path == "/":

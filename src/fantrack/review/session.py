@@ -26,7 +26,8 @@ from fantrack.review import files
 from fantrack.review.edits import Change, EditModel
 from fantrack.review import views
 from fantrack.review.jobs import JobRunner
-from fantrack.review.placing import StoreSource, inside, placed_points, track_placed
+from fantrack.review.placing import (StoreSource, inside, placed_keyframes, placed_points,
+                                     track_placed)
 from fantrack.run import RunOptions
 from fantrack.tracking.retrack import FIELDS, result_from, retrack
 
@@ -252,10 +253,9 @@ class ReviewSession:
                 return self.message
             return self._jobs.start("save", work)
 
-    def start_tracking(self, points, params=None):
-        """Track the placed ``points`` ({name: (x, y)} in frame 0, in order)
-        through the input into the run folder (a Job); the session then
-        reviews that run."""
+    def start_tracking(self, points, params=None, keyframes=None):
+        """Track the placed ``points`` ({name: (x, y)} in frame 0, in order) and
+        ``keyframes`` ({frame: {name: (x, y)}}) into the run folder (a Job)."""
         with self._lock:
             if self.mode != "place":
                 raise InputError("this run is tracked already")
@@ -263,11 +263,12 @@ class ReviewSession:
             names, start_points = placed_points(points)
             if self.n_frames < 2:
                 raise InputError(f"{self.store.description} has one frame: nothing to track")
+            later = placed_keyframes(keyframes, names, self.n_frames, self.store.shape)
             options = RunOptions.of(params or Params(), quiet=True)
 
             def work(job):
                 result = track_placed(self.store, job, self.run_dir, names, start_points,
-                                      options, self.info["input_path"])
+                                      options, self.info["input_path"], later)
                 if result is None:
                     return "tracking cancelled; nothing written"
                 with self._lock:

@@ -16,7 +16,7 @@ let st = null;               // /api/state
 let tracks = [];             // /api/tracks points
 let frame = 0;
 let selected = 0;
-let placed = [];             // place mode: [{name, x, y}]
+let placed = [];             // place mode: [{name, x, y, frame}]: frame 0's start, later ones keyframes
 const view = { scale: 1, ox: 0, oy: 0, fitted: false };
 const images = new Map();    // frame index -> Image
 let drag = null;             // {kind: 'point'|'pan'|'placed', ...}
@@ -137,13 +137,13 @@ function frameImage(i) {
 function goTo(i) {
   if (!st) return;
   frame = Math.max(0, Math.min(st.n_frames - 1, i | 0));
-  if (st.mode === "place") frame = 0;
   frameImage(frame);
   for (let k = 1; k <= 3; k++) if (frame + k < st.n_frames) frameImage(frame + k);
   $("scrub").value = frame;
   draw();
   drawTimeline();
   showPoints();
+  showPlaced();
 }
 
 // ------------------------------------------------------------------ drawing
@@ -299,7 +299,9 @@ function drawLabels() {
 }
 
 function drawPlaced() {
-  placed.forEach((p, k) => {
+  const names = starts().map((p) => p.name);
+  placed.forEach((p) => {
+    if (p.frame !== frame) return;
     const [sx, sy] = toScreen(p.x, p.y);
     ctx.beginPath();
     ctx.arc(sx, sy, 6, 0, 2 * Math.PI);
@@ -308,7 +310,7 @@ function drawPlaced() {
     ctx.strokeStyle = "#fff";
     ctx.stroke();
     ctx.fillStyle = "#fff";
-    ctx.fillText(`${k + 1} ${p.name}`, sx + 9, sy - 6);
+    ctx.fillText(`${names.indexOf(p.name) + 1} ${p.name}`, sx + 9, sy - 6);
   });
 }
 
@@ -426,29 +428,71 @@ function showPoints() {
   });
 }
 
+// The points placed on frame 0 (the run's start), in order.
+function starts() { return placed.filter((p) => p.frame === 0); }
+
+// The name the next click gives: on frame 0 a new point's, on a later frame
+// that of the first start point not yet placed there ("" when all are).
 function nextName() {
+  const first = starts();
+  if (frame > 0) {
+    const here = placed.filter((p) => p.frame === frame).map((p) => p.name);
+    const left = first.find((p) => !here.includes(p.name));
+    return left ? left.name : "";
+  }
   if ($("preset").checked) {
-    const left = st.joint_names.filter((n) => !placed.some((p) => p.name === n));
+    const left = st.joint_names.filter((n) => !first.some((p) => p.name === n));
     if (left.length) return left[0];
   }
-  return `p${placed.length}`;
+  return `p${first.length}`;
 }
 
 function showPlaced() {
   if (!st || st.mode !== "place") return;
   const list = $("placed");
   list.innerHTML = "";
-  placed.forEach((p, k) => {
+  const first = starts();
+  const later = placed.filter((p) => p.frame > 0).sort((a, b) => a.frame - b.frame);
+  for (const p of first.concat(later)) {
     const li = document.createElement("li");
     const x = document.createElement("button");
     x.textContent = "✕";
-    x.title = `remove ${p.name}`;
-    x.onclick = () => { placed.splice(k, 1); showPlaced(); draw(); };
-    li.append(`${k + 1} ${p.name} (${p.x.toFixed(1)}, ${p.y.toFixed(1)})`, x);
+    const where = p.frame ? ` in frame ${p.frame}` : "";
+    x.title = p.frame ? `remove ${p.name}${where}` : `remove ${p.name} (and its later placements)`;
+    x.onclick = () => {
+      placed = placed.filter((q) => q !== p && (p.frame || q.name !== p.name));
+      showPlaced(); draw();
+    };
+    const label = p.frame ? `${p.name}${where}` : `${first.indexOf(p) + 1} ${p.name}`;
+    li.append(`${label} (${p.x.toFixed(1)}, ${p.y.toFixed(1)})`, x);
     list.appendChild(li);
-  });
+  }
   if (document.activeElement !== $("point-name")) $("point-name").value = nextName();
-  $("track").disabled = placed.length === 0;
+  $("track").disabled = first.length === 0;
+}
+
+// A click in place mode: a new point on frame 0; on a later frame the point
+// the name box names (or the next not yet placed there) placed again, a keyframe.
+function placeAt(x, y) {
+  const typed = $("point-name").value.trim();
+  const first = starts();
+  if (frame === 0) {
+    const name = typed && !first.some((p) => p.name === typed) ? typed : nextName();
+    placed.push({ name, x, y, frame: 0 });
+  } else {
+    const name = typed && first.some((p) => p.name === typed) ? typed : nextName();
+    if (!name) {
+      say(first.length ? "every point is placed in this frame: drag one to move it"
+        : "place the points on frame 0 first", true);
+      return;
+    }
+    placed = placed.filter((p) => !(p.frame === frame && p.name === name));
+    placed.push({ name, x, y, frame });
+    say(`${name} placed in frame ${frame}: tracked both ways between its placements`);
+  }
+  $("point-name").value = "";
+  $("point-name").blur();
+  showPlaced();
 }
 
 // ------------------------------------------------------------------ actions
@@ -598,10 +642,14 @@ $("save").onclick = () => change("/api/save", {});
 $("cancel").onclick = () => api("/api/cancel", {}).catch((e) => say(e.message, true));
 $("scrub").oninput = (e) => { pause(); goTo(+e.target.value); };
 $("track").onclick = async () => {
-  const points = {};
-  for (const p of placed) points[p.name] = [p.x, p.y];
+  const points = {}, keyframes = {};
+  for (const p of starts()) points[p.name] = [p.x, p.y];
+  for (const p of placed) {
+    if (p.frame === 0) continue;
+    (keyframes[p.frame] = keyframes[p.frame] || {})[p.name] = [p.x, p.y];
+  }
   try {
-    await api("/api/start", { points });
+    await api("/api/start", { points, keyframes });
     watchJob();
   } catch (err) { say(err.message, true); }
 };
@@ -640,7 +688,7 @@ function eventXY(e) {
 
 function nearest(sx, sy) {
   let best = null, bestD = HIT_PX;
-  const points = st.mode === "place" ? placed.map((p) => [p.x, p.y])
+  const points = st.mode === "place" ? placed.map((p) => (p.frame === frame ? [p.x, p.y] : null))
     : tracks.map((p) => position(p, frame));
   points.forEach((q, j) => {
     if (!q) return;
@@ -706,14 +754,7 @@ window.addEventListener("mouseup", (e) => {
   } else if (d.kind === "pan" && !d.moved && st.mode === "place" && e.button === 0) {
     const [sx, sy] = eventXY(e);
     const [x, y] = toImage(sx, sy);
-    if (x >= -0.5 && y >= -0.5 && x <= st.width - 0.5 && y <= st.height - 0.5) {
-      const typed = $("point-name").value.trim();
-      const name = typed && !placed.some((p) => p.name === typed) ? typed : nextName();
-      placed.push({ name, x, y });
-      $("point-name").value = "";
-      $("point-name").blur();
-      showPlaced();
-    }
+    if (x >= -0.5 && y >= -0.5 && x <= st.width - 0.5 && y <= st.height - 0.5) placeAt(x, y);
   }
   draw();
   showPoints();
