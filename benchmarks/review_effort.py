@@ -4,6 +4,7 @@
     python benchmarks/review_effort.py --seeds 0,1,2     # the tuning seeds
     python benchmarks/review_effort.py --quick           # 2 conditions, 1 seed, 300 fly frames
     python benchmarks/review_effort.py --figure docs/review_effort.png
+    python benchmarks/review_effort.py --last-placed     # the last frame placed first too
 
 fantrack is reviewed as its review page shows a run: a simulated reviewer sees
 only each point-frame's flag (``fantrack.review.flags.flagged``: lost, doubtful,
@@ -108,19 +109,34 @@ def _wrong(p, q):
 
 def _flags(arrays):
     """The page's flags (T, J) of a run's arrays, by field name."""
-    return flagged(arrays["status"], arrays["confidence"], arrays["points"])
+    return flagged(arrays["status"], arrays["confidence"], arrays["points"],
+                   arrays["disagreement"])
 
 
-def review_fantrack(frames, truth, names, params, directions=("forward", "backward")):
-    """The flagged-only review: an :class:`Outcome`."""
-    result = fantrack.track(frames, truth[:PLACED], params=params, names=names)
+def last_labelled(truth):
+    """The last frame in which every point has a true position."""
+    return int(np.flatnonzero(np.isfinite(truth).all(axis=(1, 2)))[-1])
+
+
+def review_fantrack(frames, truth, names, params, directions=("forward", "backward"),
+                    last_placed=False):
+    """The flagged-only review: an :class:`Outcome`. With ``last_placed`` the
+    reviewer first places every point in the last frame where all are
+    labelled too (counted as that many corrections) and the run is tracked
+    with it as a keyframe."""
+    keyframes, placed = None, 0
+    if last_placed:
+        last = last_labelled(truth)
+        keyframes, placed = {last: truth[last]}, len(names)
+    result = fantrack.track(frames, truth[:PLACED], params=params, names=names,
+                            keyframes=keyframes)
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "frames.npy")
         np.save(path, np.stack(frames))
         store = open_store(path)
         model = EditModel()
         model.load(result)
-        corrections = 0
+        corrections = placed
         shown = flags_before = _flags(model.arrays)
         try:
             for t in range(PLACED, result.n_frames):
@@ -162,9 +178,9 @@ def review_peer(name, frames, truth, params):
     return np.array(out), corrections
 
 
-def review(name, frames, truth, names, params, directions):
+def review(name, frames, truth, names, params, directions, last_placed=False):
     if name == "fantrack":
-        return review_fantrack(frames, truth, names, params, directions)
+        return review_fantrack(frames, truth, names, params, directions, last_placed)
     auto, _ = suite.run_tracker("klt" if name == "klt" else "box-predict", frames, truth,
                                 names, params)
     after, corrections = review_peer(name, frames, truth, params)
@@ -270,6 +286,9 @@ def main(argv=None):
     ap.add_argument("--no-suite", action="store_true")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--figure", default=None, help="write the accuracy-against-effort figure")
+    ap.add_argument("--last-placed", action="store_true",
+                    help="fantrack's reviewer also places every point in the last labelled "
+                         "frame first (a keyframe), counted as corrections")
     args = ap.parse_args(argv)
     args.seeds = [int(s) for s in args.seeds.split(",")]
     args.conditions = args.conditions.split(",")
@@ -279,14 +298,16 @@ def main(argv=None):
         args.seeds, args.conditions = args.seeds[:1], args.conditions[:2]
         args.fly_frames = args.fly_frames or 300
     print(f"fantrack {fantrack.__version__}; seeds {args.seeds}; re-tracks {directions}; "
-          f"wrong = more than {TOLERANCE:g} px off")
+          f"wrong = more than {TOLERANCE:g} px off"
+          + ("; fantrack's reviewer places the last frame first" if args.last_placed else ""))
     print("\n" + HEAD)
     print("|" + "|".join("-" * (len(c)) for c in HEAD.split("|")[1:-1]) + "|")
     start = time.time()
     results = {}
     for label, kind, frames, truth, names, params in sequences(args):
         for tracker in trackers:
-            outcome = review(tracker, frames, truth, names, params, directions)
+            outcome = review(tracker, frames, truth, names, params, directions,
+                             args.last_placed)
             results[(label, kind, tracker)] = outcome
             print(outcome.row(f"{label}, {tracker}"), flush=True)
     print("\npooled (weighted by point-frames):")

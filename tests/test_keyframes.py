@@ -213,3 +213,56 @@ def test_a_placement_that_moves_a_point_does_not_become_its_speed():
     r = fantrack.track(frames, truth[:3], keyframes={27: placed})
     err = np.hypot(*(r.points[28:36, hip] - truth[28:36, hip]).T)
     assert err.max() < 2.0
+
+
+def test_the_two_runs_disagreement_is_kept_and_flagged_where_they_part():
+    from fantrack.review.flags import DISPUTED_BEYOND, flag_summary, flagged
+    seq = synthetic.runner(length=600, seed=0)
+    frames, truth = seq.frames[:120], seq.points[:120]
+    r = fantrack.track(frames, truth[:3], keyframes={119: truth[119]})
+    forwards = fantrack.track(frames, truth[:3]).points
+    backward = fantrack.track(frames[::-1], truth[119]).points[::-1]
+    # (Beyond the smoothing around the placements, each run is the one-way run.)
+    mid = slice(3 + 11, 119 - 11)
+    apart = np.hypot(*(forwards[mid] - backward[mid]).transpose(2, 0, 1))
+    one = np.isfinite(forwards[mid, :, 0]) != np.isfinite(backward[mid, :, 0])
+    np.testing.assert_allclose(r.disagreement[mid], np.where(one, np.inf, apart), atol=1e-9)
+    assert not np.isnan(r.disagreement[3:119]).any()
+    assert np.isnan(r.disagreement[:3]).all() and np.isnan(r.disagreement[119]).all()
+    flags = flagged(r.status, r.confidence, r.points, r.disagreement)
+    disputed = flags == "disputed"
+    assert disputed.any() and np.all(r.disagreement[disputed] > DISPUTED_BEYOND)
+    plain = flagged(r.status, r.confidence, r.points)
+    assert np.array_equal(flags != "", (plain != "") | disputed)       # the weakest flag
+    assert "disputed" in flag_summary(r.status, r.confidence, r.points, "run", r.disagreement)
+    # Kept in result.npz; a run tracked one way has none.
+    import tempfile, os
+    path = os.path.join(tempfile.mkdtemp(), "r.npz")
+    r.save(path)
+    back, _ = fantrack.Result.load(path)
+    np.testing.assert_array_equal(back.disagreement, r.disagreement)
+    assert np.isnan(fantrack.track(frames[:10], truth[:3]).disagreement).all()
+
+
+def test_a_correction_and_a_retrack_settle_the_dispute_where_they_change_the_point(tmp_path):
+    from fantrack.io.framestore import open_store
+    from fantrack.review.edits import Change, EditModel
+    from fantrack.tracking.retrack import result_from
+    seq = synthetic.runner(length=600, seed=0)
+    frames, truth = seq.frames[:120], seq.points[:120]
+    np.save(tmp_path / "f.npy", frames)
+    r = fantrack.track(frames, truth[:3], keyframes={119: truth[119]})
+    t, j = [int(k) for k in np.argwhere(r.disagreement[3:119] > 8.0)[0]]
+    t += 3
+    model = EditModel()
+    model.load(r)
+    model.move(j, t, *map(float, truth[t, j]))
+    assert np.isnan(model.arrays["disagreement"][t, j])
+    with open_store(str(tmp_path / "f.npy")) as store:
+        patch = fantrack.retrack(result_from(model.arrays, r), store, j, t)
+    model.commit(Change("re-track", [patch]))
+    if patch.n_frames:
+        assert np.isnan(model.arrays["disagreement"][patch.start:patch.stop, j]).all()
+    model.undo()
+    model.undo()
+    np.testing.assert_array_equal(model.arrays["disagreement"], r.disagreement)

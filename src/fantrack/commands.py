@@ -61,7 +61,8 @@ def _demo(args):
                             calibration=calibration_of(args))
     if not args.quiet:
         print(f"tracking took {elapsed:.2f} s, {elapsed / n_pf * 1e6:.0f} us per point-frame")
-        print(flag_summary(result.status, result.confidence, result.points, args.out))
+        print(flag_summary(result.status, result.confidence, result.points, args.out,
+                           result.disagreement))
         print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {args.out}")
         for name, why in not_written(args.out).items():
             print(f"not written: {name}: {why}")

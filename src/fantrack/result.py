@@ -45,6 +45,11 @@ class Result:
         The tracker's estimate (``fantrack.method.confidence``) that the point lies
         within 4 px of the truth: 1 where placed by hand, 0 without a
         position. Optional: None computes it from the other fields.
+    disagreement : ndarray of float64, shape (T, J)
+        Where a point was tracked both ways between two placements
+        (keyframes), how far apart the forward and the backward run put it
+        (px; inf where only one of them has a position); NaN where it was
+        tracked one way only. Optional: None gives all NaN.
 
     Examples
     --------
@@ -63,10 +68,13 @@ class Result:
     params: Params
     reference_phi: np.ndarray = None
     confidence: np.ndarray = None
+    disagreement: np.ndarray = None
 
     def __post_init__(self):
         if self.reference_phi is None:
             object.__setattr__(self, "reference_phi", np.full(self.status.shape, np.nan))
+        if self.disagreement is None:
+            object.__setattr__(self, "disagreement", np.full(self.status.shape, np.nan))
         if self.confidence is None:
             object.__setattr__(self, "confidence",
                                confidence(self.status, self.phi, self.reference_phi))
@@ -116,6 +124,7 @@ class Result:
             np.savez_compressed(
                 fh, points=self.points, status=self.status, phi=self.phi, score=self.score,
                 reference_phi=self.reference_phi, confidence=self.confidence,
+                disagreement=self.disagreement,
                 names=np.array(self.names, dtype=str),
                 params=np.array(json.dumps(self.params.to_dict())),
                 metadata=np.array(json.dumps(metadata)))
@@ -126,7 +135,8 @@ class Result:
         try:
             with np.load(os.fspath(path), allow_pickle=False) as data:
                 # Files written before confidence existed get it computed afresh.
-                extra = {k: data[k] for k in ("reference_phi", "confidence") if k in data.files}
+                extra = {k: data[k] for k in ("reference_phi", "confidence", "disagreement")
+                         if k in data.files}
                 result = cls(points=data["points"], status=data["status"], phi=data["phi"],
                              score=data["score"], names=tuple(str(n) for n in data["names"]),
                              params=Params(**json.loads(str(data["params"]))), **extra)

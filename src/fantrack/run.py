@@ -365,15 +365,19 @@ def _track_unlocked(out, source, start_points, *, names, params, options, fps, v
                             calibration=options.calibration)
     drawing.close()
     if not options.quiet:
-        counts = ", ".join(f"{k} {v}" for k, v in result.counts().items() if v)
-        print(f"tracked {len(names)} points through {result.n_frames} frames in {elapsed:.1f} s "
-              f"({counts})")
-        print(flag_summary(result.status, result.confidence, result.points, out))
-        print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {out} in "
-              f"{time.perf_counter() - writing:.1f} s")
-        for name, why in not_written(out).items():
-            print(f"not written: {name}: {why}")
+        _say_done(out, result, names, elapsed, written, time.perf_counter() - writing)
     return result, written
+
+
+def _say_done(out, result, names, elapsed, written, writing):
+    """The closing lines of a run: what was tracked, flagged and written."""
+    counts = ", ".join(f"{k} {v}" for k, v in result.counts().items() if v)
+    print(f"tracked {len(names)} points through {result.n_frames} frames in {elapsed:.1f} s "
+          f"({counts})")
+    print(flag_summary(result.status, result.confidence, result.points, out, result.disagreement))
+    print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {out} in {writing:.1f} s")
+    for name, why in not_written(out).items():
+        print(f"not written: {name}: {why}")
 
 
 def _first_kept(frames, first):

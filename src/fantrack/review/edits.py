@@ -243,5 +243,6 @@ def _row(j, frame, xy, status, conf):
     """A one-frame Patch: point j at ``xy`` with ``status``, no match evidence."""
     values = {"points": np.array([xy], float), "status": np.array([status], np.int8),
               "phi": np.array([math.nan]), "score": np.array([math.nan]),
-              "reference_phi": np.array([math.nan]), "confidence": np.array([conf])}
+              "reference_phi": np.array([math.nan]), "confidence": np.array([conf]),
+              "disagreement": np.array([math.nan])}
     return Patch(j, frame, frame + 1, values, "edit")

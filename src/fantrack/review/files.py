@@ -125,8 +125,9 @@ def write_autosave(run_dir, run_fingerprint, edits, arrays):
 
 def read_autosave(run_dir, fields):
     """(fingerprint, edits, arrays of ``fields``) of the autosave in
-    ``run_dir``; None when there is none. Raises KeyError, ValueError or
-    OSError when it cannot be read.
+    ``run_dir`` (a field it does not hold, written before the field
+    existed, is left out); None when there is none. Raises KeyError,
+    ValueError or OSError when it cannot be read.
 
     Examples
     --------
@@ -140,7 +141,7 @@ def read_autosave(run_dir, fields):
     with np.load(path, allow_pickle=False) as data:
         return (json.loads(str(data["fingerprint"])),
                 [tuple(e) for e in json.loads(str(data["edits"]))],
-                {name: np.array(data[name]) for name in fields})
+                {name: np.array(data[name]) for name in fields if name in data.files})
 
 
 def remove_autosave(run_dir):
@@ -195,6 +196,7 @@ def autosaved_change(run_dir, run_fingerprint, arrays):
     if saved is None:
         return None
     fingerprint_then, edits, saved_arrays = saved
+    saved_arrays = {n: saved_arrays.get(n, arrays[n]) for n in FIELDS}   # (older: the run's)
     if fingerprint_then != run_fingerprint or any(
             saved_arrays[n].shape != arrays[n].shape for n in FIELDS):
         warnings.warn(f"{path}: unsaved changes of an earlier review, but result.npz was "

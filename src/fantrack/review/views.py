@@ -45,7 +45,8 @@ def tracks(names, arrays, which, start, stop):
     confidence (0.001) and flags (:func:`fantrack.review.flags.flagged`)."""
     status, conf = arrays["status"][start:stop], arrays["confidence"][start:stop]
     # Over the whole run: whether a point strayed depends on where it was placed before.
-    flags = flagged(arrays["status"], arrays["confidence"], arrays["points"])[start:stop]
+    flags = flagged(arrays["status"], arrays["confidence"], arrays["points"],
+                    arrays.get("disagreement"))[start:stop]
     return [{"name": names[j], "x": _rounded(arrays["points"][start:stop, j, 0], 2),
              "y": _rounded(arrays["points"][start:stop, j, 1], 2),
              "status": status[:, j].astype(int).tolist(),
@@ -108,8 +109,8 @@ def still_flagged(arrays, j, name):
     >>> still_flagged(arrays, 0, "knee")
     'knee: 1 frame still flagged'
     """
-    n = int(np.count_nonzero(flagged(arrays["status"], arrays["confidence"],
-                                     arrays["points"])[:, j] != ""))
+    n = int(np.count_nonzero(flagged(arrays["status"], arrays["confidence"], arrays["points"],
+                                     arrays.get("disagreement"))[:, j] != ""))
     return f"{name}: {n if n else 'no'} frame{'' if n == 1 else 's'} still flagged"
 
 

@@ -36,7 +36,7 @@ __all__ = ["track_keyframes", "check_keyframes", "CONFIDENCE_WEIGHT"]
 #: point's placed windows (chosen on the suite's tuning seeds).
 CONFIDENCE_WEIGHT = 0.5
 
-#: The per-frame arrays of a Result, taken from the direction chosen.
+#: The per-frame arrays of a Result taken from the direction chosen.
 _FIELDS = ("points", "status", "phi", "score", "reference_phi", "confidence")
 
 
@@ -282,12 +282,13 @@ def _stretches(members, everywhere):
 def _fused(reader, forward, backward, members, everywhere):
     """``forward`` with each member's stretches between two placements taken,
     frame by frame, from the direction :func:`fuse_paths` chooses."""
-    arrays = {name: np.array(getattr(forward, name)) for name in _FIELDS}
+    arrays = {name: np.array(getattr(forward, name)) for name in _FIELDS + ("disagreement",)}
     stretches = _stretches(members, everywhere)
     tracks = [np.stack([arrays["points"][a + 1:b, j], backward["points"][a + 1:b, column]])
               for column, j, a, b in stretches]
     likeness = _likeness(reader, forward.params, stretches, tracks, everywhere)
     for (column, j, a, b), pair, like in zip(stretches, tracks, likeness):
+        arrays["disagreement"][a + 1:b, j] = _apart(pair[0], pair[1])
         confidence = np.stack([arrays["confidence"][a + 1:b, j],
                                backward["confidence"][a + 1:b, column]])
         evidence = like + CONFIDENCE_WEIGHT * np.nan_to_num(confidence)
@@ -296,6 +297,14 @@ def _fused(reader, forward, backward, members, everywhere):
         for name in _FIELDS:
             arrays[name][back, j] = backward[name][back, column]
     return Result(names=forward.names, params=forward.params, **arrays)
+
+
+def _apart(a, b):
+    """How far apart (x, y) rows ``a`` and ``b`` are: inf where only one has a
+    position, NaN where neither has."""
+    d = np.hypot(*(a - b).T)
+    one = np.isfinite(a).all(axis=1) != np.isfinite(b).all(axis=1)
+    return np.where(one, np.inf, d)
 
 
 def _likeness(reader, params, stretches, tracks, everywhere):

@@ -52,7 +52,7 @@ __all__ = ["Patch", "retrack", "apply_patch", "REJOIN_FRAMES", "FIELDS"]
 REJOIN_FRAMES = 5
 
 #: The per-frame arrays of a Result a patch carries, by field name.
-FIELDS = ("points", "status", "phi", "score", "reference_phi", "confidence")
+FIELDS = ("points", "status", "phi", "score", "reference_phi", "confidence", "disagreement")
 
 #: Positions before the start this confident give the re-track its speed.
 TRUSTED = 0.5
