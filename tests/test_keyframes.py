@@ -266,3 +266,13 @@ def test_a_correction_and_a_retrack_settle_the_dispute_where_they_change_the_poi
     model.undo()
     model.undo()
     np.testing.assert_array_equal(model.arrays["disagreement"], r.disagreement)
+
+
+def test_a_keyframe_whose_window_leaves_the_frame_is_refused_before_tracking():
+    seq = _runner(length=30)
+    placed = np.full((7, 2), NAN)
+    placed[3] = (1.0, 50.0)
+    done = []
+    with pytest.raises(ValueError, match=r"'wrist' in frame 20 .* window leaves"):
+        fantrack.track(seq.frames, seq.points[:3], keyframes={20: placed}, progress=done.append)
+    assert done == []                               # nothing tracked before the refusal

@@ -7,7 +7,7 @@ tracks the whole sequence forwards with the points standing where they were
 placed, then backwards from the last placement with the same placements,
 and for each point and each stretch between two of its placements takes,
 frame by frame, the forward or the backward position along the one path
-that keeps the most evidence (:func:`fuse_paths`): each position scored by
+that keeps the most evidence (:func:`~fantrack.tracking.fusion.fuse_paths`): each position scored by
 its window's likeness to the point's placed windows and by the confidence
 of the run that found it, less a cost for every jump a change of direction
 makes. Where the two directions agree the path changes freely; where they
@@ -21,14 +21,15 @@ import warnings
 
 import numpy as np
 
-from fantrack._validation import InputError, InputTypeError, as_gray_frame, as_points
+from fantrack._validation import (InputError, InputTypeError, as_gray_frame, as_points,
+                                  check_names, check_placements)
 from fantrack.method.similarity import kernel_frame, window_inside
 from fantrack.result import Result
 from fantrack.status import Status
 from fantrack.tracking.feeding import advance_frames
 from fantrack.tracking.fusion import fuse_paths
 from fantrack.tracking.placed_windows import LIKENESS_REFERENCES, likeness, unit_window
-from fantrack.tracking.tracker import Tracker
+from fantrack.tracking.tracker import JOINT_NAMES, Tracker
 
 __all__ = ["track_keyframes", "check_keyframes", "CONFIDENCE_WEIGHT"]
 
@@ -127,6 +128,7 @@ def track_keyframes(frames, init, keyframes, *, params, names=None, on_lost=None
     start = as_points(init, "init")
     starts = start if start.ndim == 3 else start[None]
     placed = check_keyframes(keyframes, len(reader), starts.shape[-2], len(starts))
+    _check_windows(placed, reader, params, names, starts.shape[-2])
     counter = _Counter(progress)
     forward_frames = reader.run(0, len(reader)) if backward_frames is None else iter(frames)
     forward = _forward(forward_frames, starts, placed, params, names, on_lost, counter)
@@ -142,6 +144,16 @@ def track_keyframes(frames, init, keyframes, *, params, names=None, on_lost=None
     except BaseException as exc:
         exc.partial_result = forward
         raise
+
+
+def _check_windows(placed, reader, params, names, n_points):
+    """Refuse, before any tracking, a placement whose window leaves the frame."""
+    if not placed:
+        return
+    shape = np.shape(reader.at(0))[:2]
+    names = check_names(names, n_points, JOINT_NAMES)
+    for frame, rows in placed.items():
+        check_placements(rows, n_points, shape, params.u, params.v, names, frame)
 
 
 class _Reader:
