@@ -276,3 +276,10 @@ def test_a_keyframe_whose_window_leaves_the_frame_is_refused_before_tracking():
     with pytest.raises(ValueError, match=r"'wrist' in frame 20 .* window leaves"):
         fantrack.track(seq.frames, seq.points[:3], keyframes={20: placed}, progress=done.append)
     assert done == []                               # nothing tracked before the refusal
+
+
+def test_a_keyframe_next_to_the_start_leaves_no_stretch_to_solve():
+    seq = _runner(length=20)
+    r = fantrack.track(seq.frames, seq.points[:3], keyframes={3: seq.points[3]})
+    assert np.all(r.status[3] == Status.MANUAL) and np.array_equal(r.points[3], seq.points[3])
+    assert np.isnan(r.disagreement).all()

@@ -325,6 +325,8 @@ def _likeness(reader, params, stretches, tracks, everywhere):
     placements nearest to the stretch): the best NCC of a position's window
     against them, 0 without a position, a window inside the frame or a
     textured window. The frames are read once, in order."""
+    if not stretches:
+        return []
     u, v = params.u, params.v
     placed_frames = {}
 
