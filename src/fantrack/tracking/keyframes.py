@@ -148,9 +148,10 @@ def track_keyframes(frames, init, keyframes, *, params, names=None, on_lost=None
 
 def _check_windows(placed, reader, params, names, n_points):
     """Refuse, before any tracking, a placement whose window leaves the frame."""
-    if not placed:
-        return
-    shape = np.shape(reader.at(0))[:2]
+    first = reader.at(0) if placed else None
+    if first is None:
+        return                      # (no placements, or no frame 0: the start refuses it)
+    shape = np.shape(first)[:2]
     names = check_names(names, n_points, JOINT_NAMES)
     for frame, rows in placed.items():
         check_placements(rows, n_points, shape, params.u, params.v, names, frame)
