@@ -221,6 +221,10 @@ def test_a_new_input_is_placed_by_clicks_and_tracked_from_the_page(tmp_path, bro
         x, y = seq.points[0][3]
         page.mouse.click(*page.evaluate(f"window.fantrackReview.screenOf({x}, {y})"))
         assert page.locator("#placed li").count() == 4
+        boxes = page.evaluate("window.fantrackReview.labels")   # no label on another
+        assert len(boxes) >= 3
+        assert not any(A[0] < B[2] and B[0] < A[2] and A[1] < B[3] and B[1] < A[3]
+                       for k, A in enumerate(boxes) for B in boxes[k + 1:])
         page.click("#track")
         page.wait_for_function("window.fantrackReview.state.mode === 'review' && "
                                "!window.fantrackReview.busy", timeout=120_000)

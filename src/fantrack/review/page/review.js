@@ -263,24 +263,25 @@ let lastLabels = [];
 const LABEL_SPOTS = [[1.6, -1.2], [-1.6, -1.2], [1.6, 2.6], [-1.6, 2.6], [2.2, 0.7], [-2.2, 0.7]];
 
 function drawLabels() {
-  // The selected point's label first, then the others at the first spot that
-  // covers no label and no point; a crowded frame shows fewer labels, never
-  // labels on top of each other (the list beside the frame names every point).
-  ctx.font = "12px system-ui";
-  lastLabels = [];
   const shown = [];
   tracks.forEach((p, j) => {
     const q = position(p, frame);
-    if (q) shown.push([j, ...toScreen(...q)]);
+    if (q) shown.push({ text: p.name, xy: toScreen(...q), r: j === selected ? 7 : 5, first: j === selected });
   });
-  shown.sort((a, b) => (b[0] === selected) - (a[0] === selected));
-  const taken = shown.map(([j, x, y]) => {
-    const r = j === selected ? 7 : 5;
-    return [x - r, y - r, x + r, y + r];
-  });
-  for (const [j, x, y] of shown) {
-    const name = tracks[j].name, r = j === selected ? 7 : 5;
-    const w = ctx.measureText(name).width, h = 12;
+  labelsAt(shown);
+}
+
+// Labels for the points ``shown`` ({text, xy: screen (x, y), r: the dot's radius,
+// first}): those marked first placed first, then the others at the first spot
+// that covers no label and no point; a crowded frame shows fewer labels, never
+// labels on top of each other (the list beside the frame names every point).
+function labelsAt(shown) {
+  ctx.font = "12px system-ui";
+  lastLabels = [];
+  shown.sort((a, b) => b.first - a.first);
+  const taken = shown.map(({ xy: [x, y], r }) => [x - r, y - r, x + r, y + r]);
+  for (const { text, xy: [x, y], r } of shown) {
+    const w = ctx.measureText(text).width, h = 12;
     for (const [dx, dy] of LABEL_SPOTS) {
       const left = dx > 0 ? x + dx * r : x + dx * r - w, base = y + dy * r;
       const box = [left - 2, base - h, left + w + 2, base + 3];
@@ -291,9 +292,9 @@ function drawLabels() {
       lastLabels.push(box);
       ctx.lineWidth = 3;
       ctx.strokeStyle = "rgba(0,0,0,0.7)";
-      ctx.strokeText(name, left, base);
+      ctx.strokeText(text, left, base);
       ctx.fillStyle = "#fff";
-      ctx.fillText(name, left, base);
+      ctx.fillText(text, left, base);
       break;
     }
   }
@@ -301,6 +302,7 @@ function drawLabels() {
 
 function drawPlaced() {
   const names = starts().map((p) => p.name);
+  const shown = [];
   placed.forEach((p) => {
     if (p.frame !== frame) return;
     const [sx, sy] = toScreen(p.x, p.y);
@@ -310,9 +312,9 @@ function drawPlaced() {
     ctx.fill();
     ctx.strokeStyle = "#fff";
     ctx.stroke();
-    ctx.fillStyle = "#fff";
-    ctx.fillText(`${names.indexOf(p.name) + 1} ${p.name}`, sx + 9, sy - 6);
+    shown.push({ text: `${names.indexOf(p.name) + 1} ${p.name}`, xy: [sx, sy], r: 6, first: false });
   });
+  labelsAt(shown);
 }
 
 // The timeline: one row per point, each column the worst of its frames.
