@@ -8,6 +8,7 @@ import numpy as np
 
 from fantrack._validation import InputError, InputTypeError
 from fantrack.method import motion
+from fantrack.method.smoothing import JOIN_PX
 from fantrack.status import Status
 
 __all__ = ["LostEvent", "TrackingLost", "Asking", "ASK_STREAK", "ASK_GAP_MAX"]
@@ -180,6 +181,21 @@ class Asking:
         pts.answered_at[j] = frames.index
         self.place(j, point, frames, record)
         return True
+
+    def place_all(self, placed, frames, record):
+        """Points a person placed in this frame ((J, 2) (x, y), NaN rows for
+        those not placed) stand there (:meth:`place`), whatever the step
+        found; a point lost is searched again. A point moved further than
+        ``JOIN_PX`` from where the step had it (or that had no position)
+        starts its motion there: the jump is not its speed."""
+        for j in np.flatnonzero(np.isfinite(placed).all(axis=1)).tolist():
+            point = placed[j]
+            here = record.tracked[j]
+            if not (self._points.active[j] and np.all(np.isfinite(here))
+                    and np.hypot(*(here - point)) <= JOIN_PX):
+                self._points.recovered(j, self._matcher.cut(frames.current, point)[0],
+                                       frames.index)
+            self.place(j, point, frames, record)
 
     def place(self, j, point, frames, record):
         """Point j placed by a person at (x, y) ``point`` in this frame (status

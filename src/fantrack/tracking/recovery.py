@@ -14,7 +14,6 @@ import numpy as np
 
 from fantrack.matching._numpy_kernel import best_reference_ncc
 from fantrack.method import motion
-from fantrack.method.smoothing import JOIN_PX
 from fantrack.method.similarity import window_inside
 from fantrack.status import Status
 from fantrack.tracking import reacquire
@@ -139,22 +138,6 @@ class Recovery:
                     self.carry(j, frames, record, predicted)
             elif np.all(np.isfinite(pts.last_seen[j])):
                 self.reacquire(j, pts.last_seen[j], frames, record, LOST_BOX * p.reacquire_radius)
-
-    def place(self, placed, frames, record):
-        """Points a person placed in this frame ((J, 2) (x, y), NaN rows for
-        those not placed) stand there, status MANUAL, whatever the step found:
-        their windows join their references and a point lost is searched
-        again. A point moved further than ``JOIN_PX`` from where the step had
-        it (or that had no position) starts its motion there: the jump is not
-        its speed."""
-        for j in np.flatnonzero(np.isfinite(placed).all(axis=1)).tolist():
-            point = placed[j]
-            here = record.tracked[j]
-            if not (self._points.active[j] and np.all(np.isfinite(here))
-                    and np.hypot(*(here - point)) <= JOIN_PX):
-                self._points.recovered(j, self._matcher.cut(frames.current, point)[0],
-                                       frames.index)
-            self.asking.place(j, point, frames, record)
 
     def went(self, j, frame_index):
         """Point j is lost or out of frame from ``frame_index``: not searched by

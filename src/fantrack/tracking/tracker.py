@@ -237,7 +237,7 @@ class Tracker:
             if not pts.all_active() and self.params.reacquire_radius > 0:
                 self._recovery.look_for_due(frames, record)
             if placed is not None:
-                self._recovery.place(placed, frames, record)
+                self._recovery.asking.place_all(placed, frames, record)
         except BaseException:
             # TrackingLost, an error in on_lost, Ctrl-C: the frame still gets its
             # row, so that rows keep matching the frames fed; the points it
