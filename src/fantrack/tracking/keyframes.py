@@ -28,7 +28,7 @@ from fantrack.result import Result
 from fantrack.status import Status
 from fantrack.tracking.feeding import advance_frames
 from fantrack.tracking.fusion import fuse_paths
-from fantrack.tracking.placed_windows import LIKENESS_REFERENCES, likeness, unit_window
+from fantrack.tracking.placed_windows import likeness, placed_references
 from fantrack.tracking.tracker import JOINT_NAMES, Tracker
 
 __all__ = ["track_keyframes", "check_keyframes", "CONFIDENCE_WEIGHT"]
@@ -284,22 +284,24 @@ def _for_members(params, names):
 
 def _stretches(members, everywhere):
     """(column, point, a, b) for each member's stretch between two of its
-    placements a < b with frames between them."""
-    out = []
+    placements a < b with frames between them, and each member's placement
+    frames by point."""
+    out, placed_of = [], {}
     for column, j in enumerate(members.tolist()):
         placed_at = [t for t, rows in everywhere.items() if np.all(np.isfinite(rows[j]))]
+        placed_of[j] = placed_at
         out += [(column, j, a, b) for a, b in zip(placed_at, placed_at[1:]) if b - a >= 2]
-    return out
+    return out, placed_of
 
 
 def _fused(reader, forward, backward, members, everywhere):
     """``forward`` with each member's stretches between two placements taken,
     frame by frame, from the direction :func:`fuse_paths` chooses."""
     arrays = {name: np.array(getattr(forward, name)) for name in _FIELDS + ("disagreement",)}
-    stretches = _stretches(members, everywhere)
+    stretches, placed_of = _stretches(members, everywhere)
     tracks = [np.stack([arrays["points"][a + 1:b, j], backward["points"][a + 1:b, column]])
               for column, j, a, b in stretches]
-    likeness = _likeness(reader, forward.params, stretches, tracks, everywhere)
+    likeness = _likeness(reader, forward.params, stretches, tracks, everywhere, placed_of)
     for (column, j, a, b), pair, like in zip(stretches, tracks, likeness):
         arrays["disagreement"][a + 1:b, j] = _apart(pair[0], pair[1])
         confidence = np.stack([arrays["confidence"][a + 1:b, j],
@@ -320,12 +322,13 @@ def _apart(a, b):
     return np.where(one, np.inf, d)
 
 
-def _likeness(reader, params, stretches, tracks, everywhere):
+def _likeness(reader, params, stretches, tracks, everywhere, placed_of):
     """For each stretch, the likeness (2, b - a - 1) of both directions'
-    positions to the point's placed windows (the LIKENESS_REFERENCES
-    placements nearest to the stretch): the best NCC of a position's window
-    against them, 0 without a position, a window inside the frame or a
-    textured window. The frames are read once, in order."""
+    positions to the point's placed windows nearest to the stretch's middle
+    (:func:`~fantrack.tracking.placed_windows.placed_references`): the best
+    NCC of a position's window against them, 0 without a position, a window
+    inside the frame or a textured window. The frames are read once, in
+    order."""
     if not stretches:
         return []
     u, v = params.u, params.v
@@ -338,13 +341,9 @@ def _likeness(reader, params, stretches, tracks, everywhere):
                 as_gray_frame(image, f"frame {t}"))
         return placed_frames[t]
 
-    references = []
-    for column, j, a, b in stretches:
-        placed_at = [t for t, rows in everywhere.items() if np.all(np.isfinite(rows[j]))]
-        nearest = sorted(placed_at, key=lambda t: abs(t - (a + b) / 2))[:LIKENESS_REFERENCES]
-        rows = [unit_window(placed_frame(t), everywhere[t][j], u, v) for t in nearest]
-        references.append(np.array([r for r in rows if r is not None]).reshape(
-            -1, (2 * u + 1) * (2 * v + 1)))
+    references = [placed_references(placed_of[j], (a + b) / 2,
+                                    lambda t, j=j: (placed_frame(t), everywhere[t][j]), u, v)
+                  for _, j, a, b in stretches]
     placed_frames.clear()
     scores = [np.zeros((2, b - a - 1)) for _, _, a, b in stretches]
     # The stretches in the order they start; those covering a frame are at

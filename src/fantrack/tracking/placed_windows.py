@@ -8,7 +8,7 @@ import numpy as np
 from fantrack.matching._numpy_kernel import is_flat
 from fantrack.method.similarity import cut_template, window_inside
 
-__all__ = ["unit_window", "likeness", "LIKENESS_REFERENCES"]
+__all__ = ["unit_window", "likeness", "placed_references", "LIKENESS_REFERENCES"]
 
 #: A position is scored against at most this many of the point's placements,
 #: the nearest in time to the frames being scored.
@@ -56,3 +56,27 @@ def likeness(references, frame, xy, u, v):
         return 0.0
     row = unit_window(frame, xy, u, v)
     return 0.0 if row is None else float(np.clip(np.max(references @ row), -1.0, 1.0))
+
+
+def placed_references(placed, near, window_at, u, v):
+    """The unit rows (:func:`unit_window`) of a point's windows where a person
+    placed it, at the LIKENESS_REFERENCES frames of ``placed`` nearest to
+    frame ``near``; ``window_at(t)`` gives (frame, (x, y)) for frame t (the
+    frame None where it cannot be read). Flat or unreadable ones are left out.
+
+    Returns
+    -------
+    ndarray, shape (K, (2v+1) * (2u+1))
+
+    Examples
+    --------
+    >>> f = np.random.default_rng(1).random((30, 30))
+    >>> refs = placed_references([0, 40, 9], 10, lambda t: (f, (10 + t % 7, 12)), 2, 2)
+    >>> refs.shape
+    (3, 25)
+    >>> placed_references([5], 0, lambda t: (None, (3, 3)), 2, 2).shape
+    (0, 25)
+    """
+    nearest = sorted(placed, key=lambda t: abs(t - near))[:LIKENESS_REFERENCES]
+    rows = [unit_window(*window_at(t), u, v) for t in nearest]
+    return np.array([r for r in rows if r is not None]).reshape(-1, (2 * u + 1) * (2 * v + 1))

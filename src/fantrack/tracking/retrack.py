@@ -43,7 +43,7 @@ from fantrack.result import Result
 from fantrack.method.smoothing import JOIN_PX
 from fantrack.status import Status
 from fantrack.tracking.fusion import fuse_paths
-from fantrack.tracking.placed_windows import LIKENESS_REFERENCES, likeness, unit_window
+from fantrack.tracking.placed_windows import likeness, placed_references
 from fantrack.tracking.tracker import Tracker
 
 __all__ = ["Patch", "retrack", "apply_patch", "REJOIN_FRAMES", "FIELDS"]
@@ -201,17 +201,13 @@ class _Likeness:
     def __init__(self, result, store, j, frame):
         p = result.params
         self.u, self.v = p.u, p.v
-        placed = sorted(np.flatnonzero(result.status[:, j] == Status.MANUAL),
-                        key=lambda t: abs(int(t) - frame))
-        rows = []
-        for t in placed[:LIKENESS_REFERENCES]:
-            image = store.frame(int(t))
-            row = None if image is None else unit_window(kernel_frame(image),
-                                                         result.points[t, j], self.u, self.v)
-            if row is not None:
-                rows.append(row)
-        n = (2 * self.u + 1) * (2 * self.v + 1)
-        self.references = np.array(rows).reshape(len(rows), n)
+
+        def window_at(t):
+            image = store.frame(t)
+            return None if image is None else kernel_frame(image), result.points[t, j]
+
+        placed = np.flatnonzero(result.status[:, j] == Status.MANUAL).tolist()
+        self.references = placed_references(placed, frame, window_at, self.u, self.v)
         self.old, self.new = [], []
 
     def add(self, image, old, new):
