@@ -31,3 +31,13 @@ def moving_patch(positions, seed=1, shape=(80, 140), noise=20.0, change_at=None)
         frame_with(rng, [] if p is None else [p], shape, noise,
                    after if change_at is not None and t >= change_at else before)
         for t, p in enumerate(positions)])
+
+
+def write_mp4(path, frames, fps):
+    """Grey frames (T, H, W) uint8 written to ``path`` as an MPEG-4 (mp4v) video."""
+    import cv2
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps,
+                             frames[0].shape[::-1])
+    for f in frames:
+        writer.write(cv2.cvtColor(f, cv2.COLOR_GRAY2BGR))
+    writer.release()

@@ -15,6 +15,7 @@ from fantrack import synthetic
 from fantrack.cli import main
 from fantrack.progress import Progress
 from fantrack.result import Result
+from scenes import write_mp4
 
 from suite import DATA
 
@@ -124,10 +125,7 @@ def test_npy_folder_and_glob_inputs_give_the_api_result(tmp_path, capsys, small_
 def test_video_input_with_fps_and_pictures(tmp_path, capsys, small_run):
     seq, _ = small_run
     video = tmp_path / "run.mp4"
-    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 100.0, (256, 256))
-    for f in seq.frames:
-        writer.write(cv2.cvtColor(f, cv2.COLOR_GRAY2BGR))
-    writer.release()
+    write_mp4(video, seq.frames, 100.0)
     out = tmp_path / "out"
     code, text, err = _run(capsys, "track", video, "--init", _init_json(tmp_path, seq),
                            "--out", out, "--scale", 0.01, "--cutoff", 20)

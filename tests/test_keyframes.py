@@ -172,15 +172,12 @@ def test_progress_counts_both_runs():
 
 
 def test_the_command_line_reads_a_video_backwards_for_its_keyframes(tmp_path):
-    import cv2
     from fantrack.cli import main
+    from scenes import write_mp4
     from fantrack.io.framestore import open_store
     seq = synthetic.runner(length=50, seed=7, size=(192, 192), figure_height=90.0)
     video = tmp_path / "run.mp4"
-    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 100.0, (192, 192))
-    for f in seq.frames:
-        writer.write(cv2.cvtColor(f, cv2.COLOR_GRAY2BGR))
-    writer.release()
+    write_mp4(video, seq.frames, 100.0)
     init = tmp_path / "init.csv"
     rows = ["frame,point,x,y"] + [f"{t},{n},{x},{y}" for t in (0, 39)
                                   for n, (x, y) in zip(seq.names, seq.points[t])]

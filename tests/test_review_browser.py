@@ -3,6 +3,7 @@ Chromium (Debian's, `apt-get install chromium`; Playwright cannot download
 its own here). Opening a run, stepping to a flagged frame, dragging the point
 back, re-tracking, saving: the saved points.csv changes at the corrected
 point and after it, and nowhere before it."""
+import contextlib
 import csv
 import os
 import shutil
@@ -202,24 +203,41 @@ def test_zoom_and_pan_move_the_view_and_keep_the_point_under_the_cursor(review):
     assert abs(fitted[0] - sx) < 3 and abs(fitted[1] - sy) < 3
 
 
-def test_a_new_input_is_placed_by_clicks_and_tracked_from_the_page(tmp_path, browser):
-    from fantrack import synthetic
-    seq = synthetic.runner(length=30, seed=6)
-    np.save(tmp_path / "clip.npy", seq.frames)
+@contextlib.contextmanager
+def placing_page(tmp_path, browser, frames, **page_options):
+    """The page for a new input of ``frames``, waiting for its start points:
+    (page, session); the run goes to ``tmp_path / "run"``."""
+    np.save(tmp_path / "clip.npy", frames)
     session = ReviewSession.of_input(str(tmp_path / "clip.npy"), str(tmp_path / "run"))
     server = ReviewServer(session)
     server.quiet = True
     server.start()
-    page = browser.new_page(viewport={"width": 1280, "height": 800}, bypass_csp=True)
+    page = browser.new_page(bypass_csp=True, **page_options)
     try:
         page.goto(server.url)
         page.wait_for_function("window.fantrackReview && window.fantrackReview.ready")
+        yield page, session
+    finally:
+        page.close()
+        server.stop()
+        session.store.close()
+
+
+def click_at(page, x, y):
+    """Click the frame at image (x, y)."""
+    page.mouse.click(*page.evaluate(f"window.fantrackReview.screenOf({x}, {y})"))
+
+
+def test_a_new_input_is_placed_by_clicks_and_tracked_from_the_page(tmp_path, browser):
+    from fantrack import synthetic
+    seq = synthetic.runner(length=30, seed=6)
+    with placing_page(tmp_path, browser, seq.frames,
+                      viewport={"width": 1280, "height": 800}) as (page, session):
         assert page.is_visible("#place-panel") and not page.is_visible("#points-panel")
         for x, y in seq.points[0][:3]:                  # head, shoulder, elbow by the preset
-            page.mouse.click(*page.evaluate(f"window.fantrackReview.screenOf({x}, {y})"))
+            click_at(page, x, y)
         page.fill("#point-name", "hand")                # a name of one's own
-        x, y = seq.points[0][3]
-        page.mouse.click(*page.evaluate(f"window.fantrackReview.screenOf({x}, {y})"))
+        click_at(page, *seq.points[0][3])
         assert page.locator("#placed li").count() == 4
         boxes = page.evaluate("window.fantrackReview.labels")   # no label on another
         assert len(boxes) >= 3
@@ -233,31 +251,20 @@ def test_a_new_input_is_placed_by_clicks_and_tracked_from_the_page(tmp_path, bro
         err = np.hypot(*(session.arrays["points"][:, 0] - seq.points[:, 0]).T)
         assert np.median(err) < 2.0
         assert os.path.isfile(tmp_path / "run" / "points.csv")
-    finally:
-        page.close()
-        server.stop()
-        session.store.close()
 
 
 def test_points_placed_in_a_later_frame_too_are_keyframes(tmp_path, browser):
     from fantrack import Status, synthetic
     seq = synthetic.runner(length=40, seed=4)
-    np.save(tmp_path / "clip.npy", seq.frames)
-    session = ReviewSession.of_input(str(tmp_path / "clip.npy"), str(tmp_path / "run"))
-    server = ReviewServer(session)
-    server.quiet = True
-    server.start()
-    page = browser.new_page(viewport={"width": 1280, "height": 800}, bypass_csp=True)
-    try:
-        page.goto(server.url)
-        page.wait_for_function("window.fantrackReview && window.fantrackReview.ready")
+    with placing_page(tmp_path, browser, seq.frames,
+                      viewport={"width": 1280, "height": 800}) as (page, session):
         for x, y in seq.points[0][:3]:                  # head, shoulder, elbow on frame 0
-            page.mouse.click(*page.evaluate(f"window.fantrackReview.screenOf({x}, {y})"))
+            click_at(page, x, y)
         page.keyboard.press("End")                      # the last frame: the same three again
         page.wait_for_function("window.fantrackReview.frame === 39")
         assert page.input_value("#point-name") == "head"
         for x, y in seq.points[39][:3]:
-            page.mouse.click(*page.evaluate(f"window.fantrackReview.screenOf({x}, {y})"))
+            click_at(page, x, y)
         assert page.input_value("#point-name") == ""    # every point placed here
         assert page.locator("#placed li").count() == 6
         assert "elbow in frame 39" in page.inner_text("#placed")
@@ -269,30 +276,14 @@ def test_points_placed_in_a_later_frame_too_are_keyframes(tmp_path, browser):
         assert not np.any(status[1:39] == Status.MANUAL)
         err = np.hypot(*(session.arrays["points"][39] - seq.points[39, :3]).T)
         assert err.max() < 1.0
-    finally:
-        page.close()
-        server.stop()
-        session.store.close()
 
 
 def test_placing_shows_only_what_placing_needs(tmp_path, browser):
-    np.save(tmp_path / "clip.npy", np.zeros((5, 64, 80), np.uint8))
-    session = ReviewSession.of_input(str(tmp_path / "clip.npy"), str(tmp_path / "run"))
-    server = ReviewServer(session)
-    server.quiet = True
-    server.start()
-    page = browser.new_page(bypass_csp=True)
-    try:
-        page.goto(server.url)
-        page.wait_for_function("window.fantrackReview && window.fantrackReview.ready")
+    with placing_page(tmp_path, browser, np.zeros((5, 64, 80), np.uint8)) as (page, _):
         for button in ("#retrack-fwd", "#retrack-back", "#remove", "#undo", "#save", "#next",
                        "#next-flagged"):
             assert not page.is_visible(button), button
         assert page.is_visible("#track") and page.is_disabled("#track")   # nothing placed yet
-    finally:
-        page.close()
-        server.stop()
-        session.store.close()
 
 
 def test_the_page_works_under_its_own_content_security_policy(tmp_path, browser):

@@ -10,6 +10,7 @@ import pytest
 
 from fantrack.io.frame_source import read_ahead
 from fantrack.io.sources import open_frames
+from scenes import write_mp4
 
 
 def _reader_threads():
@@ -55,10 +56,7 @@ def test_leaving_early_stops_the_reader_and_closes_the_source():
 
 
 def _video(path, frames):
-    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 25.0, frames[0].shape[::-1])
-    for f in frames:
-        w.write(cv2.cvtColor(f, cv2.COLOR_GRAY2BGR))
-    w.release()
+    write_mp4(path, frames, 25.0)
 
 
 def test_sources_give_colour_as_stored_and_grey_on_request(tmp_path):
