@@ -86,6 +86,8 @@ def test_placements_that_cannot_stand_are_refused_by_name(placed, message):
         tracker.update(seq.frames[3], placed=placed)
     with pytest.raises(ValueError, match="missing"):
         tracker.update(None, placed=np.full((7, 2), NAN))
+    with pytest.raises(TypeError, match="numeric"):
+        tracker.update(seq.frames[3], placed="here")
 
 
 # ------------------------------------------------------------- end to end

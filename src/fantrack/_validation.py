@@ -190,8 +190,11 @@ def check_placements(placed, n_points, shape, u, v, names, frame_index):
     array of (x, y), NaN rows for the points not placed there. Returns it as
     float64; raises when its shape is wrong, a row is half NaN or a placed
     point's (2u+1) x (2v+1) window leaves the (H, W) frame."""
-    arr = np.asarray(placed, dtype=np.float64) if not isinstance(placed, np.ndarray) \
-        or placed.dtype != np.float64 else placed
+    try:
+        arr = np.asarray(placed, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputTypeError(f"placed in frame {frame_index} must be numeric (x, y) pairs, got "
+                             f"{type(placed).__name__}") from None
     if arr.shape != (n_points, 2):
         raise InputError(f"placed in frame {frame_index} must have shape ({n_points}, 2), one "
                          f"(x, y) per point (NaN for those not placed), got {arr.shape}")

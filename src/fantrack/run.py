@@ -324,14 +324,13 @@ def _track_unlocked(out, source, start_points, *, names, params, options, fps, v
     store = os.path.join(os.path.abspath(out), f"{STORE_PREFIX}{os.getpid()}")
     first = []
     try:
+        frames = _first_kept(source.grey_frames(), first)
         if keyframes:
-            result = track_keyframes(_first_kept(source.grey_frames(), first), start_points,
-                                     keyframes, params=params, names=names, on_lost=on_lost,
-                                     progress=bar, backward_frames=by_index)
+            result = track_keyframes(frames, start_points, keyframes, params=params, names=names,
+                                     on_lost=on_lost, progress=bar, backward_frames=by_index)
         else:
-            result = track(_first_kept(source.grey_frames(), first), start_points,
-                           params=params, names=names, progress=bar, store=store,
-                           on_lost=on_lost)
+            result = track(frames, start_points, params=params, names=names, progress=bar,
+                           store=store, on_lost=on_lost)
     except BaseException as exc:
         if progress is None:
             bar.close()
