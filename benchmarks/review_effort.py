@@ -8,7 +8,7 @@
 
 fantrack is reviewed as its review page shows a run: a simulated reviewer sees
 only each point-frame's flag (``fantrack.review.flags.flagged``: lost, doubtful,
-strayed, recovered), steps through the frames in order, and at every flagged point-frame
+faded, strayed, disputed, recovered), steps through the frames in order, and at every flagged point-frame
 more than ``TOLERANCE`` px from the truth (or without a position where the truth
 has one) drags the point to the truth and re-tracks from it, forwards and
 backwards (``fantrack.retrack``, applied through the page's edit model). Flags
@@ -110,7 +110,7 @@ def _wrong(p, q):
 def _flags(arrays):
     """The page's flags (T, J) of a run's arrays, by field name."""
     return flagged(arrays["status"], arrays["confidence"], arrays["points"],
-                   arrays["disagreement"])
+                   arrays["disagreement"], arrays["reference_phi"])
 
 
 def last_labelled(truth):

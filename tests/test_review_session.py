@@ -410,6 +410,41 @@ def test_a_point_that_jumps_away_from_its_neighbours_is_flagged_strayed():
     assert flagged(status, conf, pts)[:, 2].tolist() == ["", "", "strayed"]
 
 
+def test_a_point_whose_likeness_fell_from_its_level_is_flagged_faded():
+    """Placed in frame 0: its level is the mean likeness of frames 1-10 (0.9);
+    more than FADED_BY below it is faded, matched frames only. Placed again in
+    frame 14, the level is measured afresh after it (0.5 there), and a point
+    whose likeness was measured in fewer than half of those frames has none."""
+    from fantrack.review.flags import FADED_BY, LEVEL_FRAMES, faded, flag_summary
+    assert LEVEL_FRAMES == 10
+    n = 30
+    status = np.full((n, 2), Status.TRACKED, dtype=np.int8)
+    status[0] = Status.MANUAL
+    likeness = np.full((n, 2), 0.9)
+    likeness[0] = np.nan
+    likeness[11, 0] = 0.9 - FADED_BY + 0.01         # within the drop
+    likeness[12, 0] = 0.9 - FADED_BY - 0.01         # beyond it
+    likeness[13, 0] = np.nan                        # not measured: not faded
+    status[14, 0], likeness[14, 0] = Status.MANUAL, np.nan
+    likeness[15:25, 0] = 0.5                        # the new level
+    likeness[25, 0] = 0.5 - FADED_BY - 0.01
+    status[26, 0] = Status.PREDICTED                # unmatched: lost, not faded
+    likeness[26:, 0] = 0.0
+    likeness[1:7, 1] = np.nan                       # 4 of 10 measured: no level
+    likeness[20:, 1] = 0.1
+    got = faded(status, likeness)
+    assert np.flatnonzero(got[:, 0]).tolist() == [12, 25, 27, 28, 29]
+    assert not got[:, 1].any()
+    conf = np.where(status == Status.MANUAL, 1.0, 0.9)
+    flags = flagged(status, conf, likeness=likeness)
+    assert flags[12, 0] == "faded" and flags[26, 0] == "lost"
+    # A doubtful match is flagged as doubtful, whatever its likeness did.
+    conf[12, 0] = 0.3
+    assert flagged(status, conf, likeness=likeness)[12, 0] == "doubtful"
+    assert "faded 4" in flag_summary(status, conf, np.zeros((n, 2, 2)), "run",
+                                     likeness=likeness)
+
+
 def test_a_backward_retrack_keeps_the_old_frames_that_look_more_like_the_point(tmp_path):
     """The runner's wrist at low contrast, corrected in frame 36 and re-tracked
     backwards: followed back to the start, the new track leaves the wrist near

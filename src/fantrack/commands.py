@@ -62,7 +62,7 @@ def _demo(args):
     if not args.quiet:
         print(f"tracking took {elapsed:.2f} s, {elapsed / n_pf * 1e6:.0f} us per point-frame")
         print(flag_summary(result.status, result.confidence, result.points, args.out,
-                           result.disagreement))
+                           result.disagreement, result.reference_phi))
         print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {args.out}")
         for name, why in not_written(args.out).items():
             print(f"not written: {name}: {why}")

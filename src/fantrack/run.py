@@ -373,7 +373,8 @@ def _say_done(out, result, names, elapsed, written, writing):
     counts = ", ".join(f"{k} {v}" for k, v in result.counts().items() if v)
     print(f"tracked {len(names)} points through {result.n_frames} frames in {elapsed:.1f} s "
           f"({counts})")
-    print(flag_summary(result.status, result.confidence, result.points, out, result.disagreement))
+    print(flag_summary(result.status, result.confidence, result.points, out, result.disagreement,
+                       result.reference_phi))
     print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {out} in {writing:.1f} s")
     for name, why in not_written(out).items():
         print(f"not written: {name}: {why}")

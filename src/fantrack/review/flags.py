@@ -5,8 +5,8 @@ import numpy as np
 
 from fantrack.status import Status
 
-__all__ = ["DOUBTFUL_BELOW", "STRAYED_BEYOND", "NEIGHBOURS", "DISPUTED_BEYOND", "flagged",
-           "strayed", "flag_summary"]
+__all__ = ["DOUBTFUL_BELOW", "STRAYED_BEYOND", "NEIGHBOURS", "DISPUTED_BEYOND", "FADED_BY",
+           "LEVEL_FRAMES", "flagged", "strayed", "faded", "flag_summary"]
 
 #: Below this confidence a matched point is flagged as doubtful. With
 #: STRAYED_BEYOND, the pair of the grid tried (0.5-0.65; 1.25-1.7) whose review
@@ -29,6 +29,63 @@ STRAYED_BEYOND = 1.5
 #: last frame placed too, these flags beside the others: PCK@4 0.874 before
 #: review and 0.963 after, 20.6% flagged (4 px: 0.968, 30.7%; none: 0.941, 8.0%).
 DISPUTED_BEYOND = 8.0
+
+
+#: A point's likeness to its references over the LEVEL_FRAMES frames after it
+#: was placed is its level; a matched point whose likeness is more than
+#: FADED_BY below the level of its latest placement has faded: its window no
+#: longer looks as it did where a person put it, however confident the match.
+#: Of the drops tried (0.1-0.4), the one whose review of the flags ends most
+#: accurate while flagging at most 15% of the point-frames of the benchmark's
+#: tuning runs (``python benchmarks/review_effort.py --seeds 0,1,2 --no-mp4
+#: --no-flies``: 14.5% flagged, PCK@4 0.932 after review against 0.929 without
+#: faded flags; 0.15: 22.1% and 0.942; 0.1: 29.2% and 0.948).
+LEVEL_FRAMES = 10
+FADED_BY = 0.35
+
+
+def faded(status, likeness):
+    """Matched points whose likeness fell from its level after their latest placement, (T, J) bool.
+
+    A point's level is the mean of its measured likenesses (``reference_phi``)
+    in the LEVEL_FRAMES frames after each run of frames where a person placed
+    it; with fewer than half of them measured it has none, and nothing is
+    faded until its next placement.
+
+    Parameters
+    ----------
+    status : ndarray, shape (T, J)
+        Status codes (:class:`~fantrack.Status`).
+    likeness : ndarray, shape (T, J)
+        :attr:`Result.reference_phi <fantrack.Result.reference_phi>` (NaN where
+        not measured).
+
+    Examples
+    --------
+    >>> status = np.array([[Status.MANUAL]] + [[Status.TRACKED]] * 13)
+    >>> likeness = np.array([[np.nan]] + [[0.9]] * 10 + [[0.6], [0.5], [np.nan]])
+    >>> faded(status, likeness)[10:, 0].tolist()
+    [False, False, True, False]
+    """
+    status = np.asarray(status)
+    likeness = np.asarray(likeness, dtype=np.float64)
+    n_frames, n_points = status.shape
+    out = np.zeros((n_frames, n_points), dtype=bool)
+    placed = status == Status.MANUAL
+    matched = np.isin(status, (Status.TRACKED, Status.CORRECTED))
+    for j in range(n_points):
+        # The first frame after each run of placements starts a stretch.
+        starts = np.flatnonzero(placed[:-1, j] & ~placed[1:, j]) + 1
+        ends = np.append(starts[1:], n_frames)
+        for start, end in zip(starts, ends):
+            early = likeness[start:min(start + LEVEL_FRAMES, end), j]
+            measured = early[np.isfinite(early)]
+            if len(measured) < (LEVEL_FRAMES + 1) // 2:
+                continue
+            with np.errstate(invalid="ignore"):    # (NaN likeness: not faded)
+                fell = likeness[start:end, j] < measured.mean() - FADED_BY
+            out[start:end, j] = fell & matched[start:end, j]
+    return out
 
 
 def strayed(points, status):
@@ -96,14 +153,16 @@ def strayed(points, status):
     return out
 
 
-def flagged(status, conf, points=None, disagreement=None):
+def flagged(status, conf, points=None, disagreement=None, likeness=None):
     """Which point-frames deserve a look, (T, J) of str codes: '' none,
-    'doubtful' (matched with confidence below DOUBTFUL_BELOW), 'strayed'
-    (matched, but away from its neighbours: :func:`strayed`; only when
-    ``points`` are given), 'disputed' (the forward and backward runs between
-    two placements disagree by more than DISPUTED_BEYOND; only when
-    ``disagreement`` is given), 'lost' (no match: predicted, lost, out of
-    frame, no frame), 'recovered'.
+    'doubtful' (matched with confidence below DOUBTFUL_BELOW), 'faded'
+    (matched, but less like its references than after it was placed:
+    :func:`faded`; only when ``likeness`` is given), 'strayed' (matched, but
+    away from its neighbours: :func:`strayed`; only when ``points`` are
+    given), 'disputed' (the forward and backward runs between two placements
+    disagree by more than DISPUTED_BEYOND; only when ``disagreement`` is
+    given), 'lost' (no match: predicted, lost, out of frame, no frame),
+    'recovered'.
 
     Parameters
     ----------
@@ -115,6 +174,8 @@ def flagged(status, conf, points=None, disagreement=None):
         Positions (x, y), for the neighbours' check.
     disagreement : ndarray, (T, J) float, optional
         :attr:`Result.disagreement <fantrack.Result.disagreement>`.
+    likeness : ndarray, (T, J) float, optional
+        :attr:`Result.reference_phi <fantrack.Result.reference_phi>`.
 
     Examples
     --------
@@ -128,6 +189,8 @@ def flagged(status, conf, points=None, disagreement=None):
             out[np.asarray(disagreement) > DISPUTED_BEYOND] = "disputed"
     if points is not None:
         out[strayed(points, status)] = "strayed"
+    if likeness is not None:
+        out[faded(status, likeness)] = "faded"
     matched = np.isin(status, (Status.TRACKED, Status.CORRECTED))
     out[matched & (conf < DOUBTFUL_BELOW)] = "doubtful"
     out[np.isin(status, (Status.PREDICTED, Status.LOST, Status.OUT_OF_FRAME,
@@ -136,7 +199,7 @@ def flagged(status, conf, points=None, disagreement=None):
     return out
 
 
-def flag_summary(status, conf, points, out, disagreement=None):
+def flag_summary(status, conf, points, out, disagreement=None, likeness=None):
     """One line for the end of a run: how many point-frames are flagged, of
     which kind (:func:`flagged`), and where to look at them (the run folder ``out``).
 
@@ -149,12 +212,13 @@ def flag_summary(status, conf, points, out, disagreement=None):
     >>> flag_summary(status[:1], np.array([[1.0, 0.9]]), pts[:1], "run")
     'flagged for review: none of 2 point-frames'
     """
-    flags = flagged(status, conf, points, disagreement)
+    flags = flagged(status, conf, points, disagreement, likeness)
     n, total = int(np.count_nonzero(flags != "")), flags.size
     if n == 0:
         return f"flagged for review: none of {total} point-frames"
     kinds = ", ".join(f"{kind} {int(np.count_nonzero(flags == kind))}"
-                      for kind in ("doubtful", "strayed", "disputed", "lost", "recovered")
+                      for kind in ("doubtful", "faded", "strayed", "disputed", "lost",
+                                   "recovered")
                       if np.any(flags == kind))
     return (f"flagged for review: {n} of {total} point-frames ({100.0 * n / total:.1f}%; "
             f"{kinds}): fantrack review {out}")

@@ -46,7 +46,7 @@ def tracks(names, arrays, which, start, stop):
     status, conf = arrays["status"][start:stop], arrays["confidence"][start:stop]
     # Over the whole run: whether a point strayed depends on where it was placed before.
     flags = flagged(arrays["status"], arrays["confidence"], arrays["points"],
-                    arrays.get("disagreement"))[start:stop]
+                    arrays.get("disagreement"), arrays.get("reference_phi"))[start:stop]
     return [{"name": names[j], "x": _rounded(arrays["points"][start:stop, j, 0], 2),
              "y": _rounded(arrays["points"][start:stop, j, 1], 2),
              "status": status[:, j].astype(int).tolist(),
@@ -110,7 +110,8 @@ def still_flagged(arrays, j, name):
     'knee: 1 frame still flagged'
     """
     n = int(np.count_nonzero(flagged(arrays["status"], arrays["confidence"], arrays["points"],
-                                     arrays.get("disagreement"))[:, j] != ""))
+                                     arrays.get("disagreement"),
+                                     arrays.get("reference_phi"))[:, j] != ""))
     return f"{name}: {n if n else 'no'} frame{'' if n == 1 else 's'} still flagged"
 
 

@@ -169,6 +169,7 @@ function colour(p, t) {
   if (p.flag[t] === "lost") return "#ff4136";
   if (p.flag[t] === "strayed") return "#ff851b";
   if (p.flag[t] === "disputed") return "#f012be";
+  if (p.flag[t] === "faded") return "#39cccc";
   const c = p.confidence[t] ?? 0;
   return c >= 0.5 ? `hsl(${60 + 60 * (c - 0.5) / 0.5}, 80%, 50%)` : `hsl(${40 * c / 0.5}, 95%, 55%)`;
 }
