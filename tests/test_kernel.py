@@ -550,3 +550,33 @@ def test_the_step_outcome_lists_the_kernels_outputs_in_its_order():
     assert parameters[start:start + len(StepOutcome._fields)] == StepOutcome._fields
     assert parameters[start + len(StepOutcome._fields):] == (
         "threads", "earlier_anchors", "earlier_offsets", "earlier_counts")
+
+
+def test_peaks_match_the_numpy_reference_on_random_maps():
+    """_peaks.peaks (a wide search's separate maxima) against
+    _numpy_kernel.peaks_reference: ties, NaN, -inf and scores at or below -1
+    on maps of one cell and more, any count and spacing."""
+    from fantrack._peaks import peaks
+    from fantrack.matching._numpy_kernel import peaks_reference
+    rng = np.random.default_rng(23)
+    ended_by_nan = ties = 0
+    for case in range(2000):
+        h, w = rng.integers(1, 14, 2)
+        scores = rng.uniform(-1.5, 1.0, (h, w))
+        if case % 3 == 0:
+            scores = np.round(scores, 1)                  # ties
+            ties += 1
+        if case % 7 == 0:
+            scores[rng.random((h, w)) < 0.1] = np.nan
+        if case % 5 == 0:
+            scores[rng.random((h, w)) < 0.2] = -np.inf
+        count, apart = int(rng.integers(0, 7)), int(rng.integers(1, 5))
+        got = peaks(scores, count, apart)
+        assert got == peaks_reference(scores, count, apart), case
+        ended_by_nan += bool(np.isnan(scores).any()) and len(got) < count
+    assert ended_by_nan > 20 and ties > 600
+    with pytest.raises(ValueError, match="apart"):
+        peaks(np.zeros((2, 2)), 1, 0)
+    with pytest.raises(ValueError, match="count"):
+        peaks(np.zeros((2, 2)), -1, 1)
+    assert peaks(np.zeros((0, 3)), 2, 1) == []

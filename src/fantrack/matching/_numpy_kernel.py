@@ -27,7 +27,7 @@ NEIGHBOURS = np.array([(-1, 0), (1, 0), (0, -1), (0, 1)], dtype=np.intp)
 __all__ = ["is_flat", "ncc_reference", "ncc_patch_reference", "cut_patch_reference", "neighbour_phi",
            "anchor_pull_reference", "anchor_match_reference", "anchor_taken_reference",
            "window_ncc_reference", "best_reference_ncc", "ncc_map_reference", "PointStep",
-           "step_point_reference"]
+           "step_point_reference", "peaks_reference"]
 
 
 def is_flat(window):
@@ -377,3 +377,29 @@ def step_point_reference(params, template, anchor, anchor_offset, references, fr
         # (Where a person placed it before counts as where it was placed.)
         likeness = max(likeness, best_reference_ncc(np.array([w for w, _ in earlier]), fresh))
     return PointStep(rows, best, fresh, len(region), phi_max, likeness)
+
+
+def peaks_reference(scores, count, apart):
+    """Up to ``count`` (row, col) maxima of ``scores``, best first, each at least
+    ``apart`` cells (a square) from the ones before it; ties go to the first in
+    row-major order, and a maximum of -1 or less (or NaN) ends the list: what
+    the compiled ``_peaks.peaks`` computes.
+
+    Examples
+    --------
+    >>> s = np.array([[0.1, 0.9, 0.8], [0.2, 0.3, 0.7]])
+    >>> peaks_reference(s, 3, 2)
+    [(0, 1)]
+    >>> peaks_reference(s, 3, 1)
+    [(0, 1), (0, 2), (1, 2)]
+    """
+    scores = np.array(scores, dtype=np.float64)
+    found = []
+    s = apart - 1
+    for _ in range(count):
+        iy, ix = np.unravel_index(int(np.argmax(scores)), scores.shape)
+        if not scores[iy, ix] > -1.0:
+            break
+        found.append((int(iy), int(ix)))
+        scores[max(iy - s, 0):iy + s + 1, max(ix - s, 0):ix + s + 1] = -np.inf
+    return found

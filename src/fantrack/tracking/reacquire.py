@@ -7,7 +7,9 @@ level are kept, and each is refined at full resolution. A match is taken
 only when it is strong and unique, so that a look-alike elsewhere in the box
 never wins. The engine's NCC map (``Matcher.ncc_map``; by default the compiled
 ``similarity.ncc_map``, float64 and the same bits on every instruction set)
-scores the windows; OpenCV halves the box and the windows.
+scores the windows; OpenCV halves the box and the windows; the compiled
+``_peaks.peaks`` picks each map's separate maxima (up to ``count``, each at
+least ``apart`` cells from the ones before it, best first).
 """
 from __future__ import annotations
 
@@ -17,6 +19,7 @@ from typing import NamedTuple, Optional
 import cv2
 import numpy as np
 
+from fantrack._peaks import peaks as _peaks
 from fantrack.method.similarity import ncc_map as compiled_ncc_map
 
 __all__ = ["Match", "search", "nearest_alike", "crop_mirrored", "ncc_scores", "SAME_PEAK",
@@ -85,21 +88,6 @@ def ncc_scores(box, references, ncc_map=compiled_ncc_map):
     ((3, 3), 1.0)
     """
     return ncc_map(np.asarray(references, dtype=np.float64), box)
-
-
-def _peaks(scores, count, apart):
-    """Up to ``count`` (row, col) maxima of ``scores``, each at least ``apart``
-    cells from the ones before it, best first."""
-    scores = scores.copy()
-    found = []
-    s = apart - 1
-    for _ in range(count):
-        iy, ix = np.unravel_index(int(np.argmax(scores)), scores.shape)
-        if not scores[iy, ix] > -1.0:
-            break
-        found.append((iy, ix))
-        scores[max(iy - s, 0):iy + s + 1, max(ix - s, 0):ix + s + 1] = -np.inf
-    return found
 
 
 def crop_mirrored(frame, x0, x1, y0, y1):
