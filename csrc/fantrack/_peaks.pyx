@@ -11,7 +11,7 @@ def peaks(const double[:, ::1] scores, Py_ssize_t count, Py_ssize_t apart):
     first, each found after the cells within ``apart - 1`` of the ones before
     it are set aside; the first in row-major order wins a tie (a NaN before
     any number: it ends the list, as it scores no more than -1). A maximum
-    of -1 or less ends the list too.
+    of -1 or less ends the list too; an empty map has none.
 
     Raises
     ------
