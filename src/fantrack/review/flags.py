@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from fantrack.status import Status
+from fantrack.tracking.likeness import LIKENESS_FRAMES
 
 __all__ = ["DOUBTFUL_BELOW", "STRAYED_BEYOND", "NEIGHBOURS", "DISPUTED_BEYOND", "FADED_BY",
            "LEVEL_FRAMES", "flagged", "strayed", "faded", "flag_summary"]
@@ -32,7 +33,8 @@ DISPUTED_BEYOND = 8.0
 
 
 #: A point's likeness to its references over the LEVEL_FRAMES frames after it
-#: was placed is its level; a matched point whose likeness is more than
+#: was placed is its level (as the tracker's own doubt rule takes it:
+#: ``fantrack.tracking.likeness``); a matched point whose likeness is more than
 #: FADED_BY below the level of its latest placement has faded: its window no
 #: longer looks as it did where a person put it, however confident the match.
 #: Of the drops tried (0.1-0.4), the one whose review of the flags ends most
@@ -40,7 +42,7 @@ DISPUTED_BEYOND = 8.0
 #: tuning runs (``python benchmarks/review_effort.py --seeds 0,1,2 --no-mp4
 #: --no-flies``: 14.5% flagged, PCK@4 0.932 after review against 0.929 without
 #: faded flags; 0.15: 22.1% and 0.942; 0.1: 29.2% and 0.948).
-LEVEL_FRAMES = 10
+LEVEL_FRAMES = LIKENESS_FRAMES
 FADED_BY = 0.35
 
 
