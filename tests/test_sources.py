@@ -321,3 +321,36 @@ def test_a_gap_in_the_timestamps_alone_doubts_no_frame(tmp_path):
         got = list(source.grey_frames())
     assert source.damage.suspect == [] and source.damage.corrupt == []
     assert 10 in [t for t, f in enumerate(got) if f is None]      # the gap is there
+
+
+def test_glitches_are_found_alike_in_8_bit_and_float_frames():
+    """The glitch filter (fantrack.io.glitches) on slowly moving frames with
+    some turned negative: those are found, and the 8-bit frames (their
+    differences summed exactly) give the same as the same values as float32
+    (summed by NumPy), gaps included."""
+    from fantrack.io.glitches import without_glitches
+    rng = np.random.default_rng(5)
+    found_some = 0
+    for case in range(60):
+        n, h, w = int(rng.integers(12, 50)), int(rng.integers(16, 70)), int(rng.integers(16, 70))
+        base = np.add.outer(np.arange(h), np.arange(w + n)) * (150.0 / (h + w + n))
+        frames = [(base[:, k:k + w] + rng.normal(0, 0.8, (h, w))).clip(0, 255).astype(np.uint8)
+                  for k in range(n)]
+        planted = sorted(int(k) for k in rng.choice(np.arange(8, n - 1), 2, replace=False))
+        if planted[1] - planted[0] < 3:
+            planted = planted[:1]
+        for k in planted:
+            frames[k] = 255 - frames[k]
+        gap = int(rng.integers(1, n))
+        if gap not in planted and gap - 1 not in planted and gap + 1 not in planted:
+            frames[gap] = None
+        as_float = [None if f is None else f.astype(np.float32) for f in frames]
+        found_u8, found_f32 = [], []
+        kept = list(without_glitches(frames, found_u8))
+        list(without_glitches(as_float, found_f32))
+        assert found_u8 == found_f32, case
+        assert set(found_u8) == set(planted), (case, planted, found_u8)
+        assert [f is None for f in kept] == [f is None or i in planted
+                                             for i, f in enumerate(frames)]
+        found_some += len(found_u8)
+    assert found_some > 60

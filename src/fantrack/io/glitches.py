@@ -6,8 +6,10 @@ onto what is not there.
 """
 from __future__ import annotations
 
+import bisect
 import collections
 
+import cv2
 import numpy as np
 
 __all__ = ["without_glitches", "GLITCH_FACTOR", "GLITCH_FLOOR"]
@@ -25,8 +27,43 @@ RECENT = 31
 STRIDE = 4
 
 
+def _small(frame):
+    """Every STRIDE-th pixel of every STRIDE-th row: 8-bit frames as they are
+    (their differences are summed exactly), others as float32."""
+    sub = frame[::STRIDE, ::STRIDE]
+    return np.ascontiguousarray(sub) if frame.dtype == np.uint8 else sub.astype(np.float32)
+
+
 def _change(a, b, scale):
-    return float(np.mean(np.abs(a - b))) * scale
+    """The mean absolute difference of two small copies, on the 8-bit scale;
+    None where the frames differ in size (nothing to compare: what follows
+    says what is wrong with such input)."""
+    if a.shape != b.shape:
+        return None
+    if a.dtype == np.uint8 and b.dtype == np.uint8:
+        # (Summed in float64 by OpenCV: every 8-bit sum is exact.)
+        return cv2.norm(a, b, cv2.NORM_L1) / a.size * scale
+    return float(np.mean(np.abs(a.astype(np.float32) - b.astype(np.float32)))) * scale
+
+
+class _Median:
+    """The median of the last RECENT values, kept sorted as they come and go."""
+
+    def __init__(self):
+        self.order, self.sorted = collections.deque(), []
+
+    def __len__(self):
+        return len(self.sorted)
+
+    def append(self, value):
+        if len(self.order) == RECENT:
+            del self.sorted[bisect.bisect_left(self.sorted, self.order.popleft())]
+        self.order.append(value)
+        bisect.insort(self.sorted, value)
+
+    def value(self):
+        n, s = len(self.sorted), self.sorted
+        return s[n // 2] if n % 2 else (s[n // 2 - 1] + s[n // 2]) / 2.0
 
 
 def without_glitches(frames, found):
@@ -42,7 +79,7 @@ def without_glitches(frames, found):
     >>> [f is None for f in without_glitches(frames, found)].count(True), found
     (1, [6])
     """
-    recent = collections.deque(maxlen=RECENT)
+    recent = _Median()
     # Frames waiting for a neighbour: [index, frame, its small copy, its change
     # from the frame before (None where either has no picture)]; each change
     # between neighbours is measured once.
@@ -51,12 +88,12 @@ def without_glitches(frames, found):
         small = into = None
         if frame is not None:
             scale = 255.0 / np.iinfo(frame.dtype).max if frame.dtype.kind == "u" else 1.0
-            small = frame[::STRIDE, ::STRIDE].astype(np.float32)
+            small = _small(frame)
             if held and held[-1][2] is not None:
                 into = _change(held[-1][2], small, scale)
         if len(held) == 2 and into is not None and held[1][3] is not None:
             (_, _, before, _), (mid_index, _, _, mid_into) = held
-            typical = float(np.median(recent)) if len(recent) >= 5 else None
+            typical = recent.value() if len(recent) >= 5 else None
             if typical is not None and min(mid_into, into) > max(GLITCH_FACTOR * typical,
                                                                  GLITCH_FLOOR) \
                     and _change(before, small, scale) < NEIGHBOURS_AGREE * min(mid_into, into):
