@@ -580,3 +580,5 @@ def test_peaks_match_the_numpy_reference_on_random_maps():
     with pytest.raises(ValueError, match="count"):
         peaks(np.zeros((2, 2)), -1, 1)
     assert peaks(np.zeros((0, 3)), 2, 1) == []
+    # A count beyond the map's cells asks for no more room than they need.
+    assert len(peaks(np.arange(6.0).reshape(2, 3), 2 ** 62, 1)) == 6

@@ -29,6 +29,8 @@ def peaks(const double[:, ::1] scores, Py_ssize_t count, Py_ssize_t apart):
     cdef Py_ssize_t* at = NULL
     if n == 0 or count == 0:
         return []
+    # Each peak found sets its own cell aside: never more than n of them.
+    count = min(count, n)
     left = <double*>malloc(n * sizeof(double))
     at = <Py_ssize_t*>malloc(2 * count * sizeof(Py_ssize_t))
     if left == NULL or at == NULL:
