@@ -7,11 +7,12 @@
     python benchmarks/review_effort.py --last-placed     # the last frame placed first too
 
 fantrack is reviewed as its review page shows a run: a simulated reviewer sees
-only each point-frame's flag (``fantrack.review.flags.flagged``: lost, doubtful,
-faded, strayed, disputed, recovered), steps through the frames in order, and at every flagged point-frame
-more than ``TOLERANCE`` px from the truth (or without a position where the truth
-has one) drags the point to the truth and re-tracks from it, forwards and
-backwards (``fantrack.retrack``, applied through the page's edit model). Flags
+only each point-frame's flag (``fantrack.review.flags.flagged_in``: lost,
+doubtful, faded, strayed, disputed, recovered), steps through the frames in
+order, and at every flagged point-frame more than ``TOLERANCE`` px from the
+truth (or without a position where the truth has one) drags the point to the
+truth and re-tracks from it, forwards and backwards (``fantrack.retrack``,
+applied through the page's edit model). Flags
 are read as they stand after the re-tracks before. Point-frames that are not
 flagged are never looked at, however wrong.
 
@@ -42,7 +43,7 @@ import fantrack  # noqa: E402
 from fantrack.io.framestore import open_store  # noqa: E402
 from fantrack.metrics import point_errors, summary  # noqa: E402
 from fantrack.review.edits import Change, EditModel  # noqa: E402
-from fantrack.review.flags import flagged  # noqa: E402
+from fantrack.review.flags import flagged_in  # noqa: E402
 from fantrack.tracking.retrack import result_from  # noqa: E402
 import compression  # noqa: E402
 import peers  # noqa: E402
@@ -107,12 +108,6 @@ def _wrong(p, q):
     return not (np.all(np.isfinite(p)) and np.hypot(*(p - q)) <= TOLERANCE)
 
 
-def _flags(arrays):
-    """The page's flags (T, J) of a run's arrays, by field name."""
-    return flagged(arrays["status"], arrays["confidence"], arrays["points"],
-                   arrays["disagreement"], arrays["reference_phi"])
-
-
 def last_labelled(truth):
     """The last frame in which every point has a true position."""
     return int(np.flatnonzero(np.isfinite(truth).all(axis=(1, 2)))[-1])
@@ -137,7 +132,7 @@ def review_fantrack(frames, truth, names, params, directions=("forward", "backwa
         model = EditModel()
         model.load(result)
         corrections = placed
-        shown = flags_before = _flags(model.arrays)
+        shown = flags_before = flagged_in(model.arrays)
         try:
             for t in range(PLACED, result.n_frames):
                 for j in range(len(names)):
@@ -150,7 +145,7 @@ def review_fantrack(frames, truth, names, params, directions=("forward", "backwa
                                                  direction=direction)
                         if patch.n_frames:
                             model.commit(Change(f"re-track {direction}", [patch]))
-                    shown = _flags(model.arrays)     # as the page shows them after the change
+                    shown = flagged_in(model.arrays)     # as the page shows them after the change
         finally:
             store.close()
     return Outcome(truth, result.points, model.arrays["points"], flags_before, shown,

@@ -7,7 +7,7 @@ from fantrack.status import Status
 from fantrack.tracking.likeness import LIKENESS_FRAMES
 
 __all__ = ["DOUBTFUL_BELOW", "STRAYED_BEYOND", "NEIGHBOURS", "DISPUTED_BEYOND", "FADED_BY",
-           "LEVEL_FRAMES", "flagged", "strayed", "faded", "flag_summary"]
+           "LEVEL_FRAMES", "flagged", "flagged_in", "strayed", "faded", "flag_summary"]
 
 #: Below this confidence a matched point is flagged as doubtful. With
 #: STRAYED_BEYOND, the pair of the grid tried (0.5-0.65; 1.25-1.7) whose review
@@ -199,6 +199,22 @@ def flagged(status, conf, points=None, disagreement=None, likeness=None):
                          Status.NO_FRAME))] = "lost"
     out[status == Status.RECOVERED] = "recovered"
     return out
+
+
+def flagged_in(arrays):
+    """:func:`flagged` of a run's arrays by field name (``status``,
+    ``confidence``, ``points``, and ``disagreement`` and ``reference_phi``
+    where it has them): what the review page shows.
+
+    Examples
+    --------
+    >>> arrays = {"status": np.array([[Status.MANUAL], [Status.LOST]], np.int8),
+    ...           "confidence": np.array([[1.0], [0.0]]), "points": np.zeros((2, 1, 2))}
+    >>> flagged_in(arrays)[:, 0].tolist()
+    ['', 'lost']
+    """
+    return flagged(arrays["status"], arrays["confidence"], arrays["points"],
+                   arrays.get("disagreement"), arrays.get("reference_phi"))
 
 
 def flag_summary(status, conf, points, out, disagreement=None, likeness=None):

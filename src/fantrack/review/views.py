@@ -9,7 +9,7 @@ import numpy as np
 
 from fantrack._validation import InputError
 from fantrack.io.display import to_8bit
-from fantrack.review.flags import flagged
+from fantrack.review.flags import flagged_in
 from fantrack.status import Status
 from fantrack.tracking.tracker import JOINT_NAMES
 
@@ -42,11 +42,10 @@ def tracks(names, arrays, which, start, stop):
     """Points ``which`` over frames ``start`` to ``stop - 1`` of ``arrays``
     (the points (T, J, 2) as (x, y), status and confidence (T, J)): per point
     its name, x and y (None where no position, 0.01 px), status codes,
-    confidence (0.001) and flags (:func:`fantrack.review.flags.flagged`)."""
+    confidence (0.001) and flags (:func:`fantrack.review.flags.flagged_in`)."""
     status, conf = arrays["status"][start:stop], arrays["confidence"][start:stop]
     # Over the whole run: whether a point strayed depends on where it was placed before.
-    flags = flagged(arrays["status"], arrays["confidence"], arrays["points"],
-                    arrays.get("disagreement"), arrays.get("reference_phi"))[start:stop]
+    flags = flagged_in(arrays)[start:stop]
     return [{"name": names[j], "x": _rounded(arrays["points"][start:stop, j, 0], 2),
              "y": _rounded(arrays["points"][start:stop, j, 1], 2),
              "status": status[:, j].astype(int).tolist(),
@@ -109,9 +108,7 @@ def still_flagged(arrays, j, name):
     >>> still_flagged(arrays, 0, "knee")
     'knee: 1 frame still flagged'
     """
-    n = int(np.count_nonzero(flagged(arrays["status"], arrays["confidence"], arrays["points"],
-                                     arrays.get("disagreement"),
-                                     arrays.get("reference_phi"))[:, j] != ""))
+    n = int(np.count_nonzero(flagged_in(arrays)[:, j] != ""))
     return f"{name}: {n if n else 'no'} frame{'' if n == 1 else 's'} still flagged"
 
 
