@@ -43,7 +43,7 @@ def _change(a, b, scale):
     if a.dtype == np.uint8 and b.dtype == np.uint8:
         # (Summed in float64 by OpenCV: every 8-bit sum is exact.)
         return cv2.norm(a, b, cv2.NORM_L1) / a.size * scale
-    return float(np.mean(np.abs(a.astype(np.float32) - b.astype(np.float32)))) * scale
+    return float(np.mean(np.abs(np.asarray(a, np.float32) - np.asarray(b, np.float32)))) * scale
 
 
 class _Median:
