@@ -68,6 +68,28 @@ def test_one_valued_and_nearly_one_valued_windows_score_as_the_reference(dtype):
 
 
 @pytest.mark.parametrize("dtype", DTYPES)
+def test_flat_ends_of_rows_score_0_and_the_textured_middle_as_the_reference(dtype):
+    # A textured island in a flat frame (a lost point's box over a saturated
+    # or black background): the flat windows at the two ends of every row of
+    # the map, and whole flat rows, are passed over; the island's are scored.
+    rng = np.random.default_rng(23 + list(DTYPES).index(dtype))
+    for case in range(8):
+        H, W = (int(n) for n in rng.integers(50, 150, 2))
+        box = np.full((H, W), _texture(rng, (1, 1), dtype)[0, 0])
+        y0, x0 = int(rng.integers(0, H - 20)), int(rng.integers(0, W - 20))
+        y1, x1 = y0 + int(rng.integers(3, 20)), min(x0 + int(rng.integers(3, 40)), W)
+        box[y0:y1, x0:x1] = _texture(rng, (y1 - y0, x1 - x0), dtype)
+        h, w = int(rng.integers(1, 12)), int(rng.integers(1, 12))
+        refs = rng.uniform(0, 255, (int(rng.integers(1, 4)), h, w))
+        got, want = ncc_map(refs, box), ncc_map_reference(refs, box)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+        rows, cols = np.indices(got.shape)
+        touches = (rows + h > y0) & (rows < y1) & (cols + w > x0) & (cols < x1)
+        assert np.all(got[~touches] == 0.0)
+        assert np.count_nonzero(got[touches] != 0.0) > 0
+
+
+@pytest.mark.parametrize("dtype", DTYPES)
 def test_each_window_scores_as_the_kernels_ncc_at_its_centre(dtype):
     rng = np.random.default_rng(7)
     box = _texture(rng, (40, 52), dtype)

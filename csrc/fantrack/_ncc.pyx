@@ -270,14 +270,16 @@ def ncc_map(const double[:, :, ::1] references, const pixel_t[:, ::1] box,
     the mirrored border: the same score, without the re-summing); each
     reference's cross sums and
     NCC are then formed a row of windows at once (the vector normalisation,
-    the same bits as one window at a time). The wide searches of
+    the same bits as one window at a time), from the row's first window of
+    more than one value to its last: those of one value before and after
+    score 0 without their cross sums (a box over a flat background, as a
+    lost point's often is, costs little). The wide searches of
     ``fantrack.tracking.reacquire`` run on it.
     """
     cdef Py_ssize_t K = references.shape[0], wv = references.shape[1]
     cdef Py_ssize_t wu = references.shape[2], H = box.shape[0], W = box.shape[1]
-    cdef Py_ssize_t rows, cols, k, y, c, r0, c0, tr, tc, n_live = 0
+    cdef Py_ssize_t rows, cols, k, y, c, r0, c0, tr, tc, lo, hi, n_live = 0
     cdef double trust, t, n, shift = 0.0
-    cdef bint changes_made
     cdef Template a
     cdef ft_norm kn
     if K < 1 or wv < 1 or wu < 1:
@@ -339,26 +341,37 @@ def ncc_map(const double[:, :, ::1] references, const pixel_t[:, ::1] box,
                         tc = min(tile_cols, cols - c0)
                         trust = _integrals(box, shift, c0, r0, tc + wu - 1, tr + wv - 1, n,
                                            isum, isq, vals)
-                        changes_made = False
+                        # Where the tile's values change: a window of one value
+                        # is flat (scores 0) without its cross sums or re-summing.
+                        _changes(vals, tc + wu - 1, tr + wv - 1, ih, iv)
                         for y in range(tr):
-                            for c in range(tc):
+                            lo = 0
+                            while lo < tc and _constant(ih, iv, lo, y, wu, wv):
+                                lo += 1
+                            hi = tc
+                            while hi > lo and _constant(ih, iv, hi - 1, y, wu, wv):
+                                hi -= 1
+                            for c in range(lo):
+                                out[r0 + y, c0 + c] = _higher(out[r0 + y, c0 + c], 0.0)
+                            for c in range(hi, tc):
+                                out[r0 + y, c0 + c] = _higher(out[r0 + y, c0 + c], 0.0)
+                            if hi == lo:
+                                continue
+                            for c in range(lo, hi):
                                 exact[2, c] = 0.0
                             for k in range(n_live):
-                                cross_rows(&zeroed[which[k], 0, 0], wu, wv, &vals[y, 0],
-                                              vals.shape[1], tc, &scores[0])
+                                cross_rows(&zeroed[which[k], 0, 0], wu, wv, &vals[y, lo],
+                                           vals.shape[1], hi - lo, &scores[lo])
                                 kn.residue = live[k].residue
                                 kn.ssq = live[k].ssq
-                                normalise_rows(&scores[0], &isum[y, 0], &isum[y + wv, 0],
-                                                  &isq[y, 0], &isq[y + wv, 0], wu, tc, &kn,
-                                                  &norm[0, 0], &norm[1, 0], &norm[2, 0])
-                                for c in range(tc):
+                                normalise_rows(&scores[lo], &isum[y, lo], &isum[y + wv, lo],
+                                               &isq[y, lo], &isq[y + wv, lo], wu, hi - lo, &kn,
+                                               &norm[0, lo], &norm[1, lo], &norm[2, lo])
+                                for c in range(lo, hi):
                                     if not norm[1, c] > trust:
                                         # Too near the rounding: the window's own sums
                                         # (made once for all the references).
                                         if exact[2, c] == 0.0:
-                                            if not changes_made:    # (made once a tile needs them)
-                                                _changes(vals, tc + wu - 1, tr + wv - 1, ih, iv)
-                                                changes_made = True
                                             if _constant(ih, iv, c, y, wu, wv):
                                                 # (Its re-summed spread is 0 or rounding: flat.)
                                                 exact[0, c] = vals[y, c] * n
