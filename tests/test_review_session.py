@@ -558,3 +558,56 @@ def test_later_placements_that_cannot_be_used_are_refused_before_tracking(tmp_pa
         assert session.mode == "place" and not os.path.exists(tmp_path / "run" / "result.json")
     finally:
         session.store.close()
+
+
+def _body_with_a_covered_point(n=40):
+    """A textured body that moves 2 px a frame right and, from frame 15, 2 px
+    a frame down; points a, b and c on it, c covered by a flat patch in frames
+    12-22 (its window cannot be matched there)."""
+    import cv2
+    rng = np.random.default_rng(5)
+    texture = cv2.GaussianBlur(rng.normal(0.0, 1.0, (400, 460)), (0, 0), 2.0)
+    texture = np.clip(128 + 60 * texture / texture.std(), 0, 255)
+    start = np.array([(80.0, 70.0), (110.0, 70.0), (95.0, 100.0)])
+    frames, truth = [], []
+    for t in range(n):
+        shift = np.array((2.0 * t, 0.0)) if t <= 14 else np.array((28.0, 2.0 * (t - 14)))
+        dx, dy = int(shift[0]), int(shift[1])
+        frame = texture[100 - dy:300 - dy, 100 - dx:360 - dx].copy()
+        if 12 <= t <= 22:
+            x, y = (start[2] + shift).astype(int)
+            frame[y - 10:y + 11, x - 10:x + 11] = 128.0
+        frames.append(frame.astype(np.uint8))
+        truth.append(start + shift)
+    return np.array(frames), np.array(truth)
+
+
+@pytest.mark.parametrize("grouped", [True, False])
+def test_a_point_of_a_group_is_retracked_with_its_group(tmp_path, grouped):
+    """Point c slipped 12 px from frame 6 on and is put back in frame 5. Re-
+    tracked with its group, the body carries it through the frames where it
+    is covered and it is right to the end; alone (no group) its prediction
+    leaves it while covered and the re-track stops where the old frames look
+    more like it."""
+    from fantrack import Params, track
+    frames, truth = _body_with_a_covered_point()
+    np.save(tmp_path / "frames.npy", frames)
+    params = Params(groups=(("a", "b", "c"),) if grouped else ())
+    run = track(frames, truth[:3], params=params, names=["a", "b", "c"])
+    arrays = result_arrays(run)
+    arrays["points"][6:, 2] = truth[6:, 2] + (12.0, 0.0)
+    arrays["status"][6:, 2] = Status.TRACKED
+    arrays["points"][5, 2] = truth[5, 2]
+    arrays["status"][5, 2], arrays["confidence"][5, 2] = Status.MANUAL, 1.0
+    others = arrays["points"][:, :2].copy()
+    with open_store(str(tmp_path / "frames.npy")) as store:
+        patch = retrack(result_from(arrays, run), store, 2, 5)
+    new = errors(patch.values["points"], truth[patch.start:patch.stop, 2])
+    if grouped:
+        assert (patch.start, patch.stop, patch.reason) == (6, 40, "end")
+        assert new.max() < 1.0
+        assert Status.PREDICTED in patch.values["status"][12 - 6:23 - 6]     # (carried)
+    else:
+        assert patch.stop < 25 and new.max() > 8.0
+    _ = apply_patch(arrays, patch)
+    np.testing.assert_array_equal(arrays["points"][:, :2], others)     # only c changed

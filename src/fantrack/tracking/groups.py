@@ -19,7 +19,7 @@ from fantrack.method.confidence import confidence
 from fantrack._validation import InputError
 
 __all__ = ["similarity_transform", "predict_member", "on_segment", "check_groups", "check_links",
-           "group_members",
+           "group_members", "for_members",
            "Groups",
            "GROUP_CONFIDENT", "GROUP_TOLERANCE"]
 
@@ -148,6 +148,26 @@ def group_members(groups, names):
     """
     index = _index(names, [n for group in groups for n in group], "groups")
     return [np.array([index[n] for n in group], dtype=np.intp) for group in groups]
+
+
+def for_members(params, names):
+    """``params`` with its groups and links cut to the points ``names`` (a
+    group left with fewer than two of them is dropped): for a run that
+    tracks some of the points only.
+
+    Examples
+    --------
+    >>> import fantrack
+    >>> p = fantrack.Params(groups=(("a", "b", "c"), ("d", "e")), links=(("a", "d"),))
+    >>> cut = for_members(p, ["a", "b", "d"])
+    >>> cut.groups, cut.links
+    ((('a', 'b'),), (('a', 'd'),))
+    """
+    kept = set(names)
+    groups = tuple(g for g in (tuple(n for n in group if n in kept) for group in params.groups)
+                   if len(g) >= 2)
+    links = tuple(link for link in params.links if set(link) <= kept)
+    return params.replace(groups=groups, links=links)
 
 
 def check_groups(groups, names):

@@ -28,6 +28,7 @@ from fantrack.result import Result
 from fantrack.status import Status
 from fantrack.tracking.feeding import advance_frames
 from fantrack.tracking.fusion import fuse_paths
+from fantrack.tracking.groups import for_members
 from fantrack.tracking.placed_windows import likeness, placed_references
 from fantrack.tracking.tracker import JOINT_NAMES, Tracker
 
@@ -240,7 +241,7 @@ def _backward(reader, forward, everywhere, params, counter):
     members = np.flatnonzero(window_inside(np.nan_to_num(at, nan=-1e9), np.shape(first)[:2],
                                            params.u, params.v))
     names = [forward.names[j] for j in members]
-    tracker = Tracker(params=_for_members(params, names), names=names)
+    tracker = Tracker(params=for_members(params, names), names=names)
     tracker.start(first, at[members])
     counter()
     placed = {t: rows[members] for t, rows in everywhere.items() if t < last}
@@ -271,15 +272,6 @@ def _feed(tracker, frames, indices, placed, counter):
             chunk = []
     for _ in advance_frames(tracker, chunk):
         counter()
-
-
-def _for_members(params, names):
-    """``params`` with its groups and links cut to the points ``names``."""
-    kept = set(names)
-    groups = tuple(g for g in (tuple(n for n in group if n in kept) for group in params.groups)
-                   if len(g) >= 2)
-    links = tuple(link for link in params.links if set(link) <= kept)
-    return params.replace(groups=groups, links=links)
 
 
 def _stretches(members, everywhere):

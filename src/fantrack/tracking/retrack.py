@@ -2,8 +2,11 @@
 
 A person who fixes a point in frame t wants the frames after it (or before it)
 to follow the fix, but not everything else undone: re-tracking runs the
-library's tracker on that one point from its position in frame t and replaces
-its trajectory only as far as it needs to. It stops
+library's tracker on that point from its position in frame t and replaces
+its trajectory only as far as it needs to. A point with a group or links
+(``Params.groups``, ``Params.links``) is tracked with them, starting where
+they stand in frame t, so that its body carries it where its own window
+cannot be matched, as in the run; only its own trajectory changes. It stops
 
 * at the next frame where the point was placed by hand (a person's placement
   is never overwritten),
@@ -38,11 +41,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from fantrack._validation import InputError, InputTypeError
-from fantrack.method.similarity import kernel_frame
+from fantrack.method.similarity import kernel_frame, window_inside
 from fantrack.result import Result
 from fantrack.method.smoothing import JOIN_PX
 from fantrack.status import Status
 from fantrack.tracking.fusion import fuse_paths
+from fantrack.tracking.groups import for_members
 from fantrack.tracking.placed_windows import likeness, placed_references
 from fantrack.tracking.tracker import Tracker
 
@@ -107,8 +111,10 @@ def retrack(result, store, point, frame, *, direction="forward", limit=None, pro
     Parameters
     ----------
     result : Result
-        The run; its parameters are used (without groups and links: one point
-        is tracked).
+        The run; its parameters are used. The point's group and links are
+        tracked with it from where they stand in ``frame`` (those with a
+        position whose window fits the frame), for its body's sake; their
+        own trajectories are left as they are.
     store : fantrack.io.framestore.FrameStore
         The run's frames, by index.
     point : int or str
@@ -181,7 +187,7 @@ def retrack(result, store, point, frame, *, direction="forward", limit=None, pro
 
 def _kept(new, first, done, reason):
     """How many of the ``done`` re-tracked frames (rows ``first`` on of the
-    one-point run ``new``) replace the old ones."""
+    run ``new``, the point its first column) replace the old ones."""
     if reason == "rejoined":
         return done - REJOIN_FRAMES  # from the first agreeing frame on, the old rows stay
     if reason == "lost":
@@ -252,23 +258,25 @@ def _span(result, j, frame, step, limit):
 
 def _track_span(result, store, j, frame, end, step, lead, reason, progress, cancelled,
                 likeness):
-    """Track point ``j`` alone from ``lead`` (its positions up to ``frame``)
-    towards ``end``; stop where it is lost, where it has rejoined the old
-    track for REJOIN_FRAMES frames, or when cancelled. ``likeness`` scores
-    the old and new position of each frame tracked.
+    """Track point ``j`` from ``lead`` (its positions up to ``frame``), with
+    its :func:`_companions` from where they stand in ``frame``, towards
+    ``end``; stop where it is lost, where it has rejoined the old track for
+    REJOIN_FRAMES frames, or when cancelled. ``likeness`` scores the old and
+    new position of each frame tracked.
 
-    Returns the one-point run, the number of frames tracked after ``frame``
-    and the reason the span ended."""
+    Returns the run (point ``j`` its first column), the number of frames
+    tracked after ``frame`` and the reason the span ended."""
     total = abs(end - frame) - 1
-    params = result.params.replace(groups=(), links=(), policy="predict")
-    tracker = Tracker(params, names=[result.names[j]])
     frames = store.frames(frame - step * (len(lead) - 1), end, step=step)
-    if len(lead) == 1:
-        tracker.start(next(frames), np.asarray(lead[0])[None])
-    else:
-        tracker.start([next(frames) for _ in lead], np.array(lead)[:, None])
+    first = [next(frames) for _ in lead]
+    members = _companions(result, j, frame, first[-1])
+    names = [result.names[k] for k in members]
+    tracker = Tracker(for_members(result.params.replace(policy="predict"), names), names=names)
+    start = np.repeat(result.points[frame, members][None], len(lead), axis=0)
+    start[:, 0] = lead                    # (the others stand where they are in ``frame``)
     done = agree = 0
     try:
+        tracker.start(first if len(lead) > 1 else first[0], start if len(lead) > 1 else start[0])
         for t, image in zip(range(frame + step, end, step), frames):
             positions, status = tracker.update(image)
             done += 1
@@ -295,6 +303,25 @@ def _track_span(result, store, j, frame, end, step, lead, reason, progress, canc
     return tracker.result(), done, reason
 
 
+def _companions(result, j, frame, image):
+    """Point ``j`` and the points of its group and links (``Params.groups``,
+    ``Params.links``) that stand in ``frame`` (the frame ``image``) with
+    their windows inside it: indices, ``j`` first."""
+    p = result.params
+    name = result.names[j]
+    near = set()
+    for pair_or_group in p.groups + p.links:
+        if name in pair_or_group:
+            near.update(pair_or_group)
+    others = [k for k, n in enumerate(result.names) if n in near and k != j]
+    if not others or np.ndim(image) < 2:
+        return [j]                   # (an undecodable frame: the start refuses it)
+    xy = result.points[frame, others]
+    fits = np.isfinite(xy).all(axis=1)
+    fits[fits] = window_inside(xy[fits], np.shape(image)[:2], p.u, p.v)
+    return [j] + [k for k, ok in zip(others, fits) if ok]
+
+
 def _lead_in(result, j, frame, step):
     """The point's positions in the two frames before ``frame`` (in the
     direction of tracking) and in ``frame``, when those two are trustworthy
@@ -316,7 +343,7 @@ def _lead_in(result, j, frame, step):
 
 
 def _patch(j, first, past, step, rows, reason, new):
-    """A Patch from ``rows`` of the one-point run ``new``, frames ``first``
+    """A Patch from ``rows`` of the run ``new`` (the point its first column), frames ``first``
     onwards in the direction ``step`` (``past`` exclusive)."""
     values = {name: np.asarray(getattr(new, name))[rows, 0] if rows else
               np.empty((0, 2) if name == "points" else (0,))
