@@ -8,7 +8,7 @@
 
 fantrack is reviewed as its review page shows a run: a simulated reviewer sees
 only each point-frame's flag (``fantrack.review.flags.flagged_in``: lost,
-doubtful, faded, strayed, disputed, recovered), steps through the frames in
+doubtful, faded, held, strayed, disputed, recovered), steps through the frames in
 order, and at every flagged point-frame more than ``TOLERANCE`` px from the
 truth (or without a position where the truth has one) drags the point to the
 truth and re-tracks from it, forwards and backwards (``fantrack.retrack``,
@@ -19,6 +19,9 @@ flagged are never looked at, however wrong.
 KLT and the box tracker have no flags: their reviewer looks at every frame,
 puts every point more than ``TOLERANCE`` px off back on the truth and the
 tracker goes on from there.
+
+The fly clip is reviewed as given and with one group per fly (as a user
+tracking two animals gives them, and as the second clip always is).
 
 Per sequence the table gives: the share of point-frames flagged in the
 automatic run, the wrong point-frames (more than ``TOLERANCE`` px off) of the
@@ -208,13 +211,15 @@ def sequences(args):
                         encoded = list(fantrack.open_frames(path).grey_frames())
                     yield f"{cond} s{seed} h264", "h264", encoded, truth, names, params
     if not args.no_flies:
-        for label, load in (("flies", suite.flies_case), ("pair, groups", suite.pair_case)):
+        for label, load in (("flies", suite.flies_case), ("flies, groups", suite.flies_case),
+                            ("pair, groups", suite.pair_case)):
             case = load(args.fly_frames)
             if case is None:
                 print(f"({label}: clip not found under {suite.DATA}; skipped)")
                 continue
             frames, truth, names = case
             truth = visible(truth, frames[0].shape)
+            # One group per fly, as a user tracking two animals gives them.
             p = params.replace(groups=suite.animal_groups(names)) if "groups" in label else params
             yield label, "clip", frames, truth, names, p
 
@@ -301,6 +306,8 @@ def main(argv=None):
     results = {}
     for label, kind, frames, truth, names, params in sequences(args):
         for tracker in trackers:
+            if tracker != "fantrack" and params.groups and label.startswith("flies"):
+                continue                 # (the peers have no groups: as the row before)
             outcome = review(tracker, frames, truth, names, params, directions,
                              args.last_placed)
             results[(label, kind, tracker)] = outcome

@@ -445,6 +445,34 @@ def test_a_point_whose_likeness_fell_from_its_level_is_flagged_faded():
                                      likeness=likeness)
 
 
+def test_a_stretch_where_its_body_holds_a_point_is_flagged_held_where_it_starts():
+    """Matched positions whose likeness was not measured (moved by the body:
+    NaN) are flagged at the first frame of each stretch of them only; a
+    placement, a prediction or a measured frame ends a stretch."""
+    from fantrack.review.flags import flag_summary, held
+    n = 12
+    status = np.full((n, 2), Status.TRACKED, dtype=np.int8)
+    status[0] = Status.MANUAL
+    likeness = np.full((n, 2), 0.9)
+    likeness[0] = np.nan
+    likeness[2:5, 0] = np.nan                       # held in 2-4
+    likeness[6:8, 0] = np.nan                       # and 6-9, a prediction in 8
+    status[8, 0] = Status.PREDICTED
+    likeness[8:10, 0] = np.nan
+    likeness[10:, 1] = np.nan                       # the other point: from 10 on
+    assert np.flatnonzero(held(status, likeness)[:, 0]).tolist() == [2, 6, 9]
+    assert np.flatnonzero(held(status, likeness)[:, 1]).tolist() == [10]
+    conf = np.where(status == Status.MANUAL, 1.0, 0.9)
+    conf[np.isnan(likeness) & (status == Status.TRACKED)] = 0.5    # (even odds)
+    conf[8, 0] = 0.06
+    flags = flagged(status, conf, likeness=likeness)
+    assert flags[:, 0].tolist() == ["", "", "held", "", "", "", "held", "", "lost", "held",
+                                    "", ""]
+    assert flagged(status, conf)[2, 0] == ""        # (without the likeness: not known)
+    assert "held 4" in flag_summary(status, conf, np.zeros((n, 2, 2)), "run",
+                                    likeness=likeness)
+
+
 def test_a_backward_retrack_keeps_the_old_frames_that_look_more_like_the_point(tmp_path):
     """The runner's wrist at low contrast, corrected in frame 36 and re-tracked
     backwards: followed back to the start, the new track leaves the wrist near

@@ -7,7 +7,7 @@ from fantrack.status import Status
 from fantrack.tracking.likeness import LIKENESS_FRAMES
 
 __all__ = ["DOUBTFUL_BELOW", "STRAYED_BEYOND", "NEIGHBOURS", "DISPUTED_BEYOND", "FADED_BY",
-           "LEVEL_FRAMES", "flagged", "flagged_in", "strayed", "faded", "flag_summary"]
+           "LEVEL_FRAMES", "flagged", "flagged_in", "strayed", "faded", "held", "flag_summary"]
 
 #: Below this confidence a matched point is flagged as doubtful. With
 #: STRAYED_BEYOND, the pair of the grid tried (0.5-0.65; 1.25-1.7) whose review
@@ -90,6 +90,39 @@ def faded(status, likeness):
     return out
 
 
+def held(status, likeness):
+    """The first frame of each stretch in which a point stands where its body
+    put it, not its own match, (T, J) bool.
+
+    A point of a group that matched too far from where its body puts it is
+    moved to the nearest place there that looks like it
+    (:meth:`Bodies.hold <fantrack.tracking.bodies.Bodies.hold>`): it stays
+    matched, but its likeness is not measured (NaN), and its confidence says
+    even odds. Such a stretch is worth one look where it starts: a correction
+    there, re-tracked with the group, mends the frames after it.
+
+    Parameters
+    ----------
+    status : ndarray, shape (T, J)
+        Status codes (:class:`~fantrack.Status`).
+    likeness : ndarray, shape (T, J)
+        :attr:`Result.reference_phi <fantrack.Result.reference_phi>`.
+
+    Examples
+    --------
+    >>> status = np.array([[Status.MANUAL]] + [[Status.TRACKED]] * 5)
+    >>> likeness = np.array([[np.nan], [0.9], [np.nan], [np.nan], [0.8], [np.nan]])
+    >>> held(status, likeness)[:, 0].tolist()
+    [False, False, True, False, False, True]
+    """
+    status = np.asarray(status)
+    unmeasured = np.isin(status, (Status.TRACKED, Status.CORRECTED)) & np.isnan(
+        np.asarray(likeness, dtype=np.float64))
+    out = unmeasured.copy()
+    out[1:] &= ~unmeasured[:-1]
+    return out
+
+
 def strayed(points, status):
     """Matched points that have strayed from their neighbours, (T, J) bool.
 
@@ -159,7 +192,8 @@ def flagged(status, conf, points=None, disagreement=None, likeness=None):
     """Which point-frames deserve a look, (T, J) of str codes: '' none,
     'doubtful' (matched with confidence below DOUBTFUL_BELOW), 'faded'
     (matched, but less like its references than after it was placed:
-    :func:`faded`; only when ``likeness`` is given), 'strayed' (matched, but
+    :func:`faded`; only when ``likeness`` is given), 'held' (where its body
+    starts to hold it: :func:`held`; only when ``likeness`` is given), 'strayed' (matched, but
     away from its neighbours: :func:`strayed`; only when ``points`` are
     given), 'disputed' (the forward and backward runs between two placements
     disagree by more than DISPUTED_BEYOND; only when ``disagreement`` is
@@ -193,6 +227,7 @@ def flagged(status, conf, points=None, disagreement=None, likeness=None):
         out[strayed(points, status)] = "strayed"
     if likeness is not None:
         out[faded(status, likeness)] = "faded"
+        out[held(status, likeness)] = "held"
     matched = np.isin(status, (Status.TRACKED, Status.CORRECTED))
     out[matched & (conf < DOUBTFUL_BELOW)] = "doubtful"
     out[np.isin(status, (Status.PREDICTED, Status.LOST, Status.OUT_OF_FRAME,
@@ -235,8 +270,8 @@ def flag_summary(status, conf, points, out, disagreement=None, likeness=None):
     if n == 0:
         return f"flagged for review: none of {total} point-frames"
     kinds = ", ".join(f"{kind} {int(np.count_nonzero(flags == kind))}"
-                      for kind in ("doubtful", "faded", "strayed", "disputed", "lost",
-                                   "recovered")
+                      for kind in ("doubtful", "faded", "held", "strayed", "disputed",
+                                   "lost", "recovered")
                       if np.any(flags == kind))
     return (f"flagged for review: {n} of {total} point-frames ({100.0 * n / total:.1f}%; "
             f"{kinds}): fantrack review {out}")
