@@ -268,10 +268,15 @@ def _track_span(result, store, j, frame, end, step, lead, reason, progress, canc
     tracked after ``frame`` and the reason the span ended."""
     total = abs(end - frame) - 1
     frames = store.frames(frame - step * (len(lead) - 1), end, step=step)
-    first = [next(frames) for _ in lead]
-    members = _companions(result, j, frame, first[-1])
-    names = [result.names[k] for k in members]
-    tracker = Tracker(for_members(result.params.replace(policy="predict"), names), names=names)
+    try:
+        first = [next(frames) for _ in lead]
+        members = _companions(result, j, frame, first[-1])
+        names = [result.names[k] for k in members]
+        tracker = Tracker(for_members(result.params.replace(policy="predict"), names),
+                          names=names)
+    except BaseException:
+        frames.close()
+        raise
     start = np.repeat(result.points[frame, members][None], len(lead), axis=0)
     start[:, 0] = lead                    # (the others stand where they are in ``frame``)
     done = agree = 0
