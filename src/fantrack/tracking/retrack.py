@@ -46,7 +46,7 @@ from fantrack.result import Result
 from fantrack.method.smoothing import JOIN_PX
 from fantrack.status import Status
 from fantrack.tracking.fusion import fuse_paths
-from fantrack.tracking.groups import for_members
+from fantrack.tracking.groups import check_groups, check_links, for_members
 from fantrack.tracking.placed_windows import likeness, placed_references
 from fantrack.tracking.tracker import Tracker
 
@@ -313,12 +313,9 @@ def _companions(result, j, frame, image):
     ``Params.links``) that stand in ``frame`` (the frame ``image``) with
     their windows inside it: indices, ``j`` first."""
     p = result.params
-    name = result.names[j]
-    near = set()
-    for pair_or_group in p.groups + p.links:
-        if name in pair_or_group:
-            near.update(pair_or_group)
-    others = [k for k, n in enumerate(result.names) if n in near and k != j]
+    names = list(result.names)
+    others = sorted(set(check_groups(p.groups, names)[j].tolist())
+                    | set(check_links(p.links, names)[j].tolist()))
     if not others or np.ndim(image) < 2:
         return [j]                   # (an undecodable frame: the start refuses it)
     xy = result.points[frame, others]
