@@ -159,7 +159,7 @@ def test_keyframes_that_cannot_be_used_are_refused(keyframes, error, message):
 
 def test_keyframes_need_frames_that_can_be_read_twice():
     seq = _runner(length=10)
-    with pytest.raises(TypeError, match="read both ways"):
+    with pytest.raises(TypeError, match="read more than once"):
         fantrack.track(iter(seq.frames), seq.points[:3], keyframes={9: seq.points[9]})
     with pytest.raises(ValueError, match="store"):
         fantrack.track(seq.frames, seq.points[:3], keyframes={9: seq.points[9]}, store="x")

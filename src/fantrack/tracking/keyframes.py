@@ -27,6 +27,7 @@ from fantrack.method.similarity import kernel_frame, window_inside
 from fantrack.result import Result
 from fantrack.status import Status
 from fantrack.tracking.feeding import advance_frames
+from fantrack.tracking.frame_reader import FrameReader
 from fantrack.tracking.fusion import fuse_paths
 from fantrack.tracking.groups import for_members
 from fantrack.tracking.placed_windows import likeness, placed_references
@@ -125,7 +126,8 @@ def track_keyframes(frames, init, keyframes, *, params, names=None, on_lost=None
     >>> fantrack.Status(r.status[39, 0]).label, r.points[39, 0].tolist() == seq.points[39, 0].tolist()
     ('manual', True)
     """
-    reader = _Reader(frames if backward_frames is None else backward_frames)
+    reader = FrameReader(frames if backward_frames is None else backward_frames,
+                         "tracking with keyframes")
     start = as_points(init, "init")
     starts = start if start.ndim == 3 else start[None]
     placed = check_keyframes(keyframes, len(reader), starts.shape[-2], len(starts))
@@ -156,34 +158,6 @@ def _check_windows(placed, reader, params, names, n_points):
     names = check_names(names, n_points, JOINT_NAMES)
     for frame, rows in placed.items():
         check_placements(rows, n_points, shape, params.u, params.v, names, frame)
-
-
-class _Reader:
-    """Frames by index and in runs either way: an array, a sequence or a
-    FrameStore (``frame``, ``frames`` and ``n_frames``)."""
-
-    def __init__(self, frames):
-        self._store = frames if all(hasattr(frames, a) for a in ("frame", "frames", "n_frames")) \
-            else None
-        if self._store is None and not (hasattr(frames, "__len__") and
-                                        hasattr(frames, "__getitem__")):
-            raise InputTypeError(f"frames must be an array, a sequence of frames or a FrameStore "
-                                 f"to track with keyframes (they are read both ways), got "
-                                 f"{type(frames).__name__}")
-        self._frames = frames
-
-    def __len__(self):
-        return self._store.n_frames if self._store is not None else len(self._frames)
-
-    def at(self, t):
-        """Frame ``t``, grey or as given (None where it cannot be decoded)."""
-        return self._store.frame(t) if self._store is not None else self._frames[t]
-
-    def run(self, start, stop, step=1):
-        """Frames ``start, start + step, ...`` before ``stop``, in that order."""
-        if self._store is not None:
-            return self._store.frames(start, stop, step)
-        return (self._frames[t] for t in range(start, stop, step))
 
 
 class _Counter:
