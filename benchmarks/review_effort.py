@@ -8,7 +8,8 @@
 
 fantrack is reviewed as its review page shows a run: a simulated reviewer sees
 only each point-frame's flag (``fantrack.review.flags.flagged_in``: lost,
-doubtful, faded, held, strayed, disputed, recovered), steps through the frames in
+doubtful, faded, held, strayed, disputed, unconfirmed, recovered), the run
+checked by round trips as ``fantrack track`` checks it, steps through the frames in
 order, and at every flagged point-frame more than ``TOLERANCE`` px from the
 truth (or without a position where the truth has one) drags the point to the
 truth and re-tracks from it, forwards and backwards (``fantrack.retrack``,
@@ -117,17 +118,20 @@ def last_labelled(truth):
 
 
 def review_fantrack(frames, truth, names, params, directions=("forward", "backward"),
-                    last_placed=False):
+                    last_placed=False, round_trip=True):
     """The flagged-only review: an :class:`Outcome`. With ``last_placed`` the
     reviewer first places every point in the last frame where all are
     labelled too (counted as that many corrections) and the run is tracked
-    with it as a keyframe."""
+    with it as a keyframe. With ``round_trip`` the run is checked by round
+    trips, and so its re-tracks are, as ``fantrack track`` does by default."""
     keyframes, placed = None, 0
     if last_placed:
         last = last_labelled(truth)
         keyframes, placed = {last: truth[last]}, len(names)
     result = fantrack.track(frames, truth[:PLACED], params=params, names=names,
                             keyframes=keyframes)
+    if round_trip:
+        result = fantrack.check_round_trip(result, frames)      # as `fantrack track` does
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "frames.npy")
         np.save(path, np.stack(frames))
@@ -176,9 +180,10 @@ def review_peer(name, frames, truth, params):
     return np.array(out), corrections
 
 
-def review(name, frames, truth, names, params, directions, last_placed=False):
+def review(name, frames, truth, names, params, directions, last_placed=False, round_trip=True):
     if name == "fantrack":
-        return review_fantrack(frames, truth, names, params, directions, last_placed)
+        return review_fantrack(frames, truth, names, params, directions, last_placed,
+                               round_trip)
     auto, _ = suite.run_tracker("klt" if name == "klt" else "box-predict", frames, truth,
                                 names, params)
     after, corrections = review_peer(name, frames, truth, params)
@@ -289,6 +294,9 @@ def main(argv=None):
     ap.add_argument("--last-placed", action="store_true",
                     help="fantrack's reviewer also places every point in the last labelled "
                          "frame first (a keyframe), counted as corrections")
+    ap.add_argument("--no-round-trip", dest="round_trip", action="store_false",
+                    help="fantrack's runs unchecked by round trips (`fantrack track "
+                         "--round-trip 0`)")
     args = ap.parse_args(argv)
     args.seeds = [int(s) for s in args.seeds.split(",")]
     args.conditions = args.conditions.split(",")
@@ -299,7 +307,8 @@ def main(argv=None):
         args.fly_frames = args.fly_frames or 300
     print(f"fantrack {fantrack.__version__}; seeds {args.seeds}; re-tracks {directions}; "
           f"wrong = more than {TOLERANCE:g} px off"
-          + ("; fantrack's reviewer places the last frame first" if args.last_placed else ""))
+          + ("; fantrack's reviewer places the last frame first" if args.last_placed else "")
+          + ("" if args.round_trip else "; no round trips"))
     print("\n" + HEAD)
     print("|" + "|".join("-" * (len(c)) for c in HEAD.split("|")[1:-1]) + "|")
     start = time.time()
@@ -309,7 +318,7 @@ def main(argv=None):
             if tracker != "fantrack" and params.groups and label.startswith("flies"):
                 continue                 # (the peers have no groups: as the row before)
             outcome = review(tracker, frames, truth, names, params, directions,
-                             args.last_placed)
+                             args.last_placed, args.round_trip)
             results[(label, kind, tracker)] = outcome
             print(outcome.row(f"{label}, {tracker}"), flush=True)
     print("\npooled (weighted by point-frames):")

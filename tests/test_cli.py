@@ -132,7 +132,9 @@ def test_video_input_with_fps_and_pictures(tmp_path, capsys, small_run):
     assert code == 0, err
     assert "tracked 7 points through 14 frames" in text
     result, _ = Result.load(out / "result.npz")
-    n_flagged = int(np.count_nonzero(flagged(result.status, result.confidence, result.points) != ""))
+    n_flagged = int(np.count_nonzero(flagged(result.status, result.confidence, result.points,
+                                             result.disagreement, result.reference_phi,
+                                             result.round_trip) != ""))
     assert (f"flagged for review: {n_flagged} of 98 point-frames" in text if n_flagged
             else "flagged for review: none of 98 point-frames" in text)
     info = json.loads((out / "result.json").read_text())
@@ -256,6 +258,7 @@ def test_plot_redraws_from_a_saved_result(tmp_path, capsys, small_run):
     (["track", "{npy}", "--init", "{init}", "--links", "head-nose"], "'nose'"),
     (["track", "{npy}", "--init", "{init}", "--links", "head-head"], "itself"),
     (["track", "{npy}", "--init", "{init}", "--links", "head"], "pair of non-empty point names"),
+    (["track", "{npy}", "--init", "{init}", "--round-trip", "-1"], "--round-trip -1"),
     (["plot", "{tmp}"], "no result.npz"),
 ])
 def test_bad_input_exits_2_with_one_line(tmp_path, capsys, small_run, argv, message):
@@ -443,17 +446,23 @@ def test_a_run_into_an_earlier_runs_folder_leaves_none_of_its_files_behind(tmp_p
         *nwb, "kinematics.csv", "result.json"]
 
 
+def _interrupt(monkeypatch, when):
+    """Ctrl-C (what SIGINT raises in the main thread) from the progress bar
+    ``bar`` called with ``frames_done`` where ``when(bar, frames_done)``."""
+    original = fantrack.progress.Progress.__call__
+
+    def interrupted(self, frames_done):
+        if when(self, frames_done):
+            raise KeyboardInterrupt
+        original(self, frames_done)
+    monkeypatch.setattr(fantrack.progress.Progress, "__call__", interrupted)
+
+
 def test_ctrl_c_during_tracking_keeps_the_frames_done_and_exits_130(tmp_path, capsys, small_run,
                                                                     monkeypatch):
     seq, expected = small_run
     np.save(tmp_path / "frames.npy", seq.frames)
-    original = fantrack.progress.Progress.__call__
-
-    def interrupted(self, frames_done):
-        if frames_done == 8:
-            raise KeyboardInterrupt          # what SIGINT raises in the main thread
-        original(self, frames_done)
-    monkeypatch.setattr(fantrack.progress.Progress, "__call__", interrupted)
+    _interrupt(monkeypatch, lambda bar, frames_done: frames_done == 8)
     out = tmp_path / "o"
     code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init",
                         _init_json(tmp_path, seq), "--out", out, "--quiet")
@@ -468,6 +477,39 @@ def test_ctrl_c_during_tracking_keeps_the_frames_done_and_exits_130(tmp_path, ca
     # a later frame could still have brought
     assert np.allclose(saved.points[:3], expected.points[:3])
     assert not (out / "overlay.mp4").exists()
+
+
+def test_a_run_is_checked_by_round_trips_unless_told_not_to(tmp_path, capsys, small_run):
+    seq, expected = small_run
+    np.save(tmp_path / "frames.npy", seq.frames)
+    init = _init_json(tmp_path, seq)
+    for span, checked in ((5, [8, 13]), (0, [])):
+        out = tmp_path / f"o{span}"
+        code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init", init, "--out",
+                            out, "--quiet", "--no-pictures", "--round-trip", span)
+        assert code == 0, err
+        saved, _ = Result.load(out / "result.npz")
+        np.testing.assert_array_equal(saved.points, expected.points)
+        assert np.flatnonzero(np.isfinite(saved.round_trip).any(axis=1)).tolist() == checked
+    want = fantrack.check_round_trip(expected, seq.frames, span=5).round_trip
+    np.testing.assert_array_equal(Result.load(tmp_path / "o5" / "result.npz")[0].round_trip, want)
+
+
+def test_ctrl_c_during_the_round_trips_keeps_the_whole_run_unchecked(tmp_path, capsys, small_run,
+                                                                     monkeypatch):
+    seq, expected = small_run
+    np.save(tmp_path / "frames.npy", seq.frames)
+    _interrupt(monkeypatch, lambda bar, frames_done: bar.label.startswith("checking"))
+    out = tmp_path / "o"
+    code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init",
+                        _init_json(tmp_path, seq), "--out", out, "--quiet", "--no-pictures",
+                        "--round-trip", 5)
+    assert code == 0, err
+    assert "fantrack: warning: round trips not checked (interrupted)" in err
+    saved, _ = Result.load(out / "result.npz")
+    np.testing.assert_array_equal(saved.points, expected.points)
+    assert np.isnan(saved.round_trip).all()
+    assert json.loads((out / "result.json").read_text()).get("complete", True) is True
 
 
 def test_a_tracking_lost_run_keeps_its_frames_in_one_error_line(tmp_path, capsys, small_run):

@@ -26,6 +26,7 @@ from fantrack.params import Params
 from fantrack.result import Result
 from fantrack.status import Status
 from fantrack.tracking.retrack import Patch, retrack
+from fantrack.tracking.round_trip import check_round_trip
 from fantrack.tracking.sequence import track
 from fantrack.tracking.tracker import JOINT_NAMES, SKELETON, LostEvent, Tracker, TrackingLost
 
@@ -34,5 +35,5 @@ __all__ = [
     "predict", "vertex_angle", "search_radius", "fan_region", "adaptive_count",
     "select_candidates", "evaluate", "path_deviation", "smooth_trajectory", "JOINT_NAMES",
     "SKELETON", "InputError", "InputTypeError", "batch", "set_num_threads", "get_num_threads",
-    "retrack", "Patch", "open_frames", "__version__",
+    "retrack", "Patch", "check_round_trip", "open_frames", "__version__",
 ]

@@ -13,6 +13,7 @@ from fantrack._version import __version__
 from fantrack.io.calibration import parse_numbers
 from fantrack.params import CHOICES, Params
 from fantrack.run import InternalError, UserError
+from fantrack.tracking.round_trip import ROUND_TRIP_FRAMES
 from fantrack.tracking.tracker import SKELETON, TrackingLost
 
 __all__ = ["main"]
@@ -225,6 +226,10 @@ def _track_options(p):
                         "files store the playback rate: kinematics use it, the overlay plays "
                         "at the file's rate")
     p.add_argument("--max-frames", type=int, default=None, help="track only the first N frames")
+    p.add_argument("--round-trip", type=int, default=ROUND_TRIP_FRAMES, metavar="N",
+                   help="after tracking, track each point back over N frames from every N-th "
+                        "frame and flag it 'unconfirmed' where it does not come back to the run "
+                        f"(default {ROUND_TRIP_FRAMES}; 0: no check)")
     params = p.add_argument_group("tracker parameters (fantrack.Params)")
     described = Params.describe()
     for f in dataclasses.fields(Params):

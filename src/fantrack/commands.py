@@ -20,6 +20,7 @@ from fantrack.progress import Progress
 from fantrack.review.flags import flag_summary
 from fantrack.result import Result
 from fantrack.run import RunOptions, UserError, calibration_of, check_outputs, track_input
+from fantrack.tracking.round_trip import ROUND_TRIP_FRAMES, checked_run
 from fantrack.tracking.sequence import track
 
 # The command line's own: each takes the parsed arguments; the API is fantrack.track & co.
@@ -42,6 +43,10 @@ def _demo(args):
     result = track(seq.frames, seq.points[:3], names=seq.names, progress=progress)
     elapsed = time.perf_counter() - start
     progress.close()
+    # Checked as `fantrack track` checks a run, so that review flags the same.
+    checking = Progress(len(seq.frames), enabled=not args.quiet, label="checking round trips")
+    result = checked_run(result, seq.frames, ROUND_TRIP_FRAMES, checking)
+    checking.close()
     errors = point_errors(result.points[3:], seq.points[3:])
     n_pf = (len(seq.frames) - 3) * len(seq.names)
     if not args.quiet:
@@ -62,7 +67,7 @@ def _demo(args):
     if not args.quiet:
         print(f"tracking took {elapsed:.2f} s, {elapsed / n_pf * 1e6:.0f} us per point-frame")
         print(flag_summary(result.status, result.confidence, result.points, args.out,
-                           result.disagreement, result.reference_phi))
+                           result.disagreement, result.reference_phi, result.round_trip))
         print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {args.out}")
         for name, why in not_written(args.out).items():
             print(f"not written: {name}: {why}")

@@ -50,6 +50,12 @@ class Result:
         (keyframes), how far apart the forward and the backward run put it
         (px; inf where only one of them has a position); NaN where it was
         tracked one way only. Optional: None gives all NaN.
+    round_trip : ndarray of float64, shape (T, J)
+        At the frames a round trip was started from
+        (:func:`~fantrack.tracking.round_trip.check_round_trip`): the largest
+        distance (px) between the run and the point tracked back from there
+        over the frames before (inf where the backward run lost it); NaN at
+        the other frames. Optional: None gives all NaN.
 
     Examples
     --------
@@ -69,12 +75,14 @@ class Result:
     reference_phi: np.ndarray = None
     confidence: np.ndarray = None
     disagreement: np.ndarray = None
+    round_trip: np.ndarray = None
 
     def __post_init__(self):
         if self.reference_phi is None:
             object.__setattr__(self, "reference_phi", np.full(self.status.shape, np.nan))
-        if self.disagreement is None:
-            object.__setattr__(self, "disagreement", np.full(self.status.shape, np.nan))
+        for name in ("disagreement", "round_trip"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.full(self.status.shape, np.nan))
         if self.confidence is None:
             object.__setattr__(self, "confidence",
                                confidence(self.status, self.phi, self.reference_phi))
@@ -124,7 +132,7 @@ class Result:
             np.savez_compressed(
                 fh, points=self.points, status=self.status, phi=self.phi, score=self.score,
                 reference_phi=self.reference_phi, confidence=self.confidence,
-                disagreement=self.disagreement,
+                disagreement=self.disagreement, round_trip=self.round_trip,
                 names=np.array(self.names, dtype=str),
                 params=np.array(json.dumps(self.params.to_dict())),
                 metadata=np.array(json.dumps(metadata)))
@@ -135,8 +143,8 @@ class Result:
         try:
             with np.load(os.fspath(path), allow_pickle=False) as data:
                 # Files written before confidence existed get it computed afresh.
-                extra = {k: data[k] for k in ("reference_phi", "confidence", "disagreement")
-                         if k in data.files}
+                extra = {k: data[k] for k in ("reference_phi", "confidence", "disagreement",
+                                              "round_trip") if k in data.files}
                 result = cls(points=data["points"], status=data["status"], phi=data["phi"],
                              score=data["score"], names=tuple(str(n) for n in data["names"]),
                              params=Params(**json.loads(str(data["params"]))), **extra)

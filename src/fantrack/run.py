@@ -31,6 +31,7 @@ from fantrack.progress import Progress
 from fantrack.review.flags import flag_summary
 from fantrack.tracking.asking import TrackingLost
 from fantrack.tracking.keyframes import track_keyframes
+from fantrack.tracking.round_trip import ROUND_TRIP_FRAMES, check_span, checked_run
 from fantrack.tracking.sequence import track
 
 __all__ = ["RunOptions", "UserError", "InternalError", "track_input", "track_into",
@@ -93,6 +94,9 @@ class RunOptions:
         (:class:`fantrack.io.calibration.Calibration`; not with ``scale``).
     pictures : bool
         Write overlay.mp4, trajectories.png and kinematics.png.
+    round_trip : int
+        Check each point by tracking it back over this many frames from every
+        this many-th frame (:mod:`fantrack.tracking.round_trip`); 0: no check.
     quiet : bool
         No progress bar or summary.
 
@@ -112,6 +116,7 @@ class RunOptions:
     cutoff: float | str | None = None
     max_gap: int = 0
     pictures: bool = True
+    round_trip: int = ROUND_TRIP_FRAMES
     quiet: bool = False
     calibration: Calibration | None = None
 
@@ -128,18 +133,26 @@ class RunOptions:
         return cls(params={f.name: getattr(args, f.name) for f in dataclasses.fields(Params)},
                    fps=args.fps, capture_fps=args.capture_fps, max_frames=args.max_frames,
                    scale=args.scale, cutoff=args.cutoff, max_gap=args.max_gap,
-                   pictures=not args.no_pictures, quiet=args.quiet,
+                   pictures=not args.no_pictures, round_trip=args.round_trip,
+                   quiet=args.quiet,
                    calibration=calibration_of(args))
 
     def check(self):
         """Raise UserError naming the option unless every option can be used,
         before any input is opened (each video's own rate is checked later)."""
         Params(**self.params)
+        self.check_round_trip()
         self.check_rates()
         rate = self.capture_fps if self.capture_fps is not None else self.fps
         check_outputs(rate, self.scale, self.cutoff, self.max_gap,
                       rate_from="--capture-fps" if self.capture_fps else "--fps",
                       rate_later=rate is None)
+
+    def check_round_trip(self):
+        """--round-trip: 0 (no check) or a whole number of frames."""
+        if self.round_trip != 0:
+            _check_option("--round-trip", self.round_trip, check_span, span=self.round_trip,
+                          name="the round trip (0: none)")
 
     def check_rates(self):
         """--fps and --capture-fps, where given."""
@@ -230,6 +243,7 @@ def track_input(input, init, out, options, *, on_lost=None):
     if not values.get("links"):
         values["links"] = read_links(init)       # a `link` column of the file
     params = Params(**values)
+    options.check_round_trip()
     options.check_rates()
     video_fps = options.fps if options.fps is not None else source.fps
     fps = options.capture_fps if options.capture_fps is not None else video_fps   # kinematics
@@ -248,8 +262,8 @@ def track_input(input, init, out, options, *, on_lost=None):
         # the camera's own time of each frame: kinematics over the true intervals
         extra["frame_times_s"] = np.round(times, 12).tolist()
     by_index = None
-    if keyframes:
-        # The backward run reads the input again by index.
+    if keyframes or options.round_trip:
+        # The backward runs read the input again by index.
         by_index = open_store(input)
         if options.max_frames is not None:
             by_index = by_index.head(options.max_frames)
@@ -348,6 +362,8 @@ def _track_unlocked(out, source, start_points, *, names, params, options, fps, v
     if progress is None:
         bar.close()
     shutil.rmtree(store, ignore_errors=True)        # the result holds its own arrays
+    if options.round_trip and by_index is not None:
+        result = _round_trips(result, by_index, options, progress, expected)
     damage = getattr(source, "damage", None)
     if damage is not None:
         extra = dict(extra, **damage.as_dict())
@@ -368,13 +384,27 @@ def _track_unlocked(out, source, start_points, *, names, params, options, fps, v
     return result, written
 
 
+def _round_trips(result, by_index, options, progress, tracked):
+    """``result`` checked by round trips on the frames ``by_index``, with a bar
+    of its own, or told to ``progress`` after the ``tracked`` frames."""
+    checking = progress or Progress(result.n_frames, enabled=not options.quiet,
+                                    label="checking round trips")
+    done = (tracked or 0) if progress is not None else 0
+    frames = by_index.head(result.n_frames) if by_index.n_frames > result.n_frames \
+        else by_index                   # (a video whose decoding stopped early)
+    result = checked_run(result, frames, options.round_trip, lambda n: checking(done + n))
+    if progress is None:
+        checking.close()
+    return result
+
+
 def _say_done(out, result, names, elapsed, written, writing):
     """The closing lines of a run: what was tracked, flagged and written."""
     counts = ", ".join(f"{k} {v}" for k, v in result.counts().items() if v)
     print(f"tracked {len(names)} points through {result.n_frames} frames in {elapsed:.1f} s "
           f"({counts})")
     print(flag_summary(result.status, result.confidence, result.points, out, result.disagreement,
-                       result.reference_phi))
+                       result.reference_phi, result.round_trip))
     print(f"wrote {', '.join(os.path.basename(p) for p in written)} to {out} in {writing:.1f} s")
     for name, why in not_written(out).items():
         print(f"not written: {name}: {why}")

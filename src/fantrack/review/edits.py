@@ -244,5 +244,5 @@ def _row(j, frame, xy, status, conf):
     values = {"points": np.array([xy], float), "status": np.array([status], np.int8),
               "phi": np.array([math.nan]), "score": np.array([math.nan]),
               "reference_phi": np.array([math.nan]), "confidence": np.array([conf]),
-              "disagreement": np.array([math.nan])}
+              "disagreement": np.array([math.nan]), "round_trip": np.array([math.nan])}
     return Patch(j, frame, frame + 1, values, "edit")

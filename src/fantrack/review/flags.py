@@ -7,7 +7,7 @@ from fantrack.status import Status
 from fantrack.tracking.likeness import LIKENESS_FRAMES
 
 __all__ = ["DOUBTFUL_BELOW", "STRAYED_BEYOND", "NEIGHBOURS", "DISPUTED_BEYOND", "FADED_BY",
-           "LEVEL_FRAMES", "flagged", "flagged_in", "strayed", "faded", "held", "flag_summary"]
+           "LEVEL_FRAMES", "ROUND_TRIP_BEYOND", "flagged", "flagged_in", "strayed", "faded", "held", "flag_summary"]
 
 #: Below this confidence a matched point is flagged as doubtful. With
 #: STRAYED_BEYOND, the pair of the grid tried (0.5-0.65; 1.25-1.7) whose review
@@ -30,6 +30,16 @@ STRAYED_BEYOND = 1.5
 #: last frame placed too, these flags beside the others: PCK@4 0.874 before
 #: review and 0.963 after, 20.6% flagged (4 px: 0.968, 30.7%; none: 0.941, 8.0%).
 DISPUTED_BEYOND = 8.0
+
+#: Tracked back from a frame over the frames before it
+#: (``fantrack.tracking.round_trip``), a point that comes further than this (px)
+#: from the run somewhere on the way is unconfirmed there. Of the distances
+#: tried (3, 4, 8), the one whose review of the flags ends most accurate while
+#: flagging at most 15% of the point-frames of the benchmark's tuning runs
+#: (``python benchmarks/review_effort.py --seeds 0,1,2 --no-mp4 --no-flies``,
+#: round trips of 20 frames: 15.0% flagged, PCK@4 0.945 after review against
+#: 0.932 without round trips; 3 px: 15.1% and 0.947; 8 px: 14.7% and 0.928).
+ROUND_TRIP_BEYOND = 4.0
 
 
 #: A point's likeness to its references over the LEVEL_FRAMES frames after it
@@ -107,6 +117,8 @@ def held(status, likeness):
         Status codes (:class:`~fantrack.Status`).
     likeness : ndarray, shape (T, J)
         :attr:`Result.reference_phi <fantrack.Result.reference_phi>`.
+    round_trip : ndarray, (T, J) float, optional
+        :attr:`Result.round_trip <fantrack.Result.round_trip>`.
 
     Examples
     --------
@@ -188,7 +200,7 @@ def strayed(points, status):
     return out
 
 
-def flagged(status, conf, points=None, disagreement=None, likeness=None):
+def flagged(status, conf, points=None, disagreement=None, likeness=None, round_trip=None):
     """Which point-frames deserve a look, (T, J) of str codes: '' none,
     'doubtful' (matched with confidence below DOUBTFUL_BELOW), 'faded'
     (matched, but less like its references than after it was placed:
@@ -197,8 +209,10 @@ def flagged(status, conf, points=None, disagreement=None, likeness=None):
     away from its neighbours: :func:`strayed`; only when ``points`` are
     given), 'disputed' (the forward and backward runs between two placements
     disagree by more than DISPUTED_BEYOND; only when ``disagreement`` is
-    given), 'lost' (no match: predicted, lost, out of frame, no frame),
-    'recovered'.
+    given), 'unconfirmed' (matched, but tracked back from there it does not
+    return to the run: further than ROUND_TRIP_BEYOND from it; only when
+    ``round_trip`` is given), 'lost' (no match: predicted, lost, out of
+    frame, no frame), 'recovered'.
 
     Parameters
     ----------
@@ -212,6 +226,8 @@ def flagged(status, conf, points=None, disagreement=None, likeness=None):
         :attr:`Result.disagreement <fantrack.Result.disagreement>`.
     likeness : ndarray, (T, J) float, optional
         :attr:`Result.reference_phi <fantrack.Result.reference_phi>`.
+    round_trip : ndarray, (T, J) float, optional
+        :attr:`Result.round_trip <fantrack.Result.round_trip>`.
 
     Examples
     --------
@@ -229,6 +245,9 @@ def flagged(status, conf, points=None, disagreement=None, likeness=None):
         out[faded(status, likeness)] = "faded"
         out[held(status, likeness)] = "held"
     matched = np.isin(status, (Status.TRACKED, Status.CORRECTED))
+    if round_trip is not None:
+        with np.errstate(invalid="ignore"):
+            out[matched & (np.asarray(round_trip) > ROUND_TRIP_BEYOND)] = "unconfirmed"
     out[matched & (conf < DOUBTFUL_BELOW)] = "doubtful"
     out[np.isin(status, (Status.PREDICTED, Status.LOST, Status.OUT_OF_FRAME,
                          Status.NO_FRAME))] = "lost"
@@ -238,8 +257,8 @@ def flagged(status, conf, points=None, disagreement=None, likeness=None):
 
 def flagged_in(arrays):
     """:func:`flagged` of a run's arrays by field name (``status``,
-    ``confidence``, ``points``, and ``disagreement`` and ``reference_phi``
-    where it has them): what the review page shows.
+    ``confidence``, ``points``, and ``disagreement``, ``reference_phi`` and
+    ``round_trip`` where it has them): what the review page shows.
 
     Examples
     --------
@@ -249,10 +268,12 @@ def flagged_in(arrays):
     ['', 'lost']
     """
     return flagged(arrays["status"], arrays["confidence"], arrays["points"],
-                   arrays.get("disagreement"), arrays.get("reference_phi"))
+                   arrays.get("disagreement"), arrays.get("reference_phi"),
+                   arrays.get("round_trip"))
 
 
-def flag_summary(status, conf, points, out, disagreement=None, likeness=None):
+def flag_summary(status, conf, points, out, disagreement=None, likeness=None,
+                 round_trip=None):
     """One line for the end of a run: how many point-frames are flagged, of
     which kind (:func:`flagged`), and where to look at them (the run folder ``out``).
 
@@ -265,13 +286,13 @@ def flag_summary(status, conf, points, out, disagreement=None, likeness=None):
     >>> flag_summary(status[:1], np.array([[1.0, 0.9]]), pts[:1], "run")
     'flagged for review: none of 2 point-frames'
     """
-    flags = flagged(status, conf, points, disagreement, likeness)
+    flags = flagged(status, conf, points, disagreement, likeness, round_trip)
     n, total = int(np.count_nonzero(flags != "")), flags.size
     if n == 0:
         return f"flagged for review: none of {total} point-frames"
     kinds = ", ".join(f"{kind} {int(np.count_nonzero(flags == kind))}"
                       for kind in ("doubtful", "faded", "held", "strayed", "disputed",
-                                   "lost", "recovered")
+                                   "unconfirmed", "lost", "recovered")
                       if np.any(flags == kind))
     return (f"flagged for review: {n} of {total} point-frames ({100.0 * n / total:.1f}%; "
             f"{kinds}): fantrack review {out}")

@@ -161,7 +161,8 @@ def track_placed(store, job, run_dir, names, start_points, options, input_path,
     :class:`~fantrack.run.RunOptions`), as ``job``'s work, with the later
     placements ``keyframes`` (:func:`placed_keyframes`) tracked both ways; the
     Result, or None when the job was cancelled (then nothing is written)."""
-    total = store.n_frames + (max(keyframes) + 1 if keyframes else 0)
+    total = store.n_frames + (max(keyframes) + 1 if keyframes else 0) \
+        + (store.n_frames if options.round_trip else 0)           # (the round trips)
     job.total = total
     source = StoreSource(store, job, store.n_frames, total)
     try:

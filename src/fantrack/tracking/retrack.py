@@ -29,6 +29,11 @@ a stretch of old positions that looked more like the point than what would
 replace them; where the old frames after the last new one taken stay, the
 patch's reason is 'kept'.
 
+In a run checked by round trips (:mod:`fantrack.tracking.round_trip`), the
+frames re-tracked are checked as the run was: the point is tracked back from
+every ``ROUND_TRIP_FRAMES``-th of them, a forward re-track's no further back
+than the correction, so that the review flags where the new stretch went wrong.
+
 The outcome is a :class:`Patch`: the point's new rows over a span of frames,
 applied with :func:`apply_patch`, so that the caller can keep the old rows for
 undo.
@@ -48,6 +53,7 @@ from fantrack.status import Status
 from fantrack.tracking.fusion import fuse_paths
 from fantrack.tracking.groups import check_groups, check_links, for_members
 from fantrack.tracking.placed_windows import likeness, placed_references
+from fantrack.tracking.round_trip import patch_round_trips
 from fantrack.tracking.tracker import Tracker
 
 __all__ = ["Patch", "retrack", "apply_patch", "REJOIN_FRAMES", "FIELDS"]
@@ -56,7 +62,8 @@ __all__ = ["Patch", "retrack", "apply_patch", "REJOIN_FRAMES", "FIELDS"]
 REJOIN_FRAMES = 5
 
 #: The per-frame arrays of a Result a patch carries, by field name.
-FIELDS = ("points", "status", "phi", "score", "reference_phi", "confidence", "disagreement")
+FIELDS = ("points", "status", "phi", "score", "reference_phi", "confidence", "disagreement",
+          "round_trip")
 
 #: Positions before the start this confident give the re-track its speed.
 TRUSTED = 0.5
@@ -182,6 +189,11 @@ def retrack(result, store, point, frame, *, direction="forward", limit=None, pro
     kept_old = replaced[:keep][path[:keep] == 1]
     for name in FIELDS:
         patch.values[name][kept_old - patch.start] = np.asarray(getattr(result, name))[kept_old, j]
+    checked = np.isfinite(np.asarray(result.round_trip)).any()
+    if patch.n_frames and checked and (cancelled is None or not cancelled()):
+        # The new stretch of a checked run is checked as the run was, with its companions.
+        patch.values["round_trip"][:] = patch_round_trips(
+            result, store, patch, _partners(result, j), floor=frame if step == 1 else 0)
     return patch
 
 
@@ -313,15 +325,20 @@ def _companions(result, j, frame, image):
     ``Params.links``) that stand in ``frame`` (the frame ``image``) with
     their windows inside it: indices, ``j`` first."""
     p = result.params
-    names = list(result.names)
-    others = sorted(set(check_groups(p.groups, names)[j].tolist())
-                    | set(check_links(p.links, names)[j].tolist()))
+    others = _partners(result, j)
     if not others or np.ndim(image) < 2:
         return [j]                   # (an undecodable frame: the start refuses it)
     xy = result.points[frame, others]
     fits = np.isfinite(xy).all(axis=1)
     fits[fits] = window_inside(xy[fits], np.shape(image)[:2], p.u, p.v)
     return [j] + [k for k, ok in zip(others, fits) if ok]
+
+
+def _partners(result, j):
+    """The points of point j's group and links, by index (j not among them)."""
+    p, names = result.params, list(result.names)
+    return sorted(set(check_groups(p.groups, names)[j].tolist())
+                  | set(check_links(p.links, names)[j].tolist()))
 
 
 def _lead_in(result, j, frame, step):

@@ -171,6 +171,7 @@ function colour(p, t) {
   if (p.flag[t] === "disputed") return "#f012be";
   if (p.flag[t] === "faded") return "#39cccc";
   if (p.flag[t] === "held") return "#f5a3c7";
+  if (p.flag[t] === "unconfirmed") return "#a0522d";
   const c = p.confidence[t] ?? 0;
   return c >= 0.5 ? `hsl(${60 + 60 * (c - 0.5) / 0.5}, 80%, 50%)` : `hsl(${40 * c / 0.5}, 95%, 55%)`;
 }
