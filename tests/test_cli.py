@@ -483,7 +483,7 @@ def test_a_run_is_checked_by_round_trips_unless_told_not_to(tmp_path, capsys, sm
     seq, expected = small_run
     np.save(tmp_path / "frames.npy", seq.frames)
     init = _init_json(tmp_path, seq)
-    for span, checked in ((5, [8, 13]), (0, [])):
+    for span, checked in ((5, [3, 8, 13]), (0, [])):
         out = tmp_path / f"o{span}"
         code, _, err = _run(capsys, "track", tmp_path / "frames.npy", "--init", init, "--out",
                             out, "--quiet", "--no-pictures", "--round-trip", span)

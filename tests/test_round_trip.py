@@ -47,7 +47,7 @@ def scene():
 
 
 def test_checked_frames_count_back_from_the_last():
-    assert checked_frames(3, 50, 10) == [19, 29, 39, 49]     # 9 is within 10 of frame 2
+    assert checked_frames(3, 50, 10) == [9, 19, 29, 39, 49]
     assert checked_frames(0, 5, 1) == [0, 1, 2, 3, 4]
     assert checked_frames(3, 13, 10) == [12]
     assert checked_frames(40, 41, 20) == [40]
@@ -60,11 +60,11 @@ def test_a_point_that_jumped_is_unconfirmed_at_the_first_check_after(scene):
     points[JUMP:, 0] = truth[JUMP:, 1]          # a jumps onto b's texture and stays there
     checked = check_round_trip(_run(points), frames, span=10)
     trips = checked.round_trip
-    assert np.flatnonzero(np.isfinite(trips[:, 0])).tolist() == [19, 29, 39, 49]
+    assert np.flatnonzero(np.isfinite(trips[:, 0])).tolist() == [9, 19, 29, 39, 49]
     # Tracked back from 39, a follows b back to where b was in 29-34, far from a.
     assert trips[39, 0] > 40
     # Before the jump it comes back; from 49 it follows b, as the run does there.
-    assert trips[[19, 29, 49], 0].max() < 1.5
+    assert trips[[9, 19, 29, 49], 0].max() < 1.5
     assert np.nanmax(trips[:, 1]) < 1.5                       # b is right throughout
     flags = flagged(checked.status, checked.confidence, round_trip=trips)
     assert np.argwhere(flags == "unconfirmed").tolist() == [[39, 0]]
@@ -74,7 +74,7 @@ def test_a_point_that_jumped_is_unconfirmed_at_the_first_check_after(scene):
 def test_a_right_run_comes_back_everywhere(scene):
     frames, truth = scene
     trips = check_round_trip(_run(truth.copy()), frames, span=10).round_trip
-    assert np.isfinite(trips).sum() == 8 and np.nanmax(trips) < 1.5
+    assert np.isfinite(trips).sum() == 10 and np.nanmax(trips) < 1.5
 
 
 def test_only_matched_points_are_checked(scene):
@@ -122,7 +122,7 @@ def test_a_run_of_the_tracker_is_checked_where_it_went_wrong():
     run = fantrack.track(seq.frames, seq.points[:3], names=seq.names)
     trips = check_round_trip(run, seq.frames).round_trip
     ends = np.flatnonzero(np.isfinite(trips).any(axis=1))
-    assert ends.tolist() == [39, 59, 79, 99, 119]
+    assert ends.tolist() == [19, 39, 59, 79, 99, 119]
     error = np.hypot(*(run.points - seq.points).transpose(2, 0, 1))
     assert np.nanmax(error[3:, 0]) < 1.5                       # the head is right throughout
     assert (trips[ends, 0] <= ROUND_TRIP_BEYOND).all()         # and comes back each time

@@ -39,8 +39,9 @@ __all__ = ["check_round_trip", "checked_run", "patch_round_trips", "round_trips"
 
 #: Frames each backward run goes back, and frames between two checks. Of the
 #: spans tried on the review benchmark's tuning runs (10, 15, 20, 30, 40
-#: frames: PCK@4 after review 0.939, 0.941, 0.945, 0.937, 0.936; none 0.932),
-#: the most accurate.
+#: frames: PCK@4 after review 0.939, 0.941, 0.945, 0.937, 0.936; none 0.932;
+#: the first check then at least a span on from the start frames, and with
+#: one within a span of them, as now, 20 frames: 0.947), the most accurate.
 ROUND_TRIP_FRAMES = 20
 
 #: The statuses of a position that is checked (a match: placed points are right).
@@ -64,24 +65,21 @@ def check_span(span, name="span"):
 
 
 def checked_frames(start, stop, span=ROUND_TRIP_FRAMES):
-    """The frames a round trip starts from, from the frames ``start`` to
-    ``stop - 1``: every ``span``-th counted back from the last, the first of
-    them at least ``span`` frames on from ``start - 1`` where there are
-    that many.
+    """The frames a round trip starts from, of the frames ``start`` to
+    ``stop - 1``: every ``span``-th, counted back from the last (the first
+    one's backward run reaches the frames before ``start``: where the run
+    was placed, when ``start`` follows the start frames).
 
     Examples
     --------
     >>> checked_frames(3, 70, 20)
-    [29, 49, 69]
+    [9, 29, 49, 69]
     >>> checked_frames(3, 10, 20)
     [9]
     >>> checked_frames(5, 5, 20)
     []
     """
-    ends = list(range(stop - 1, start - 1, -span))
-    if len(ends) > 1 and ends[-1] < start - 1 + span:
-        ends.pop()                  # (the first frames are checked from the next one)
-    return ends[::-1]
+    return list(range(stop - 1, start - 1, -span))[::-1]
 
 
 def round_trips(frames, points, status, params, names, ends, *, only=None,
@@ -211,7 +209,7 @@ def check_round_trip(result, frames, *, span=ROUND_TRIP_FRAMES, progress=None):
     >>> moved[45:, 0] += (12.0, 0.0)
     >>> checked = check_round_trip(dataclasses.replace(run, points=moved), seq.frames)
     >>> np.flatnonzero(np.isfinite(checked.round_trip[:, 0])).tolist()
-    [39, 59]
+    [19, 39, 59]
     >>> bool(checked.round_trip[59, 0] > 8), bool(checked.round_trip[39, 0] < 4)
     (True, True)
     """
@@ -278,7 +276,7 @@ def checked_run(result, frames, span, progress=None):
     >>> seq = synthetic.runner(length=30, seed=3)
     >>> run = track(seq.frames, seq.points[:3])
     >>> np.flatnonzero(np.isfinite(checked_run(run, seq.frames, 20).round_trip).any(axis=1))
-    array([29])
+    array([ 9, 29])
     >>> with warnings.catch_warnings(record=True) as caught:
     ...     warnings.simplefilter("always")
     ...     kept = checked_run(run, seq.frames[:10], 20)
