@@ -7,7 +7,8 @@ from fantrack.status import Status
 from fantrack.tracking.likeness import LIKENESS_FRAMES
 
 __all__ = ["DOUBTFUL_BELOW", "STRAYED_BEYOND", "NEIGHBOURS", "DISPUTED_BEYOND", "FADED_BY",
-           "LEVEL_FRAMES", "ROUND_TRIP_BEYOND", "flagged", "flagged_in", "strayed", "faded", "held", "flag_summary"]
+           "LEVEL_FRAMES", "ROUND_TRIP_BEYOND", "flagged", "flagged_in", "strayed", "faded",
+           "held", "flag_summary"]
 
 #: Below this confidence a matched point is flagged as doubtful. With
 #: STRAYED_BEYOND, the pair of the grid tried (0.5-0.65; 1.25-1.7) whose review
@@ -117,8 +118,6 @@ def held(status, likeness):
         Status codes (:class:`~fantrack.Status`).
     likeness : ndarray, shape (T, J)
         :attr:`Result.reference_phi <fantrack.Result.reference_phi>`.
-    round_trip : ndarray, (T, J) float, optional
-        :attr:`Result.round_trip <fantrack.Result.round_trip>`.
 
     Examples
     --------

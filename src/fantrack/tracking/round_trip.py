@@ -21,6 +21,7 @@ backward run leads back to where the point was right.
 """
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 import warnings
@@ -99,7 +100,7 @@ def round_trips(frames, points, status, params, names, ends, *, only=None,
         tracked back together).
     names : sequence of str, length J
     ends : sequence of int
-        The frames to start from.
+        The frames to start from, ascending.
     only : sequence of int, optional
         Track back only these points (a point and its companions), and
         record only the first; default every point.
@@ -133,9 +134,8 @@ def round_trips(frames, points, status, params, names, ends, *, only=None,
     asked = np.arange(points.shape[1]) if only is None else np.asarray(only, dtype=np.intp)
     recorded = asked if only is None else asked[:1]
     params = params.replace(policy="predict")       # (a backward run asks nobody)
-    for row, t in enumerate(ends):
-        lo = max(t - span, floor)
-        images = list(frames.run(lo, t + 1))[::-1]      # t first, read forwards
+    for row, t, images in _windows(frames, ends, span, floor):
+        lo = t - len(images) + 1
         members = _standing(points[t], status[t], asked, images[0], params)
         checked = np.isin(members, recorded) & np.isin(status[t, members], _MATCHED)
         if checked.any():
@@ -150,6 +150,30 @@ def round_trips(frames, points, status, params, names, ends, *, only=None,
         if progress is not None:
             progress(t + 1)
     return out
+
+
+def _windows(frames, ends, span, floor):
+    """``(row, t, images)`` for each frame ``t`` of ``ends`` (ascending): the
+    frames from ``t`` back to ``max(t - span, floor)``, ``t`` first. The
+    frames are read once, forwards (a video is decoded once, not once a
+    check), the last ``span + 1`` of them kept."""
+    if not len(ends):
+        return
+    start = max(ends[0] - span, floor)
+    kept = collections.deque(maxlen=span + 1)
+    row = 0
+    reading = frames.run(start, ends[-1] + 1)
+    try:
+        for t, image in zip(range(start, ends[-1] + 1), reading):
+            kept.append((t, image))
+            if t == ends[row]:
+                lo = max(t - span, floor)
+                yield row, t, [picture for s, picture in reversed(kept) if s >= lo]
+                row += 1
+    finally:
+        close = getattr(reading, "close", None)
+        if close is not None:
+            close()
 
 
 def _standing(at, status, asked, image, params):
