@@ -38,8 +38,8 @@ DISPUTED_BEYOND = 8.0
 #: tried (3, 4, 8), the one whose review of the flags ends most accurate while
 #: flagging at most 15% of the point-frames of the benchmark's tuning runs
 #: (``python benchmarks/review_effort.py --seeds 0,1,2 --no-mp4 --no-flies``,
-#: round trips of 20 frames: 15.0% flagged, PCK@4 0.945 after review against
-#: 0.932 without round trips; 3 px: 15.1% and 0.947; 8 px: 14.7% and 0.928).
+#: round trips of 20 frames: 15.0% flagged, PCK@4 0.947 after review against
+#: 0.932 without round trips; 3 px: 15.2% and 0.948; 8 px: 14.7% and 0.930).
 ROUND_TRIP_BEYOND = 4.0
 
 

@@ -40,9 +40,8 @@ __all__ = ["check_round_trip", "checked_run", "patch_round_trips", "round_trips"
 
 #: Frames each backward run goes back, and frames between two checks. Of the
 #: spans tried on the review benchmark's tuning runs (10, 15, 20, 30, 40
-#: frames: PCK@4 after review 0.939, 0.941, 0.945, 0.937, 0.936; none 0.932;
-#: the first check then at least a span on from the start frames, and with
-#: one within a span of them, as now, 20 frames: 0.947), the most accurate.
+#: frames: PCK@4 after review 0.937, 0.944, 0.947, 0.943, 0.935; without
+#: round trips 0.932), the most accurate.
 ROUND_TRIP_FRAMES = 20
 
 #: The statuses of a position that is checked (a match: placed points are right).
