@@ -5,6 +5,7 @@
     python benchmarks/review_effort.py --quick           # 2 conditions, 1 seed, 300 fly frames
     python benchmarks/review_effort.py --figure docs/review_effort.png
     python benchmarks/review_effort.py --last-placed     # the last frame placed first too
+    python benchmarks/review_effort.py --rows a.json ...; --figure F --figure-from a.json,b.json
 
 fantrack is reviewed as its review page shows a run: a simulated reviewer sees
 only each point-frame's flag (``fantrack.review.flags.flagged_in``: lost,
@@ -35,6 +36,7 @@ inside the image.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import tempfile
@@ -245,8 +247,17 @@ def pooled(outcomes):
         worse=sum(o.reviewed["within_4"] < o.auto["within_4"] - 1e-12 for o in outcomes))
 
 
-def figure(results, path):
-    """Accuracy after review against corrections, one marker per sequence and tracker."""
+def as_rows(results):
+    """The figure's figures of each outcome: dicts of label, kind, tracker,
+    corrections per 1,000 and PCK@4 after review."""
+    return [dict(label=label, kind=kind, tracker=tracker, per_1000=float(o.per_1000),
+                 pck4=float(o.reviewed["within_4"]))
+            for (label, kind, tracker), o in results.items()]
+
+
+def figure(rows, path):
+    """Accuracy after review against corrections, one marker per sequence and
+    tracker (``rows`` as :func:`as_rows` gives them)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -255,8 +266,8 @@ def figure(results, path):
     for ax, kinds, title in ((axes[0], ("raw", "h264"), "synthetic runner (report seeds)"),
                              (axes[1], ("clip",), "fly clips")):
         for tracker, colour in colours.items():
-            pts = [(o.per_1000, o.reviewed["within_4"], label)
-                   for (label, kind, t), o in results.items() if kind in kinds and t == tracker]
+            pts = [(r["per_1000"], r["pck4"], r["label"])
+                   for r in rows if r["kind"] in kinds and r["tracker"] == tracker]
             if pts:
                 x, y, labels = zip(*pts)
                 ax.scatter(x, y, s=22, color=colour, label=tracker, alpha=0.8)
@@ -291,6 +302,10 @@ def main(argv=None):
     ap.add_argument("--no-suite", action="store_true")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--figure", default=None, help="write the accuracy-against-effort figure")
+    ap.add_argument("--rows", default=None, metavar="PATH",
+                    help="append each sequence's figure figures to PATH (JSON lines)")
+    ap.add_argument("--figure-from", default=None, metavar="PATH[,PATH...]",
+                    help="draw --figure from rows saved with --rows, without reviewing")
     ap.add_argument("--last-placed", action="store_true",
                     help="fantrack's reviewer also places every point in the last labelled "
                          "frame first (a keyframe), counted as corrections")
@@ -305,6 +320,11 @@ def main(argv=None):
     if args.quick:
         args.seeds, args.conditions = args.seeds[:1], args.conditions[:2]
         args.fly_frames = args.fly_frames or 300
+    if args.figure_from:
+        rows = [json.loads(line) for path in args.figure_from.split(",")
+                for line in open(path) if line.strip()]
+        figure(rows, args.figure or "review_effort.png")
+        return
     print(f"fantrack {fantrack.__version__}; seeds {args.seeds}; re-tracks {directions}; "
           f"wrong = more than {TOLERANCE:g} px off"
           + ("; fantrack's reviewer places the last frame first" if args.last_placed else "")
@@ -332,8 +352,11 @@ def main(argv=None):
                       f"corrections/1k {p['per_1000']:6.1f}  PCK@4 {p['pck4_auto']:.3f} -> "
                       f"{p['pck4']:.3f}  delta_avg {p['delta_avg']:.3f}  left unflagged "
                       f"{100 * p['left']:.2f}%  worse after review: {p['worse']} of {len(group)}")
+    if args.rows:
+        with open(args.rows, "a") as fh:
+            fh.writelines(json.dumps(r) + "\n" for r in as_rows(results))
     if args.figure:
-        figure(results, args.figure)
+        figure(as_rows(results), args.figure)
     print(f"\n({time.time() - start:.0f} s)")
 
 
