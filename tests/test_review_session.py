@@ -272,6 +272,26 @@ def test_a_new_input_is_tracked_from_the_points_placed(tmp_path):
     assert np.median(err) < 2.0
     files = json.load(open(tmp_path / "out" / "result.json"))["files"]
     assert {"points.csv", "result.npz", "overlay.mp4"} <= set(files)
+    # checked by round trips as `fantrack track` checks a run
+    assert np.flatnonzero(np.isfinite(session.arrays["round_trip"]).any(axis=1)).tolist() == [9, 29]
+
+
+def test_a_placed_runs_job_names_each_pass_it_is_in():
+    import threading
+    from types import SimpleNamespace
+    from fantrack.review.placing import StoreSource
+    job = SimpleNamespace(kind="tracking", cancel=threading.Event(), seen=[])
+    job.progress = lambda done, total: job.seen.append((job.kind, done, total))
+    store = SimpleNamespace(description="frames", frames=lambda *a, **k: iter(()))
+    source = StoreSource(store, job, 10, 35, [(10, "tracking backwards"),
+                                              (25, "checking round trips")])
+    for done in (10, 11, 25, 26, 35):
+        source.progress(done)
+    assert job.seen == [("tracking", 10, 35), ("tracking backwards", 11, 35),
+                        ("tracking backwards", 25, 35), ("checking round trips", 26, 35),
+                        ("checking round trips", 35, 35)]
+    list(source)
+    assert job.kind == "writing files"
 
 
 # ------------------------------------------------------------------ retrack

@@ -21,13 +21,19 @@ class StoreSource:
 
     damage = None
 
-    def __init__(self, store, job, n, total=None):
+    def __init__(self, store, job, n, total=None, phases=()):
         self.store, self.job, self.n = store, job, n
         self.total = n if total is None else total       # (keyframes: both runs)
         self.description = store.description
         self.expected_frames = n
+        #: (frames done, what the job does once past them): the later passes'
+        #: names, as the job tells the page.
+        self.phases = tuple(phases)
 
     def progress(self, done):
+        for past, kind in self.phases:
+            if done > past:
+                self.job.kind = kind
         self.job.progress(done, self.total)
         if self.job.cancel.is_set():
             raise Cancelled()
@@ -41,7 +47,7 @@ class StoreSource:
             frames.close()
 
     def __iter__(self):
-        self.job.total, self.job.done = self.n, 0
+        self.job.kind, self.job.total, self.job.done = "writing files", self.n, 0
         for t, frame in enumerate(self.store.frames(0, self.n, grey=False)):
             self.job.progress(t + 1, self.n)
             yield frame
@@ -161,10 +167,13 @@ def track_placed(store, job, run_dir, names, start_points, options, input_path,
     :class:`~fantrack.run.RunOptions`), as ``job``'s work, with the later
     placements ``keyframes`` (:func:`placed_keyframes`) tracked both ways; the
     Result, or None when the job was cancelled (then nothing is written)."""
-    total = store.n_frames + (max(keyframes) + 1 if keyframes else 0) \
-        + (store.n_frames if options.round_trip else 0)           # (the round trips)
+    backward = max(keyframes) + 1 if keyframes else 0
+    phases = [(store.n_frames, "tracking backwards")] if backward else []
+    if options.round_trip:
+        phases.append((store.n_frames + backward, "checking round trips"))
+    total = store.n_frames + backward + (store.n_frames if options.round_trip else 0)
     job.total = total
-    source = StoreSource(store, job, store.n_frames, total)
+    source = StoreSource(store, job, store.n_frames, total, phases)
     try:
         result, _ = track_into(run_dir, source, start_points, names=names,
                                params=Params(**options.params), options=options,
