@@ -76,7 +76,9 @@ def test_demo_writes_every_output_with_real_content(tmp_path, capsys):
     assert dlc[2][1:4] == ["x", "y", "likelihood"] and len(dlc) == 3 + 20
     assert float(dlc[3][3]) == 1.0                                    # manual frame
     assert float(dlc[3 + 5][1]) == pytest.approx(result.points[5, 0, 0])
-    assert float(dlc[3 + 5][3]) == pytest.approx(result.confidence[5, 0])   # the confidence
+    # the confidence, with the demo's round trips weighed in
+    assert float(dlc[3 + 5][3]) == pytest.approx(result.checked_confidence[5, 0])
+    assert np.isfinite(result.round_trip).any()
 
     kin = list(csv.DictReader(open(out / "kinematics.csv")))
     assert len(kin) == 20

@@ -171,3 +171,82 @@ def test_round_trips_are_saved_and_loaded(scene, tmp_path):
     checked.save(tmp_path / "r.npz")
     loaded, _ = Result.load(tmp_path / "r.npz")
     np.testing.assert_array_equal(loaded.round_trip, checked.round_trip)
+
+
+# ------------------------------------------------------- checked confidence
+def test_round_trip_evidence_takes_the_covering_check_and_the_one_before():
+    from fantrack.method.confidence import ROUND_TRIP_CAP, round_trip_evidence
+    status = np.full((6, 2), Status.TRACKED, np.int8)
+    status[4, 1] = Status.PREDICTED                      # not a match: no evidence
+    trips = np.full((6, 2), np.nan)
+    trips[1, 0], trips[3, 0], trips[5, 0] = 2.0, np.inf, 0.5
+    trips[2, 1] = 7.0                                    # point 1 checked once, at frame 2
+    span, before = round_trip_evidence(status, trips)
+    assert span[:, 0].tolist() == [2.0, 2.0, ROUND_TRIP_CAP, ROUND_TRIP_CAP, 0.5, 0.5]
+    assert before[:, 0].tolist() == [0.0, 0.0, 2.0, 2.0, ROUND_TRIP_CAP, ROUND_TRIP_CAP]
+    assert span[:3, 1].tolist() == [7.0] * 3 and before[:3, 1].tolist() == [0.0] * 3
+    assert np.isnan(span[3:, 1]).all() and np.isnan(before[3:, 1]).all()
+
+
+def test_the_checked_confidence_is_the_model_of_confidence_and_round_trips():
+    from fantrack.method import confidence as model
+    status = np.full((4, 1), Status.TRACKED, np.int8)
+    status[0] = Status.MANUAL
+    conf = np.array([[1.0], [0.8], [0.3], [0.6]])
+    trips = np.array([[np.nan], [np.nan], [0.0], [12.0]])
+    got = model.checked_confidence(status, conf, trips)[:, 0]
+    b0, b_conf, b_span, b_before = model.CHECKED_COEFFICIENTS
+    by_hand = lambda c, span, before: 1.0 / (1.0 + np.exp(-(
+        b0 + b_conf * np.log(c / (1 - c)) + b_span * np.log1p(span) + b_before * np.log1p(before))))
+    assert got[0] == 1.0                                 # placed: kept
+    assert got[1] == pytest.approx(by_hand(0.8, 0.0, 0.0), abs=1e-12)
+    assert got[2] == pytest.approx(by_hand(0.3, 0.0, 0.0), abs=1e-12)
+    assert got[3] == pytest.approx(by_hand(0.6, 12.0, 0.0), abs=1e-12)
+    # the model's signs: a round trip that came back raises the confidence; a
+    # longer one, or a long one the check before, lowers it
+    assert got[1] > 0.8
+    assert by_hand(0.6, 12.0, 0.0) < by_hand(0.6, 0.0, 0.0)
+    assert by_hand(0.6, 0.0, 12.0) < by_hand(0.6, 0.0, 0.0)
+    # a run never checked keeps its confidence, bit for bit
+    unchecked = model.checked_confidence(status, conf, np.full((4, 1), np.nan))
+    assert np.array_equal(unchecked, conf)
+
+
+@pytest.fixture(scope="module")
+def checked_runners():
+    """Five runners with clutter, of seeds never tuned on, tracked and checked."""
+    from fantrack import synthetic
+    runs = []
+    for seed in (4, 5, 6, 7, 8):
+        seq = synthetic.runner(length=120, seed=seed)
+        run = fantrack.track(seq.frames, seq.points[:3], names=seq.names)
+        runs.append((check_round_trip(run, seq.frames), seq.points))
+    return runs
+
+
+def test_the_checked_confidence_tells_right_from_wrong_better(checked_runners):
+    from fantrack.metrics import auroc
+    own, checked, wrong = [], [], []
+    for run, truth in checked_runners:
+        scored = run.status != Status.MANUAL
+        own.append(run.confidence[scored])
+        checked.append(run.checked_confidence[scored])
+        wrong.append(~(np.hypot(*(run.points - truth).transpose(2, 0, 1)) <= 4.0)[scored])
+        assert np.all((run.checked_confidence >= 0) & (run.checked_confidence <= 1))
+    own, checked, wrong = map(np.concatenate, (own, checked, wrong))
+    before, after = auroc(-own, wrong), auroc(-checked, wrong)
+    assert after > before + 0.03, (before, after)         # 0.873 and 0.931
+
+
+def test_files_written_from_a_checked_run_give_its_checked_confidence(checked_runners, tmp_path):
+    import csv
+    from fantrack.io.dlc import dlc_likelihood
+    run, _ = checked_runners[0]
+    assert not np.allclose(run.checked_confidence, run.confidence)
+    run.to_csv(tmp_path / "points.csv")
+    with open(tmp_path / "points.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    written = np.array([float(r["confidence"]) for r in rows]).reshape(run.status.shape)
+    assert np.array_equal(written, run.checked_confidence)
+    no_position = np.isnan(run.points).any(axis=-1)
+    assert np.array_equal(dlc_likelihood(run), np.where(no_position, 0.0, run.checked_confidence))

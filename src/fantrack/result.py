@@ -11,7 +11,7 @@ import numpy as np
 
 from fantrack._atomic import atomic_open
 from fantrack._validation import InputError
-from fantrack.method.confidence import confidence
+from fantrack.method.confidence import checked_confidence, confidence
 from fantrack.params import Params
 from fantrack.status import Status
 
@@ -44,7 +44,8 @@ class Result:
     confidence : ndarray of float64, shape (T, J)
         The tracker's estimate (``fantrack.method.confidence``) that the point lies
         within 4 px of the truth: 1 where placed by hand, 0 without a
-        position. Optional: None computes it from the other fields.
+        position. Optional: None computes it from the other fields. A run
+        checked by round trips has :attr:`checked_confidence` too.
     disagreement : ndarray of float64, shape (T, J)
         Where a point was tracked both ways between two placements
         (keyframes), how far apart the forward and the backward run put it
@@ -88,6 +89,14 @@ class Result:
                                confidence(self.status, self.phi, self.reference_phi))
 
     @property
+    def checked_confidence(self) -> np.ndarray:
+        """(T, J) float64: the confidence with the round trips weighed in where
+        the run was checked (``fantrack.method.confidence.checked_confidence``;
+        the confidence itself where it was not). What the files written from
+        a run give as its confidence."""
+        return checked_confidence(self.status, self.confidence, self.round_trip)
+
+    @property
     def n_frames(self) -> int:
         return self.points.shape[0]
 
@@ -107,20 +116,22 @@ class Result:
         """Write the long format ``frame,point,x,y,status,phi,score,confidence``.
 
         One row per frame and point, frame-major, never a frame skipped;
-        empty fields where a value is NaN. The file is written to a temporary
+        empty fields where a value is NaN; the confidence is
+        :attr:`checked_confidence`. The file is written to a temporary
         name and renamed into place, so an interrupted write never leaves a
         partial file behind.
         """
         with atomic_open(path, "w", newline="") as fh:
             writer = csv.writer(fh)
             writer.writerow(CSV_COLUMNS)
+            conf = self.checked_confidence
             for t in range(self.n_frames):
                 for j, name in enumerate(self.names):
                     x, y = self.points[t, j]
                     writer.writerow((t, name, csv_number(x), csv_number(y),
                                      Status(int(self.status[t, j])).label,
                                      csv_number(self.phi[t, j]), csv_number(self.score[t, j]),
-                                     csv_number(self.confidence[t, j])))
+                                     csv_number(conf[t, j])))
 
     def save(self, path, **metadata):
         """Write every array and the parameters to an ``.npz`` file (atomically).

@@ -12,8 +12,10 @@ __all__ = ["dlc_likelihood", "write_dlc_csv"]
 
 
 def dlc_likelihood(result):
-    """(T, J) likelihood for DeepLabCut-style files: the result's confidence,
-    so 1 where placed by hand and 0 where there is no position.
+    """(T, J) likelihood for DeepLabCut-style files: the result's confidence
+    (its checked confidence, :attr:`Result.checked_confidence
+    <fantrack.Result.checked_confidence>`), so 1 where placed by hand and 0
+    where there is no position.
 
     Examples
     --------
@@ -26,7 +28,7 @@ def dlc_likelihood(result):
     (1.0, True, 0.0)
     """
     no_position = np.isnan(result.points).any(axis=-1)
-    return np.where(no_position, 0.0, result.confidence)
+    return np.where(no_position, 0.0, result.checked_confidence)
 
 
 def write_dlc_csv(path, result, scorer="fantrack"):

@@ -66,6 +66,7 @@ def write_overlay(path, result, frames, fps=25.0, progress=None):
     """
     import av
     colours = [tuple(int(255 * c) for c in rgba[2::-1]) for rgba in point_colours(len(result.names))]
+    confidence = result.checked_confidence
     shape = shown = container = stream = None
     with atomic_path(path) as tmp:
         try:
@@ -83,7 +84,7 @@ def write_overlay(path, result, frames, fps=25.0, progress=None):
                     shape = img.shape
                 if container is None:
                     container, stream = _open_video(av, tmp, img.shape, fps)
-                draw_frame(img, result, t, colours)
+                draw_frame(img, result, t, colours, confidence)
                 for packet in stream.encode(av.VideoFrame.from_ndarray(img, format="bgr24")):
                     container.mux(packet)
                 if progress is not None:
@@ -141,8 +142,9 @@ def _missing_frame(shape, t):
     return img
 
 
-def draw_frame(img, result, t, colours):
-    """Draw frame t's points, trails, rings and labels, and the frame number, on ``img``."""
+def draw_frame(img, result, t, colours, confidence):
+    """Draw frame t's points, trails, rings and labels, and the frame number, on
+    ``img``; the rings' colours say ``confidence`` (T, J)."""
     scale = max(1, img.shape[0] // 512)
     shown = []
     for j in range(len(result.names)):
@@ -156,7 +158,7 @@ def draw_frame(img, result, t, colours):
             centre = _px(trail[-1])
             cv2.circle(img, centre, 4 * scale * 16, STATUS_BGR[status], -1, cv2.LINE_AA, 4)
             cv2.circle(img, centre, 4 * scale * 16, colours[j], scale, cv2.LINE_AA, 4)
-            cv2.circle(img, centre, 7 * scale * 16, confidence_bgr(result.confidence[t, j]),
+            cv2.circle(img, centre, 7 * scale * 16, confidence_bgr(confidence[t, j]),
                        scale, cv2.LINE_AA, 4)
             shown.append(j)
     points = result.points[t, shown]
