@@ -659,3 +659,21 @@ def test_a_point_of_a_group_is_retracked_with_its_group(tmp_path, grouped):
         assert patch.stop < 25 and new.max() > 8.0
     _ = apply_patch(arrays, patch)
     np.testing.assert_array_equal(arrays["points"][:, :2], others)     # only c changed
+
+
+def test_the_page_shows_the_checked_confidence_of_a_checked_run():
+    import fantrack
+    from fantrack import synthetic
+    from fantrack.review.views import tracks
+    seq = synthetic.runner(length=45, seed=5)
+    run = fantrack.check_round_trip(fantrack.track(seq.frames, seq.points[:3], names=seq.names),
+                                    seq.frames)
+    arrays = result_arrays(run)
+    shown = tracks(run.names, arrays, range(len(run.names)), 0, run.n_frames)
+    for j, point in enumerate(shown):
+        assert point["confidence"] == [round(float(c), 3) for c in run.checked_confidence[:, j]]
+    assert not np.allclose(run.checked_confidence, run.confidence)
+    # the flags stay with the run's own confidence
+    assert [p["flag"] for p in shown] == flagged(
+        run.status, run.confidence, run.points, run.disagreement, run.reference_phi,
+        run.round_trip).T.tolist()

@@ -9,6 +9,7 @@ import numpy as np
 
 from fantrack._validation import InputError
 from fantrack.io.display import to_8bit
+from fantrack.method.confidence import checked_confidence
 from fantrack.review.flags import flagged_in
 from fantrack.status import Status
 from fantrack.tracking.tracker import JOINT_NAMES
@@ -42,8 +43,13 @@ def tracks(names, arrays, which, start, stop):
     """Points ``which`` over frames ``start`` to ``stop - 1`` of ``arrays``
     (the points (T, J, 2) as (x, y), status and confidence (T, J)): per point
     its name, x and y (None where no position, 0.01 px), status codes,
-    confidence (0.001) and flags (:func:`fantrack.review.flags.flagged_in`)."""
-    status, conf = arrays["status"][start:stop], arrays["confidence"][start:stop]
+    confidence (0.001; the checked confidence where the arrays have round
+    trips, as the files written give it) and flags
+    (:func:`fantrack.review.flags.flagged_in`)."""
+    conf = arrays["confidence"]
+    if arrays.get("round_trip") is not None:
+        conf = checked_confidence(arrays["status"], conf, arrays["round_trip"])
+    status, conf = arrays["status"][start:stop], conf[start:stop]
     # Over the whole run: whether a point strayed depends on where it was placed before.
     flags = flagged_in(arrays)[start:stop]
     return [{"name": names[j], "x": _rounded(arrays["points"][start:stop, j, 0], 2),
