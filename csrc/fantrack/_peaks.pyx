@@ -2,7 +2,7 @@
 """Separate maxima of a score map (private): what a wide search keeps of its
 NCC maps (``fantrack.tracking.reacquire``), as
 ``fantrack.matching._numpy_kernel.peaks_reference`` spells it out."""
-from libc.math cimport INFINITY, isnan
+from libc.math cimport INFINITY, NAN, isnan
 from libc.stdlib cimport free, malloc
 
 
@@ -23,18 +23,27 @@ def peaks(const double[:, ::1] scores, Py_ssize_t count, Py_ssize_t apart):
     if apart < 1:
         raise ValueError(f"apart must be 1 or more, got {apart}")
     cdef Py_ssize_t h = scores.shape[0], w = scores.shape[1], n = h * w
-    cdef Py_ssize_t k, i, j, bi, bj, found = 0, s = apart - 1
-    cdef double best, value
+    cdef Py_ssize_t k, i, j, bi, found = 0, s = apart - 1
+    cdef double best
     cdef double* left = NULL
+    cdef double* row_best = NULL
+    cdef Py_ssize_t* row_at = NULL
     cdef Py_ssize_t* at = NULL
+    cdef bint* row_nan = NULL
     if n == 0 or count == 0:
         return []
     # Each peak found sets its own cell aside: never more than n of them.
     count = min(count, n)
     left = <double*>malloc(n * sizeof(double))
+    row_best = <double*>malloc(h * sizeof(double))
+    row_at = <Py_ssize_t*>malloc(h * sizeof(Py_ssize_t))
+    row_nan = <bint*>malloc(h * sizeof(bint))
     at = <Py_ssize_t*>malloc(2 * count * sizeof(Py_ssize_t))
-    if left == NULL or at == NULL:
+    if left == NULL or row_best == NULL or row_at == NULL or row_nan == NULL or at == NULL:
         free(left)
+        free(row_best)
+        free(row_at)
+        free(row_nan)
         free(at)
         raise MemoryError()
     try:
@@ -42,28 +51,48 @@ def peaks(const double[:, ::1] scores, Py_ssize_t count, Py_ssize_t apart):
             for i in range(h):
                 for j in range(w):
                     left[i * w + j] = scores[i, j]
+                _row_maximum(left + i * w, w, &row_best[i], &row_at[i], &row_nan[i])
             for k in range(count):
-                best = left[0]
-                bi = bj = 0
-                if not isnan(best):
-                    for i in range(n):
-                        value = left[i]
-                        if isnan(value):
-                            best = value
-                            bi, bj = i // w, i % w
-                            break
-                        if value > best:
-                            best = value
-                            bi, bj = i // w, i % w
+                # The first maximum in row-major order, from each row's own
+                # (only the rows a peak set cells aside in are scanned again);
+                # a NaN left anywhere ends the list.
+                bi = 0
+                best = row_best[0]
+                for i in range(h):
+                    if row_nan[i]:
+                        best = NAN
+                        break
+                    if row_best[i] > best:
+                        best = row_best[i]
+                        bi = i
                 if not best > -1.0:
                     break
                 at[2 * found] = bi
-                at[2 * found + 1] = bj
+                at[2 * found + 1] = row_at[bi]
                 found += 1
                 for i in range(max(bi - s, 0), min(bi + s + 1, h)):
-                    for j in range(max(bj - s, 0), min(bj + s + 1, w)):
+                    for j in range(max(at[2 * found - 1] - s, 0), min(at[2 * found - 1] + s + 1, w)):
                         left[i * w + j] = -INFINITY
+                    _row_maximum(left + i * w, w, &row_best[i], &row_at[i], &row_nan[i])
         return [(at[2 * k], at[2 * k + 1]) for k in range(found)]
     finally:
         free(left)
+        free(row_best)
+        free(row_at)
+        free(row_nan)
         free(at)
+
+
+cdef inline void _row_maximum(const double* row, Py_ssize_t w, double* best, Py_ssize_t* at,
+                              bint* has_nan) noexcept nogil:
+    """A row's first largest value, where it is, and whether it holds a NaN."""
+    cdef Py_ssize_t j
+    best[0] = row[0]
+    at[0] = 0
+    has_nan[0] = False
+    for j in range(w):
+        if isnan(row[j]):
+            has_nan[0] = True
+        elif row[j] > best[0] or isnan(best[0]):
+            best[0] = row[j]
+            at[0] = j
