@@ -168,3 +168,161 @@ cdef double _ncc_one(const double[:, ::1] tmpl, const Template* a, const double[
                      Py_ssize_t x0, Py_ssize_t y0, Py_ssize_t cx, Py_ssize_t cy) noexcept nogil
 cdef double _best_window_ncc(const double[:, :, ::1] references,
                              const double[:, ::1] window) noexcept nogil
+
+
+# -------------------------------------------------------------- NCC maps
+# A map is taken in tiles of this many windows (rows, columns): the integral
+# images' rounding grows with the box they cover, and over a wide box it would
+# send most windows to the slow re-summing of _ncc_given.
+cdef enum:
+    MAP_TILE_ROWS = 32
+    MAP_TILE_COLS = 64
+
+
+cdef inline double _higher(double best, double t) noexcept nogil:
+    return t if t > best else best
+
+
+
+cdef inline void _changes(const double[:, ::1] vals, Py_ssize_t bw, Py_ssize_t bh,
+                          double[:, ::1] ih, double[:, ::1] iv) noexcept nogil:
+    """Integral images (zero first row and column) of where the bw x bh
+    ``vals`` change: ``ih`` counts pixels unlike their right neighbour, ``iv``
+    pixels unlike the one below (small whole numbers: exact in float64)."""
+    cdef Py_ssize_t i, j
+    cdef double h, w
+    for i in range(bw + 1):
+        ih[0, i] = 0.0
+        iv[0, i] = 0.0
+    for j in range(bh):
+        ih[j + 1, 0] = 0.0
+        iv[j + 1, 0] = 0.0
+        h = 0.0
+        w = 0.0
+        for i in range(bw):
+            if i + 1 < bw and vals[j, i] != vals[j, i + 1]:
+                h += 1.0
+            if j + 1 < bh and vals[j, i] != vals[j + 1, i]:
+                w += 1.0
+            ih[j + 1, i + 1] = ih[j, i + 1] + h
+            iv[j + 1, i + 1] = iv[j, i + 1] + w
+
+
+cdef inline bint _constant(const double[:, ::1] ih, const double[:, ::1] iv, Py_ssize_t x,
+                           Py_ssize_t y, Py_ssize_t wu, Py_ssize_t wv) noexcept nogil:
+    """Whether the wu x wv window at corner (x, y) holds one value only (see
+    :func:`_changes`): no pixel unlike its right neighbour within the window's
+    rows and first wu - 1 columns, none unlike the one below within its first
+    wv - 1 rows."""
+    cdef double across = ih[y + wv, x + wu - 1] - ih[y, x + wu - 1] - ih[y + wv, x] + ih[y, x]
+    cdef double down = iv[y + wv - 1, x + wu] - iv[y, x + wu] - iv[y + wv - 1, x] + iv[y, x]
+    return across == 0.0 and down == 0.0
+
+
+cdef inline Py_ssize_t _live_references(const double[:, :, ::1] references,
+                                        double[:, :, ::1] zeroed, Template* live,
+                                        Py_ssize_t* which) noexcept nogil:
+    """The K references less their means into ``zeroed``; the sums of those
+    that are not flat into ``live`` and their indices into ``which``: how many."""
+    cdef Py_ssize_t k, n_live = 0
+    cdef double n = <double>(references.shape[1] * references.shape[2])
+    cdef Template a
+    for k in range(references.shape[0]):
+        a = _zero_mean(references[k], zeroed[k])
+        if not _flat(a.ssq, a.mean, n):
+            live[n_live] = a
+            which[n_live] = k
+            n_live += 1
+    return n_live
+
+
+cdef inline void _map_tiles(const pixel_t[:, ::1] box, Py_ssize_t bx, Py_ssize_t by,
+                            Py_ssize_t rows, Py_ssize_t cols, Py_ssize_t wv, Py_ssize_t wu,
+                            const double[:, :, ::1] zeroed, const Template* live,
+                            const Py_ssize_t* which, Py_ssize_t n_live, Py_ssize_t K,
+                            double[:, ::1] out, double[:, ::1] isum, double[:, ::1] isq,
+                            double[:, ::1] vals, double[:, ::1] ih, double[:, ::1] iv,
+                            double[:, ::1] norm, double[:, ::1] exact,
+                            double[::1] scores) noexcept nogil:
+    """The best NCC of the ``n_live`` live references (:func:`_live_references`
+    of K) at the rows x cols windows of ``box`` whose top-left pixels are
+    box[by + row, bx + col], into ``out`` (rows, cols), as ``ncc_map`` defines
+    it; scratch space for one tile (``isum`` ... ``iv`` (MAP_TILE_ROWS + wv,
+    MAP_TILE_COLS + wu) or the map's size if smaller, ``norm`` and ``exact``
+    (3, that many columns), ``scores`` (that many)): the same tiles, so the
+    same bits, wherever the box lies."""
+    cdef Py_ssize_t tile_rows = min(rows, MAP_TILE_ROWS), tile_cols = min(cols, MAP_TILE_COLS)
+    cdef Py_ssize_t k, y, c, r0, c0, tr, tc, lo, hi
+    cdef double trust, t, n = <double>(wu * wv), shift
+    cdef ft_norm kn
+    # A flat reference correlates with nothing: 0 everywhere.
+    for y in range(rows):
+        for c in range(cols):
+            out[y, c] = 0.0 if n_live < K else -INFINITY
+    if n_live == 0:
+        return
+    # (The shift drops out of every NCC; any value near the pixels' level
+    # keeps the sums' rounding small.)
+    shift = live[0].mean
+    kn.n = n
+    kn.shift = shift
+    r0 = 0
+    while r0 < rows:
+        tr = min(tile_rows, rows - r0)
+        c0 = 0
+        while c0 < cols:
+            tc = min(tile_cols, cols - c0)
+            trust = _integrals(box, shift, bx + c0, by + r0, tc + wu - 1, tr + wv - 1, n,
+                               isum, isq, vals)
+            # Where the tile's values change: a window of one value
+            # is flat (scores 0) without its cross sums or re-summing.
+            _changes(vals, tc + wu - 1, tr + wv - 1, ih, iv)
+            for y in range(tr):
+                lo = 0
+                while lo < tc and _constant(ih, iv, lo, y, wu, wv):
+                    lo += 1
+                hi = tc
+                while hi > lo and _constant(ih, iv, hi - 1, y, wu, wv):
+                    hi -= 1
+                for c in range(lo):
+                    out[r0 + y, c0 + c] = _higher(out[r0 + y, c0 + c], 0.0)
+                for c in range(hi, tc):
+                    out[r0 + y, c0 + c] = _higher(out[r0 + y, c0 + c], 0.0)
+                if hi == lo:
+                    continue
+                for c in range(lo, hi):
+                    exact[2, c] = 0.0
+                for k in range(n_live):
+                    cross_rows(&zeroed[which[k], 0, 0], wu, wv, &vals[y, lo],
+                               vals.shape[1], hi - lo, &scores[lo])
+                    kn.residue = live[k].residue
+                    kn.ssq = live[k].ssq
+                    normalise_rows(&scores[lo], &isum[y, lo], &isum[y + wv, lo],
+                                   &isq[y, lo], &isq[y + wv, lo], wu, hi - lo, &kn,
+                                   &norm[0, lo], &norm[1, lo], &norm[2, lo])
+                    for c in range(lo, hi):
+                        if not norm[1, c] > trust:
+                            # Too near the rounding: the window's own sums
+                            # (made once for all the references).
+                            if exact[2, c] == 0.0:
+                                if _constant(ih, iv, c, y, wu, wv):
+                                    # (Its re-summed spread is 0 or rounding: flat.)
+                                    exact[0, c] = vals[y, c] * n
+                                    exact[1, c] = 0.0
+                                else:
+                                    _window_moments(vals, c, y, wu, wv, &exact[0, c],
+                                                    &exact[1, c])
+                                exact[2, c] = 1.0
+                            if _flat_shifted(exact[1, c], exact[0, c] / n + shift, shift, n):
+                                t = 0.0
+                            else:
+                                t = (scores[c] - (exact[0, c] / n) * live[k].residue) \
+                                    / sqrt(live[k].ssq * exact[1, c])
+                        elif _flat(norm[1, c], norm[2, c], n):
+                            t = 0.0
+                        else:
+                            t = norm[0, c]
+                        t = 1.0 if t > 1.0 else (-1.0 if t < -1.0 else t)
+                        out[r0 + y, c0 + c] = _higher(out[r0 + y, c0 + c], t)
+            c0 += tc
+        r0 += tr

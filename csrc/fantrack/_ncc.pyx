@@ -100,10 +100,6 @@ cdef inline double _clamped_ncc(double cross, double ssq_r, double mean_r, doubl
     return 1.0 if t > 1.0 else (-1.0 if t < -1.0 else t)
 
 
-cdef inline double _higher(double best, double t) noexcept nogil:
-    return t if t > best else best
-
-
 cdef double _best_window_ncc(const double[:, :, ::1] references,
                              const double[:, ::1] window) noexcept nogil:
     """The highest zero-mean NCC of any reference against ``window`` (same
@@ -213,47 +209,6 @@ def ncc_patch(const double[:, ::1] template, const pixel_t[:, ::1] frame,
                                   candidates[k, 0], candidates[k, 1])
 
 
-#: ncc_map works in tiles of this many windows (rows, columns): the integral
-#: images' rounding grows with the box they cover, and over a wide box it
-#: would send most windows to the slow re-summing of _ncc_given.
-cdef Py_ssize_t MAP_TILE_ROWS = 32, MAP_TILE_COLS = 64
-
-
-cdef inline void _changes(const double[:, ::1] vals, Py_ssize_t bw, Py_ssize_t bh,
-                          double[:, ::1] ih, double[:, ::1] iv) noexcept nogil:
-    """Integral images (zero first row and column) of where the bw x bh
-    ``vals`` change: ``ih`` counts pixels unlike their right neighbour, ``iv``
-    pixels unlike the one below (small whole numbers: exact in float64)."""
-    cdef Py_ssize_t i, j
-    cdef double h, w
-    for i in range(bw + 1):
-        ih[0, i] = 0.0
-        iv[0, i] = 0.0
-    for j in range(bh):
-        ih[j + 1, 0] = 0.0
-        iv[j + 1, 0] = 0.0
-        h = 0.0
-        w = 0.0
-        for i in range(bw):
-            if i + 1 < bw and vals[j, i] != vals[j, i + 1]:
-                h += 1.0
-            if j + 1 < bh and vals[j, i] != vals[j + 1, i]:
-                w += 1.0
-            ih[j + 1, i + 1] = ih[j, i + 1] + h
-            iv[j + 1, i + 1] = iv[j, i + 1] + w
-
-
-cdef inline bint _constant(const double[:, ::1] ih, const double[:, ::1] iv, Py_ssize_t x,
-                           Py_ssize_t y, Py_ssize_t wu, Py_ssize_t wv) noexcept nogil:
-    """Whether the wu x wv window at corner (x, y) holds one value only (see
-    :func:`_changes`): no pixel unlike its right neighbour within the window's
-    rows and first wu - 1 columns, none unlike the one below within its first
-    wv - 1 rows."""
-    cdef double across = ih[y + wv, x + wu - 1] - ih[y, x + wu - 1] - ih[y + wv, x] + ih[y, x]
-    cdef double down = iv[y + wv - 1, x + wu] - iv[y, x + wu] - iv[y + wv - 1, x] + iv[y, x]
-    return across == 0.0 and down == 0.0
-
-
 def ncc_map(const double[:, :, ::1] references, const pixel_t[:, ::1] box,
             double[:, ::1] out):
     """The highest zero-mean NCC of any of the K (h, w) ``references`` against
@@ -278,10 +233,7 @@ def ncc_map(const double[:, :, ::1] references, const pixel_t[:, ::1] box,
     """
     cdef Py_ssize_t K = references.shape[0], wv = references.shape[1]
     cdef Py_ssize_t wu = references.shape[2], H = box.shape[0], W = box.shape[1]
-    cdef Py_ssize_t rows, cols, k, y, c, r0, c0, tr, tc, lo, hi, n_live = 0
-    cdef double trust, t, n, shift = 0.0
-    cdef Template a
-    cdef ft_norm kn
+    cdef Py_ssize_t rows, cols, n_live
     if K < 1 or wv < 1 or wu < 1:
         raise ValueError(f"references must be (K, h, w) with K, h, w >= 1, got "
                          f"({K}, {wv}, {wu})")
@@ -292,7 +244,6 @@ def ncc_map(const double[:, :, ::1] references, const pixel_t[:, ::1] box,
     if out.shape[0] != rows or out.shape[1] != cols:
         raise ValueError(f"out must have shape ({rows}, {cols}), got "
                          f"({out.shape[0]}, {out.shape[1]})")
-    n = <double>(wu * wv)
     cdef Py_ssize_t tile_rows = min(rows, MAP_TILE_ROWS), tile_cols = min(cols, MAP_TILE_COLS)
     # The tile's integral images and values (as _buffers' but for the template,
     # which is each reference's own, zero-mean, in ``zeroed``).
@@ -317,82 +268,9 @@ def ncc_map(const double[:, :, ::1] references, const pixel_t[:, ::1] box,
         raise MemoryError()
     try:
         with nogil:
-            for k in range(K):
-                a = _zero_mean(references[k], zeroed[k])
-                if not _flat(a.ssq, a.mean, n):
-                    live[n_live] = a
-                    which[n_live] = k
-                    n_live += 1
-            # A flat reference correlates with nothing: 0 everywhere.
-            for y in range(rows):
-                for c in range(cols):
-                    out[y, c] = 0.0 if n_live < K else -INFINITY
-            if n_live > 0:
-                # (The shift drops out of every NCC; any value near the
-                # pixels' level keeps the sums' rounding small.)
-                shift = live[0].mean
-                kn.n = n
-                kn.shift = shift
-                r0 = 0
-                while r0 < rows:
-                    tr = min(tile_rows, rows - r0)
-                    c0 = 0
-                    while c0 < cols:
-                        tc = min(tile_cols, cols - c0)
-                        trust = _integrals(box, shift, c0, r0, tc + wu - 1, tr + wv - 1, n,
-                                           isum, isq, vals)
-                        # Where the tile's values change: a window of one value
-                        # is flat (scores 0) without its cross sums or re-summing.
-                        _changes(vals, tc + wu - 1, tr + wv - 1, ih, iv)
-                        for y in range(tr):
-                            lo = 0
-                            while lo < tc and _constant(ih, iv, lo, y, wu, wv):
-                                lo += 1
-                            hi = tc
-                            while hi > lo and _constant(ih, iv, hi - 1, y, wu, wv):
-                                hi -= 1
-                            for c in range(lo):
-                                out[r0 + y, c0 + c] = _higher(out[r0 + y, c0 + c], 0.0)
-                            for c in range(hi, tc):
-                                out[r0 + y, c0 + c] = _higher(out[r0 + y, c0 + c], 0.0)
-                            if hi == lo:
-                                continue
-                            for c in range(lo, hi):
-                                exact[2, c] = 0.0
-                            for k in range(n_live):
-                                cross_rows(&zeroed[which[k], 0, 0], wu, wv, &vals[y, lo],
-                                           vals.shape[1], hi - lo, &scores[lo])
-                                kn.residue = live[k].residue
-                                kn.ssq = live[k].ssq
-                                normalise_rows(&scores[lo], &isum[y, lo], &isum[y + wv, lo],
-                                               &isq[y, lo], &isq[y + wv, lo], wu, hi - lo, &kn,
-                                               &norm[0, lo], &norm[1, lo], &norm[2, lo])
-                                for c in range(lo, hi):
-                                    if not norm[1, c] > trust:
-                                        # Too near the rounding: the window's own sums
-                                        # (made once for all the references).
-                                        if exact[2, c] == 0.0:
-                                            if _constant(ih, iv, c, y, wu, wv):
-                                                # (Its re-summed spread is 0 or rounding: flat.)
-                                                exact[0, c] = vals[y, c] * n
-                                                exact[1, c] = 0.0
-                                            else:
-                                                _window_moments(vals, c, y, wu, wv, &exact[0, c],
-                                                                &exact[1, c])
-                                            exact[2, c] = 1.0
-                                        if _flat_shifted(exact[1, c], exact[0, c] / n + shift, shift, n):
-                                            t = 0.0
-                                        else:
-                                            t = (scores[c] - (exact[0, c] / n) * live[k].residue) \
-                                                / sqrt(live[k].ssq * exact[1, c])
-                                    elif _flat(norm[1, c], norm[2, c], n):
-                                        t = 0.0
-                                    else:
-                                        t = norm[0, c]
-                                    t = 1.0 if t > 1.0 else (-1.0 if t < -1.0 else t)
-                                    out[r0 + y, c0 + c] = _higher(out[r0 + y, c0 + c], t)
-                        c0 += tc
-                    r0 += tr
+            n_live = _live_references(references, zeroed, live, which)
+            _map_tiles(box, 0, 0, rows, cols, wv, wu, zeroed, live, which, n_live, K, out,
+                       isum, isq, vals, ih, iv, norm, exact, scores)
     finally:
         free(live)
         free(which)
