@@ -30,6 +30,7 @@ extensions = [
     kernel_unit("_config"),     # a step's settings and scratch space
     kernel_unit("_search"),     # a point's fan and anchor searches
     kernel_unit("_peaks"),      # separate maxima of a wide search's NCC maps
+    kernel_unit("_wide"),       # a wide search's coarse peaks refined, in one call
     kernel_unit("_step"),       # the frame step of many points
     kernel_unit("_lean"),       # a tracker's common frame in one call
     kernel_unit("_frames"),     # a run of common frames in one call

@@ -10,8 +10,8 @@ def test_imported_from_installed_package(repo_root):
 
 
 #: The kernel's units, each a compiled extension module (csrc/fantrack/*.pyx).
-KERNEL_UNITS = ("_runtime", "_checks", "_ncc", "_config", "_search", "_peaks", "_step", "_lean",
-                "_frames")
+KERNEL_UNITS = ("_runtime", "_checks", "_ncc", "_config", "_search", "_peaks", "_wide", "_step",
+                "_lean", "_frames")
 
 
 def test_compiled_kernel_is_extension_modules():

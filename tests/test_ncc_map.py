@@ -1,12 +1,13 @@
 """The wide searches' NCC map (``_ncc.ncc_map`` through ``similarity.ncc_map``)
 against the NumPy reference, the kernel's own NCC at given pixels, OpenCV's
-matchTemplate, and every instruction-set path; and the searches on each engine."""
+matchTemplate, and every instruction-set path; the wide search's refinement in
+one call (``_wide``) against its Python reading; and the searches on each engine."""
 import cv2
 import numpy as np
 import pytest
 
 import fantrack
-from fantrack import _ncc
+from fantrack import _ncc, _wide
 from fantrack.tracking import reacquire
 from fantrack.matching import simd
 from fantrack.matching._numpy_kernel import ncc_map_reference
@@ -189,3 +190,57 @@ def test_the_search_is_the_same_on_both_engines():
     near, wide = found["compiled"]
     assert near.point.tolist() == [104, 74] and near.phi == pytest.approx(1.0)
     assert wide.point.tolist() == [104, 74] and wide.phi == pytest.approx(1.0)
+
+
+def _wide_case(rng):
+    """A random wide search's refinement: its arguments as reacquire.search makes them."""
+    while True:
+        h, w = rng.integers(40, 170, 2)
+        frame = rng.uniform(0, 255, (h, w))
+        sigma = rng.choice([0.0, 1.0, 3.0])
+        if sigma:
+            frame = cv2.GaussianBlur(frame, (0, 0), sigma)
+        if rng.random() < 0.3:
+            frame[:h // 2] = 128.0                       # a flat half, as a lost point's box
+        frame = (np.round(frame) if rng.random() < 0.5 else frame).astype(np.float32)
+        v, u, k = (int(n) for n in rng.integers(1, 6, 3))
+        refs = rng.uniform(0, 255, (k, 2 * v + 1, 2 * u + 1))
+        if rng.random() < 0.2:
+            refs[0] = 7.0                                # a flat reference
+        context = rng.uniform(0, 255, (1, 4 * v + 1, 4 * u + 1)).astype(np.float32)
+        found = reacquire._box(frame, 2 * v + 1, 2 * u + 1, int(rng.integers(0, w)),
+                               int(rng.integers(0, h)), int(rng.integers(5, 70)))
+        if found is None:
+            continue
+        box, x0, x1, y0, y1 = found
+        level = reacquire._coarse_level(frame, context, x0, x1, y0, y1)
+        if level is not None:
+            return (refs, box, level[1], level[0], x0, x1, y0, y1, int(rng.integers(0, 7)),
+                    int(rng.integers(1, 4)), int(rng.integers(0, 6)), int(rng.integers(1, 5)))
+
+
+def test_the_wide_refinement_is_its_python_reading_in_any_number_of_threads():
+    rng = np.random.default_rng(41)
+    kept = 0
+    for case in range(400):
+        args = _wide_case(rng)
+        expected = reacquire.refine_coarse_peaks(*args)
+        assert _wide.refine_coarse_peaks(*args) == expected, case
+        assert _wide.refine_coarse_peaks(*args, 2) == expected, case
+        assert _wide.refine_coarse_peaks(*args, 3) == expected, case
+        kept += expected is not None
+    assert kept > 300                                    # most find something to compare
+
+
+@pytest.mark.parametrize("change, match", [
+    (lambda a: (a[0][:, :, :0],) + a[1:], "K, h, w"),
+    (lambda a: (a[0], a[1][1:]) + a[2:], "does not hold the windows"),
+    (lambda a: a[:3] + (a[3][:1, :1],) + a[4:], "smaller than the coarse"),
+    (lambda a: a[:8] + (-1,) + a[9:], "guesses and reach"),
+    (lambda a: a[:9] + (0,) + a[10:], "guess_apart"),
+    (lambda a: a + (0,), "threads"),
+])
+def test_the_wide_refinement_refuses_bad_arguments_by_name(change, match):
+    args = _wide_case(np.random.default_rng(5))
+    with pytest.raises(ValueError, match=match):
+        _wide.refine_coarse_peaks(*change(args))

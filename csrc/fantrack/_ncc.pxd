@@ -240,14 +240,14 @@ cdef inline void _map_tiles(const pixel_t[:, ::1] box, Py_ssize_t bx, Py_ssize_t
                             Py_ssize_t rows, Py_ssize_t cols, Py_ssize_t wv, Py_ssize_t wu,
                             const double[:, :, ::1] zeroed, const Template* live,
                             const Py_ssize_t* which, Py_ssize_t n_live, Py_ssize_t K,
-                            double[:, ::1] out, double[:, ::1] isum, double[:, ::1] isq,
+                            double* out, Py_ssize_t stride, double[:, ::1] isum, double[:, ::1] isq,
                             double[:, ::1] vals, double[:, ::1] ih, double[:, ::1] iv,
                             double[:, ::1] norm, double[:, ::1] exact,
                             double[::1] scores) noexcept nogil:
     """The best NCC of the ``n_live`` live references (:func:`_live_references`
     of K) at the rows x cols windows of ``box`` whose top-left pixels are
-    box[by + row, bx + col], into ``out`` (rows, cols), as ``ncc_map`` defines
-    it; scratch space for one tile (``isum`` ... ``iv`` (MAP_TILE_ROWS + wv,
+    box[by + row, bx + col], into ``out`` (rows, cols; row r at out + r *
+    stride), as ``ncc_map`` defines it; scratch space for one tile (``isum`` ... ``iv`` (MAP_TILE_ROWS + wv,
     MAP_TILE_COLS + wu) or the map's size if smaller, ``norm`` and ``exact``
     (3, that many columns), ``scores`` (that many)): the same tiles, so the
     same bits, wherever the box lies."""
@@ -258,7 +258,7 @@ cdef inline void _map_tiles(const pixel_t[:, ::1] box, Py_ssize_t bx, Py_ssize_t
     # A flat reference correlates with nothing: 0 everywhere.
     for y in range(rows):
         for c in range(cols):
-            out[y, c] = 0.0 if n_live < K else -INFINITY
+            out[y * stride + c] = 0.0 if n_live < K else -INFINITY
     if n_live == 0:
         return
     # (The shift drops out of every NCC; any value near the pixels' level
@@ -285,9 +285,9 @@ cdef inline void _map_tiles(const pixel_t[:, ::1] box, Py_ssize_t bx, Py_ssize_t
                 while hi > lo and _constant(ih, iv, hi - 1, y, wu, wv):
                     hi -= 1
                 for c in range(lo):
-                    out[r0 + y, c0 + c] = _higher(out[r0 + y, c0 + c], 0.0)
+                    out[(r0 + y) * stride + c0 + c] = _higher(out[(r0 + y) * stride + c0 + c], 0.0)
                 for c in range(hi, tc):
-                    out[r0 + y, c0 + c] = _higher(out[r0 + y, c0 + c], 0.0)
+                    out[(r0 + y) * stride + c0 + c] = _higher(out[(r0 + y) * stride + c0 + c], 0.0)
                 if hi == lo:
                     continue
                 for c in range(lo, hi):
@@ -323,6 +323,6 @@ cdef inline void _map_tiles(const pixel_t[:, ::1] box, Py_ssize_t bx, Py_ssize_t
                         else:
                             t = norm[0, c]
                         t = 1.0 if t > 1.0 else (-1.0 if t < -1.0 else t)
-                        out[r0 + y, c0 + c] = _higher(out[r0 + y, c0 + c], t)
+                        out[(r0 + y) * stride + c0 + c] = _higher(out[(r0 + y) * stride + c0 + c], t)
             c0 += tc
         r0 += tr

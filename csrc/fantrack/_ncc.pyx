@@ -269,8 +269,8 @@ def ncc_map(const double[:, :, ::1] references, const pixel_t[:, ::1] box,
     try:
         with nogil:
             n_live = _live_references(references, zeroed, live, which)
-            _map_tiles(box, 0, 0, rows, cols, wv, wu, zeroed, live, which, n_live, K, out,
-                       isum, isq, vals, ih, iv, norm, exact, scores)
+            _map_tiles(box, 0, 0, rows, cols, wv, wu, zeroed, live, which, n_live, K, &out[0, 0],
+                       out.shape[1], isum, isq, vals, ih, iv, norm, exact, scores)
     finally:
         free(live)
         free(which)

@@ -23,8 +23,7 @@ def peaks(const double[:, ::1] scores, Py_ssize_t count, Py_ssize_t apart):
     if apart < 1:
         raise ValueError(f"apart must be 1 or more, got {apart}")
     cdef Py_ssize_t h = scores.shape[0], w = scores.shape[1], n = h * w
-    cdef Py_ssize_t k, i, j, bi, found = 0, s = apart - 1
-    cdef double best
+    cdef Py_ssize_t k, i, j, found = 0
     cdef double* left = NULL
     cdef double* row_best = NULL
     cdef Py_ssize_t* row_at = NULL
@@ -51,29 +50,7 @@ def peaks(const double[:, ::1] scores, Py_ssize_t count, Py_ssize_t apart):
             for i in range(h):
                 for j in range(w):
                     left[i * w + j] = scores[i, j]
-                _row_maximum(left + i * w, w, &row_best[i], &row_at[i], &row_nan[i])
-            for k in range(count):
-                # The first maximum in row-major order, from each row's own
-                # (only the rows a peak set cells aside in are scanned again);
-                # a NaN left anywhere ends the list.
-                bi = 0
-                best = row_best[0]
-                for i in range(h):
-                    if row_nan[i]:
-                        best = NAN
-                        break
-                    if row_best[i] > best:
-                        best = row_best[i]
-                        bi = i
-                if not best > -1.0:
-                    break
-                at[2 * found] = bi
-                at[2 * found + 1] = row_at[bi]
-                found += 1
-                for i in range(max(bi - s, 0), min(bi + s + 1, h)):
-                    for j in range(max(at[2 * found - 1] - s, 0), min(at[2 * found - 1] + s + 1, w)):
-                        left[i * w + j] = -INFINITY
-                    _row_maximum(left + i * w, w, &row_best[i], &row_at[i], &row_nan[i])
+            found = _separate_maxima(left, h, w, count, apart, at, row_best, row_at, row_nan)
         return [(at[2 * k], at[2 * k + 1]) for k in range(found)]
     finally:
         free(left)
@@ -81,6 +58,43 @@ def peaks(const double[:, ::1] scores, Py_ssize_t count, Py_ssize_t apart):
         free(row_at)
         free(row_nan)
         free(at)
+
+
+cdef Py_ssize_t _separate_maxima(double* left, Py_ssize_t h, Py_ssize_t w, Py_ssize_t count,
+                                 Py_ssize_t apart, Py_ssize_t* at, double* row_best,
+                                 Py_ssize_t* row_at, bint* row_nan) noexcept nogil:
+    """:func:`peaks` of the h x w map ``left`` (row-major; its cells set aside
+    are overwritten), into ``at`` (2 * count: row, col of each, best first);
+    scratch space ``row_best``, ``row_at``, ``row_nan`` (h each). Returns how
+    many it found."""
+    cdef Py_ssize_t k, i, j, bi, found = 0, s = apart - 1, bj
+    cdef double best
+    for i in range(h):
+        _row_maximum(left + i * w, w, &row_best[i], &row_at[i], &row_nan[i])
+    for k in range(count):
+        # The first maximum in row-major order, from each row's own (only the
+        # rows a peak set cells aside in are scanned again); a NaN left
+        # anywhere ends the list.
+        bi = 0
+        best = row_best[0]
+        for i in range(h):
+            if row_nan[i]:
+                best = NAN
+                break
+            if row_best[i] > best:
+                best = row_best[i]
+                bi = i
+        if not best > -1.0:
+            break
+        bj = row_at[bi]
+        at[2 * found] = bi
+        at[2 * found + 1] = bj
+        found += 1
+        for i in range(max(bi - s, 0), min(bi + s + 1, h)):
+            for j in range(max(bj - s, 0), min(bj + s + 1, w)):
+                left[i * w + j] = -INFINITY
+            _row_maximum(left + i * w, w, &row_best[i], &row_at[i], &row_nan[i])
+    return found
 
 
 cdef inline void _row_maximum(const double* row, Py_ssize_t w, double* best, Py_ssize_t* at,

@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fantrack import _config, _frames, _lean, _step
+from fantrack import _config, _frames, _lean, _step, _wide
 from fantrack.method import motion
 from fantrack.matching import threads
 from fantrack.method.confidence import COEFFICIENTS, point_confidence
@@ -181,6 +181,12 @@ class Matcher:
         reference is flat (``similarity.ncc_map``); the wide searches'."""
         raise NotImplementedError
 
+    #: The wide search's refinement of its coarse peaks in one call
+    #: (``_wide.refine_coarse_peaks``'s arguments and result), or None where
+    #: this engine has none: ``fantrack.tracking.reacquire`` then refines
+    #: them with :meth:`ncc_map`.
+    refine_coarse_peaks = None
+
     def _cut_at(self, frame, x, y):
         raise NotImplementedError
 
@@ -311,6 +317,9 @@ class CompiledMatcher(Matcher):
 
     def ncc_map(self, references, box):
         return ncc_map(references, box)
+
+    def refine_coarse_peaks(self, *args):
+        return _wide.refine_coarse_peaks(*args, threads.search_threads())
 
     def _cut_at(self, frame, x, y):
         return cut_template(frame, (x, y), self.params.u, self.params.v)

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["set_num_threads", "get_num_threads", "step_threads", "describe",
+__all__ = ["set_num_threads", "get_num_threads", "step_threads", "search_threads", "describe",
            "MIN_POINTS_PER_THREAD"]
 
 #: Fewest points a thread is given: below this the hand-over costs more than
@@ -124,6 +124,20 @@ def step_threads(n_points):
     n = max(1, min(_count, n_points // MIN_POINTS_PER_THREAD))
     _threads_used = _threads_used or n > 1
     return n
+
+
+def search_threads():
+    """Threads for one wide search (``fantrack._wide``): its coarse map's rows
+    of tiles and its guesses are shared among up to :func:`get_num_threads`.
+
+    Examples
+    --------
+    >>> search_threads() == get_num_threads()
+    True
+    """
+    global _threads_used
+    _threads_used = _threads_used or _count > 1
+    return _count
 
 
 def describe():

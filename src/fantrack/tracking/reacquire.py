@@ -13,6 +13,7 @@ least ``apart`` cells from the ones before it, best first).
 """
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple, Optional
 
@@ -22,8 +23,8 @@ import numpy as np
 from fantrack._peaks import peaks as _peaks
 from fantrack.method.similarity import ncc_map as compiled_ncc_map
 
-__all__ = ["Match", "search", "nearest_alike", "crop_mirrored", "ncc_scores", "SAME_PEAK",
-           "COARSE_PEAKS", "COARSE_RADIUS"]
+__all__ = ["Match", "search", "refine_coarse_peaks", "nearest_alike", "crop_mirrored",
+           "ncc_scores", "SAME_PEAK", "COARSE_PEAKS", "COARSE_RADIUS"]
 
 #: A second peak closer than this (px) to the best is the same peak.
 SAME_PEAK = 3
@@ -106,26 +107,75 @@ def crop_mirrored(frame, x0, x1, y0, y1):
                               max(x1 - width + 1, 0), cv2.BORDER_REFLECT_101)
 
 
-def _coarse_guesses(frame, contexts, x0, x1, y0, y1, ncc_map):
-    """Where, at half resolution, the first (unrotated) of the ``contexts``
-    (K, 4v+1, 4u+1) matches best for a point in [x0, x1] x [y0, y1]: up to
-    COARSE_PEAKS separate (x, y) guesses at full resolution, best first. (The
-    rotated ones too found no more points on the benchmark, at five times the
-    work: the rotated references refine the guesses.)"""
+def _coarse_level(frame, contexts, x0, x1, y0, y1):
+    """The halved frame around the (K, 4v+1, 4u+1) ``contexts``' windows for a
+    point in [x0, x1] x [y0, y1], float32, and the first (unrotated) context
+    halved alike, (1, h, w) float64; None where the box is smaller than it.
+    (The rotated ones too found no more points on the benchmark, at five
+    times the work: the rotated references refine the guesses.)"""
     rows, cols = contexts.shape[1:]
     cv_, cu = rows // 2, cols // 2
     coarse = cv2.pyrDown(crop_mirrored(frame, x0 - cu, x1 + cu, y0 - cv_, y1 + cv_))
-    refs = [cv2.pyrDown(np.ascontiguousarray(c, dtype=np.float32)) for c in contexts[:1]]
-    if coarse.shape[0] < refs[0].shape[0] or coarse.shape[1] < refs[0].shape[1]:
-        return []
-    # Coarse pixel i is full pixel 2i, and a context's centre 2u its coarse
-    # pixel u: a coarse window at (ix, iy) puts the point at (x0 + 2 ix, y0 + 2 iy).
-    return [(x0 + 2 * ix, y0 + 2 * iy)
-            for iy, ix in _peaks(ncc_scores(coarse, refs, ncc_map), COARSE_PEAKS, 2)]
+    reference = cv2.pyrDown(np.ascontiguousarray(contexts[0], dtype=np.float32))
+    if coarse.shape[0] < reference.shape[0] or coarse.shape[1] < reference.shape[1]:
+        return None
+    return coarse, reference[None].astype(np.float64)
+
+
+def refine_coarse_peaks(references, box, coarse_references, coarse, x0, x1, y0, y1,
+                        guesses, guess_apart, reach, same_peak, ncc_map=compiled_ncc_map):
+    """The ``guesses`` best separate peaks of the coarse map refined with the
+    references at full resolution: what the compiled
+    ``fantrack._wide.refine_coarse_peaks`` computes in one call, with
+    ``ncc_map`` (:func:`ncc_scores`) and the compiled peaks.
+
+    A coarse window at (ix, iy) puts the point at (x0 + 2 ix, y0 + 2 iy);
+    each guess is scored over the windows within ``reach`` px of it in
+    [x0, x1] x [y0, y1] and the two best peaks ``same_peak`` apart of its map
+    are kept.
+
+    Returns
+    -------
+    (best, x, y, second) or None
+        The highest score kept (ties to the larger x, then y), where, and the
+        highest kept at least ``same_peak`` px from it (-1 when none); None
+        when none was kept.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(1)
+    >>> f = cv2.GaussianBlur(rng.uniform(0, 255, (120, 120)), (0, 0), 2).astype(np.float32)
+    >>> refs = f[None, 66:75, 46:55].astype(np.float64)            # a window at (50, 70)
+    >>> coarse, coarse_refs = _coarse_level(f, f[None, 62:79, 42:59], 30, 90, 30, 90)
+    >>> best, x, y, second = refine_coarse_peaks(refs, f[26:95, 26:95], coarse_refs, coarse,
+    ...                                          30, 90, 30, 90, 5, 2, 5, 3)
+    >>> (x, y), round(best, 3), bool(second < best)
+    ((50, 70), 1.0, True)
+    """
+    wv, wu = references.shape[1:]
+    refined = []
+    coarse_scores = ncc_scores(coarse, coarse_references, ncc_map)
+    for iy, ix in _peaks(coarse_scores, guesses, guess_apart):
+        gx, gy = x0 + 2 * ix, y0 + 2 * iy
+        # Full-resolution scores around the guess: its own peak and any nearby.
+        rx0, rx1 = max(gx - reach, x0), min(gx + reach, x1)
+        ry0, ry1 = max(gy - reach, y0), min(gy + reach, y1)
+        if rx0 > rx1 or ry0 > ry1:
+            continue
+        scores = ncc_scores(box[ry0 - y0:ry1 - y0 + wv, rx0 - x0:rx1 - x0 + wu], references,
+                            ncc_map)
+        refined += [(float(scores[iy, ix]), rx0 + ix, ry0 + iy)
+                    for iy, ix in _peaks(scores, 2, same_peak)]
+    if not refined:
+        return None
+    best, bx, by = max(refined)
+    second = max((s for s, x, y in refined if max(abs(x - bx), abs(y - by)) >= same_peak),
+                 default=-1.0)
+    return best, bx, by, second
 
 
 def search(frame, references, centre, radius, contexts=None,
-           ncc_map=compiled_ncc_map) -> Optional[Match]:
+           ncc_map=compiled_ncc_map, refine=None) -> Optional[Match]:
     """The references' best match within ``radius`` px (a square) of ``centre``.
 
     With ``contexts`` given, a box wider than COARSE_RADIUS is searched coarse
@@ -147,6 +197,10 @@ def search(frame, references, centre, radius, contexts=None,
         searched coarse to fine.
     ncc_map : callable, optional
         The engine's NCC map (:func:`ncc_scores`).
+    refine : callable, optional
+        The engine's :func:`refine_coarse_peaks` in one call
+        (``Matcher.refine_coarse_peaks``); default :func:`refine_coarse_peaks`
+        with ``ncc_map``.
 
     Returns
     -------
@@ -176,20 +230,16 @@ def search(frame, references, centre, radius, contexts=None,
                      float(scores[peaks[1]]) if len(peaks) > 1 else -1.0)
     if callable(contexts):
         contexts = contexts()
-    reach = 2 + SAME_PEAK
-    refined = []
-    for gx, gy in _coarse_guesses(frame, contexts, x0, x1, y0, y1, ncc_map):
-        # Full-resolution scores around the guess: its own peak and any nearby.
-        rx0, rx1 = max(gx - reach, x0), min(gx + reach, x1)
-        ry0, ry1 = max(gy - reach, y0), min(gy + reach, y1)
-        scores = ncc_scores(box[ry0 - y0:ry1 - y0 + wv, rx0 - x0:rx1 - x0 + wu], refs, ncc_map)
-        refined += [(float(scores[iy, ix]), rx0 + ix, ry0 + iy)
-                    for iy, ix in _peaks(scores, 2, SAME_PEAK)]
-    if not refined:
+    level = _coarse_level(frame, contexts, x0, x1, y0, y1)
+    found = None
+    if level is not None:
+        if refine is None:
+            refine = functools.partial(refine_coarse_peaks, ncc_map=ncc_map)
+        found = refine(refs, box, level[1], level[0], x0, x1, y0, y1, COARSE_PEAKS, 2,
+                       2 + SAME_PEAK, SAME_PEAK)
+    if found is None:
         return Match(np.array([cx, cy]), -1.0, -1.0)
-    best, bx, by = max(refined)
-    second = max((s for s, x, y in refined if max(abs(x - bx), abs(y - by)) >= SAME_PEAK),
-                 default=-1.0)
+    best, bx, by, second = found
     return Match(np.array([bx, by]), best, second)
 
 

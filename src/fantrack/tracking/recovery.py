@@ -98,7 +98,8 @@ class Recovery:
         pts = self._points
         radius = p.reacquire_radius if radius is None else radius
         match = reacquire.search(frames.current, pts.references[j], centre, radius,
-                                 lambda: pts.context(j), self._matcher.ncc_map)
+                                 lambda: pts.context(j), self._matcher.ncc_map,
+                                 self._matcher.refine_coarse_peaks)
         if match is None or match.phi < p.reacquire_threshold \
                 or match.phi - match.second < p.reacquire_margin:
             return False, match
