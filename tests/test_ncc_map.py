@@ -244,3 +244,35 @@ def test_the_wide_refinement_refuses_bad_arguments_by_name(change, match):
     args = _wide_case(np.random.default_rng(5))
     with pytest.raises(ValueError, match=match):
         _wide.refine_coarse_peaks(*change(args))
+
+
+def test_a_map_shared_among_threads_has_the_same_bits():
+    rng = np.random.default_rng(43)
+    for case in range(200):
+        h, w = (int(n) for n in rng.integers(20, 150, 2))
+        box = _texture(rng, (h, w), np.float32, sigma=float(rng.choice([0.6, 2.0])))
+        if case % 3 == 0:
+            box[:h // 3] = 100.0                           # flat rows
+        v, u, k = (int(n) for n in rng.integers(1, 7, 3))
+        if h < 2 * v + 1 or w < 2 * u + 1:
+            continue
+        refs = rng.uniform(0, 255, (k, 2 * v + 1, 2 * u + 1))
+        one = ncc_map(refs, box)
+        for threads in (1, 2, 3):
+            shared = np.empty_like(one)
+            _wide.ncc_map_bands(refs, box, shared, threads)
+            assert np.array_equal(shared, one), (case, threads)
+    # and the compiled engine's map, which shares a box of several rows of tiles
+    box = _texture(rng, (120, 90), np.float32)
+    refs = rng.uniform(0, 255, (3, 9, 9))
+    before = fantrack.get_num_threads()
+    try:
+        fantrack.set_num_threads(2)
+        shared = make_matcher(fantrack.Params()).ncc_map(refs, box)
+        assert np.array_equal(shared, ncc_map(refs, box))
+    finally:
+        fantrack.set_num_threads(before)
+    with pytest.raises(ValueError, match="threads"):
+        _wide.ncc_map_bands(refs, box, np.empty((112, 82)), 0)
+    with pytest.raises(ValueError, match=r"out must have shape \(112, 82\)"):
+        _wide.ncc_map_bands(refs, box, np.empty((112, 81)), 2)

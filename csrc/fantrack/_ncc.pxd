@@ -247,10 +247,10 @@ cdef inline void _map_tiles(const pixel_t[:, ::1] box, Py_ssize_t bx, Py_ssize_t
     """The best NCC of the ``n_live`` live references (:func:`_live_references`
     of K) at the rows x cols windows of ``box`` whose top-left pixels are
     box[by + row, bx + col], into ``out`` (rows, cols; row r at out + r *
-    stride), as ``ncc_map`` defines it; scratch space for one tile (``isum`` ... ``iv`` (MAP_TILE_ROWS + wv,
-    MAP_TILE_COLS + wu) or the map's size if smaller, ``norm`` and ``exact``
-    (3, that many columns), ``scores`` (that many)): the same tiles, so the
-    same bits, wherever the box lies."""
+    stride), as ``ncc_map`` defines it. Scratch space for one tile: ``isum``
+    to ``iv`` (MAP_TILE_ROWS + wv, MAP_TILE_COLS + wu), or the map's size
+    where smaller; ``norm`` and ``exact`` (3, that many columns); ``scores``
+    (that many). The same tiles, so the same bits, wherever the box lies."""
     cdef Py_ssize_t tile_rows = min(rows, MAP_TILE_ROWS), tile_cols = min(cols, MAP_TILE_COLS)
     cdef Py_ssize_t k, y, c, r0, c0, tr, tc, lo, hi
     cdef double trust, t, n = <double>(wu * wv), shift
@@ -323,6 +323,7 @@ cdef inline void _map_tiles(const pixel_t[:, ::1] box, Py_ssize_t bx, Py_ssize_t
                         else:
                             t = norm[0, c]
                         t = 1.0 if t > 1.0 else (-1.0 if t < -1.0 else t)
-                        out[(r0 + y) * stride + c0 + c] = _higher(out[(r0 + y) * stride + c0 + c], t)
+                        out[(r0 + y) * stride + c0 + c] = _higher(
+                            out[(r0 + y) * stride + c0 + c], t)
             c0 += tc
         r0 += tr

@@ -106,7 +106,8 @@ def refine_coarse_peaks(const double[:, :, ::1] references, const float[:, ::1] 
     cdef Py_ssize_t* which = <Py_ssize_t*>malloc((K + Kc) * sizeof(Py_ssize_t))
     # Peaks' scratch per guess (the coarse map's peaks use the first):
     # positions (2 per peak) and each row's maximum, where, and whether NaN.
-    cdef Py_ssize_t* at = <Py_ssize_t*>malloc(2 * (guesses + 2) * max(guesses, 1) * sizeof(Py_ssize_t))
+    cdef Py_ssize_t* at = <Py_ssize_t*>malloc(2 * (guesses + 2) * max(guesses, 1)
+                                               * sizeof(Py_ssize_t))
     cdef double* row_best = <double*>malloc(height * max(guesses, 1) * sizeof(double))
     cdef Py_ssize_t* row_at = <Py_ssize_t*>malloc(height * max(guesses, 1) * sizeof(Py_ssize_t))
     cdef bint* row_nan = <bint*>malloc(height * max(guesses, 1) * sizeof(bint))
@@ -211,3 +212,49 @@ cdef object _best_and_second(double[:, ::1] kept, Py_ssize_t[::1] n_found, Py_ss
                     and kept[g, 3 * i] > second:
                 second = kept[g, 3 * i]
     return best, bx, by, second
+
+
+#: Windows per tile row of a map: maps of more rows than this are shared among threads.
+TILE_ROWS = MAP_TILE_ROWS
+
+
+def ncc_map_bands(const double[:, :, ::1] references, const float[:, ::1] box,
+                  double[:, ::1] out, int threads):
+    """``fantrack._ncc.ncc_map`` of a float32 ``box``, its rows of tiles shared
+    among up to ``threads`` threads: the same bits (a wide search's box of
+    one level, as a doubtful point's is)."""
+    cdef Py_ssize_t K = references.shape[0], wv = references.shape[1], wu = references.shape[2]
+    if K < 1 or wv < 1 or wu < 1:
+        raise ValueError(f"references must be (K, h, w) with K, h, w >= 1, got ({K}, {wv}, {wu})")
+    if box.shape[0] < wv or box.shape[1] < wu:
+        raise ValueError(f"box ({box.shape[0]}, {box.shape[1]}) is smaller than the references' "
+                         f"windows ({wv}, {wu})")
+    cdef Py_ssize_t rows = box.shape[0] - wv + 1, cols = box.shape[1] - wu + 1, b, n_live
+    if out.shape[0] != rows or out.shape[1] != cols:
+        raise ValueError(f"out must have shape ({rows}, {cols}), got ({out.shape[0]}, "
+                         f"{out.shape[1]})")
+    if threads < 1:
+        raise ValueError(f"threads must be 1 or more, got {threads}")
+    cdef Py_ssize_t n_bands = (rows + MAP_TILE_ROWS - 1) // MAP_TILE_ROWS
+    cdef int n = <int>min(<Py_ssize_t>threads, n_bands)
+    cdef double[:, :, ::1] zeroed = np.empty((K, wv, wu))
+    cdef _Space space = _Space(n, min(rows, MAP_TILE_ROWS) + wv, min(cols, MAP_TILE_COLS) + wu)
+    cdef Template* live = <Template*>malloc(K * sizeof(Template))
+    cdef Py_ssize_t* which = <Py_ssize_t*>malloc(K * sizeof(Py_ssize_t))
+    try:
+        if live == NULL or which == NULL:
+            raise MemoryError()
+        with nogil:
+            n_live = _live_references(references, zeroed, live, which)
+            if n > 1:
+                for b in prange(n_bands, num_threads=n, schedule="static", chunksize=1):
+                    _band(box, 0, b * MAP_TILE_ROWS,
+                          min(<Py_ssize_t>MAP_TILE_ROWS, rows - b * MAP_TILE_ROWS), cols, zeroed,
+                          live, which, n_live, &out[b * MAP_TILE_ROWS, 0], cols, space,
+                          threadid())
+            else:
+                _band(box, 0, 0, rows, cols, zeroed, live, which, n_live, &out[0, 0], cols, space,
+                      0)
+    finally:
+        free(live)
+        free(which)

@@ -316,6 +316,16 @@ class CompiledMatcher(Matcher):
         return phi_patch(template, frame, pixels)
 
     def ncc_map(self, references, box):
+        if threads.get_num_threads() > 1 and isinstance(box, np.ndarray) \
+                and box.dtype == np.float32 and box.ndim == 2 and np.ndim(references) == 3 \
+                and box.shape[0] - np.shape(references)[1] + 1 > _wide.TILE_ROWS:
+            # (A box of several rows of tiles: shared among the threads, the same bits.)
+            refs = np.ascontiguousarray(references, dtype=np.float64)
+            out = np.empty((box.shape[0] - refs.shape[1] + 1,
+                            max(box.shape[1] - refs.shape[2] + 1, 0)))
+            if out.shape[1] > 0:
+                _wide.ncc_map_bands(refs, np.ascontiguousarray(box), out, threads.search_threads())
+                return out
         return ncc_map(references, box)
 
     def refine_coarse_peaks(self, *args):
