@@ -1,10 +1,11 @@
-"""How many threads one tracker's frame step may use.
+"""How many threads one tracker's frame step and wide searches may use.
 
 The kernel's frame step (``fantrack._step.step_points``) splits its points into
 chunks of consecutive points searched at once, each in an OpenMP thread of its
 own with its own scratch space, outside the GIL. Every point's search reads only
 its own inputs and writes only its own outputs, so the results are those of one
-thread. OpenCV, which the peers run on, splits its work the same way
+thread. A wide search (``fantrack._wide``) shares its maps' rows of tiles and
+its guesses among the threads alike. OpenCV, which the peers run on, splits its work the same way
 (``cv2.setNumThreads``).
 
 Examples
@@ -54,7 +55,7 @@ _forked_after_threads = False
 
 
 def set_num_threads(n):
-    """Let a frame step use up to ``n`` threads (1: only the calling one).
+    """Let a frame step and a wide search use up to ``n`` threads (1: only the calling one).
 
     The default is the number of cores this process may run on, or
     ``OMP_NUM_THREADS`` where that is set; ``fantrack --threads N`` sets the

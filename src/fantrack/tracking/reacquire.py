@@ -9,7 +9,10 @@ never wins. The engine's NCC map (``Matcher.ncc_map``; by default the compiled
 ``similarity.ncc_map``, float64 and the same bits on every instruction set)
 scores the windows; OpenCV halves the box and the windows; the compiled
 ``_peaks.peaks`` picks each map's separate maxima (up to ``count``, each at
-least ``apart`` cells from the ones before it, best first).
+least ``apart`` cells from the ones before it, best first). The compiled
+engine refines the coarse peaks in one call (``Matcher.refine_coarse_peaks``,
+``fantrack._wide``), its maps shared among threads, to the same bits as
+:func:`refine_coarse_peaks` here.
 """
 from __future__ import annotations
 
@@ -133,6 +136,24 @@ def refine_coarse_peaks(references, box, coarse_references, coarse, x0, x1, y0, 
     each guess is scored over the windows within ``reach`` px of it in
     [x0, x1] x [y0, y1] and the two best peaks ``same_peak`` apart of its map
     are kept.
+
+    Parameters
+    ----------
+    references : ndarray of float64, shape (K, 2v+1, 2u+1)
+    box : ndarray of float32, shape (y1 - y0 + 2v+1, x1 - x0 + 2u+1)
+        The frame around every window centred in [x0, x1] x [y0, y1]
+        (:func:`_box`).
+    coarse_references : ndarray of float64, shape (Kc, h, w)
+    coarse : ndarray of float32, shape (H, W)
+        The halved box and references (:func:`_coarse_level`).
+    x0, x1, y0, y1 : int
+    guesses, guess_apart : int
+        Coarse peaks refined (COARSE_PEAKS), and how far apart (cells).
+    reach, same_peak : int
+        Px around each guess scored, and the least distance (px) of a
+        separate peak (SAME_PEAK).
+    ncc_map : callable, optional
+        The engine's NCC map (:func:`ncc_scores`).
 
     Returns
     -------
