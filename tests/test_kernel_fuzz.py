@@ -1,6 +1,6 @@
-"""Fuzzing the compiled kernel's entry points with hostile arguments: shapes that
-disagree, empty and one-pixel frames, even or zero window sizes, NaN, infinite
-and huge coordinates, every pixel type. Each call must either work or raise
+"""Fuzzing the compiled kernel's entry points (the wide search's too) with
+hostile arguments: shapes that disagree, empty and one-pixel frames, even or
+zero window sizes, NaN, infinite and huge coordinates, every pixel type. Each call must either work or raise
 ValueError / TypeError: never crash, never read outside an array. CI runs these
 under AddressSanitizer and UndefinedBehaviorSanitizer with
 FANTRACK_FUZZ_EXAMPLES=10000 (``.ci/run``); the plain suite runs fewer."""
@@ -9,7 +9,7 @@ import os
 import numpy as np
 from hypothesis import HealthCheck, event, given, settings, strategies as st
 
-from fantrack import _config, _frames, _lean, _ncc, _step
+from fantrack import _config, _frames, _lean, _ncc, _step, _wide
 from fantrack.method.confidence import COEFFICIENTS
 
 EXAMPLES = int(os.environ.get("FANTRACK_FUZZ_EXAMPLES", "300"))
@@ -101,6 +101,63 @@ def test_ncc_map_never_crashes(frame, data):
         return
     if np.all(np.isfinite(frame)) and np.max(np.abs(frame.astype(np.float64)), initial=0) < 1e150:
         assert np.all(np.isfinite(out)) and np.all(np.abs(out) <= 1.0)   # else NaN in, NaN out
+
+
+@SETTINGS
+@given(frame=frames(), data=st.data())
+def test_wide_map_in_bands_never_crashes(frame, data):
+    spoil = _spoil(data, ["references", "out", "threads"])
+    with np.errstate(over="ignore", invalid="ignore"):
+        box = np.ascontiguousarray(frame, dtype=np.float32)
+    h, w = box.shape
+    k = data.draw(st.integers(0, 4) if spoil == "references" else st.integers(1, 4))
+    wv = data.draw(st.integers(0 if spoil == "references" else 1, max(1, h) + 2))
+    wu = data.draw(st.integers(0 if spoil == "references" else 1, max(1, w) + 2))
+    refs = np.random.default_rng(k).uniform(0, 255, (k, wv, wu))
+    rows, cols = max(h - wv + 1, 0), max(w - wu + 1, 0)
+    if spoil == "out":
+        rows += data.draw(st.sampled_from([-1, 0, 1]))
+        cols += data.draw(st.sampled_from([-1, 1]))
+    out = np.empty((max(rows, 0), max(cols, 0)))
+    threads = data.draw(st.integers(-1, 0) if spoil == "threads" else st.integers(1, 3))
+    if not _ran(_wide.ncc_map_bands, refs, box, out, threads):
+        return
+    if np.all(np.isfinite(box)) and np.max(np.abs(box.astype(np.float64)), initial=0) < 1e30:
+        assert np.all(np.isfinite(out)) and np.all(np.abs(out) <= 1.0)
+
+
+@SETTINGS
+@given(frame=frames(), coarse=frames(), data=st.data())
+def test_wide_refinement_never_crashes(frame, coarse, data):
+    spoil = _spoil(data, ["box", "references", "coarse", "counts"])
+    with np.errstate(over="ignore", invalid="ignore"):
+        box = np.ascontiguousarray(frame, dtype=np.float32)
+        coarse = np.ascontiguousarray(coarse, dtype=np.float32)
+    k = data.draw(st.integers(0, 3) if spoil == "references" else st.integers(1, 3))
+    wv, wu = data.draw(st.integers(1, 5)), data.draw(st.integers(1, 5))
+    refs = np.random.default_rng(k).uniform(0, 255, (k, wv, wu))
+    rv, ru = data.draw(st.integers(1, 6)), data.draw(st.integers(1, 6))
+    if spoil == "coarse":
+        rv, ru = coarse.shape[0] + 1, max(ru, 1)
+    coarse_refs = np.random.default_rng(rv).uniform(0, 255, (1, rv, ru))
+    x0, y0 = data.draw(st.integers(-40, 40)), data.draw(st.integers(-40, 40))
+    # the box holds the windows of [x0, x1] x [y0, y1] (unless spoiled)
+    x1, y1 = x0 + box.shape[1] - wu, y0 + box.shape[0] - wv
+    if spoil == "box":
+        x1 += data.draw(st.sampled_from([-1, 1]))
+    counts = [data.draw(st.integers(0, 6)), data.draw(st.integers(1, 3)),
+              data.draw(st.integers(0, 6)), data.draw(st.integers(1, 4))]
+    if spoil == "counts":
+        counts[data.draw(st.integers(0, 3))] = -1
+    threads = data.draw(st.integers(1, 3))
+    if not _ran(_wide.refine_coarse_peaks, refs, box, coarse_refs, coarse, x0, x1, y0, y1,
+                *counts, threads):
+        return
+    found = _wide.refine_coarse_peaks(refs, box, coarse_refs, coarse, x0, x1, y0, y1, *counts,
+                                      threads)
+    if found is not None:
+        best, bx, by, second = found
+        assert x0 <= bx <= x1 and y0 <= by <= y1
 
 
 @SETTINGS
