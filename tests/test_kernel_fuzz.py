@@ -1,9 +1,10 @@
 """Fuzzing the compiled kernel's entry points (the wide search's too) with
 hostile arguments: shapes that disagree, empty and one-pixel frames, even or
-zero window sizes, NaN, infinite and huge coordinates, every pixel type. Each call must either work or raise
-ValueError / TypeError: never crash, never read outside an array. CI runs these
-under AddressSanitizer and UndefinedBehaviorSanitizer with
-FANTRACK_FUZZ_EXAMPLES=10000 (``.ci/run``); the plain suite runs fewer."""
+zero window sizes, NaN, infinite and huge coordinates, every pixel type. Each
+call must either work or raise ValueError / TypeError: never crash, never read
+outside an array. CI runs these under AddressSanitizer and
+UndefinedBehaviorSanitizer with FANTRACK_FUZZ_EXAMPLES=10000 (``.ci/run``); the
+plain suite runs fewer."""
 import os
 
 import numpy as np
