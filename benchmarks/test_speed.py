@@ -186,6 +186,40 @@ def test_kernel_matchtemplate_bbox(benchmark, half):
     benchmark(cv2.matchTemplate, box32, tmpl, cv2.TM_CCOEFF_NORMED)
 
 
+# -------------------------------------------------------------- wide search
+def _wide_case():
+    """A lost point's wide search: five 9x9 references over +-96 px of a
+    512x512 texture (the point at (250, 250), the box centred at (260, 240))."""
+    rng = np.random.default_rng(0)
+    frame = cv2.GaussianBlur(rng.uniform(0, 255, (512, 512)), (0, 0), 1.0).astype(np.uint8)
+    refs = np.stack([frame[246:255, 246:255]] * 5).astype(np.float64)
+    contexts = np.stack([frame[242:259, 242:259]] * 5).astype(np.float64)
+    return frame, refs, contexts
+
+
+@pytest.mark.parametrize("levels", ["coarse to fine", "one level"])
+def test_wide_search(benchmark, levels):
+    from fantrack.matching.engines import make_matcher
+    from fantrack.tracking import reacquire
+    frame, refs, contexts = _wide_case()
+    matcher = make_matcher(fantrack.Params())
+    benchmark.group = "wide search, 5 references, +-96 px"
+    benchmark.extra_info.update(role="ours")
+    found = benchmark(reacquire.search, frame, refs, (260, 240), 96,
+                      contexts if levels == "coarse to fine" else None, matcher.ncc_map,
+                      matcher.refine_coarse_peaks)
+    assert found.point.tolist() == [250, 250]
+
+
+def test_wide_search_matchtemplate(benchmark):
+    frame, refs, _ = _wide_case()
+    box = frame[240 - 96 - 4:240 + 96 + 5, 260 - 96 - 4:260 + 96 + 5].astype(np.float32)
+    refs32 = refs.astype(np.float32)
+    benchmark.group = "wide search, 5 references, +-96 px"
+    benchmark.extra_info.update(role="peer")
+    benchmark(lambda: [cv2.matchTemplate(box, r, cv2.TM_CCOEFF_NORMED) for r in refs32])
+
+
 # ------------------------------------------------------------------ tracker
 def _pf(frames, truth):
     return (len(frames) - 3) * truth.shape[1]
