@@ -116,7 +116,8 @@ def main(argv=None):
                                    fitted):
                 print(f"{name} = {value}")
                 setattr(confidence, name, value)
-        # (On the confidences of the model in the code, as the runs had them.)
+        # (On the confidences the runs had: the model in the code. After a
+        # refit of that model, put it in the code and fit this with --checked.)
         confidence.CHECKED_COEFFICIENTS = fit_checked(tuning)
         print(f"CHECKED_COEFFICIENTS = {confidence.CHECKED_COEFFICIENTS}")
     print(f"model: COEFFICIENTS = {confidence.COEFFICIENTS}, PREDICTED = {confidence.PREDICTED}, "
