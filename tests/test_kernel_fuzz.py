@@ -84,11 +84,10 @@ def test_ncc_patch_never_crashes(frame, data):
         assert np.all(np.isfinite(out)) and np.all(np.abs(out) <= 1.0)   # else NaN in, NaN out
 
 
-@SETTINGS
-@given(frame=frames(), data=st.data())
-def test_ncc_map_never_crashes(frame, data):
-    spoil = _spoil(data, ["references", "out"])
-    h, w = frame.shape
+def _map_arguments(data, spoil, shape):
+    """An NCC map's references and ``out`` for a box of ``shape``, either
+    spoiled (``spoil`` "references" or "out") or well-formed."""
+    h, w = shape
     k = data.draw(st.integers(0, 4) if spoil == "references" else st.integers(1, 4))
     wv = data.draw(st.integers(0 if spoil == "references" else 1, max(1, h) + 2))
     wu = data.draw(st.integers(0 if spoil == "references" else 1, max(1, w) + 2))
@@ -97,7 +96,14 @@ def test_ncc_map_never_crashes(frame, data):
     if spoil == "out":
         rows += data.draw(st.sampled_from([-1, 0, 1]))
         cols += data.draw(st.sampled_from([-1, 1]))
-    out = np.empty((max(rows, 0), max(cols, 0)))
+    return refs, np.empty((max(rows, 0), max(cols, 0)))
+
+
+@SETTINGS
+@given(frame=frames(), data=st.data())
+def test_ncc_map_never_crashes(frame, data):
+    spoil = _spoil(data, ["references", "out"])
+    refs, out = _map_arguments(data, spoil, frame.shape)
     if not _ran(_ncc.ncc_map, refs, frame, out):
         return
     if np.all(np.isfinite(frame)) and np.max(np.abs(frame.astype(np.float64)), initial=0) < 1e150:
@@ -110,16 +116,7 @@ def test_wide_map_in_bands_never_crashes(frame, data):
     spoil = _spoil(data, ["references", "out", "threads"])
     with np.errstate(over="ignore", invalid="ignore"):
         box = np.ascontiguousarray(frame, dtype=np.float32)
-    h, w = box.shape
-    k = data.draw(st.integers(0, 4) if spoil == "references" else st.integers(1, 4))
-    wv = data.draw(st.integers(0 if spoil == "references" else 1, max(1, h) + 2))
-    wu = data.draw(st.integers(0 if spoil == "references" else 1, max(1, w) + 2))
-    refs = np.random.default_rng(k).uniform(0, 255, (k, wv, wu))
-    rows, cols = max(h - wv + 1, 0), max(w - wu + 1, 0)
-    if spoil == "out":
-        rows += data.draw(st.sampled_from([-1, 0, 1]))
-        cols += data.draw(st.sampled_from([-1, 1]))
-    out = np.empty((max(rows, 0), max(cols, 0)))
+    refs, out = _map_arguments(data, spoil, box.shape)
     threads = data.draw(st.integers(-1, 0) if spoil == "threads" else st.integers(1, 3))
     if not _ran(_wide.ncc_map_bands, refs, box, out, threads):
         return

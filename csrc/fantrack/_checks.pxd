@@ -7,6 +7,9 @@ cdef _check_window_shape(str name, Py_ssize_t rows, Py_ssize_t cols)
 
 cdef _check_length(str name, Py_ssize_t got, Py_ssize_t expected)
 
+cdef _check_map(Py_ssize_t K, Py_ssize_t wv, Py_ssize_t wu, Py_ssize_t H, Py_ssize_t W,
+                Py_ssize_t out_rows, Py_ssize_t out_cols)
+
 cdef _check_stack(str name, const double[:, :, ::1] arr, Py_ssize_t n, Py_ssize_t wv,
                   Py_ssize_t wu)
 

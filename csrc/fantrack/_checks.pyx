@@ -20,6 +20,21 @@ cdef _check_length(str name, Py_ssize_t got, Py_ssize_t expected):
         raise ValueError(f"{name} must have length {expected}, got {got}")
 
 
+cdef _check_map(Py_ssize_t K, Py_ssize_t wv, Py_ssize_t wu, Py_ssize_t H, Py_ssize_t W,
+                Py_ssize_t out_rows, Py_ssize_t out_cols):
+    """An NCC map's: K >= 1 references of (wv, wu) >= 1 over an (H, W) box
+    that holds one of their windows, into ``out`` of (H - wv + 1, W - wu + 1)."""
+    if K < 1 or wv < 1 or wu < 1:
+        raise ValueError(f"references must be (K, h, w) with K, h, w >= 1, got "
+                         f"({K}, {wv}, {wu})")
+    if H < wv or W < wu:
+        raise ValueError(f"box ({H}, {W}) is smaller than the references' windows "
+                         f"({wv}, {wu})")
+    if out_rows != H - wv + 1 or out_cols != W - wu + 1:
+        raise ValueError(f"out must have shape ({H - wv + 1}, {W - wu + 1}), got "
+                         f"({out_rows}, {out_cols})")
+
+
 cdef _check_stack(str name, const double[:, :, ::1] arr, Py_ssize_t n, Py_ssize_t wv,
                   Py_ssize_t wu):
     if arr.shape[0] != n or arr.shape[1] != wv or arr.shape[2] != wu:

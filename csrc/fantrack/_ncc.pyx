@@ -16,7 +16,7 @@ from libc.stdlib cimport calloc, free, malloc
 
 import numpy as np
 
-from fantrack._checks cimport _check_length, _check_window_shape
+from fantrack._checks cimport _check_length, _check_map, _check_window_shape
 
 
 # --------------------------------------------------------------------- NCC
@@ -234,16 +234,8 @@ def ncc_map(const double[:, :, ::1] references, const pixel_t[:, ::1] box,
     cdef Py_ssize_t K = references.shape[0], wv = references.shape[1]
     cdef Py_ssize_t wu = references.shape[2], H = box.shape[0], W = box.shape[1]
     cdef Py_ssize_t rows, cols, n_live
-    if K < 1 or wv < 1 or wu < 1:
-        raise ValueError(f"references must be (K, h, w) with K, h, w >= 1, got "
-                         f"({K}, {wv}, {wu})")
-    if H < wv or W < wu:
-        raise ValueError(f"box ({H}, {W}) is smaller than the references' windows "
-                         f"({wv}, {wu})")
+    _check_map(K, wv, wu, H, W, out.shape[0], out.shape[1])
     rows, cols = H - wv + 1, W - wu + 1
-    if out.shape[0] != rows or out.shape[1] != cols:
-        raise ValueError(f"out must have shape ({rows}, {cols}), got "
-                         f"({out.shape[0]}, {out.shape[1]})")
     cdef Py_ssize_t tile_rows = min(rows, MAP_TILE_ROWS), tile_cols = min(cols, MAP_TILE_COLS)
     # The tile's integral images and values (as _buffers' but for the template,
     # which is each reference's own, zero-mean, in ``zeroed``).

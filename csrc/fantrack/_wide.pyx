@@ -12,6 +12,7 @@ from libc.stdlib cimport free, malloc
 
 import numpy as np
 
+from fantrack._checks cimport _check_map
 from fantrack._ncc cimport MAP_TILE_COLS, MAP_TILE_ROWS, Template, _live_references, _map_tiles
 from fantrack._peaks cimport _separate_maxima
 
@@ -224,15 +225,8 @@ def ncc_map_bands(const double[:, :, ::1] references, const float[:, ::1] box,
     among up to ``threads`` threads: the same bits (a wide search's box of
     one level, as a doubtful point's is)."""
     cdef Py_ssize_t K = references.shape[0], wv = references.shape[1], wu = references.shape[2]
-    if K < 1 or wv < 1 or wu < 1:
-        raise ValueError(f"references must be (K, h, w) with K, h, w >= 1, got ({K}, {wv}, {wu})")
-    if box.shape[0] < wv or box.shape[1] < wu:
-        raise ValueError(f"box ({box.shape[0]}, {box.shape[1]}) is smaller than the references' "
-                         f"windows ({wv}, {wu})")
+    _check_map(K, wv, wu, box.shape[0], box.shape[1], out.shape[0], out.shape[1])
     cdef Py_ssize_t rows = box.shape[0] - wv + 1, cols = box.shape[1] - wu + 1, b, n_live
-    if out.shape[0] != rows or out.shape[1] != cols:
-        raise ValueError(f"out must have shape ({rows}, {cols}), got ({out.shape[0]}, "
-                         f"{out.shape[1]})")
     if threads < 1:
         raise ValueError(f"threads must be 1 or more, got {threads}")
     cdef Py_ssize_t n_bands = (rows + MAP_TILE_ROWS - 1) // MAP_TILE_ROWS
