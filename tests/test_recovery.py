@@ -262,6 +262,31 @@ def test_a_point_placed_again_keeps_its_earlier_windows_newest_last():
     assert offsets[0, 0].tolist() == [0.1, 0.2]
 
 
+def test_a_placement_elsewhere_joins_the_points_earlier_windows_and_leaves_its_anchor():
+    from fantrack import InputError, synthetic
+    from fantrack.tracking.tracker import Tracker
+    seq = synthetic.runner(length=12, seed=3)
+    p = Params(presmooth=0.0)
+    tracker = Tracker(p)
+    tracker.start(seq.frames[0], seq.points[0])
+    pts = tracker._points
+    anchor, offset = pts.anchors[2].copy(), pts.anchor_offsets[2].copy()
+    xy = seq.points[9, 2]
+    tracker.remember(2, 9, seq.frames[9], xy)
+    anchors, offsets, counts = pts.earlier
+    assert counts.tolist() == [0, 0, 1, 0, 0, 0, 0]
+    # The window on the placement's nearest pixel, and the placement's offset from it.
+    cx, cy = np.rint(xy).astype(int)
+    window = seq.frames[9][cy - p.v:cy + p.v + 1, cx - p.u:cx + p.u + 1].astype(np.float64)
+    assert np.array_equal(anchors[2, 0], window)
+    assert np.allclose(offsets[2, 0], xy - (cx, cy))
+    assert np.array_equal(pts.anchors[2], anchor) and np.array_equal(pts.anchor_offsets[2], offset)
+    with pytest.raises(InputError, match="frame 9 has shape"):
+        tracker.remember(2, 9, seq.frames[9][:-1], xy)
+    points, _ = tracker.update(seq.frames[1])          # and tracking goes on
+    assert np.all(np.hypot(*(points - seq.points[1]).T) < 2.0)
+
+
 def test_a_match_off_its_segment_length_is_doubtful():
     from fantrack.tracking.history import History
     from fantrack.record import FrameRecord

@@ -316,6 +316,38 @@ def test_retracking_stops_before_the_next_point_placed_by_hand(slipped):
             retrack(result_from(arrays, result), store, j, 5)
 
 
+def test_a_retrack_is_pulled_by_the_points_other_placements_nearest_last(slipped, monkeypatch):
+    # A limb looks different at each phase of its movement: the re-track's
+    # matches are pulled by every window where the point was placed, not
+    # only by the correction's.
+    from fantrack.tracking.pointstate import EARLIER_ANCHORS
+    from fantrack.tracking.tracker import Tracker
+    run, seq = slipped
+    result, _ = Result.load(os.path.join(run, "result.npz"))
+    arrays = result_arrays(result)
+    j = result.names.index(SLIP_POINT)
+    placed = [4, 6, 8, 10, 12, 14, 16, 18, 20, SLIP_AT, 40]
+    for t in placed:
+        arrays["points"][t, j] = seq.points[t, j]
+        arrays["status"][t, j] = Status.MANUAL
+    recalled = []
+    remember = Tracker.remember
+
+    def spy(self, k, index, frame, xy):
+        recalled.append((k, index, tuple(xy)))
+        remember(self, k, index, frame, xy)
+
+    monkeypatch.setattr(Tracker, "remember", spy)
+    with open_store(os.path.join(os.path.dirname(run), "frames.npy")) as store:
+        retrack(result_from(arrays, result), store, j, SLIP_AT)
+    # Of the others (frames 0-2 too), the EARLIER_ANCHORS nearest, the nearest last.
+    others = sorted((t for t in [0, 1, 2] + placed if t != SLIP_AT),
+                    key=lambda t: abs(t - SLIP_AT))[:EARLIER_ANCHORS]
+    assert [index for _, index, _ in recalled] == others[::-1]
+    assert all(k == 0 for k, _, _ in recalled)                # the point is the run's first
+    assert all(xy == tuple(arrays["points"][t, j]) for _, t, xy in recalled)
+
+
 def test_retracking_backward_ends_where_it_rejoins_the_old_track(tmp_path):
     run, seq = tracked_run(str(tmp_path))
     result, _ = Result.load(os.path.join(run, "result.npz"))

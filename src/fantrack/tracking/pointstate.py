@@ -214,6 +214,13 @@ class PointStates:
     def _keep_earlier(self, j):
         """Point j's anchor and offset join its earlier windows (the oldest
         dropped beyond EARLIER_ANCHORS)."""
+        self.remember(j, self.anchors[j], self.anchor_offsets[j])
+
+    def remember(self, j, window, offset):
+        """A window (2v+1, 2u+1) where a person placed point j elsewhere in
+        the sequence, with its offset (2,), joins its earlier windows as the
+        newest (the oldest dropped beyond EARLIER_ANCHORS): it pulls the
+        point's matches as they do, and its anchor stays as it is."""
         if self.earlier is None:
             n, wv, wu = self.anchors.shape
             self.earlier = (np.zeros((n, EARLIER_ANCHORS, wv, wu)),
@@ -223,7 +230,7 @@ class PointStates:
         if k == EARLIER_ANCHORS:
             anchors[j, :-1], offsets[j, :-1] = anchors[j, 1:].copy(), offsets[j, 1:].copy()
             k -= 1
-        anchors[j, k], offsets[j, k] = self.anchors[j], self.anchor_offsets[j]
+        anchors[j, k], offsets[j, k] = window, offset
         counts[j] = k + 1
 
     def turned(self, j, turn, references):

@@ -6,7 +6,11 @@ library's tracker on that point from its position in frame t and replaces
 its trajectory only as far as it needs to. A point with a group or links
 (``Params.groups``, ``Params.links``) is tracked with them, starting where
 they stand in frame t, so that its body carries it where its own window
-cannot be matched, as in the run; only its own trajectory changes. It stops
+cannot be matched, as in the run; only its own trajectory changes. Its
+matches are pulled by its windows where a person placed it in other frames
+(the ``EARLIER_ANCHORS`` nearest to frame t) besides the correction's, as
+the run's are by its earlier placements: a limb looks different at each
+phase of its movement, and each placement is exact at its own. It stops
 
 * at the next frame where the point was placed by hand (a person's placement
   is never overwritten),
@@ -54,6 +58,7 @@ from fantrack.tracking.fusion import fuse_paths
 from fantrack.tracking.groups import check_groups, check_links, for_members
 from fantrack.tracking.placed_windows import likeness, placed_references
 from fantrack.tracking.round_trip import patch_round_trips
+from fantrack.tracking.pointstate import EARLIER_ANCHORS
 from fantrack.tracking.tracker import Tracker
 
 __all__ = ["Patch", "retrack", "apply_patch", "REJOIN_FRAMES", "FIELDS"]
@@ -294,6 +299,7 @@ def _track_span(result, store, j, frame, end, step, lead, reason, progress, canc
     done = agree = 0
     try:
         tracker.start(first if len(lead) > 1 else first[0], start if len(lead) > 1 else start[0])
+        _recall_placements(tracker, result, store, j, frame)
         for t, image in zip(range(frame + step, end, step), frames):
             positions, status = tracker.update(image)
             done += 1
@@ -318,6 +324,21 @@ def _track_span(result, store, j, frame, end, step, lead, reason, progress, canc
         frames.close()
         tracker.close()
     return tracker.result(), done, reason
+
+
+def _recall_placements(tracker, result, store, j, frame):
+    """The point's windows where a person placed it in other frames (the
+    EARLIER_ANCHORS nearest to ``frame``) pull the re-track's matches as
+    they pulled the run's: a limb looks different at each phase of its
+    movement, and each placement is exact at its own."""
+    others = np.flatnonzero(result.status[:, j] == Status.MANUAL)
+    others = others[(others != frame) & np.isfinite(result.points[others, j]).all(axis=1)]
+    nearest = sorted(others.tolist(), key=lambda t: abs(t - frame))[:EARLIER_ANCHORS]
+    for t in reversed(nearest):      # (the nearest last: the newest, kept longest)
+        image = store.frame(t)
+        if image is not None and window_inside(result.points[t, j][None], np.shape(image)[:2],
+                                               result.params.u, result.params.v)[0]:
+            tracker.remember(0, t, image, result.points[t, j])
 
 
 def _companions(result, j, frame, image):

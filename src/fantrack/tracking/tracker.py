@@ -210,8 +210,9 @@ class Tracker:
                                  f"can be placed only where there is a frame")
             placed = check_placements(placed, len(self.names), self._prep.shape,
                                       self.params.u, self.params.v, self.names, index)
-        if frame is None:
-            self._skip()
+        if frame is None:          # (a missing frame: FrameStep.missing_frame)
+            self._history.append(self._step.missing_frame())
+            self._recent.clear()         # tracking back from a placed point stops at a gap
             return
         grey, current = self._prep.prepare(frame, index)     # a bad frame is refused whole
         frames = FramePair(index, self._grey, self._frame, grey, current)
@@ -254,6 +255,12 @@ class Tracker:
         if self._schedule.pending:
             self._smooth(final=False)
 
+    def remember(self, j, index, frame, xy):
+        """Point ``j`` placed at (x, y) ``xy`` in frame ``index`` (``frame``) of the sequence,
+        elsewhere: that window pulls its matches as its earlier placements' do."""
+        current = self._prep.prepare(frame, index)[1].whole()
+        self._points.remember(j, *self._matcher.cut(current, xy))
+
     def close(self):
         """Close the files of a ``store`` folder (the frames so far stay there);
         further frames cannot be added."""
@@ -268,11 +275,6 @@ class Tracker:
         return self._history.result(self.names, self.params.replace(presmooth=self._prep.sigma))
 
     # -------------------------------------------------------------- internals
-    def _skip(self):
-        """A missing frame (:meth:`FrameStep.missing_frame`)."""
-        self._history.append(self._step.missing_frame())
-        self._recent.clear()         # tracking back from a placed point stops at a gap
-
     def _close_frame(self, frames, record):
         """Append ``record`` for a frame whose step was cut short
         (:meth:`FrameStep.cut_short`)."""
