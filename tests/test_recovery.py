@@ -272,7 +272,7 @@ def test_a_placement_elsewhere_joins_the_points_earlier_windows_and_leaves_its_a
     pts = tracker._points
     anchor, offset = pts.anchors[2].copy(), pts.anchor_offsets[2].copy()
     xy = seq.points[9, 2]
-    tracker.remember(2, 9, seq.frames[9], xy)
+    tracker._remember(2, 9, seq.frames[9], xy)
     anchors, offsets, counts = pts.earlier
     assert counts.tolist() == [0, 0, 1, 0, 0, 0, 0]
     # The window on the placement's nearest pixel, and the placement's offset from it.
@@ -282,7 +282,7 @@ def test_a_placement_elsewhere_joins_the_points_earlier_windows_and_leaves_its_a
     assert np.allclose(offsets[2, 0], xy - (cx, cy))
     assert np.array_equal(pts.anchors[2], anchor) and np.array_equal(pts.anchor_offsets[2], offset)
     with pytest.raises(InputError, match="frame 9 has shape"):
-        tracker.remember(2, 9, seq.frames[9][:-1], xy)
+        tracker._remember(2, 9, seq.frames[9][:-1], xy)
     points, _ = tracker.update(seq.frames[1])          # and tracking goes on
     assert np.all(np.hypot(*(points - seq.points[1]).T) < 2.0)
 

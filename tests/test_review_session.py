@@ -331,13 +331,13 @@ def test_a_retrack_is_pulled_by_the_points_other_placements_nearest_last(slipped
         arrays["points"][t, j] = seq.points[t, j]
         arrays["status"][t, j] = Status.MANUAL
     recalled = []
-    remember = Tracker.remember
+    remember = Tracker._remember
 
     def spy(self, k, index, frame, xy):
         recalled.append((k, index, tuple(xy)))
         remember(self, k, index, frame, xy)
 
-    monkeypatch.setattr(Tracker, "remember", spy)
+    monkeypatch.setattr(Tracker, "_remember", spy)
     with open_store(os.path.join(os.path.dirname(run), "frames.npy")) as store:
         retrack(result_from(arrays, result), store, j, SLIP_AT)
     # Of the others (frames 0-2 too), the EARLIER_ANCHORS nearest, the nearest last.

@@ -338,7 +338,7 @@ def _recall_placements(tracker, result, store, j, frame):
         image = store.frame(t)
         if image is not None and window_inside(result.points[t, j][None], np.shape(image)[:2],
                                                result.params.u, result.params.v)[0]:
-            tracker.remember(0, t, image, result.points[t, j])
+            tracker._remember(0, t, image, result.points[t, j])
 
 
 def _companions(result, j, frame, image):

@@ -255,12 +255,6 @@ class Tracker:
         if self._schedule.pending:
             self._smooth(final=False)
 
-    def remember(self, j, index, frame, xy):
-        """Point ``j`` placed at (x, y) ``xy`` in frame ``index`` (``frame``) of the sequence,
-        elsewhere: that window pulls its matches as its earlier placements' do."""
-        current = self._prep.prepare(frame, index)[1].whole()
-        self._points.remember(j, *self._matcher.cut(current, xy))
-
     def close(self):
         """Close the files of a ``store`` folder (the frames so far stay there);
         further frames cannot be added."""
@@ -275,6 +269,12 @@ class Tracker:
         return self._history.result(self.names, self.params.replace(presmooth=self._prep.sigma))
 
     # -------------------------------------------------------------- internals
+    def _remember(self, j, index, frame, xy):
+        """Point ``j`` placed at (x, y) ``xy`` in frame ``index`` (``frame``), elsewhere: that
+        window pulls its matches as its earlier placements' do (a re-track's; it checks the fit)."""
+        current = self._prep.prepare(frame, index)[1].whole()
+        self._points.remember(j, *self._matcher.cut(current, xy))
+
     def _close_frame(self, frames, record):
         """Append ``record`` for a frame whose step was cut short
         (:meth:`FrameStep.cut_short`)."""
