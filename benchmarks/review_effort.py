@@ -50,6 +50,7 @@ from fantrack.io.framestore import open_store  # noqa: E402
 from fantrack.metrics import point_errors, summary  # noqa: E402
 from fantrack.review.edits import Change, EditModel  # noqa: E402
 from fantrack.review.flags import flagged_in  # noqa: E402
+from fantrack.tracking.refit import retrack_refitted  # noqa: E402
 from fantrack.tracking.retrack import result_from  # noqa: E402
 import compression  # noqa: E402
 import peers  # noqa: E402
@@ -150,10 +151,13 @@ def review_fantrack(frames, truth, names, params, directions=("forward", "backwa
                     corrections += 1
                     model.move(j, t, *map(float, truth[t, j]))
                     for direction in directions:
-                        patch = fantrack.retrack(result_from(model.arrays, result), store, j, t,
-                                                 direction=direction)
-                        if patch.n_frames:
-                            model.commit(Change(f"re-track {direction}", [patch]))
+                        # As the page's F and B do: the re-track, then the point's frames
+                        # around the correction moved onto its placed windows.
+                        patches = retrack_refitted(result_from(model.arrays, result), store, j,
+                                                   t, direction=direction)
+                        patches = [q for q in [patches[0], *patches[1]] if q.n_frames]
+                        if patches:
+                            model.commit(Change(f"re-track {direction}", patches))
                     shown = flagged_in(model.arrays)     # as the page shows them after the change
         finally:
             store.close()

@@ -220,12 +220,12 @@ def test_a_busy_session_refuses_changes_until_its_job_ends(slipped, monkeypatch)
     import threading
     import fantrack.review.session as rs
     release = threading.Event()
-    real = rs.retrack
+    real = rs.retrack_refitted
 
     def slow(*args, **kwargs):
         release.wait(30)
         return real(*args, **kwargs)
-    monkeypatch.setattr(rs, "retrack", slow)
+    monkeypatch.setattr(rs, "retrack_refitted", slow)
     session = ReviewSession.of_run(slipped[0])
     session.retrack(0, 10, "hip")
     with pytest.raises(Busy, match="re-track forward is running"):

@@ -29,7 +29,8 @@ from fantrack.review.jobs import JobRunner
 from fantrack.review.placing import (StoreSource, inside, placed_keyframes, placed_points,
                                      track_placed)
 from fantrack.run import RunOptions
-from fantrack.tracking.retrack import FIELDS, result_from, retrack
+from fantrack.tracking.refit import retrack_refitted
+from fantrack.tracking.retrack import FIELDS, result_from
 
 #: ``save``'s calibration when it keeps the run's own.
 KEEP = object()
@@ -211,16 +212,16 @@ class ReviewSession:
         """Start re-tracking ``point`` from ``frame`` in a thread; returns the Job."""
         with self._lock:
             j, frame = self._check_change(version, point, frame)
-            snapshot = result_from(self.arrays, self.result)
-            name = self.names[j]
+            snapshot, name = result_from(self.arrays, self.result), self.names[j]
 
             def work(job):
-                patch = retrack(snapshot, self.store, j, frame, direction=direction,
-                                limit=limit, progress=job.progress, cancelled=job.cancel.is_set)
-                label = views.retrack_label(name, direction, frame, patch)
+                patch, refits = retrack_refitted(snapshot, self.store, j, frame, limit=limit,
+                                                 direction=direction, progress=job.progress,
+                                                 cancelled=job.cancel.is_set)
+                label = views.retrack_label(name, direction, frame, patch, refits)
+                patches = [q for q in [patch, *refits] if q.n_frames]
                 with self._lock:
-                    self.edits.commit(Change(label, [patch])) if patch.n_frames \
-                        else self.edits.note(label)
+                    self.edits.commit(Change(label, patches)) if patches else self.edits.note(label)
                     # The page's message (not the undo list's label) says what is left.
                     self.edits.message = f"{label}; {views.still_flagged(self.arrays, j, name)}"
                     return self.edits.message

@@ -118,15 +118,22 @@ def still_flagged(arrays, j, name):
     return f"{name}: {n if n else 'no'} frame{'' if n == 1 else 's'} still flagged"
 
 
-def retrack_label(name, direction, frame, patch):
+def retrack_label(name, direction, frame, patch, refits=()):
     """What a re-track of point ``name`` from ``frame`` did, for the undo
-    list: how many frames it changed and why it stopped.
+    list: how many frames it changed and why it stopped, and how many more
+    its placed windows moved (``refits``: patches of
+    :func:`~fantrack.tracking.refit.refit_to_placements`).
 
     Examples
     --------
     >>> from fantrack.tracking.retrack import Patch
     >>> retrack_label("knee", "forward", 4, Patch(0, 5, 9, {}, "rejoined"))
     're-track knee forward from frame 4: 4 frames, until it rejoined the old track'
+    >>> moved = [Patch(0, 60, 63, {}, "refit")]
+    >>> retrack_label("knee", "forward", 4, Patch(0, 5, 9, {}, "end"), moved).split(", ")[-1]
+    'to the end; 3 more moved onto its placed windows'
     """
+    moved = sum(q.n_frames for q in refits)
     return (f"re-track {name} {direction} from frame {frame}: {patch.n_frames} frames, "
-            f"{_HOW_FAR[patch.reason]}")
+            f"{_HOW_FAR[patch.reason]}"
+            + (f"; {moved} more moved onto its placed windows" if moved else ""))
