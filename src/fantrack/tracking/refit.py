@@ -52,6 +52,24 @@ def retrack_refitted(result, store, point, frame, *, direction="forward", limit=
         The re-track's.
     refits : list of Patch
         The frames moved afterwards (none when cancelled).
+
+    Examples
+    --------
+    The knee put back in frame 10 and re-tracked forwards:
+
+    >>> import os, tempfile
+    >>> from fantrack import synthetic, track
+    >>> from fantrack.io.framestore import open_store
+    >>> from fantrack.tracking.retrack import result_arrays, result_from
+    >>> seq = synthetic.runner(length=30, seed=2)
+    >>> path = os.path.join(tempfile.mkdtemp(), "frames.npy")
+    >>> np.save(path, seq.frames)
+    >>> run = track(seq.frames, seq.points[:3])
+    >>> arrays = result_arrays(run)
+    >>> arrays["points"][10, 5], arrays["status"][10, 5] = seq.points[10, 5], Status.MANUAL
+    >>> patch, refits = retrack_refitted(result_from(arrays, run), open_store(path), "knee", 10)
+    >>> patch.start, all(q.start > 10 and q.reason == "refit" for q in refits)
+    (11, True)
     """
     patch = retrack(result, store, point, frame, direction=direction, limit=limit,
                     progress=progress, cancelled=cancelled)
