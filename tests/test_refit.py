@@ -108,3 +108,17 @@ def test_one_correction_at_the_hips_worst_phase_mends_its_other_strides(tmp_path
         within[refitted] = np.mean(np.hypot(*(arrays["points"][3:, j] - seq.points[3:, j]).T) <= 4)
     assert err[t] > 5.0 and within[False] < 0.8, (err[t], within)
     assert within[True] > within[False] + 0.05, within
+
+
+def test_a_point_on_a_flat_window_is_left_where_it_is(tmp_path):
+    # Nothing at the point's position to compare with: texture only from 5 px
+    # to its right, where a placed window matches.
+    image = np.full((100, 100), 100, np.uint8)
+    image[48:53, 56:61] = np.random.default_rng(0).integers(0, 255, (5, 5))
+    status = [M] + [T] * 3 + [M]
+    result, textured = _run(tmp_path, [(58.0, 50.0)] + [(51.0, 50.0)] * 3 + [(58.0, 50.0)], status)
+    textured.close()
+    path = os.path.join(str(tmp_path), "frames.npy")
+    np.save(path, np.repeat(image[None], 5, axis=0))
+    with open_store(path) as store:
+        assert refit_to_placements(result, store, 0, 4) == []

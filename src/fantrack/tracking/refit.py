@@ -176,8 +176,11 @@ def _better(references, frame, xy, u, v):
     norm = np.linalg.norm(centred, axis=-1)
     with np.errstate(invalid="ignore", divide="ignore"):
         best = np.max(centred @ references.T, axis=-1) / norm
-    best = np.where(norm > 0, best, -np.inf)        # (a flat window matches nothing)
-    iy, ix = np.unravel_index(int(np.argmax(best)), best.shape)
+    # A flat window matches nothing (NaN: the sub-pixel fit leaves it out too).
+    best = np.where(norm > 0, best, np.nan)
+    if not np.isfinite(best[r, r]):
+        return None                  # (nothing to compare with)
+    iy, ix = np.unravel_index(int(np.nanargmax(best)), best.shape)
     if not best[iy, ix] > best[r, r] + REFIT_MARGIN:
         return None
     fine = np.array([ix, iy], dtype=np.float64)
