@@ -31,7 +31,7 @@ REFIT_RADIUS = 3
 #: benchmarks/review_effort.py --seeds 0,1,2 --no-mp4 --no-flies``), moving the
 #: frames on both sides of a correction once its two re-tracks were done, 3 px
 #: and 0.1 ended most accurate (PCK@4 after review 0.954; 2 px 0.952; 4 px and
-#: 0.15 0.944). Moving those on each re-track's side: 0.952, against 0.950
+#: 0.15 0.944). Moving those on each re-track's side: 0.953, against 0.950
 #: without moving any.
 REFIT_MARGIN = 0.1
 #: Frames this far from the correction, at most, are looked at (each one read).
