@@ -4,7 +4,7 @@ import os
 import numpy as np
 import pytest
 
-from fantrack import Params, Result, Status
+from fantrack import InputError, InputTypeError, Params, Result, Status
 from fantrack.io.framestore import open_store
 from fantrack.tracking.refit import REFIT_FRAMES, refit_to_placements
 
@@ -122,3 +122,17 @@ def test_a_point_on_a_flat_window_is_left_where_it_is(tmp_path):
     np.save(path, np.repeat(image[None], 5, axis=0))
     with open_store(path) as store:
         assert refit_to_placements(result, store, 0, 4) == []
+
+
+@pytest.mark.parametrize("kwargs, error, message", [
+    (dict(point=3), InputError, "point=3: indices are 0 to 0"),
+    (dict(point="hip"), InputError, "the points are knee"),
+    (dict(frame=12), InputError, "frame=12: frames are 0 to 4"),
+    (dict(frame=2.0), InputTypeError, "frame must be an integer"),
+    (dict(direction="up"), InputError, "direction='up'"),
+])
+def test_bad_requests_are_refused_naming_what_is_wrong(tmp_path, kwargs, error, message):
+    result, store = _run(tmp_path, [FEATURE] * 5, [M] + [T] * 3 + [M])
+    args = dict(point=0, frame=4) | kwargs
+    with store, pytest.raises(error, match=message):
+        refit_to_placements(result, store, args.pop("point"), args.pop("frame"), **args)

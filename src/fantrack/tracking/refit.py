@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from fantrack._validation import InputError
 from fantrack.method.similarity import kernel_frame
 from fantrack.method.subpixel import parabola_offset
 from fantrack.status import Status
 from fantrack.tracking.placed_windows import unit_window
-from fantrack.tracking.retrack import (FIELDS, Patch, apply_patch, result_arrays,
-                                       result_from, retrack)
+from fantrack.tracking.retrack import (FIELDS, Patch, _check_frame, _check_point, apply_patch,
+                                       result_arrays, result_from, retrack)
 
 __all__ = ["retrack_refitted", "refit_to_placements", "REFIT_RADIUS", "REFIT_MARGIN",
            "REFIT_FRAMES"]
@@ -77,8 +78,7 @@ def retrack_refitted(result, store, point, frame, *, direction="forward", limit=
         return patch, []
     arrays = result_arrays(result)
     apply_patch(arrays, patch)
-    j = result.names.index(point) if isinstance(point, str) else int(point)
-    return patch, refit_to_placements(result_from(arrays, result), store, j, int(frame),
+    return patch, refit_to_placements(result_from(arrays, result), store, point, frame,
                                       direction=direction, progress=progress,
                                       cancelled=cancelled)
 
@@ -93,10 +93,12 @@ def refit_to_placements(result, store, point, frame, *, direction=None, progress
         The run, with the point's placements (status MANUAL).
     store : fantrack.io.framestore.FrameStore
         The run's frames, by index.
-    point : int
-        Index of the point.
+    point : int or str
+        Index or name of the point.
     frame : int
         The correction: the matched frames within REFIT_FRAMES of it are looked at.
+    direction : {None, 'forward', 'backward'}
+        Those after it (a forward re-track's side), before it, or both (None).
     progress : callable, optional
         ``progress(done, total)`` after each frame looked at.
     cancelled : callable, optional
@@ -120,7 +122,9 @@ def refit_to_placements(result, store, point, frame, *, direction=None, progress
     >>> refit_to_placements(run, open_store(path), 4, 20)      # nothing placed but the start
     []
     """
-    j, p = int(point), result.params
+    j, frame, p = _check_point(result, point), _check_frame(result, frame, "frame"), result.params
+    if direction not in (None, "forward", "backward"):
+        raise InputError(f"direction={direction!r}: None, 'forward' or 'backward'")
     placed = np.flatnonzero(result.status[:, j] == Status.MANUAL)
     lead = 0                         # the run's start: placed in frames 0, 1, ...
     while lead < len(placed) and placed[lead] == lead:
