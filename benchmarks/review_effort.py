@@ -13,8 +13,10 @@ doubtful, faded, held, strayed, disputed, unconfirmed, recovered), the run
 checked by round trips as ``fantrack track`` checks it, steps through the frames in
 order, and at every flagged point-frame more than ``TOLERANCE`` px from the
 truth (or without a position where the truth has one) drags the point to the
-truth and re-tracks from it, forwards and backwards (``fantrack.retrack``,
-applied through the page's edit model). Flags
+truth and re-tracks from it, forwards and backwards, as the page's F and B do
+(``fantrack.tracking.refit.retrack_refitted``: the re-track, then the point's
+frames near the correction moved onto its placed windows), applied through
+the page's edit model. Flags
 are read as they stand after the re-tracks before. Point-frames that are not
 flagged are never looked at, however wrong.
 
