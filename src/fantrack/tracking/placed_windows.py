@@ -58,10 +58,10 @@ def likeness(references, frame, xy, u, v):
     return 0.0 if row is None else float(np.clip(np.max(references @ row), -1.0, 1.0))
 
 
-def placed_references(placed, near, window_at, u, v):
+def placed_references(placed, near, window_at, u, v, count=LIKENESS_REFERENCES):
     """The unit rows (:func:`unit_window`) of a point's windows where a person
-    placed it, at the LIKENESS_REFERENCES frames of ``placed`` nearest to
-    frame ``near``; ``window_at(t)`` gives (frame, (x, y)) for frame t (the
+    placed it, at the ``count`` frames of ``placed`` nearest to frame
+    ``near`` (None: at all of them); ``window_at(t)`` gives (frame, (x, y)) for frame t (the
     frame None where it cannot be read). Flat or unreadable ones are left out.
 
     Returns
@@ -77,6 +77,6 @@ def placed_references(placed, near, window_at, u, v):
     >>> placed_references([5], 0, lambda t: (None, (3, 3)), 2, 2).shape
     (0, 25)
     """
-    nearest = sorted(placed, key=lambda t: abs(t - near))[:LIKENESS_REFERENCES]
+    nearest = sorted(placed, key=lambda t: abs(t - near))[:count]
     rows = [unit_window(*window_at(t), u, v) for t in nearest]
     return np.array([r for r in rows if r is not None]).reshape(-1, (2 * u + 1) * (2 * v + 1))

@@ -18,7 +18,7 @@ from fantrack._validation import InputError
 from fantrack.method.similarity import kernel_frame
 from fantrack.method.subpixel import parabola_offset
 from fantrack.status import Status
-from fantrack.tracking.placed_windows import unit_window
+from fantrack.tracking.placed_windows import placed_references
 from fantrack.tracking.retrack import (FIELDS, Patch, _check_frame, _check_point, apply_patch,
                                        result_arrays, result_from, retrack)
 
@@ -131,7 +131,8 @@ def refit_to_placements(result, store, point, frame, *, direction=None, progress
         lead += 1
     if lead == len(placed):
         return []                    # (the run's own windows: it was tracked with them)
-    references = _references(result, store, j, placed)
+    references = placed_references(placed.tolist(), frame,
+                                   lambda t: _window_at(result, store, j, t), p.u, p.v, count=None)
     if len(references) == 0:
         return []
     lo = frame + 1 if direction == "forward" else max(0, frame - REFIT_FRAMES)
@@ -152,16 +153,11 @@ def refit_to_placements(result, store, point, frame, *, direction=None, progress
     return _patches(result, j, moved)
 
 
-def _references(result, store, j, placed):
-    """The unit rows of the point's windows where it was placed, (K, n)."""
-    p, rows = result.params, []
-    for t in placed.tolist():
-        image = store.frame(t)
-        row = None if image is None else unit_window(kernel_frame(image), result.points[t, j],
-                                                    p.u, p.v)
-        if row is not None:
-            rows.append(row)
-    return np.array(rows).reshape(-1, (2 * p.u + 1) * (2 * p.v + 1))
+def _window_at(result, store, j, t):
+    """Frame ``t`` in the kernel's layout (None where it cannot be read) and
+    point ``j``'s position there, as ``placed_references`` reads them."""
+    image = store.frame(t)
+    return None if image is None else kernel_frame(image), result.points[t, j]
 
 
 def _better(references, frame, xy, u, v):
